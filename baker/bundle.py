@@ -1,0 +1,208 @@
+"""The bake bundle: a folder holding a mesh, its visibility map and the bake's record.
+
+Layout (DESIGN.md, "Files"):
+    mesh.glb           the mesh as baked: atlas UVs as TEXCOORD_0, AO as occlusionTexture
+    visibility.exr     float32 channels "visibility", "bent.x", "bent.y", "bent.z", "coverage";
+                       header attributes "vismap:*" (version, parameters)
+    ao.png             16-bit grey V
+    bent_normals.png   8-bit RGB 0.5·B + 0.5
+    bake.json          parameters and statistics (see `REQUIRED_KEYS`)
+    shaded/            texture-space results of `vismap shade` (written by baker.shading)
+
+Map orientation: row 0 of every map is the TOP of the texture, i.e. v = 1 in OpenGL's UV
+convention (trimesh's, after its load-time flip of glTF's v).  Texel (row r, column c) has
+its centre at u = (c + ½)/R, v = 1 − (r + ½)/R.  A GL upload must flip rows.
+
+Writes are atomic: everything goes to a temporary folder beside the target, which then
+replaces the previous bundle in one rename; an interrupted bake leaves the old bundle intact.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+from .images import read_image, write_exr, write_png
+
+BUNDLE_VERSION = 1
+VISIBILITY_CHANNELS = ("visibility", "bent.x", "bent.y", "bent.z", "coverage")
+BUNDLE_FILES = ("mesh.glb", "visibility.exr", "ao.png", "bent_normals.png", "bake.json")
+REQUIRED_KEYS = ("version", "resolution", "rays", "weighting", "adaptive", "seed", "texels",
+                 "rays_cast", "seconds", "rays_per_second", "total_seconds", "mesh_sha256",
+                 "uv_source", "bundle_mesh_sha256")
+
+
+@dataclass
+class Bundle:
+    """A bundle read back from disk.
+
+    visibility: (R, R) float32 in [0, 1];  bent: (R, R, 3) float32 unit vectors, object space;
+    coverage: (R, R) bool, texels that hold surface values (baked or conservatively covered);
+    meta: the bake.json dictionary.  `mesh()` loads mesh.glb (trimesh, with UVs).
+    """
+
+    path: Path
+    meta: dict
+    visibility: np.ndarray
+    bent: np.ndarray
+    coverage: np.ndarray
+    _mesh: object = field(default=None, repr=False)
+
+    @property
+    def resolution(self) -> int:
+        return int(self.meta["resolution"])
+
+    def mesh(self):
+        """The baked mesh as a trimesh.Trimesh with `visual.uv` (OpenGL v-up), loaded once."""
+        if self._mesh is None:
+            self._mesh = load_bundle_mesh(self.path / "mesh.glb")
+        return self._mesh
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def load_bundle_mesh(path: Path):
+    """Load mesh.glb as one trimesh.Trimesh with UVs (no processing: vertices stay as written)."""
+    import trimesh
+
+    scene = trimesh.load(str(path), force="scene", process=False)
+    meshes = [g for g in scene.dump()] if hasattr(scene, "dump") else [scene]
+    if len(meshes) != 1:
+        raise UserError(f"{path}: expected one mesh in the bundle, found {len(meshes)}")
+    return meshes[0]
+
+
+def is_bundle(path: Path) -> bool:
+    """True when `path` is a folder that looks like a vismap bundle (it holds bake.json)."""
+    return (Path(path) / "bake.json").is_file()
+
+
+def check_output_folder(path: Path, force: bool) -> None:
+    """Refuse to replace a non-empty folder that is not a bundle, unless forced."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise UserError(f"{path}: output exists and is not a folder")
+    if path.is_dir() and any(path.iterdir()) and not is_bundle(path) and not force:
+        raise UserError(f"{path}: folder holds files that are not a vismap bundle "
+                        "(use --force to replace it)")
+
+
+def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.ndarray,
+                 coverage: np.ndarray, meta: dict, force: bool = False) -> Path:
+    """Write a complete bundle atomically and return its path.
+
+    mesh: trimesh.Trimesh with `visual.uv` (OpenGL v-up); visibility (R, R), bent (R, R, 3),
+    coverage (R, R) bool, all with row 0 at the top (v = 1).  meta: bake.json content; version
+    and bundle_mesh_sha256 are filled in here.
+    """
+    import trimesh
+
+    out = Path(out)
+    check_output_folder(out, force)
+    res = visibility.shape[0]
+    if visibility.shape != (res, res) or bent.shape != (res, res, 3) or coverage.shape != (res, res):
+        raise ValueError("visibility, bent and coverage must be (R, R), (R, R, 3), (R, R)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        vmap = np.dstack([visibility, bent, coverage.astype(np.float32)]).astype(np.float32)
+        write_exr(tmp / "visibility.exr", vmap, VISIBILITY_CHANNELS, {
+            "vismap:version": BUNDLE_VERSION,
+            "vismap:parameters": json.dumps({k: meta.get(k) for k in (
+                "resolution", "rays", "weighting", "adaptive", "seed", "uv_source")}),
+            "vismap:conventions": "row 0 = top (v=1); B in object space, +Y up; V in [0,1]",
+        })
+        write_png(tmp / "ao.png", visibility, bits=16)
+        write_png(tmp / "bent_normals.png", 0.5 * bent + 0.5, bits=8)
+        _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png")
+        meta = dict(meta, version=BUNDLE_VERSION, bundle_mesh_sha256=sha256_file(tmp / "mesh.glb"))
+        (tmp / "bake.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+        _replace_folder(tmp, out)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
+def _write_glb(path: Path, mesh, ao_png: Path) -> None:
+    """Export the mesh with its UVs, normals and the AO map as the glTF occlusionTexture."""
+    import trimesh
+    from PIL import Image
+
+    ao_image = Image.open(ao_png)
+    ao_rgb = Image.fromarray((np.asarray(ao_image, dtype=np.float64) / 65535.0 * 255.0)
+                             .round().astype(np.uint8)).convert("RGB")
+    material = trimesh.visual.material.PBRMaterial(
+        baseColorFactor=[255, 255, 255, 255], metallicFactor=0.0, roughnessFactor=1.0,
+        occlusionTexture=ao_rgb)
+    baked = trimesh.Trimesh(vertices=mesh.vertices, faces=mesh.faces,
+                            vertex_normals=mesh.vertex_normals, process=False,
+                            visual=trimesh.visual.TextureVisuals(uv=mesh.visual.uv, material=material))
+    data = baked.export(file_type="glb", include_normals=True)
+    path.write_bytes(data)
+
+
+def _replace_folder(new: Path, target: Path) -> None:
+    """Put folder `new` at `target`, moving any previous folder aside first, then removing it."""
+    if target.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
+        os.rmdir(old)
+        os.replace(target, old)
+        os.replace(new, target)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(new, target)
+
+
+def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:
+    """Read and validate a bundle: its version, its files, and that map and mesh belong together."""
+    path = Path(path)
+    if not path.is_dir():
+        raise UserError(f"{path}: no such bundle folder")
+    meta_path = path / "bake.json"
+    if not meta_path.is_file():
+        raise UserError(f"{path}: not a vismap bundle (no bake.json)")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{meta_path}: unreadable bake.json ({exc})") from None
+    if meta.get("version") != BUNDLE_VERSION:
+        raise UserError(f"{path}: bundle version {meta.get('version')!r}, this vismap reads "
+                        f"version {BUNDLE_VERSION}; bake it again")
+    missing = [k for k in REQUIRED_KEYS if k not in meta]
+    if missing:
+        raise UserError(f"{meta_path}: missing keys {', '.join(missing)}")
+    for name in BUNDLE_FILES:
+        if not (path / name).is_file():
+            raise UserError(f"{path}: bundle is missing {name}")
+    if check_mesh and sha256_file(path / "mesh.glb") != meta["bundle_mesh_sha256"]:
+        raise UserError(f"{path}: mesh.glb does not match bake.json (mesh and map do not belong together)")
+    pixels, attrs = read_image(path / "visibility.exr")
+    if attrs.get("vismap:version") != BUNDLE_VERSION:
+        raise UserError(f"{path / 'visibility.exr'}: wrong or missing vismap:version")
+    names = attrs["channelnames"]
+    try:
+        index = [names.index(c) for c in VISIBILITY_CHANNELS]
+    except ValueError:
+        raise UserError(f"{path / 'visibility.exr'}: channels {names}, expected {VISIBILITY_CHANNELS}") from None
+    res = int(meta["resolution"])
+    if pixels.shape[:2] != (res, res):
+        raise UserError(f"{path / 'visibility.exr'}: size {pixels.shape[1]}×{pixels.shape[0]}, "
+                        f"bake.json says {res}")
+    return Bundle(path=path, meta=meta, visibility=pixels[:, :, index[0]],
+                  bent=pixels[:, :, index[1:4]], coverage=pixels[:, :, index[4]] > 0.5)

@@ -1,0 +1,110 @@
+"""Image files through OpenImageIO: float EXR/HDR in, EXR/PNG out, always atomically.
+
+Arrays are (H, W, C) with row 0 at the top of the image. EXR and HDR hold linear values;
+PNG writers take values already encoded (0..1), as 8- or 16-bit.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+import OpenImageIO as oiio
+
+from .errors import UserError
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside `path` (same suffix); rename it over `path` on success.
+
+    A failed or interrupted write leaves the previous file (or none), never a partial one.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def read_image(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
+    """Read any image OIIO knows as float32 (H, W, C); returns (pixels, header attributes).
+
+    Header attributes include "channelnames" (tuple of str). Raises UserError when the file is
+    missing or unreadable.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"{path}: no such file")
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise UserError(f"{path}: cannot read image ({oiio.geterror().strip() or 'unknown format'})")
+    try:
+        spec = inp.spec()
+        pixels = inp.read_image(0, 0, 0, spec.nchannels, "float")
+        if pixels is None:
+            raise UserError(f"{path}: corrupt image ({inp.geterror().strip()})")
+        attrs = {a.name: a.value for a in spec.extra_attribs}
+        attrs["channelnames"] = tuple(spec.channelnames)
+    finally:
+        inp.close()
+    pixels = np.asarray(pixels, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels)
+    return pixels, attrs
+
+
+def write_exr(path: str | os.PathLike, pixels: np.ndarray, channels: tuple[str, ...] | None = None,
+              attributes: dict | None = None, half: bool = False) -> None:
+    """Write a float (H, W, C) array as OpenEXR with named channels and string/number attributes."""
+    pixels = np.ascontiguousarray(pixels, dtype=np.float32)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    h, w, c = pixels.shape
+    spec = oiio.ImageSpec(w, h, c, "half" if half else "float")
+    if channels is not None:
+        spec.channelnames = tuple(channels)
+    spec.attribute("compression", "zip")
+    for key, value in (attributes or {}).items():
+        spec.attribute(key, value if isinstance(value, (int, float)) else str(value))
+    _write(path, spec, pixels)
+
+
+def write_png(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8) -> None:
+    """Write encoded values in [0, 1] (H, W) or (H, W, C) as an 8- or 16-bit PNG."""
+    pixels = np.clip(np.asarray(pixels, dtype=np.float64), 0.0, 1.0)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    h, w, c = pixels.shape
+    if bits == 16:
+        data, fmt = np.round(pixels * 65535.0).astype(np.uint16), "uint16"
+    else:
+        data, fmt = np.round(pixels * 255.0).astype(np.uint8), "uint8"
+    spec = oiio.ImageSpec(w, h, c, fmt)
+    _write(path, spec, np.ascontiguousarray(data))
+
+
+def _write(path: str | os.PathLike, spec: "oiio.ImageSpec", data: np.ndarray) -> None:
+    with atomic_path(path) as tmp:
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None:
+            raise UserError(f"{path}: cannot write this image format ({oiio.geterror().strip()})")
+        try:
+            if not out.open(str(tmp), spec) or not out.write_image(data):
+                raise UserError(f"{path}: write failed ({out.geterror().strip()})")
+        finally:
+            out.close()
+
+
+def linear_to_srgb(x: np.ndarray) -> np.ndarray:
+    """sRGB transfer function (IEC 61966-2-1) of linear values clipped to [0, 1]."""
+    x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)

@@ -1,0 +1,91 @@
+"""A thin wrapper of our own around Embree (embreex) for occlusion queries.
+
+It owns the float32 conversion (the mesh is recentred and rescaled to the unit box first, as
+trimesh's ray_pyembree does, to protect float32 precision), the origin offset along the
+geometric normal, t_max, batching and threads.  embreex's OCCLUDED query returns 0 for an
+occluded ray and −1 for a free one; back faces occlude too.  Its calls release the GIL, so
+threads scale on the cores.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+from embreex import rtcore_scene as rtcs
+from embreex.mesh_construction import TriangleMesh
+
+# Ray origins move this fraction of the bounding-box diagonal along the geometric normal.
+# 1e-7 already cures self-hits on a clean mesh; 1e-4 is robust to float32 and to meshes whose
+# faces meet at sharp angles, while far below any feature a bake resolves (tested).
+ORIGIN_OFFSET = 1e-4
+
+# Rays per Embree call: large enough to amortise the call, small enough to bound memory.
+CHUNK_RAYS = 1 << 16
+
+
+def default_threads() -> int:
+    """All the cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - non-Linux
+        return max(1, os.cpu_count() or 1)
+
+
+class Occluder:
+    """Occlusion queries against a triangle mesh.
+
+    vertices (n, 3) and faces (m, 3) in object space.  `occluded` answers for rays given in the
+    same space; `offset_origins` applies the documented self-intersection offset.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, threads: int | None = None):
+        vertices = np.asarray(vertices, dtype=np.float64)
+        faces = np.asarray(faces, dtype=np.int64)
+        lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+        self.center = 0.5 * (lo + hi)
+        self.diagonal = float(np.linalg.norm(hi - lo)) or 1.0
+        self.scale = 1.0 / self.diagonal
+        local = ((vertices - self.center) * self.scale).astype(np.float32)
+        self.threads = threads or default_threads()
+        self._scene = rtcs.EmbreeScene()
+        TriangleMesh(self._scene, np.ascontiguousarray(local[faces]))
+
+    def offset_origins(self, points: np.ndarray, geometric_normals: np.ndarray) -> np.ndarray:
+        """Points moved ORIGIN_OFFSET × diagonal along their (unit) geometric normals."""
+        return points + (ORIGIN_OFFSET * self.diagonal) * geometric_normals
+
+    def occluded(self, origins: np.ndarray, directions: np.ndarray,
+                 max_distance: float | None = None) -> np.ndarray:
+        """Bool (k,): True where the ray hits any triangle within max_distance (object units).
+
+        origins, directions (k, 3), any float dtype; directions need not be unit length only
+        when max_distance is None.  Split into CHUNK_RAYS calls spread over `threads` threads.
+        """
+        origins = ((np.asarray(origins, dtype=np.float64) - self.center) * self.scale).astype(np.float32)
+        directions = np.asarray(directions, dtype=np.float32)
+        k = len(origins)
+        dist = None
+        if max_distance is not None and np.isfinite(max_distance):
+            dist = np.full(k, max_distance * self.scale, dtype=np.float32)
+        result = np.empty(k, dtype=bool)
+        bounds = [(s, min(s + CHUNK_RAYS, k)) for s in range(0, k, CHUNK_RAYS)]
+
+        def work(span):
+            s, e = span
+            o = np.ascontiguousarray(origins[s:e])
+            d = np.ascontiguousarray(directions[s:e])
+            if dist is None:
+                hit = self._scene.run(o, d, query="OCCLUDED")
+            else:
+                hit = self._scene.run(o, d, dists=np.ascontiguousarray(dist[s:e]), query="OCCLUDED")
+            result[s:e] = np.asarray(hit) == 0
+
+        if self.threads <= 1 or len(bounds) <= 1:
+            for span in bounds:
+                work(span)
+        else:
+            with ThreadPoolExecutor(self.threads) as pool:
+                list(pool.map(work, bounds))
+        return result

@@ -1,0 +1,1 @@
+"""GLSL sources of the viewer, shipped as package data (loaded by viewer.shaders)."""

@@ -1,0 +1,60 @@
+"""The `vismap` program: one parser, one verb per stage (DESIGN.md, "Command line").
+
+Each verb lives in its own module exposing `register(subparsers)`; that function adds a
+sub-parser whose `func` default is `run(args) -> int`. A UserError prints one line and exits 2
+(`--debug` shows the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from baker.errors import UserError
+
+VERB_MODULES = (
+    "baker.bake_cli",      # vismap bake
+    "baker.env_cli",       # vismap filter-env, vismap shade
+    "viewer.view_cli",     # vismap view, vismap demo
+    "viewer.figures",      # vismap figures
+    "viewer.bench_cli",    # vismap bench
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="vismap", description="Image-based diffuse lighting with visibility maps.")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks for errors")
+    subparsers = parser.add_subparsers(dest="verb", metavar="VERB")
+    for name in VERB_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name != name:
+                raise
+            continue
+        module.register(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except UserError as exc:
+        if args.debug:
+            raise
+        print(f"vismap {args.verb}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"vismap {args.verb}: interrupted; previous output left intact", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
