@@ -17,8 +17,8 @@ import numpy as np
 
 def direction_from_uv(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Unit directions (..., 3) float64 for equirect coordinates u, v in [0, 1] (v = 0 at +Y)."""
-    theta = np.pi * np.asarray(v, dtype=np.float64)
-    phi = 2.0 * np.pi * np.asarray(u, dtype=np.float64)
+    u, v = np.broadcast_arrays(np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64))
+    theta, phi = np.pi * v, 2.0 * np.pi * u
     s = np.sin(theta)
     return np.stack([s * np.sin(phi), np.cos(theta), -s * np.cos(phi)], axis=-1)
 
