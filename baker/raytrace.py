@@ -17,9 +17,9 @@ from embreex import rtcore_scene as rtcs
 from embreex.mesh_construction import TriangleMesh
 
 # Ray origins move this fraction of the bounding-box diagonal along the geometric normal.
-# 1e-7 already cures self-hits on a clean mesh; 1e-4 is robust to float32 and to meshes whose
-# faces meet at sharp angles, while far below any feature a bake resolves (tested).
-ORIGIN_OFFSET = 1e-4
+# 1e-7 already cures self-hits on a clean mesh; 1e-5 leaves a 100× margin for float32 and for
+# meshes far from the origin, while far below any feature a bake resolves (tested).
+ORIGIN_OFFSET = 1e-5
 
 # Rays per Embree call: large enough to amortise the call, small enough to bound memory.
 CHUNK_RAYS = 1 << 16
@@ -57,11 +57,12 @@ class Occluder:
         return points + (ORIGIN_OFFSET * self.diagonal) * geometric_normals
 
     def occluded(self, origins: np.ndarray, directions: np.ndarray,
-                 max_distance: float | None = None) -> np.ndarray:
+                 max_distance: float | None = None, threads: int | None = None) -> np.ndarray:
         """Bool (k,): True where the ray hits any triangle within max_distance (object units).
 
         origins, directions (k, 3), any float dtype; directions need not be unit length only
-        when max_distance is None.  Split into CHUNK_RAYS calls spread over `threads` threads.
+        when max_distance is None.  Split into CHUNK_RAYS calls spread over `threads` threads
+        (default: the occluder's own count; 1 from inside a worker that is already parallel).
         """
         origins = ((np.asarray(origins, dtype=np.float64) - self.center) * self.scale).astype(np.float32)
         directions = np.asarray(directions, dtype=np.float32)
@@ -82,10 +83,11 @@ class Occluder:
                 hit = self._scene.run(o, d, dists=np.ascontiguousarray(dist[s:e]), query="OCCLUDED")
             result[s:e] = np.asarray(hit) == 0
 
-        if self.threads <= 1 or len(bounds) <= 1:
+        threads = self.threads if threads is None else threads
+        if threads <= 1 or len(bounds) <= 1:
             for span in bounds:
                 work(span)
         else:
-            with ThreadPoolExecutor(self.threads) as pool:
+            with ThreadPoolExecutor(threads) as pool:
                 list(pool.map(work, bounds))
         return result

@@ -1,0 +1,178 @@
+"""The whole bake: mesh file → bundle (DESIGN.md, "Data flow").
+
+load (baker.mesh) → UVs (baker.atlas) → texel G-buffer (baker.gbuffer) → V and B per texel
+(baker.vismap) → chart-aware blur and gutter fill (baker.filtering) → bundle (baker.bundle).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .atlas import ensure_uvs
+from .bundle import check_output_folder, write_bundle
+from .errors import UserError
+from .filtering import chart_blur, pull_push_fill
+from .gbuffer import rasterize
+from .mesh import load_mesh, to_trimesh
+from .progress import Progress, info
+from .raytrace import Occluder
+from .vismap import RaySettings, visibility_at_points
+
+RESOLUTION_RANGE = (8, 8192)
+RAYS_RANGE = (1, 65536)
+
+
+@dataclass(frozen=True)
+class BakeSettings:
+    """Everything a bake depends on (the CLI fills it; tests build it directly)."""
+
+    resolution: int = 400
+    rays: RaySettings = field(default_factory=RaySettings)
+    blur: float = 0.0
+    uv: str = "auto"
+    crease_angle: float = 60.0
+    padding: int = 2
+
+    def validate(self) -> None:
+        lo, hi = RESOLUTION_RANGE
+        if not lo <= self.resolution <= hi:
+            raise UserError(f"resolution {self.resolution} out of range [{lo}, {hi}]")
+        lo, hi = RAYS_RANGE
+        if not lo <= self.rays.rays <= hi:
+            raise UserError(f"ray count {self.rays.rays} out of range [{lo}, {hi}]")
+        r = self.rays
+        if r.adaptive and not 1 <= r.batch <= r.rays:
+            raise UserError(f"batch {r.batch} must be between 1 and the ray count {r.rays}")
+        if r.patience < 1:
+            raise UserError("patience must be at least 1")
+        if r.tolerance < 0 or r.angle_tolerance < 0:
+            raise UserError("tolerances must be non-negative")
+        if r.max_distance is not None and not r.max_distance > 0:
+            raise UserError(f"max distance {r.max_distance} must be positive")
+        if r.threads is not None and r.threads < 1:
+            raise UserError("threads must be at least 1")
+        if self.blur < 0 or self.blur > 64:
+            raise UserError(f"blur sigma {self.blur} out of range [0, 64] texels")
+        if self.uv not in ("auto", "keep", "atlas"):
+            raise UserError(f"unknown --uv mode {self.uv!r}")
+
+
+@dataclass
+class BakeResult:
+    """A finished bake before writing: maps (R, R[, 3]) row 0 at the top, and statistics."""
+
+    visibility: np.ndarray
+    bent: np.ndarray
+    coverage: np.ndarray
+    rays_per_texel: np.ndarray  # (R, R) int32, 0 outside the surface
+    mesh: object                # trimesh.Trimesh with the UVs that were baked
+    meta: dict
+
+
+def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True) -> BakeResult:
+    """Run the bake of one mesh file in memory (no files written)."""
+    settings.validate()
+    t_start = time.perf_counter()
+    mesh = load_mesh(mesh_path, crease_angle=settings.crease_angle)
+    mesh, uv_source = ensure_uvs(mesh, settings.uv, settings.resolution, settings.padding)
+    info(f"{mesh.name}: {len(mesh.faces)} triangles, UVs from {uv_source}"
+         + (f", {mesh.skipped_degenerate} degenerate faces skipped" if mesh.skipped_degenerate else ""),
+         quiet)
+    res = settings.resolution
+    gbuf = rasterize(mesh, res)
+    texels = np.flatnonzero(gbuf.valid.reshape(-1))
+    if texels.size == 0:
+        raise UserError(f"{mesh_path}: the mesh covers no texel at resolution {res}")
+    occluder = Occluder(mesh.vertices, mesh.faces, threads=settings.rays.threads)
+    progress = Progress("tracing", texels.size * settings.rays.rays, enabled=None if not quiet else False)
+    t_rays = time.perf_counter()
+    point = visibility_at_points(
+        occluder, gbuf.position.reshape(-1, 3)[texels], gbuf.normal.reshape(-1, 3)[texels],
+        gbuf.geometric_normal.reshape(-1, 3)[texels], texels, settings.rays, res * res, progress)
+    seconds = time.perf_counter() - t_rays
+    progress.close()
+
+    values = np.zeros((res * res, 4))
+    values[texels, 0] = point.visibility
+    values[texels, 1:] = point.bent
+    values = values.reshape(res, res, 4)
+    if settings.blur > 0:
+        values = chart_blur(values, np.where(gbuf.valid, gbuf.chart, -1), settings.blur)
+    values = pull_push_fill(values, gbuf.valid)
+    bent = values[..., 1:]
+    length = np.linalg.norm(bent, axis=-1, keepdims=True)
+    bent = np.where(length > 1e-9, bent / np.maximum(length, 1e-300), [0.0, 1.0, 0.0])
+    rays = np.zeros(res * res, dtype=np.int32)
+    rays[texels] = point.rays
+    rays_cast = int(point.rays.sum(dtype=np.int64))
+    meta = {
+        "vismap_version": __version__,
+        "mesh": str(Path(mesh_path).name),
+        "mesh_sha256": mesh.source_sha256,
+        "triangles": int(len(mesh.faces)),
+        "degenerate_faces_skipped": int(mesh.skipped_degenerate),
+        "uv_source": uv_source,
+        "resolution": res,
+        "rays": settings.rays.rays,
+        "weighting": settings.rays.weighting,
+        "adaptive": settings.rays.adaptive,
+        "ao_only": settings.rays.ao_only,
+        "seed": settings.rays.seed,
+        "blur": settings.blur,
+        "max_distance": settings.rays.max_distance,
+        "threads": occluder.threads if settings.rays.threads is None else settings.rays.threads,
+        "settings": _settings_record(settings),
+        "texels": int(texels.size),
+        "rays_cast": rays_cast,
+        "seconds": round(seconds, 4),
+        "rays_per_second": round(rays_cast / max(seconds, 1e-9), 1),
+        "rays_per_texel": _distribution(point.rays),
+    }
+    meta["total_seconds"] = round(time.perf_counter() - t_start, 4)
+    return BakeResult(values[..., 0].astype(np.float32), bent.astype(np.float32), gbuf.valid,
+                      rays.reshape(res, res), to_trimesh(mesh), meta)
+
+
+def _settings_record(settings: BakeSettings) -> dict:
+    record = asdict(settings)
+    record["rays"].pop("threads", None)  # does not change the result
+    return record
+
+
+def _distribution(rays: np.ndarray) -> dict:
+    """Summary of rays spent per texel: min, percentiles, mean, max and a histogram."""
+    q = np.percentile(rays, [10, 50, 90])
+    values, counts = np.unique(rays, return_counts=True)
+    return {"min": int(rays.min()), "p10": float(q[0]), "median": float(q[1]), "p90": float(q[2]),
+            "mean": round(float(rays.mean()), 3), "max": int(rays.max()),
+            "histogram": {str(int(v)): int(c) for v, c in zip(values, counts)}}
+
+
+def default_output(mesh_path: str | Path) -> Path:
+    """`<mesh stem>.vm/` beside the mesh."""
+    mesh_path = Path(mesh_path)
+    return mesh_path.with_name(mesh_path.stem + ".vm")
+
+
+def bake_file(mesh_path: str | Path, out: str | Path | None = None, settings: BakeSettings | None = None,
+              force: bool = False, quiet: bool = True, **ray_options) -> Path:
+    """Bake `mesh_path` into a bundle at `out` (default `<stem>.vm/` beside it); returns its path.
+
+    Convenience for callers: `bake_file(path, out, resolution=400, rays=100)` — keyword
+    `resolution` and `blur` go to BakeSettings, the rest (rays, weighting, seed, ...) to RaySettings.
+    """
+    if settings is None:
+        top = {k: ray_options.pop(k) for k in ("resolution", "blur", "uv", "crease_angle")
+               if k in ray_options}
+        settings = BakeSettings(rays=RaySettings(**ray_options), **top)
+    out = Path(out) if out is not None else default_output(mesh_path)
+    check_output_folder(out, force)
+    result = bake_mesh(mesh_path, settings, quiet=quiet)
+    write_bundle(out, result.mesh, result.visibility, result.bent, result.coverage, result.meta,
+                 force=force)
+    return out

@@ -1,0 +1,121 @@
+"""Ray directions for the visibility map (seed §3): Halton points, rotated per texel, warped.
+
+The 2-D Halton sequence (bases 2 and 3) is generated exactly as the seed's incremental C++
+class does it, in float32 — including its drift from the exact radical inverse (about 1e-3
+within 10,000 points): that drift *is* the seed's sequence.  Each texel adds its own pair of
+random offsets modulo 1 (Cranley–Patterson rotation), drawn once per bake from a seeded RNG,
+so a direction is a pure function of (texel, sample index, seed): a bake is identical whatever
+the batch size or thread count.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+WEIGHTINGS = ("uniform", "cosine")
+
+_F32 = np.float32
+
+
+def _halton_step(base_rec: np.float32, prev: np.float32) -> np.float32:
+    """One step of the seed's `Halton::halton` (§3.1), in float32 as C++ evaluates it.
+
+    `1 - prev - 1e-10` is float minus a double literal: evaluated in double, stored to float.
+    """
+    r = _F32(np.float64(_F32(1) - prev) - 1e-10)
+    if base_rec < r:
+        return _F32(prev + base_rec)
+    h = base_rec
+    while True:
+        hh = h
+        h = _F32(h * base_rec)
+        if not h >= r:
+            break
+    return _F32(_F32(_F32(prev + hh) + h) - _F32(1))
+
+
+@lru_cache(maxsize=8)
+def _halton_cached(n: int) -> np.ndarray:
+    out = np.empty((n, 2), dtype=np.float32)
+    inv = (_F32(1.0 / 2), _F32(1.0 / 3))
+    prev = [_F32(0), _F32(0)]
+    for i in range(n):  # the class is sequential by construction; runs once per bake
+        for dim in (0, 1):
+            prev[dim] = _halton_step(inv[dim], prev[dim])
+        out[i] = prev
+    out.setflags(write=False)
+    return out
+
+
+def halton_2d(n: int) -> np.ndarray:
+    """The seed Halton class's first n outputs, in order: (n, 2) float32 in [0, 1)."""
+    if n < 0:
+        raise ValueError("n must be non-negative")
+    # Grow through powers of two so adaptive bakes reuse one cached prefix.
+    size = 1 << max(int(n - 1).bit_length(), 4)
+    return _halton_cached(size)[:n].copy()
+
+
+def texel_offsets(count: int, seed: int) -> np.ndarray:
+    """Per-texel Cranley–Patterson offsets, (count, 2) float64 in [0, 1), from `seed`.
+
+    Texel t (its index in the R×R map, row-major) always gets row t, whatever the batching.
+    """
+    return np.random.default_rng(seed).random((count, 2))
+
+
+def canonical_directions(points: np.ndarray, offsets: np.ndarray, weighting: str = "uniform") -> np.ndarray:
+    """Hemisphere directions about +Z for Halton points and per-texel offsets.
+
+    points (s, 2) in [0, 1)², offsets (t, 2); returns (t, s, 3) float32 unit vectors with z ≥ 0:
+    ξ = (h + o) mod 1, then (seed §3, from Dutré's compendium)
+        uniform: z = ξ₂               pdf = 1 / 2π
+        cosine:  z = √ξ₂              pdf = cos θ / π
+        x, y = cos 2πξ₁ · √(1 − z²), sin 2πξ₁ · √(1 − z²).
+    cos 2π(h₁ + o₁) is expanded by the angle-addition rule (the mod 1 does not change it), so
+    the per-ray work is a few multiplies rather than two transcendental calls.
+    """
+    if weighting not in WEIGHTINGS:
+        raise ValueError(f"weighting must be one of {WEIGHTINGS}")
+    h = np.asarray(points, dtype=np.float64)
+    o = np.asarray(offsets, dtype=np.float64)
+    ch, sh = np.cos(2 * np.pi * h[:, 0]), np.sin(2 * np.pi * h[:, 0])
+    co, so = np.cos(2 * np.pi * o[:, 0]), np.sin(2 * np.pi * o[:, 0])
+    cos_phi = (co[:, None] * ch[None, :] - so[:, None] * sh[None, :]).astype(np.float32)
+    sin_phi = (so[:, None] * ch[None, :] + co[:, None] * sh[None, :]).astype(np.float32)
+    xi2 = h[None, :, 1] + o[:, None, 1]
+    xi2 = (xi2 - np.floor(xi2)).astype(np.float32)
+    z = np.sqrt(xi2) if weighting == "cosine" else xi2
+    r = np.sqrt(np.maximum(_F32(1) - z * z, _F32(0)))
+    return np.stack([cos_phi * r, sin_phi * r, z], axis=-1)
+
+
+def direction_pdf(cos_theta: np.ndarray, weighting: str) -> np.ndarray:
+    """Solid-angle pdf of `canonical_directions` at polar cosine cos θ (the warp's pdf)."""
+    cos_theta = np.asarray(cos_theta, dtype=np.float64)
+    if weighting == "cosine":
+        return np.where(cos_theta >= 0, cos_theta / np.pi, 0.0)
+    return np.where(cos_theta >= 0, 1.0 / (2 * np.pi), 0.0)
+
+
+def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal tangents (t, b) with t × b = n for unit normals (k, 3).
+
+    Branchless construction of Duff et al., "Building an Orthonormal Basis, Revisited" (2017).
+    """
+    n = np.asarray(normals, dtype=np.float64)
+    sign = np.where(n[:, 2] >= 0, 1.0, -1.0)
+    a = -1.0 / (sign + n[:, 2])
+    b = n[:, 0] * n[:, 1] * a
+    t = np.stack([1.0 + sign * n[:, 0] ** 2 * a, sign * b, -sign * n[:, 0]], axis=-1)
+    bt = np.stack([b, sign + n[:, 1] ** 2 * a, -n[:, 1]], axis=-1)
+    return t, bt
+
+
+def to_world(local: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Rotate (k, s, 3) canonical directions into the frames about normals (k, 3): (k, s, 3) float32."""
+    t, b = tangent_frames(normals)
+    t, b, n = (x.astype(np.float32)[:, None, :] for x in (t, b, np.asarray(normals)))
+    return local[..., 0:1] * t + local[..., 1:2] * b + local[..., 2:3] * n

@@ -1,0 +1,159 @@
+"""Visibility per surface point (seed §1, §3, §4, §5): V = visible fraction, B = mean visible direction.
+
+`visibility_at_points` is the kernel: for k surface points with shading and geometric normals it
+casts the seed's Halton rays (through baker.sampling) against an Occluder, in bounded blocks of
+texels spread over threads, and returns V, B and the rays spent per point.  Each block is
+generated, traced and reduced inside one worker, so memory is O(block) and the numpy work runs
+in parallel with Embree (both release the GIL).
+
+A direction below the geometric surface (d · N_g ≤ 0, possible when the shading normal differs
+from the face normal) counts as occluded without being traced.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import sampling
+from .raytrace import Occluder
+
+# Rays per worker block: bounds memory (≈ 40 bytes per ray in flight) whatever texels × rays.
+BLOCK_RAYS = 1 << 17
+
+
+@dataclass(frozen=True)
+class RaySettings:
+    """How rays are cast per texel.
+
+    rays: the count per texel (fixed), or the cap (adaptive).  Adaptive (seed §4): batches of
+    `batch` rays continue the Halton sequence; a texel stops after `patience` consecutive
+    batches that change V by at most `tolerance` and B by at most `angle_tolerance` degrees.
+    """
+
+    rays: int = 100
+    weighting: str = "uniform"
+    seed: int = 0
+    adaptive: bool = False
+    batch: int = 16
+    patience: int = 2
+    tolerance: float = 0.01
+    angle_tolerance: float = 2.0
+    ao_only: bool = False
+    max_distance: float | None = None
+    threads: int | None = None
+
+
+@dataclass
+class PointVisibility:
+    """Per point: visibility (k,) float32, bent (k, 3) float32 unit (N where ao_only or no ray
+    escapes), rays (k,) int32 rays cast."""
+
+    visibility: np.ndarray
+    bent: np.ndarray
+    rays: np.ndarray
+
+
+def _trace_block(occluder: Occluder, settings: RaySettings, points: np.ndarray, start: int,
+                 count: int, offsets: np.ndarray, position: np.ndarray, normal: np.ndarray,
+                 geo_normal: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Cast samples [start, start + count) for a block of points.
+
+    Returns (visible count (k,), sum of visible local directions (k, 3) or None when ao_only).
+    """
+    local = sampling.canonical_directions(points[start:start + count], offsets, settings.weighting)
+    world = sampling.to_world(local, normal)                      # (k, s, 3) float32
+    above = np.einsum("ksj,kj->ks", world, geo_normal.astype(np.float32)) > 0
+    origins = occluder.offset_origins(position, geo_normal)
+    k, s = above.shape
+    idx = np.flatnonzero(above)
+    visible = np.zeros(k * s, dtype=bool)
+    if idx.size:
+        hit = occluder.occluded(np.repeat(origins, s, axis=0)[idx] if s > 1 else origins[idx],
+                                world.reshape(-1, 3)[idx], settings.max_distance, threads=1)
+        visible[idx] = ~hit
+    visible = visible.reshape(k, s)
+    counts = visible.sum(axis=1)
+    if settings.ao_only:
+        return counts, None
+    return counts, np.einsum("ks,ksj->kj", visible.astype(np.float32), local, dtype=np.float64)
+
+
+def _bent_from_local(local_sum: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """World bent normals from summed local directions; N where nothing escaped."""
+    t, b = sampling.tangent_frames(normal)
+    world = local_sum[:, 0:1] * t + local_sum[:, 1:2] * b + local_sum[:, 2:3] * normal
+    length = np.linalg.norm(world, axis=1, keepdims=True)
+    return np.where(length > 1e-12, world / np.maximum(length, 1e-300), normal)
+
+
+def visibility_at_points(occluder: Occluder, position: np.ndarray, normal: np.ndarray,
+                         geo_normal: np.ndarray, point_ids: np.ndarray, settings: RaySettings,
+                         offset_count: int, progress=None) -> PointVisibility:
+    """V and B at k points (object space; normals unit (k, 3)).
+
+    point_ids (k,) int: each point's texel index into the per-texel offset table of
+    `offset_count` rows, so results do not depend on which points are baked together.
+    """
+    k = len(position)
+    normal = np.asarray(normal, dtype=np.float64)
+    geo_normal = np.asarray(geo_normal, dtype=np.float64)
+    offsets = sampling.texel_offsets(offset_count, settings.seed)[point_ids]
+    total = settings.rays
+    points = sampling.halton_2d(total)
+    vis_count = np.zeros(k, dtype=np.int64)
+    local_sum = np.zeros((k, 3), dtype=np.float64)
+    rays = np.zeros(k, dtype=np.int32)
+    threads = settings.threads or occluder.threads
+    step = settings.batch if settings.adaptive else total
+    active = np.arange(k)
+    stable = np.zeros(k, dtype=np.int32)
+    prev_v = np.zeros(k)
+    prev_b = np.zeros((k, 3))
+    start = 0
+    with ThreadPoolExecutor(max(threads, 1)) as pool:
+        while active.size and start < total:
+            count = min(step, total - start)
+            per_block = max(1, BLOCK_RAYS // count)
+            blocks = [active[i:i + per_block] for i in range(0, active.size, per_block)]
+
+            def work(ids, start=start, count=count):
+                return _trace_block(occluder, settings, points, start, count, offsets[ids],
+                                    position[ids], normal[ids], geo_normal[ids])
+
+            for ids, (counts, dsum) in zip(blocks, pool.map(work, blocks)):
+                vis_count[ids] += counts
+                if dsum is not None:
+                    local_sum[ids] += dsum
+                if progress is not None:
+                    progress.advance(ids.size * count)
+            rays[active] += count
+            start += count
+            if settings.adaptive:
+                active = _still_active(active, vis_count, local_sum, rays, stable, prev_v, prev_b,
+                                       settings, first=(start == count))
+    vis = (vis_count / np.maximum(rays, 1)).astype(np.float32)
+    bent = normal if settings.ao_only else _bent_from_local(local_sum, normal)
+    return PointVisibility(vis, bent.astype(np.float32), rays)
+
+
+def _still_active(active, vis_count, local_sum, rays, stable, prev_v, prev_b, settings, first):
+    """Seed §4: count consecutive batches that changed neither V nor B significantly."""
+    v = vis_count[active] / rays[active]
+    s = local_sum[active]
+    length = np.linalg.norm(s, axis=1, keepdims=True)
+    b = np.where(length > 0, s / np.maximum(length, 1e-300), 0.0)
+    if first:
+        calm = np.zeros(active.size, dtype=bool)
+    else:
+        calm = np.abs(v - prev_v[active]) <= settings.tolerance
+        if not settings.ao_only:
+            cos_change = np.sum(b * prev_b[active], axis=1)
+            both_empty = (length[:, 0] == 0) & (np.linalg.norm(prev_b[active], axis=1) == 0)
+            calm &= (cos_change >= np.cos(np.radians(settings.angle_tolerance))) | both_empty
+    stable[active] = np.where(calm, stable[active] + 1, 0)
+    prev_v[active] = v
+    prev_b[active] = b
+    return active[stable[active] < settings.patience]

@@ -1,0 +1,30 @@
+"""Shared test fixtures: seeded RNG, the real-data folder (skip cleanly when absent)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(1234)
+
+
+@pytest.fixture
+def shared_data() -> Path:
+    """../shared/data beside the repository; tests that need it skip where it is absent."""
+    if not SHARED_DATA.is_dir():
+        pytest.skip("../shared/data is absent")
+    return SHARED_DATA
+
+
+@pytest.fixture(autouse=True)
+def _isolated_cache(tmp_path_factory, monkeypatch):
+    """Generated scenes go to one cache per test session, never the user's home."""
+    cache = tmp_path_factory.getbasetemp() / "vismap-cache"
+    monkeypatch.setenv("VISMAP_CACHE", str(cache))

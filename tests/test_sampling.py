@@ -1,0 +1,220 @@
+"""The sampler against the seed's own C++ class, and the warps' distributions (χ²)."""
+
+from __future__ import annotations
+
+import shutil
+import struct
+import subprocess
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from baker import sampling
+
+SEED_CPP = r"""
+#include <cstdio>
+#include <cstdlib>
+class Halton {
+    float _invBases[2];
+    float _prev[2];
+    float halton(float baseRec, float prev) const {
+        float r = 1 - prev - 1e-10;
+        if (baseRec < r) return prev + baseRec;
+        float h = baseRec;
+        float hh;
+        do {
+            hh = h;
+            h *= baseRec;
+        } while (h >= r);
+        return prev + hh + h - 1;
+    }
+public:
+    void Reset() { _prev[0] = _prev[1] = 0; }
+    Halton() { _invBases[0] = 1./2; _invBases[1] = 1./3; Reset(); }
+    void GetNext(float out[2]) {
+        out[0] = halton(_invBases[0], _prev[0]);
+        out[1] = halton(_invBases[1], _prev[1]);
+        _prev[0] = out[0];
+        _prev[1] = out[1];
+    }
+};
+int main(int argc, char** argv) {
+    int n = atoi(argv[1]);
+    Halton h;
+    float out[2];
+    for (int i = 0; i < n; ++i) { h.GetNext(out); fwrite(out, sizeof(float), 2, stdout); }
+    return 0;
+}
+"""
+
+
+def f32(x: float) -> float:
+    """Round a Python float to the nearest float32 (exact emulation of one float op)."""
+    return struct.unpack("f", struct.pack("f", x))[0]
+
+
+class SeedHalton:
+    """A direct transcription of the seed's class (§3.1), float32 by explicit rounding.
+
+    Each float op is computed in double (exact for sums and products of two floats here) and
+    rounded once to float32, which is what the C++ does with FLT_EVAL_METHOD = 0.
+    """
+
+    def __init__(self):
+        self.inv = (f32(1.0 / 2), f32(1.0 / 3))
+        self.prev = [0.0, 0.0]
+
+    @staticmethod
+    def halton(base_rec, prev):
+        r = f32(f32(1 - prev) - 1e-10)
+        if base_rec < r:
+            return f32(prev + base_rec)
+        h = base_rec
+        while True:
+            hh = h
+            h = f32(h * base_rec)
+            if not h >= r:
+                break
+        return f32(f32(f32(prev + hh) + h) - 1)
+
+    def get_next(self):
+        out = [self.halton(self.inv[0], self.prev[0]), self.halton(self.inv[1], self.prev[1])]
+        self.prev = out
+        return out
+
+
+def radical_inverse(i: int, base: int) -> float:
+    r, f = 0.0, 1.0 / base
+    while i:
+        r += f * (i % base)
+        i //= base
+        f /= base
+    return r
+
+
+def test_halton_equals_transcription_of_seed_class():
+    ref = SeedHalton()
+    expected = np.array([ref.get_next() for _ in range(10_000)], dtype=np.float32)
+    got = sampling.halton_2d(10_000)
+    assert got.dtype == np.float32 and got.shape == (10_000, 2)
+    np.testing.assert_array_equal(got, expected)
+    assert tuple(got[0]) == (np.float32(0.5), np.float32(1 / 3))
+
+
+@pytest.mark.skipif(shutil.which("g++") is None, reason="needs g++ to compile the seed's class")
+def test_halton_equals_compiled_seed_class(tmp_path):
+    src = tmp_path / "halton.cpp"
+    src.write_text(SEED_CPP)
+    exe = tmp_path / "halton"
+    subprocess.run(["g++", "-O2", "-o", str(exe), str(src)], check=True)
+    out = subprocess.run([str(exe), "10000"], check=True, capture_output=True).stdout
+    compiled = np.frombuffer(out, dtype=np.float32).reshape(-1, 2)
+    np.testing.assert_array_equal(sampling.halton_2d(10_000), compiled)
+
+
+def test_halton_drift_is_the_seeds():
+    """The class drifts from the exact radical inverse by about 1e-3 within 10,000 points."""
+    got = sampling.halton_2d(10_000).astype(np.float64)
+    exact = np.array([[radical_inverse(i, 2), radical_inverse(i, 3)] for i in range(1, 10_001)])
+    drift = np.abs(got - exact).max(axis=0)
+    assert drift[0] < 1e-6            # base 2 is exact in binary floating point
+    assert 1e-4 < drift[1] < 2e-3     # base 3 drifts, as the seed's does
+
+
+def test_halton_prefix_is_stable():
+    np.testing.assert_array_equal(sampling.halton_2d(37), sampling.halton_2d(5000)[:37])
+
+
+def _direction_bins(dirs: np.ndarray, nz: int, nphi: int) -> np.ndarray:
+    z = dirs[..., 2].ravel()
+    phi = np.mod(np.arctan2(dirs[..., 1], dirs[..., 0]).ravel(), 2 * np.pi)
+    iz = np.minimum((z * nz).astype(int), nz - 1)
+    ip = np.minimum((phi / (2 * np.pi) * nphi).astype(int), nphi - 1)
+    return np.bincount(iz * nphi + ip, minlength=nz * nphi)
+
+
+@pytest.mark.parametrize("weighting", ["uniform", "cosine"])
+def test_hemisphere_chi2_equal_solid_angle_bins(weighting, rng):
+    """χ² over equal-solid-angle bins (equal steps in z and φ) against each warp's pdf."""
+    nz, nphi = 9, 17  # odd sizes, as Mitsuba's χ² tests use
+    offsets = rng.random((4000, 2))
+    dirs = sampling.canonical_directions(sampling.halton_2d(25), offsets, weighting)
+    counts = _direction_bins(dirs, nz, nphi)
+    edges = np.linspace(0, 1, nz + 1)
+    # P(z bin) = ∫ pdf dω over the band: uniform Δz, cosine Δ(z²); φ uniform.
+    pz = np.diff(edges) if weighting == "uniform" else np.diff(edges ** 2)
+    expected = np.repeat(pz, nphi) / nphi * counts.sum()
+    assert expected.min() > 5
+    _, p = stats.chisquare(counts, expected)
+    assert p > 1e-3, f"χ² rejects the {weighting} warp (p = {p:.2e})"
+
+
+def test_chi2_detects_the_wrong_warp(rng):
+    """The χ² test has power: cosine-warped points fail against the uniform pdf."""
+    dirs = sampling.canonical_directions(sampling.halton_2d(25), rng.random((4000, 2)), "cosine")
+    counts = _direction_bins(dirs, 9, 17)
+    expected = np.full(counts.size, counts.sum() / counts.size)
+    assert stats.chisquare(counts, expected)[1] < 1e-6
+
+
+@pytest.mark.parametrize("weighting", ["uniform", "cosine"])
+def test_mean_direction_of_full_hemisphere_is_normal(weighting, rng):
+    """Unoccluded, B → N, and faster than Monte Carlo would (Halton error ~ 1/n, MC ~ 1/√n)."""
+    normals = rng.normal(size=(500, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    offsets = rng.random((500, 2))
+
+    def mean_angle(n):
+        local = sampling.canonical_directions(sampling.halton_2d(n), offsets, weighting)
+        mean = sampling.to_world(local, normals).mean(axis=1)
+        mean /= np.linalg.norm(mean, axis=1, keepdims=True)
+        return np.degrees(np.arccos(np.clip(np.sum(mean * normals, axis=1), -1, 1))).mean()
+
+    # One MC standard error of the tangential mean at n rays: √(E[x²]/n) / E[z], in degrees.
+    mc_error = lambda n: np.degrees(np.sqrt((1 / 3 if weighting == "uniform" else 1 / 4) / n)
+                                    / (0.5 if weighting == "uniform" else 2 / 3))
+    e100, e4096 = mean_angle(100), mean_angle(4096)
+    assert e100 < 0.4 * mc_error(100)
+    assert e4096 < 0.1 * mc_error(4096)
+    assert e100 / e4096 > 2 * np.sqrt(4096 / 100)
+    local = sampling.canonical_directions(sampling.halton_2d(4096), offsets, weighting)
+    # the exact expected heights: E[z] = 1/2 (uniform), 2/3 (cosine)
+    np.testing.assert_allclose(local[..., 2].mean(), 0.5 if weighting == "uniform" else 2 / 3, atol=1e-3)
+
+
+def test_directions_are_unit_and_in_hemisphere(rng):
+    local = sampling.canonical_directions(sampling.halton_2d(64), rng.random((100, 2)), "uniform")
+    np.testing.assert_allclose(np.linalg.norm(local, axis=-1), 1.0, atol=1e-6)
+    assert local[..., 2].min() >= 0
+
+
+def test_frames_are_orthonormal_and_right_handed(rng):
+    n = rng.normal(size=(1000, 3))
+    n[:3] = [[0, 0, 1], [0, 0, -1], [0, 1, 0]]
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    t, b = sampling.tangent_frames(n)
+    for u, v in ((t, b), (t, n), (b, n)):
+        np.testing.assert_allclose(np.sum(u * v, axis=1), 0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(t, axis=1), 1, atol=1e-12)
+    np.testing.assert_allclose(np.cross(t, b), n, atol=1e-12)
+
+
+def test_directions_are_pure_function_of_texel_sample_seed():
+    """pbrt's ConsistentValues: regenerate in another order and batching; require equality."""
+    offsets = sampling.texel_offsets(50, seed=7)
+    points = sampling.halton_2d(40)
+    whole = sampling.canonical_directions(points, offsets, "uniform")
+    order = np.random.default_rng(0).permutation(50)
+    parts = np.concatenate([sampling.canonical_directions(points[s:s + 8], offsets[order], "uniform")
+                            for s in range(0, 40, 8)], axis=1)
+    np.testing.assert_array_equal(parts, whole[order])
+    np.testing.assert_array_equal(sampling.texel_offsets(50, 7), offsets)
+    assert not np.array_equal(sampling.texel_offsets(50, 8), offsets)
+
+
+@pytest.mark.parametrize("weighting", ["uniform", "cosine"])
+def test_pdf_integrates_to_one(weighting):
+    z = np.linspace(0, 1, 200_001)
+    # ∫ pdf dω = 2π ∫₀¹ pdf(z) dz
+    assert abs(2 * np.pi * np.trapezoid(sampling.direction_pdf(z, weighting), z) - 1) < 1e-6
