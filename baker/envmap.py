@@ -1,7 +1,18 @@
-"""HDR environments: load equirect maps (and angular probes) as linear float RGB.
+"""HDR environments: load equirect maps and angular light probes as linear float RGB.
 
-DRAFT by the lead; the environment issue's owner extends this module (angular probes,
-validation, downsampling). The API below is what the viewer relies on: keep it.
+Every environment in vismap is an equirect map (DESIGN.md, "Conventions"): (H, W, 3) float32
+linear RGB, W = 2H, row 0 at +Y, the image centre looking along +Z.  Angular light probes
+(Debevec's "angular map", `mapping="angular"`) are converted to that on load.
+
+Angular probe convention (Debevec, "Light probe image gallery"): a square N×N image whose
+centre shows the direction (0, 0, −1) and whose rim circle shows (0, 0, +1).  For a unit
+direction d,
+    r = (1/π) · acos(−d.z) / √(d.x² + d.y²),   (u, v) = (d.x · r, d.y · r) ∈ [−1, 1]²,
+with u to the right and v up (pixel row 0 is v = +1).  The inverse: ρ = √(u² + v²) ≤ 1,
+d = (u/ρ · sin πρ, v/ρ · sin πρ, −cos πρ).  Pixels outside the unit disc are ignored.
+
+Bad pixels (NaN, ±inf, negative: lossy EXR compression leaves small negatives) are clamped to
+zero and counted in `Environment.clamped`; they are not an error.
 """
 
 from __future__ import annotations
@@ -12,32 +23,172 @@ from pathlib import Path
 
 import numpy as np
 
+from . import equirect
 from .bundle import sha256_file
 from .errors import UserError
 from .images import read_image
 
+MAPPINGS = ("equirect", "angular")
+
 
 @dataclass
 class Environment:
-    """An equirect environment: radiance (H, W, 3) float32 linear RGB, W = 2H, row 0 at +Y."""
+    """An equirect environment: radiance (H, W, 3) float32 linear RGB, W = 2H, row 0 at +Y.
+
+    sha256: hex digest of the file's bytes (the key of shaded results); clamped: number of
+    pixels that were NaN, inf or negative and were set to zero.
+    """
 
     radiance: np.ndarray
     sha256: str
     path: Path | None = None
     clamped: int = 0  # pixels that were NaN, inf or negative and were clamped
+    mapping: str = "equirect"  # the file's mapping before conversion
+
+    @property
+    def height(self) -> int:
+        return int(self.radiance.shape[0])
 
 
 def load_environment(path: str | os.PathLike, mapping: str = "equirect") -> Environment:
-    """Read an .hdr/.exr environment as equirect linear RGB; raises UserError on bad input."""
+    """Read an .hdr/.exr environment as equirect linear RGB; raises UserError on bad input.
+
+    mapping "equirect" (2:1 lat-long) or "angular" (square Debevec probe, converted to an
+    equirect map whose height is half the probe's side).  Greyscale images are repeated to
+    RGB; extra channels (alpha) are dropped.
+    """
+    if mapping not in MAPPINGS:
+        raise UserError(f"unknown environment mapping {mapping!r} (choose {' or '.join(MAPPINGS)})")
     path = Path(path)
     pixels, _ = read_image(path)
+    if pixels.ndim != 3 or pixels.shape[0] == 0 or pixels.shape[1] == 0:
+        raise UserError(f"{path}: empty image")
     if pixels.shape[2] < 3:
         pixels = np.repeat(pixels[:, :, :1], 3, axis=2)
     pixels = pixels[:, :, :3]
     h, w = pixels.shape[:2]
-    if w != 2 * h:
-        raise UserError(f"{path}: {w}×{h} is not a 2:1 equirect map")
+    if mapping == "equirect" and w != 2 * h:
+        hint = " (a square image may be an angular probe: --mapping angular)" if w == h else ""
+        raise UserError(f"{path}: {w}×{h} is not a 2:1 equirect map{hint}")
+    if mapping == "angular" and w != h:
+        raise UserError(f"{path}: {w}×{h} is not a square angular light probe")
+    pixels, clamped = clamp_bad_pixels(pixels)
+    if mapping == "angular":
+        pixels = angular_to_equirect(pixels)
+    return Environment(radiance=pixels, sha256=sha256_file(path), path=path, clamped=clamped,
+                       mapping=mapping)
+
+
+def clamp_bad_pixels(pixels: np.ndarray) -> tuple[np.ndarray, int]:
+    """(pixels with NaN/inf/negative values set to 0 as float32, number of pixels affected)."""
+    pixels = np.asarray(pixels, dtype=np.float32)
     bad = ~np.isfinite(pixels) | (pixels < 0)
-    clamped = int(bad.any(axis=2).sum())
-    pixels = np.where(bad, 0.0, pixels).astype(np.float32)
-    return Environment(radiance=pixels, sha256=sha256_file(path), path=path, clamped=clamped)
+    clamped = int(bad.any(axis=-1).sum())
+    if clamped:
+        pixels = np.where(bad, np.float32(0.0), pixels)
+    return np.ascontiguousarray(pixels, dtype=np.float32), clamped
+
+
+# --- angular light probes -------------------------------------------------------------------
+
+def angular_uv_from_direction(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Debevec probe coordinates (u, v) ∈ [−1, 1]² for directions (..., 3) (need not be unit)."""
+    d = np.asarray(d, dtype=np.float64)
+    d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+    planar = np.hypot(d[..., 0], d[..., 1])
+    angle = np.arccos(np.clip(-d[..., 2], -1.0, 1.0)) / np.pi  # = ρ, 0 at the centre
+    # r = ρ / planar; at the centre (planar → 0) the limit of d.x·r is 0.
+    safe = np.where(planar > 1e-12, planar, 1.0)
+    r = np.where(planar > 1e-12, angle / safe, 0.0)
+    return d[..., 0] * r, d[..., 1] * r
+
+
+def angular_direction_from_uv(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Unit directions (..., 3) for probe coordinates with u² + v² ≤ 1 (inverse of the above)."""
+    u, v = np.broadcast_arrays(np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64))
+    rho = np.hypot(u, v)
+    s = np.sin(np.pi * np.minimum(rho, 1.0))
+    safe = np.where(rho > 1e-12, rho, 1.0)
+    return np.stack([np.where(rho > 1e-12, u / safe * s, 0.0),
+                     np.where(rho > 1e-12, v / safe * s, 0.0),
+                     -np.cos(np.pi * np.minimum(rho, 1.0))], axis=-1)
+
+
+def _sample_square_bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear lookup at continuous pixel coordinates (x right, y down; centres at +½), clamped."""
+    h, w = image.shape[:2]
+    x = np.clip(x - 0.5, 0.0, w - 1.0)
+    y = np.clip(y - 0.5, 0.0, h - 1.0)
+    x0 = np.minimum(np.floor(x).astype(np.int64), w - 1)
+    y0 = np.minimum(np.floor(y).astype(np.int64), h - 1)
+    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
+    fx, fy = (x - x0)[..., None], (y - y0)[..., None]
+    top = image[y0, x0] * (1 - fx) + image[y0, x1] * fx
+    bottom = image[y1, x0] * (1 - fx) + image[y1, x1] * fx
+    return top * (1 - fy) + bottom * fy
+
+
+def angular_to_equirect(probe: np.ndarray, height: int | None = None,
+                        supersample: int = 2) -> np.ndarray:
+    """Resample a square (N, N, C) angular probe to an (H, 2H, C) equirect map (H = N/2).
+
+    Each equirect pixel averages supersample² bilinear probe lookups (a small box filter that
+    avoids aliasing near the probe's rim, where the probe is most compressed).
+    """
+    n = probe.shape[0]
+    height = max(1, n // 2) if height is None else int(height)
+    width = 2 * height
+    s = max(1, int(supersample))
+    offsets = (np.arange(s) + 0.5) / s
+    v = (np.arange(height)[:, None] + offsets[None, :]).reshape(-1) / height
+    u = (np.arange(width)[:, None] + offsets[None, :]).reshape(-1) / width
+    d = equirect.direction_from_uv(u[None, :], v[:, None])  # (H·s, W·s, 3)
+    pu, pv = angular_uv_from_direction(d)
+    x = (pu + 1.0) * 0.5 * n
+    y = (1.0 - pv) * 0.5 * n
+    samples = _sample_square_bilinear(np.asarray(probe, dtype=np.float64), x, y)
+    c = samples.shape[-1]
+    out = samples.reshape(height, s, width, s, c).mean(axis=(1, 3))
+    return out.astype(np.float32)
+
+
+def equirect_to_angular(radiance: np.ndarray, size: int) -> np.ndarray:
+    """Render an equirect map as a (size, size, C) angular probe (zero outside the disc)."""
+    coords = (np.arange(size) + 0.5) / size
+    u = 2.0 * coords[None, :] - 1.0
+    v = 1.0 - 2.0 * coords[:, None]
+    u, v = np.broadcast_arrays(u, v)
+    inside = np.hypot(u, v) <= 1.0
+    d = angular_direction_from_uv(u, v)
+    out = equirect.sample_bilinear(np.asarray(radiance, dtype=np.float64), d)
+    out[~inside] = 0.0
+    return out.astype(np.float32)
+
+
+# --- rotation and resampling ------------------------------------------------------------------
+
+def rotate_environment(radiance: np.ndarray, alpha: float) -> np.ndarray:
+    """The environment rotated by α radians about +Y, resampled on the same grid.
+
+    rotated(d) = L(R_y(−α) d).  Since R_y(−α) d(θ, φ) = d(θ, φ + α), this is a shift of
+    α·W/2π columns: exact for whole-pixel shifts, linear interpolation in u otherwise (which
+    blurs by up to half a pixel; consumers that can should rotate their lookup instead).
+    """
+    radiance = np.asarray(radiance)
+    w = radiance.shape[1]
+    shift = (alpha / (2.0 * np.pi)) * w
+    k = int(np.floor(shift))
+    frac = shift - k
+    base = np.roll(radiance, -k, axis=1)
+    if abs(frac) < 1e-9:
+        return base.copy()
+    if abs(frac - 1.0) < 1e-9:
+        return np.roll(base, -1, axis=1)
+    nxt = np.roll(base, -1, axis=1)
+    return ((1.0 - frac) * base + frac * nxt).astype(radiance.dtype)
+
+
+def luminance(rgb: np.ndarray) -> np.ndarray:
+    """Rec. 709 / sRGB luminance of linear RGB (..., 3)."""
+    rgb = np.asarray(rgb)
+    return 0.2126 * rgb[..., 0] + 0.7152 * rgb[..., 1] + 0.0722 * rgb[..., 2]

@@ -73,6 +73,7 @@ def write_exr(path: str | os.PathLike, pixels: np.ndarray, channels: tuple[str, 
     if channels is not None:
         spec.channelnames = tuple(channels)
     spec.attribute("compression", "zip")
+    spec.attribute("DateTime", "")  # otherwise stamped with the time: same input, same bytes
     for key, value in (attributes or {}).items():
         spec.attribute(key, value if isinstance(value, (int, float)) else str(value))
     _write(path, spec, pixels)

@@ -1,43 +1,398 @@
 """Cosine-filtered environments: E(n) = ∫ L(ω) max(0, n·ω) dω (DESIGN.md, "Irradiance").
 
-DRAFT by the lead; the environment issue's owner extends this module (SH9, exact method
-details, EXR output). `irradiance_map` is what the viewer relies on: keep its signature.
+Two methods:
+
+* exact — quadrature over the environment area-averaged (by solid angle) to `source_height`
+  rows, with the exact per-pixel solid angles (2π/W)(cos θ_top − cos θ_bottom) at the pixel
+  centres:  E(n) = π Σ_p L_p max(0, n·d_p) Ω_p / Σ_p max(0, n·d_p) Ω_p  (the weights are
+  normalised to the clamped cosine's exact integral π, so L = 1 gives E = π to rounding).  Because the kernel depends on azimuth only
+  through φ_n − φ_p, each (output row, source row) pair is a circular convolution in φ, done
+  with FFTs (same sums as the output × input matrix product, to rounding, at a fraction of the
+  cost); `_exact_direct` is the plain matrix product, used when the widths do not divide.
+* sh9 — Ramamoorthi & Hanrahan (2001): project L on the real spherical harmonics of bands
+  0–2, scale band l by the clamped-cosine factor A_l (A_0 = π, A_1 = 2π/3, A_2 = π/4) and
+  evaluate.  The projection integrates each basis function exactly over each pixel (L taken
+  as constant over a pixel), so a constant map gives L_00 = 2√π and all else 0 to rounding.
+
+SH9 basis (order k = 0..8, in world coordinates x, y, z of the unit direction, +Y up; the
+same Cartesian formulas as R&H's, applied to our axes without any swap):
+    Y0 = √(1/4π)                 Y1 = √(3/4π) y        Y2 = √(3/4π) z      Y3 = √(3/4π) x
+    Y4 = √(15/4π) x y            Y5 = √(15/4π) y z     Y6 = √(5/16π) (3 z² − 1)
+    Y7 = √(15/4π) x z            Y8 = √(15/16π) (x² − y²)
+E(n) = Σ_k A_l(k) L_k Y_k(n).  The viewer's GLSL must use exactly this order and these constants.
+
+Rotation (DESIGN.md): the environment rotated by α gives E_α(n) = E(R_y(−α) n); every function
+here that takes `rotation` rotates the lookup directions, never resamples the map.
 """
 
 from __future__ import annotations
 
+import json
+import os
+
 import numpy as np
 
 from . import equirect
+from .errors import UserError
+from .images import read_image, write_exr
+
+SH9_CONSTANTS = (
+    np.sqrt(1.0 / (4.0 * np.pi)),   # c0
+    np.sqrt(3.0 / (4.0 * np.pi)),   # c1
+    np.sqrt(15.0 / (4.0 * np.pi)),  # c2
+    np.sqrt(5.0 / (16.0 * np.pi)),  # c20
+    np.sqrt(15.0 / (16.0 * np.pi)),  # c22
+)
+# Clamped-cosine convolution factors per coefficient (band 0, 1, 1, 1, 2 × 5).
+SH9_BAND_FACTORS = np.array([np.pi] + [2.0 * np.pi / 3.0] * 3 + [np.pi / 4.0] * 5)
+SH9_BASIS_DOC = ("real SH bands 0-2, order [1, y, z, x, xy, yz, 3z^2-1, xz, x^2-y^2] with constants "
+                 "sqrt(1/4pi), sqrt(3/4pi) x3, sqrt(15/4pi), sqrt(15/4pi), sqrt(5/16pi), sqrt(15/4pi), "
+                 "sqrt(15/16pi); world axes, +Y up; E = sum A_l L_lm Y_lm, A = pi, 2pi/3, pi/4")
+METHODS = ("exact", "sh9")
+DEFAULT_SIZE = (128, 64)
+DEFAULT_SOURCE_HEIGHT = 128
+
+
+# --- resampling -------------------------------------------------------------------------------
+
+def _overlap(edges_out: np.ndarray, edges_in: np.ndarray, antiderivative) -> np.ndarray:
+    """Matrix (n_out, n_in) of ∫ over the intersection of the intervals, by the antiderivative."""
+    lo = np.maximum(edges_out[:-1, None], edges_in[None, :-1])
+    hi = np.minimum(edges_out[1:, None], edges_in[None, 1:])
+    hi = np.maximum(hi, lo)
+    return antiderivative(hi) - antiderivative(lo)
 
 
 def area_downsample(radiance: np.ndarray, height: int) -> np.ndarray:
-    """Area-average an (H, W, C) equirect map to (height, 2·height, C); H must be a multiple."""
-    h, w, c = radiance.shape
-    if h <= height:
-        return radiance.astype(np.float64)
-    f = h // height
-    if h % height or w % (2 * height):
-        raise ValueError("environment height must be a multiple of the target height")
-    # Weight by solid angle so the average is over the sphere, not over the image.
-    omega = equirect.exact_pixel_solid_angles(h, w)[:, :, None]
-    weighted = (radiance * omega).reshape(height, f, 2 * height, w // (2 * height), c).sum(axis=(1, 3))
-    area = omega.reshape(height, f, 2 * height, w // (2 * height), 1).sum(axis=(1, 3))
-    return weighted / area
+    """Solid-angle-weighted area average of an (H, W, C) equirect map to (height, 2·height, C).
 
-
-def irradiance_map(radiance: np.ndarray, size: tuple[int, int] = (128, 64),
-                   source_height: int = 128) -> np.ndarray:
-    """Exact cosine convolution: (size[1], size[0], 3) float32 equirect map of E(n).
-
-    One matrix product: output directions × input pixels (clamped cosine × solid angle),
-    over the environment area-averaged to `source_height` rows.
+    Each output pixel is the mean of L over its exact footprint on the sphere (source pixels
+    cut where the grids do not align), so ∫ L dω is preserved exactly.  Any sizes; a source no
+    taller than `height` is returned unchanged (as float64).
     """
-    width, height = size
-    src = area_downsample(np.asarray(radiance, dtype=np.float64), min(source_height, radiance.shape[0]))
+    radiance = np.asarray(radiance, dtype=np.float64)
+    h, w = radiance.shape[:2]
+    if h <= height:
+        return radiance
+    width = 2 * height
+    # Rows: measure sin θ dθ (antiderivative −cos θ); columns: measure dφ.
+    rows = _overlap(np.pi * np.arange(height + 1) / height, np.pi * np.arange(h + 1) / h,
+                    lambda t: -np.cos(t))
+    cols = _overlap(np.arange(width + 1) / width, np.arange(w + 1) / w, lambda t: t)
+    rows /= rows.sum(axis=1, keepdims=True)
+    cols /= cols.sum(axis=1, keepdims=True)
+    out = np.einsum("ai,ijc->ajc", rows, radiance, optimize=True)
+    return np.einsum("bj,ajc->abc", cols, out, optimize=True)
+
+
+# --- exact convolution ------------------------------------------------------------------------
+
+def _output_directions(height: int, width: int, rotation: float) -> np.ndarray:
+    dirs = equirect.pixel_directions(height, width)
+    return equirect.environment_lookup_direction(dirs, rotation) if rotation else dirs
+
+
+def _exact_direct(src: np.ndarray, dirs: np.ndarray, chunk: int = 512,
+                  normalise: bool = True) -> np.ndarray:
+    """E at directions (k, 3) by the plain matrix product over an equirect source (float64).
+
+    normalise: scale each output's weights so that Σ_p max(0, n·d_p) Ω_p = π exactly (the
+    integral of the clamped cosine), which removes the quadrature's normalisation error: a
+    constant environment then gives E = π to rounding.
+    """
     sh, sw = src.shape[:2]
     omega = equirect.exact_pixel_solid_angles(sh, sw).reshape(-1)
     src_dirs = equirect.pixel_directions(sh, sw).reshape(-1, 3)
-    out_dirs = equirect.pixel_directions(height, width).reshape(-1, 3)
-    kernel = np.maximum(out_dirs @ src_dirs.T, 0.0) * omega[None, :]
-    return (kernel @ src.reshape(-1, 3)).reshape(height, width, 3).astype(np.float32)
+    weighted = src.reshape(-1, src.shape[2]) * omega[:, None]
+    out = np.empty((len(dirs), src.shape[2]))
+    for s in range(0, len(dirs), chunk):
+        kernel = np.maximum(dirs[s:s + chunk] @ src_dirs.T, 0.0)
+        out[s:s + chunk] = kernel @ weighted
+        if normalise:
+            out[s:s + chunk] *= (np.pi / (kernel @ omega))[:, None]
+    return out
+
+
+def _exact_fft(src: np.ndarray, height: int, width: int, rotation: float,
+               max_elements: int = 1 << 23) -> np.ndarray:
+    """Exact E at the pixel centres of an (height, width) map, rotated lookup; src width = f·width.
+
+    E(j, i) = Σ_s Ω_s Σ_I L(s, I) max(0, a + b cos(φ_i + α − φ_I)),  a = cos θ_j cos θ_s,
+    b = sin θ_j sin θ_s.  With W_s = f·W, φ_i − φ_I = 2π(f i − I + (f − 1)/2)/W_s, so the inner
+    sum is the circular convolution of L(s, ·) with g(t) = k(2π(t + (f − 1)/2)/W_s + α) at
+    t = f·i (every f-th sample).
+    """
+    sh, sw, c = src.shape
+    f = sw // width
+    theta_o = np.pi * (np.arange(height) + 0.5) / height
+    theta_s = np.pi * (np.arange(sh) + 0.5) / sh
+    omega = equirect.exact_pixel_solid_angles(sh, sw)[:, 0]
+    t = np.arange(sw)
+    cos_dphi = np.cos(2.0 * np.pi * (t + 0.5 * (f - 1)) / sw + rotation)  # (sw,)
+    spectrum = np.fft.rfft(src * omega[:, None, None], axis=1)  # (sh, nf, c)
+    out = np.empty((height, width, c))
+    rows = max(1, max_elements // (sh * sw))
+    for j0 in range(0, height, rows):
+        j = slice(j0, min(j0 + rows, height))
+        a = np.cos(theta_o[j])[:, None] * np.cos(theta_s)[None, :]
+        b = np.sin(theta_o[j])[:, None] * np.sin(theta_s)[None, :]
+        g = np.maximum(a[:, :, None] + b[:, :, None] * cos_dphi[None, None, :], 0.0)
+        gspec = np.fft.rfft(g, axis=2)  # (rows, sh, nf)
+        conv = np.einsum("rsk,skc->rkc", gspec, spectrum, optimize=True)
+        full = np.fft.irfft(conv, n=sw, axis=1)  # (rows, sw, c)
+        # Normalisation (see _exact_direct): Σ_p k Ω_p is the DC term, the same for every i.
+        norm = gspec[:, :, 0].real @ omega
+        out[j] = full[:, ::f, :] * (np.pi / norm)[:, None, None]
+    return out
+
+
+def exact_irradiance(radiance: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
+                     source_height: int | None = DEFAULT_SOURCE_HEIGHT,
+                     rotation: float = 0.0) -> np.ndarray:
+    """Exact E (float64) at the pixel centres of a (size[1], size[0]) map; source_height None = full."""
+    width, height = size
+    radiance = np.asarray(radiance, dtype=np.float64)
+    sh = radiance.shape[0] if source_height is None else min(int(source_height), radiance.shape[0])
+    src = area_downsample(radiance, sh)
+    if src.shape[1] % width == 0:
+        return _exact_fft(src, height, width, rotation)
+    dirs = _output_directions(height, width, rotation).reshape(-1, 3)
+    return _exact_direct(src, dirs).reshape(height, width, -1)
+
+
+def brute_force_irradiance(radiance: np.ndarray, dirs: np.ndarray, chunk: int = 256) -> np.ndarray:
+    """E at arbitrary directions (..., 3) by quadrature over every pixel of the full map (float64).
+
+    Midpoint rule with exact pixel solid angles, not normalised (independent of the exact
+    method's normalisation); slow (k × H·W), for tests and error reports.
+    """
+    dirs = np.asarray(dirs, dtype=np.float64)
+    shape = dirs.shape[:-1]
+    radiance = np.asarray(radiance, dtype=np.float64)
+    out = _exact_direct(radiance, dirs.reshape(-1, 3), chunk=chunk, normalise=False)
+    return out.reshape(*shape, radiance.shape[2])
+
+
+# --- SH9 --------------------------------------------------------------------------------------
+
+def sh9_basis(dirs: np.ndarray) -> np.ndarray:
+    """The nine real SH basis values (..., 9) at unit directions (..., 3) (order: module doc)."""
+    d = np.asarray(dirs, dtype=np.float64)
+    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    c0, c1, c2, c20, c22 = SH9_CONSTANTS
+    return np.stack([np.full_like(x, c0), c1 * y, c1 * z, c1 * x, c2 * x * y, c2 * y * z,
+                     c20 * (3.0 * z * z - 1.0), c2 * x * z, c22 * (x * x - y * y)], axis=-1)
+
+
+def _sh9_pixel_integrals(height: int, width: int):
+    """Per-row and per-column integrals giving ∫_pixel Y_k dω exactly, as separable terms.
+
+    Returns (rows, cols, terms): rows[name] (H,), cols[name] (W,), and for each k a list of
+    (coefficient, row name, column name) with ∫_pixel(j,i) Y_k dω = Σ coef·rows[r][j]·cols[c][i].
+    With d = (sin θ sin φ, cos θ, −sin θ cos φ) and dω = sin θ dθ dφ.
+    """
+    te = np.pi * np.arange(height + 1) / height
+    pe = 2.0 * np.pi * np.arange(width + 1) / width
+    s, c = np.sin(te), np.cos(te)
+    d = np.diff
+    rows = {
+        "1": -d(c),                                  # ∫ sin θ
+        "c": d(s * s) / 2.0,                         # ∫ cos θ sin θ
+        "s": d(te / 2.0 - np.sin(2.0 * te) / 4.0),   # ∫ sin² θ
+        "sc": d(s ** 3) / 3.0,                       # ∫ sin² θ cos θ
+        "ss": d(-c + c ** 3 / 3.0),                  # ∫ sin³ θ
+        "cc": d(-(c ** 3) / 3.0),                    # ∫ cos² θ sin θ
+    }
+    cols = {
+        "1": d(pe),
+        "s": d(-np.cos(pe)),
+        "c": d(np.sin(pe)),
+        "ss": d(pe / 2.0 - np.sin(2.0 * pe) / 4.0),
+        "cc": d(pe / 2.0 + np.sin(2.0 * pe) / 4.0),
+        "sc": d(np.sin(pe) ** 2 / 2.0),
+    }
+    c0, c1, c2, c20, c22 = SH9_CONSTANTS
+    terms = [
+        [(c0, "1", "1")],
+        [(c1, "c", "1")],                       # y = cos θ
+        [(-c1, "s", "c")],                      # z = −sin θ cos φ
+        [(c1, "s", "s")],                       # x = sin θ sin φ
+        [(c2, "sc", "s")],                      # xy
+        [(-c2, "sc", "c")],                     # yz
+        [(3.0 * c20, "ss", "cc"), (-c20, "1", "1")],  # 3z² − 1
+        [(-c2, "ss", "sc")],                    # xz
+        [(c22, "ss", "ss"), (-c22, "cc", "1")],  # x² − y²
+    ]
+    return rows, cols, terms
+
+
+def sh9_project(radiance: np.ndarray) -> np.ndarray:
+    """SH9 coefficients (9, C) float64 of an equirect map, each basis integrated exactly per pixel.
+
+    L_k = Σ_pixels L_p ∫_pixel Y_k dω: the exact projection of the piecewise-constant image.
+    """
+    radiance = np.asarray(radiance, dtype=np.float64)
+    h, w = radiance.shape[:2]
+    rows, cols, terms = _sh9_pixel_integrals(h, w)
+    by_col = {name: np.einsum("hwc,w->hc", radiance, col, optimize=True) for name, col in cols.items()}
+    out = np.zeros((9, radiance.shape[2]))
+    for k, parts in enumerate(terms):
+        for coef, r, cname in parts:
+            out[k] += coef * (rows[r] @ by_col[cname])
+    return out
+
+
+def sh9_irradiance_coefficients(coeffs: np.ndarray) -> np.ndarray:
+    """E's SH9 coefficients (9, C): A_l · L_lm (Ramamoorthi & Hanrahan 2001, eq. 7)."""
+    return np.asarray(coeffs, dtype=np.float64) * SH9_BAND_FACTORS[:, None]
+
+
+def sh9_irradiance(coeffs: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """E(n) (..., C) from L's SH9 coefficients (9, C) at unit directions (..., 3)."""
+    return sh9_basis(dirs) @ sh9_irradiance_coefficients(coeffs)
+
+
+def sh9_rotate_y(coeffs: np.ndarray, alpha: float) -> np.ndarray:
+    """Coefficients (9, C) of the rotated function f_α(d) = f(R_y(−α) d), exact to rounding.
+
+    Bands 0–2 are closed under rotation, so Y(R_y(−α) d) = M Y(d) for a 9×9 M; M is solved
+    from the basis at 32 fixed generic directions (an exact linear fit).
+    """
+    rng = np.random.default_rng(12345)
+    d = rng.normal(size=(32, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    y = sh9_basis(d)
+    y_rot = sh9_basis(equirect.environment_lookup_direction(d, alpha))
+    # f_α(d) = Σ_k c_k Y_k(R⁻¹ d) = Σ_j c'_j Y_j(d): solve Y c' = Y_rot c.
+    m, *_ = np.linalg.lstsq(y, y_rot, rcond=None)  # (9, 9): Y @ m = Y_rot
+    return m @ np.asarray(coeffs, dtype=np.float64)
+
+
+# --- the map ----------------------------------------------------------------------------------
+
+def irradiance_map(radiance: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
+                   source_height: int = DEFAULT_SOURCE_HEIGHT, method: str = "exact",
+                   rotation: float = 0.0) -> np.ndarray:
+    """Cosine-filtered equirect map E, (size[1], size[0], 3) float32, size = (width, height).
+
+    method "exact": quadrature over the environment area-averaged to `source_height` rows
+    (FFT circular convolution; equal to the output × input matrix product to rounding);
+    "sh9": R&H's nine-coefficient approximation from the full-resolution map.  rotation α
+    (radians): the map of the environment rotated by α, E_α(n) = E(R_y(−α) n).
+    """
+    width, height = (int(size[0]), int(size[1]))
+    if width != 2 * height or height < 1:
+        raise UserError(f"irradiance map size {width}x{height} is not 2:1")
+    if method == "exact":
+        out = exact_irradiance(radiance, (width, height), source_height, rotation)
+    elif method == "sh9":
+        out = sh9_irradiance(sh9_project(radiance), _output_directions(height, width, rotation))
+    else:
+        raise UserError(f"unknown filtering method {method!r} (choose {' or '.join(METHODS)})")
+    return out.astype(np.float32)
+
+
+def filter_environment(radiance: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
+                       method: str = "exact", rotation: float = 0.0,
+                       source_height: int = DEFAULT_SOURCE_HEIGHT) -> tuple[np.ndarray, np.ndarray]:
+    """(E map (h, w, 3) float32, SH9 of the rotated environment's L (9, 3)) for filter-env."""
+    sh9 = sh9_rotate_y(sh9_project(radiance), rotation)
+    if method == "sh9":
+        out_dirs = equirect.pixel_directions(int(size[1]), int(size[0]))
+        return sh9_irradiance(sh9, out_dirs).astype(np.float32), sh9
+    return irradiance_map(radiance, size, source_height, method, rotation), sh9
+
+
+# --- error report -----------------------------------------------------------------------------
+
+def filtering_errors(radiance: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
+                     source_height: int = DEFAULT_SOURCE_HEIGHT) -> dict:
+    """Relative errors of SH9 and of the exact map against full-resolution quadrature.
+
+    The reference is the exact convolution over the full map at the pixel centres of a grid
+    twice as fine as the output (so the exact map is judged through its bilinear lookup, as a
+    shader sees it, not only at its own pixel centres).  Relative error of luminance; "mean":
+    solid-angle weighted mean over the sphere; "dark_max": the maximum over the dark side, the
+    hemisphere of normals facing away from the direction of maximum irradiance.
+    """
+    from .envmap import luminance
+
+    radiance = np.asarray(radiance, dtype=np.float64)
+    width, height = size
+    h = radiance.shape[0]
+    fine_h = 2 * height
+    if radiance.shape[1] % (2 * fine_h) == 0:
+        fine_h, fine_w = fine_h, 2 * fine_h
+    else:  # the fine grid must divide the source for the FFT path; fall back to the output grid
+        fine_h, fine_w = height, width
+    ref = exact_irradiance(radiance, (fine_w, fine_h), source_height=h)
+    dirs = equirect.pixel_directions(fine_h, fine_w)
+    emap = irradiance_map(radiance, (width, height), source_height, "exact")
+    approx = {
+        "sh9": sh9_irradiance(sh9_project(radiance), dirs),
+        "exact": equirect.sample_bilinear(emap.astype(np.float64), dirs),
+    }
+    lref = luminance(ref)
+    weights = equirect.exact_pixel_solid_angles(fine_h, fine_w)
+    peak = dirs.reshape(-1, 3)[np.argmax(lref)]
+    dark = (dirs @ peak) < 0.0
+    valid = lref > 1e-9 * max(float(lref.max()), 1e-30)
+    report = {"reference_size": f"{fine_w}x{fine_h}", "source": f"{radiance.shape[1]}x{h}"}
+    for name, e in approx.items():
+        rel = np.abs(luminance(e) - lref) / np.where(valid, lref, 1.0)
+        rel = np.where(valid, rel, 0.0)
+        report[name] = {
+            "mean": float((rel * weights).sum() / (weights * valid).sum()),
+            "max": float(rel.max()),
+            "dark_max": float(rel[dark & valid].max()) if (dark & valid).any() else 0.0,
+        }
+    return report
+
+
+# --- files ------------------------------------------------------------------------------------
+
+def write_irradiance(path: str | os.PathLike, E: np.ndarray, sh9: np.ndarray,
+                     attributes: dict | None = None) -> None:
+    """Write E (h, w, 3) as a linear float EXR (channels R, G, B), atomically.
+
+    Header: "vismap:sh9_radiance" (L's coefficients, JSON 9×3 list), "vismap:sh9_irradiance"
+    (A_l·L_lm), "vismap:sh9_basis" (the basis, as text), "vismap:conventions"; plus
+    `attributes` (e.g. method, rotation_deg, environment_sha256) prefixed "vismap:".
+    """
+    E = np.asarray(E, dtype=np.float32)
+    if E.ndim != 3 or E.shape[2] != 3 or E.shape[1] != 2 * E.shape[0]:
+        raise ValueError("E must be (h, 2h, 3)")
+    sh9 = np.asarray(sh9, dtype=np.float64).reshape(9, 3)
+    attrs = {
+        "vismap:kind": "irradiance",
+        "vismap:sh9_radiance": json.dumps(sh9.tolist()),
+        "vismap:sh9_irradiance": json.dumps(sh9_irradiance_coefficients(sh9).tolist()),
+        "vismap:sh9_basis": SH9_BASIS_DOC,
+        "vismap:conventions": "equirect, row 0 = +Y, centre looks along +Z; "
+                              "E(n) = integral L max(0, n.w) dw (L = 1 gives pi)",
+    }
+    for key, value in (attributes or {}).items():
+        attrs[key if key.startswith("vismap:") else f"vismap:{key}"] = value
+    write_exr(path, E, ("R", "G", "B"), attrs)
+
+
+def read_irradiance(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """(E (h, w, 3) float32, L's SH9 coefficients (9, 3) float64) from an irradiance EXR.
+
+    A file without our header (any 2:1 equirect irradiance map) is accepted: its SH9 are then
+    derived from E itself, L_lm = E_lm / A_l (bands 0–2 of E are exactly A_l L_lm).
+    """
+    pixels, attrs = read_image(path)
+    if pixels.shape[2] < 3:
+        pixels = np.repeat(pixels[:, :, :1], 3, axis=2)
+    E = np.ascontiguousarray(pixels[:, :, :3], dtype=np.float32)
+    if E.shape[1] != 2 * E.shape[0]:
+        raise UserError(f"{path}: {E.shape[1]}×{E.shape[0]} is not a 2:1 irradiance map")
+    text = attrs.get("vismap:sh9_radiance")
+    if text is None:
+        return E, sh9_project(E) / SH9_BAND_FACTORS[:, None]
+    try:
+        sh9 = np.asarray(json.loads(text), dtype=np.float64).reshape(9, 3)
+    except (ValueError, TypeError):
+        raise UserError(f"{path}: unreadable vismap:sh9_radiance header") from None
+    return E, sh9

@@ -56,6 +56,10 @@ class Occluder:
         """Points moved ORIGIN_OFFSET × diagonal along their (unit) geometric normals."""
         return points + (ORIGIN_OFFSET * self.diagonal) * geometric_normals
 
+    def to_local(self, points: np.ndarray) -> np.ndarray:
+        """Object-space points in the scene's float32 local frame (recentred, unit diagonal)."""
+        return ((np.asarray(points, dtype=np.float64) - self.center) * self.scale).astype(np.float32)
+
     def occluded(self, origins: np.ndarray, directions: np.ndarray,
                  max_distance: float | None = None, threads: int | None = None) -> np.ndarray:
         """Bool (k,): True where the ray hits any triangle within max_distance (object units).
@@ -64,7 +68,11 @@ class Occluder:
         when max_distance is None.  Split into CHUNK_RAYS calls spread over `threads` threads
         (default: the occluder's own count; 1 from inside a worker that is already parallel).
         """
-        origins = ((np.asarray(origins, dtype=np.float64) - self.center) * self.scale).astype(np.float32)
+        return self.occluded_local(self.to_local(origins), directions, max_distance, threads)
+
+    def occluded_local(self, origins: np.ndarray, directions: np.ndarray,
+                       max_distance: float | None = None, threads: int | None = None) -> np.ndarray:
+        """`occluded` for origins already in the local frame (`to_local`), float32 (k, 3)."""
         directions = np.asarray(directions, dtype=np.float32)
         k = len(origins)
         dist = None

@@ -56,35 +56,40 @@ class PointVisibility:
     rays: np.ndarray
 
 
-def _trace_block(occluder: Occluder, settings: RaySettings, points: np.ndarray, start: int,
-                 count: int, offsets: np.ndarray, position: np.ndarray, normal: np.ndarray,
-                 geo_normal: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-    """Cast samples [start, start + count) for a block of points.
+def block_rays(occluder: Occluder, settings: RaySettings, points: np.ndarray, offsets: np.ndarray,
+               position: np.ndarray, normal: np.ndarray, geo_normal: np.ndarray):
+    """The rays of a block of k points for Halton points (s, 2).
 
-    Returns (visible count (k,), sum of visible local directions (k, 3) or None when ao_only).
+    Returns (world (k, s, 3) float32 directions, above (k, s) bool: above the geometric
+    surface, origins (k, 3) float32 offset along N_g, in the occluder's local frame).
     """
-    local = sampling.canonical_directions(points[start:start + count], offsets, settings.weighting)
-    world = sampling.to_world(local, normal)                      # (k, s, 3) float32
-    above = np.einsum("ksj,kj->ks", world, geo_normal.astype(np.float32)) > 0
-    origins = occluder.offset_origins(position, geo_normal)
+    world, above = sampling.world_directions(points, offsets, settings.weighting, normal, geo_normal)
+    return world, above, occluder.to_local(occluder.offset_origins(position, geo_normal))
+
+
+def _trace_block(occluder: Occluder, settings: RaySettings, points: np.ndarray, offsets: np.ndarray,
+                 position: np.ndarray, normal: np.ndarray,
+                 geo_normal: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Cast the given Halton points' rays for a block of points.
+
+    Returns (visible count (k,), sum of visible world directions (k, 3) or None when ao_only).
+    Rays below the geometric surface are traced with the rest (cheaper than compacting them
+    out) and then counted as occluded.
+    """
+    world, above, origins = block_rays(occluder, settings, points, offsets, position, normal,
+                                       geo_normal)
     k, s = above.shape
-    idx = np.flatnonzero(above)
-    visible = np.zeros(k * s, dtype=bool)
-    if idx.size:
-        hit = occluder.occluded(np.repeat(origins, s, axis=0)[idx] if s > 1 else origins[idx],
-                                world.reshape(-1, 3)[idx], settings.max_distance, threads=1)
-        visible[idx] = ~hit
-    visible = visible.reshape(k, s)
-    counts = visible.sum(axis=1)
+    hit = occluder.occluded_local(np.repeat(origins, s, axis=0), world.reshape(-1, 3),
+                                  settings.max_distance, threads=1)
+    visible = above & ~hit.reshape(k, s)
+    counts = np.count_nonzero(visible, axis=1)
     if settings.ao_only:
         return counts, None
-    return counts, np.einsum("ks,ksj->kj", visible.astype(np.float32), local, dtype=np.float64)
+    return counts, np.matmul(visible.astype(np.float32)[:, None, :], world)[:, 0, :].astype(np.float64)
 
 
-def _bent_from_local(local_sum: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """World bent normals from summed local directions; N where nothing escaped."""
-    t, b = sampling.tangent_frames(normal)
-    world = local_sum[:, 0:1] * t + local_sum[:, 1:2] * b + local_sum[:, 2:3] * normal
+def _normalised(world: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """Bent normals from summed visible directions; N where nothing escaped."""
     length = np.linalg.norm(world, axis=1, keepdims=True)
     return np.where(length > 1e-12, world / np.maximum(length, 1e-300), normal)
 
@@ -104,7 +109,7 @@ def visibility_at_points(occluder: Occluder, position: np.ndarray, normal: np.nd
     total = settings.rays
     points = sampling.halton_2d(total)
     vis_count = np.zeros(k, dtype=np.int64)
-    local_sum = np.zeros((k, 3), dtype=np.float64)
+    direction_sum = np.zeros((k, 3), dtype=np.float64)
     rays = np.zeros(k, dtype=np.int32)
     threads = settings.threads or occluder.threads
     step = settings.batch if settings.adaptive else total
@@ -120,29 +125,29 @@ def visibility_at_points(occluder: Occluder, position: np.ndarray, normal: np.nd
             blocks = [active[i:i + per_block] for i in range(0, active.size, per_block)]
 
             def work(ids, start=start, count=count):
-                return _trace_block(occluder, settings, points, start, count, offsets[ids],
+                return _trace_block(occluder, settings, points[start:start + count], offsets[ids],
                                     position[ids], normal[ids], geo_normal[ids])
 
             for ids, (counts, dsum) in zip(blocks, pool.map(work, blocks)):
                 vis_count[ids] += counts
                 if dsum is not None:
-                    local_sum[ids] += dsum
+                    direction_sum[ids] += dsum
                 if progress is not None:
                     progress.advance(ids.size * count)
             rays[active] += count
             start += count
             if settings.adaptive:
-                active = _still_active(active, vis_count, local_sum, rays, stable, prev_v, prev_b,
+                active = _still_active(active, vis_count, direction_sum, rays, stable, prev_v, prev_b,
                                        settings, first=(start == count))
     vis = (vis_count / np.maximum(rays, 1)).astype(np.float32)
-    bent = normal if settings.ao_only else _bent_from_local(local_sum, normal)
+    bent = normal if settings.ao_only else _normalised(direction_sum, normal)
     return PointVisibility(vis, bent.astype(np.float32), rays)
 
 
-def _still_active(active, vis_count, local_sum, rays, stable, prev_v, prev_b, settings, first):
+def _still_active(active, vis_count, direction_sum, rays, stable, prev_v, prev_b, settings, first):
     """Seed §4: count consecutive batches that changed neither V nor B significantly."""
     v = vis_count[active] / rays[active]
-    s = local_sum[active]
+    s = direction_sum[active]
     length = np.linalg.norm(s, axis=1, keepdims=True)
     b = np.where(length > 0, s / np.maximum(length, 1e-300), 0.0)
     if first:

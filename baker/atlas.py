@@ -1,0 +1,174 @@
+"""UVs for the bake: keep the mesh's own when they are usable, else build an atlas (xatlas).
+
+Usable UVs lie in [0, 1]² and do not overlap (a texel centre strictly inside two
+triangles).  Mirrored (clockwise) triangles are fine.  The overlap test rasterises the UV
+triangles at a moderate resolution, vectorised (see `uv_problems`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from .errors import UserError
+from .gbuffer import _candidate_pairs, _pair_chunks, chart_ids, texel_coordinates  # noqa: F401
+from .mesh import Mesh
+
+UV_MODES = ("auto", "keep", "atlas")
+_OVERLAP_TOLERANCE = 1e-3      # texels: centres this close to an edge do not count as inside
+
+
+def uv_problems(mesh: Mesh, resolution: int | None = None) -> str | None:
+    """None when the mesh's UVs are usable for a bake, else a short reason:
+    "none", "not finite", "outside [0,1]²" or "overlapping"."""
+    if mesh.uvs is None:
+        return "none"
+    uv = np.asarray(mesh.uvs, dtype=np.float64)
+    if not np.isfinite(uv).all():
+        return "not finite"
+    used = uv[np.unique(mesh.faces)]
+    eps = 1e-6
+    if (used < -eps).any() or (used > 1 + eps).any():
+        return "outside [0,1]²"
+    if resolution is None:
+        # texel centres sample the layout; more triangles need a finer grid to be seen
+        resolution = int(np.clip(4 * np.sqrt(len(mesh.faces)), 256, 2048))
+    if _overlap_count(uv, np.asarray(mesh.faces, dtype=np.int64), resolution) > 0:
+        return "overlapping"
+    return None
+
+
+def _overlap_count(uv: np.ndarray, faces: np.ndarray, R: int) -> int:
+    """Texel centres strictly inside (by more than a tolerance) two or more triangles."""
+    P = texel_coordinates(uv, R)[faces]
+    area2 = ((P[:, 1, 0] - P[:, 0, 0]) * (P[:, 2, 1] - P[:, 0, 1])
+             - (P[:, 1, 1] - P[:, 0, 1]) * (P[:, 2, 0] - P[:, 0, 0]))
+    tris = np.flatnonzero(np.abs(area2) > 1e-12)
+    if not len(tris):
+        return 0
+    P = P[tris]
+    area2 = area2[tris]
+    A = P[:, [1, 2, 0]]
+    D = P[:, [2, 0, 1]] - A
+    sign = np.where(area2 < 0, -1.0, 1.0)
+    # edge functions divided by the edge length: signed distance in texels
+    inv_len = 1.0 / np.sqrt((D ** 2).sum(axis=2))
+    counts = np.zeros(R * R, dtype=np.int32)
+    lo, w, n = _candidate_pairs(P, R, np.arange(len(tris)), 0.0)
+    for start, stop in _pair_chunks(n, 1 << 21):
+        c = n[start:stop]
+        total = int(c.sum())
+        if total == 0:
+            continue
+        t = np.repeat(np.arange(start, stop), c)
+        k = np.arange(total) - np.repeat(np.cumsum(c) - c, c)
+        col = lo[t, 0] + k % w[t]
+        row = lo[t, 1] + k // w[t]
+        rx = col[:, None] - A[t, :, 0]
+        ry = row[:, None] - A[t, :, 1]
+        dist = (D[t, :, 0] * ry - D[t, :, 1] * rx) * (sign[t][:, None] * inv_len[t])
+        inside = (dist > _OVERLAP_TOLERANCE).all(axis=1)
+        counts += np.bincount((row * R + col)[inside], minlength=R * R).astype(np.int32)
+    return int((counts > 1).sum())
+
+
+def ensure_uvs(mesh: Mesh, mode: str = "auto", resolution: int = 400,
+               padding: int = 2) -> tuple[Mesh, str]:
+    """(mesh with UVs, uv_source): "mesh" when its own UVs were kept, "xatlas" when built.
+
+    mode "keep": the mesh's UVs or a UserError saying why they cannot be used; "atlas": always
+    build; "auto": keep them when usable, else build.
+    """
+    if mode not in UV_MODES:
+        raise UserError(f"--uv must be one of {', '.join(UV_MODES)}, not {mode!r}")
+    if mode in ("keep", "auto"):
+        problem = uv_problems(mesh)
+        if problem is None:
+            return mesh, "mesh"
+        if mode == "keep":
+            what = "has no UVs" if problem == "none" else f"has UVs {problem}"
+            raise UserError(f"{mesh.name}: --uv keep, but the mesh {what}; "
+                            "use --uv auto or --uv atlas to build an atlas")
+    return build_atlas(mesh, resolution, padding), "xatlas"
+
+
+# xatlas crashes (SIGSEGV) on some inputs, e.g. trimesh's icosphere(6) (jpcy/xatlas#146: its
+# planar-chart growth is numerically fragile).  So it runs in a child process; when the child
+# dies, it is retried on positions jittered by a tiny deterministic amount (the UVs are laid
+# out for the jittered surface, which is indistinguishable at texel scale; the mesh keeps its
+# exact positions).
+_JITTERS = (0.0, 3e-5, 3e-4, 1e-3)     # fractions of the bounding-box diagonal
+_WORKER = r"""
+import sys, numpy as np, xatlas
+src, dst = sys.argv[1], sys.argv[2]
+d = np.load(src)
+res, padding = int(d["resolution"]), int(d["padding"])
+def generate(tpu, r):
+    atlas = xatlas.Atlas()
+    atlas.add_mesh(d["positions"], d["indices"], d["normals"])
+    pack = xatlas.PackOptions()
+    pack.resolution = r
+    pack.padding = padding
+    pack.bilinear = True
+    pack.texels_per_unit = float(tpu)
+    atlas.generate(xatlas.ChartOptions(), pack)
+    return atlas
+atlas = generate(0.0, res)
+# xatlas only approximates the requested resolution: lower the texel density until the
+# atlas fits, so its padding is `padding` texels of the bake's map as well
+for _ in range(4):
+    if atlas.atlas_count == 1 and max(atlas.width, atlas.height) <= res:
+        break
+    scale = min(res / max(atlas.width, atlas.height, 1), 1.0) * 0.97
+    atlas = generate(atlas.texels_per_unit * scale, 0)
+vmapping, indices, uv = atlas[0]
+np.savez(dst, vmapping=vmapping, indices=indices, uv=uv,
+         size=np.array([atlas.width, atlas.height, atlas.atlas_count, atlas.chart_count]))
+"""
+
+
+def _run_xatlas(positions, indices, normals, resolution, padding):
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    diag = float(np.linalg.norm(positions.max(axis=0) - positions.min(axis=0))) or 1.0
+    rng = np.random.default_rng(20261213)
+    noise = rng.standard_normal(positions.shape)
+    errors = []
+    with tempfile.TemporaryDirectory(prefix="vismap-xatlas-") as tmp:
+        src, dst = Path(tmp) / "in.npz", Path(tmp) / "out.npz"
+        for jitter in _JITTERS:
+            pos = (positions + jitter * diag * noise).astype(np.float32)
+            np.savez(src, positions=pos, indices=indices, normals=normals,
+                     resolution=resolution, padding=padding)
+            proc = subprocess.run([sys.executable, "-c", _WORKER, str(src), str(dst)],
+                                  capture_output=True, text=True)
+            if proc.returncode == 0 and dst.exists():
+                with np.load(dst) as out:
+                    return {k: out[k] for k in out.files}
+            errors.append(proc.returncode)
+    raise UserError(f"xatlas could not build a UV atlas for this mesh (it crashed, exit "
+                    f"{errors}); give the mesh its own non-overlapping UVs and use --uv keep")
+
+
+def build_atlas(mesh: Mesh, resolution: int = 400, padding: int = 2) -> Mesh:
+    """A new mesh with an xatlas UV atlas packed for `resolution` texels with `padding`
+    texels between charts (bilinear-safe).  Vertices are split along chart seams
+    (positions and normals remapped through xatlas' vertex mapping); faces keep their order."""
+    R = int(resolution)
+    out = _run_xatlas(np.asarray(mesh.vertices, dtype=np.float64),
+                      np.ascontiguousarray(mesh.faces, dtype=np.uint32),
+                      np.ascontiguousarray(mesh.normals, dtype=np.float32), R, int(padding))
+    width, height, atlas_count, _ = (int(x) for x in out["size"])
+    new_faces = np.asarray(out["indices"], dtype=np.int64)
+    if atlas_count != 1 or new_faces.shape != mesh.faces.shape:
+        raise RuntimeError("xatlas did not produce a single atlas of the mesh's faces")
+    texel = np.asarray(out["uv"], dtype=np.float64) * np.array([width, height])
+    size = max(width, height, R)
+    uvs = texel / size                      # uniform scale: square texels, padding kept
+    vmapping = np.asarray(out["vmapping"], dtype=np.int64)
+    return replace(mesh, vertices=mesh.vertices[vmapping], normals=mesh.normals[vmapping],
+                   faces=new_faces, uvs=uvs)

@@ -1,0 +1,174 @@
+"""Bake benchmarks (issue 2): rays per second against raw Embree on the same rays, the seed's
+5-minute figure, peak memory, AO-only vs full VM, adaptive vs fixed rays at equal error.
+
+Ratios are measured within one run, so a shared, noisy machine still gives fair comparisons.
+"""
+
+from __future__ import annotations
+
+import platform
+import resource
+import time
+import tracemalloc
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from . import sampling
+from .atlas import ensure_uvs
+from .bake import BakeSettings, bake_mesh
+from .gbuffer import rasterize
+from .mesh import load_mesh
+from .raytrace import CHUNK_RAYS, Occluder
+from .vismap import RaySettings, block_rays, visibility_at_points
+
+SEED_SECONDS = 300.0  # seed §1: 400×400, 100 rays, "about 5 minutes" on a 1 GHz Pentium III
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def machine() -> str:
+    """One line naming the machine the figures come from."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import os
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def _prepare(path: Path, resolution: int):
+    mesh, _ = ensure_uvs(load_mesh(path), "auto", resolution, 2)
+    gbuf = rasterize(mesh, resolution)
+    texels = np.flatnonzero(gbuf.valid.reshape(-1))
+    flat = lambda a: a.reshape(-1, 3)[texels]
+    return mesh, (flat(gbuf.position), flat(gbuf.normal), flat(gbuf.geometric_normal)), texels
+
+
+def raw_embree_rate(occluder: Occluder, geometry, texels, resolution, settings: RaySettings) -> float:
+    """Embree's own occluded-query rate (rays/s) on exactly the bake's rays, same threads.
+
+    The rays are generated first (not timed), already in the occluder's float32 local frame, and
+    handed to embreex in the same chunks on the same number of threads as the bake.
+    """
+    position, normal, geo = geometry
+    offsets = sampling.texel_offsets(resolution * resolution, settings.seed)[texels]
+    points = sampling.halton_2d(settings.rays)
+    origins, dirs = [], []
+    for s in range(0, len(texels), 4096):
+        sl = slice(s, s + 4096)
+        world, _, org = block_rays(occluder, settings, points, offsets[sl], position[sl],
+                                   normal[sl], geo[sl])
+        origins.append(np.repeat(org, settings.rays, axis=0))
+        dirs.append(world.reshape(-1, 3))
+    origins, dirs = np.concatenate(origins), np.concatenate(dirs)
+    chunks = [(np.ascontiguousarray(origins[s:s + CHUNK_RAYS]), np.ascontiguousarray(dirs[s:s + CHUNK_RAYS]))
+              for s in range(0, len(origins), CHUNK_RAYS)]
+    scene = occluder._scene
+    start = time.perf_counter()
+    with ThreadPoolExecutor(occluder.threads) as pool:
+        list(pool.map(lambda c: scene.run(c[0], c[1], query="OCCLUDED"), chunks))
+    return len(origins) / (time.perf_counter() - start)
+
+
+def bench_mesh(path: Path, resolution: int, rays: int) -> dict:
+    """Full bake, raw Embree on the same rays, AO-only, peak memory, for one mesh."""
+    settings = BakeSettings(resolution=resolution, rays=RaySettings(rays=rays))
+    tracemalloc.start()
+    full = bake_mesh(path, settings)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    ao = bake_mesh(path, BakeSettings(resolution=resolution, rays=RaySettings(rays=rays, ao_only=True)))
+    mesh, geometry, texels = _prepare(path, resolution)
+    occluder = Occluder(mesh.vertices, mesh.faces)
+    raw = raw_embree_rate(occluder, geometry, texels, resolution, settings.rays)
+    m = full.meta
+    return {
+        "mesh": path.name, "triangles": m["triangles"], "texels": m["texels"],
+        "rays_cast": m["rays_cast"], "seconds": m["seconds"], "total_seconds": m["total_seconds"],
+        "rays_per_second": m["rays_per_second"], "embree_rays_per_second": round(raw, 1),
+        "ratio_to_embree": round(m["rays_per_second"] / raw, 3),
+        "speedup_vs_seed": round(SEED_SECONDS / m["total_seconds"], 1),
+        "peak_traced_mib": round(peak / 2 ** 20, 1),
+        "max_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "ao_only_seconds": ao.meta["seconds"],
+        "full_over_ao_only": round(m["seconds"] / ao.meta["seconds"], 3),
+    }
+
+
+def adaptive_vs_fixed(path: Path, resolution: int = 400, sample: int = 3000,
+                      reference_rays: int = 4096, seed: int = 1) -> dict:
+    """Rays per texel that fixed and adaptive sampling need for the same error in V.
+
+    On `sample` random texels: a `reference_rays` reference; fixed counts and adaptive
+    tolerances give (mean rays, RMSE of V) curves; the fixed count that matches each adaptive
+    error is interpolated in log-log.
+    """
+    mesh, (position, normal, geo), texels = _prepare(path, resolution)
+    pick = np.sort(np.random.default_rng(seed).choice(len(texels), min(sample, len(texels)), replace=False))
+    occ = Occluder(mesh.vertices, mesh.faces)
+    args = (position[pick], normal[pick], geo[pick], texels[pick])
+
+    def run(**kw):
+        res = visibility_at_points(occ, *args, RaySettings(**kw), resolution * resolution)
+        return res.rays.mean(), res.visibility.astype(np.float64)
+
+    _, ref = run(rays=reference_rays)
+    fixed = []
+    for n in (16, 32, 64, 100, 160, 256, 512):
+        mean_rays, v = run(rays=n)
+        fixed.append((mean_rays, float(np.sqrt(np.mean((v - ref) ** 2)))))
+    adaptive = []
+    for tol in (0.04, 0.02, 0.01, 0.005):
+        mean_rays, v = run(rays=1024, adaptive=True, batch=16, patience=2, tolerance=tol, ao_only=True)
+        err = float(np.sqrt(np.mean((v - ref) ** 2)))
+        f_rays, f_err = np.log([f[0] for f in fixed]), np.log([f[1] for f in fixed])
+        order = np.argsort(f_err)
+        equal = float(np.exp(np.interp(np.log(err), f_err[order], f_rays[order])))
+        adaptive.append({"tolerance": tol, "mean_rays": round(float(mean_rays), 1), "rmse": round(err, 5),
+                         "fixed_rays_at_equal_error": round(equal, 1),
+                         "rays_saved": round(1 - mean_rays / equal, 3)})
+    return {"mesh": path.name, "texels": int(len(pick)), "reference_rays": reference_rays,
+            "fixed": [{"rays": int(r), "rmse": round(e, 5)} for r, e in fixed], "adaptive": adaptive}
+
+
+def meshes(quick: bool) -> list[Path]:
+    from scenes.library import scene_path
+
+    found = [scene_path("face-mask")]
+    if not quick:
+        found += [SHARED / n for n in ("leeperrysmith_head.glb", "lucy_100k.ply") if (SHARED / n).is_file()]
+    return found
+
+
+def run(quick: bool = False) -> list[dict]:
+    """Print the bake benchmark tables and return their rows."""
+    resolution, rays = (128, 32) if quick else (400, 100)
+    print(f"## Bake ({resolution}×{resolution}, {rays} rays, uniform) — {machine()}\n")
+    print("| mesh | triangles | texels | bake s | total s | M rays/s | Embree M rays/s | ratio | "
+          "vs seed (300 s) | peak MiB | AO-only s | full/AO |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    rows = []
+    for path in meshes(quick):
+        r = bench_mesh(path, resolution, rays)
+        rows.append(r)
+        print(f"| {r['mesh']} | {r['triangles']:,} | {r['texels']:,} | {r['seconds']:.2f} | "
+              f"{r['total_seconds']:.2f} | {r['rays_per_second'] / 1e6:.2f} | "
+              f"{r['embree_rays_per_second'] / 1e6:.2f} | {r['ratio_to_embree']:.2f} | "
+              f"{r['speedup_vs_seed']:.0f}× | {r['peak_traced_mib']:.0f} | {r['ao_only_seconds']:.2f} | "
+              f"{r['full_over_ao_only']:.2f} |", flush=True)
+    a = adaptive_vs_fixed(meshes(True)[0], resolution, 500 if quick else 3000, 1024 if quick else 4096)
+    print(f"\n## Adaptive vs fixed rays at equal error (V RMSE against {a['reference_rays']} rays, "
+          f"{a['texels']} texels of {a['mesh']})\n")
+    print("fixed: " + ", ".join(f"{f['rays']} rays → {f['rmse']:.4f}" for f in a["fixed"]) + "\n")
+    print("| tolerance | adaptive mean rays | RMSE | fixed rays at equal RMSE | rays saved |")
+    print("|---|---|---|---|---|")
+    for r in a["adaptive"]:
+        print(f"| {r['tolerance']} | {r['mean_rays']:.1f} | {r['rmse']:.4f} | "
+              f"{r['fixed_rays_at_equal_error']:.1f} | {100 * r['rays_saved']:.0f} % |")
+    rows.append(a)
+    return rows

@@ -1,0 +1,220 @@
+"""CLI verbs `vismap filter-env` (cosine-filter an environment) and `vismap shade` (texture-space
+diffuse shading of a bundle: vm, no-occlusion, reference; `--compare` against the reference).
+
+A thin layer over baker.envmap, baker.irradiance and baker.shading; bad input raises
+UserError (one line, exit 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+from .progress import Progress, info
+
+SIZE_LIMIT = 4096
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size {text!r} is not WIDTHxHEIGHT (e.g. 128x64)") from None
+    if h < 1 or w != 2 * h or w > SIZE_LIMIT:
+        raise argparse.ArgumentTypeError(f"size {text!r} must be 2:1 (e.g. 128x64), at most {SIZE_LIMIT} wide")
+    return w, h
+
+
+def _finite(value: float, what: str) -> float:
+    if not math.isfinite(value):
+        raise UserError(f"{what} must be a finite number, not {value}")
+    return value
+
+
+def register(subparsers) -> None:
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    p = subparsers.add_parser(
+        "filter-env", formatter_class=fmt,
+        help="cosine-filter an HDR environment into an irradiance map (EXR, SH9 in its header)",
+        description="Cosine-filter an HDR environment: E(n) = ∫ L(ω) max(0, n·ω) dω as an equirect "
+                    "EXR (SH9 coefficients of L and of E in its header) and a PNG preview; prints "
+                    "how far SH9 and the exact map are from full-resolution quadrature.")
+    p.add_argument("env", help="environment (.hdr/.exr; equirect 2:1, or an angular probe)")
+    p.add_argument("-o", "--output", help="output EXR (default: <env stem>-irradiance.exr here)")
+    p.add_argument("--size", type=_size, default=(128, 64), metavar="WxH", help="output size")
+    p.add_argument("--method", choices=("exact", "sh9"), default="exact", help="filtering method")
+    p.add_argument("--rotation", type=float, default=0.0, metavar="DEG",
+                   help="rotate the environment about +Y by this many degrees first")
+    p.add_argument("--mapping", choices=("equirect", "angular"), default="equirect",
+                   help="the input's mapping (angular: Debevec light probe)")
+    p.add_argument("--source-height", type=int, default=128, metavar="ROWS",
+                   help="exact method: area-average the environment to this many rows first")
+    p.add_argument("--no-report", action="store_true", help="skip the SH9/exact error report")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=run_filter_env)
+
+    s = subparsers.add_parser(
+        "shade", formatter_class=fmt,
+        help="diffuse-shade a bundle in texture space (vm, no-occlusion, reference)",
+        description="Shade a bake bundle under an environment in texture space: the seed's "
+                    "diffuse shaded map (vm), shading that ignores occlusion (no-occlusion), or "
+                    "the ray-traced physically accurate direct lighting (reference). Writes a "
+                    "linear EXR and a PNG, and stores the map in <bundle>/shaded/ for the viewer.")
+    s.add_argument("bundle", help="bake bundle folder")
+    s.add_argument("env", help="environment (.hdr/.exr)")
+    s.add_argument("--model", choices=("vm", "no-occlusion", "reference"), default="vm")
+    s.add_argument("--rotation", type=float, default=0.0, metavar="DEG",
+                   help="environment rotation about +Y, degrees")
+    s.add_argument("--albedo", type=float, default=0.8, help="diffuse albedo ρ (radiance = ρ/π · ...)")
+    s.add_argument("-o", "--output", help="also write the map here (EXR, plus a PNG beside it)")
+    s.add_argument("--samples", type=int, default=256, help="reference: samples per texel")
+    s.add_argument("--seed", type=int, default=0, help="reference: random seed")
+    s.add_argument("--threads", type=int, default=None, help="reference: threads (default: all cores)")
+    s.add_argument("--mapping", choices=("equirect", "angular"), default="equirect",
+                   help="the environment's mapping")
+    s.add_argument("--compare", action="store_true",
+                   help="compare vm and no-occlusion (and --compare-bundle VMs) against the reference")
+    s.add_argument("--compare-bundle", action="append", default=[], metavar="OTHER",
+                   help="another bundle of the same mesh (e.g. --weighting cosine) to compare")
+    s.add_argument("--no-store", action="store_true", help="do not store results in the bundle")
+    s.add_argument("--json", action="store_true", help="print the result as JSON")
+    s.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    s.set_defaults(func=run_shade)
+
+
+# --- filter-env -------------------------------------------------------------------------------
+
+def run_filter_env(args) -> int:
+    from .envmap import load_environment
+    from .irradiance import filter_environment, filtering_errors, write_irradiance
+    from .images import write_png
+    from .shading import tonemap
+
+    quiet = args.quiet or args.json
+    rotation = _finite(args.rotation, "--rotation")
+    if args.source_height < 1:
+        raise UserError(f"--source-height {args.source_height} must be at least 1")
+    env = load_environment(args.env, args.mapping)
+    h, w = env.radiance.shape[:2]
+    if env.clamped:
+        info(f"{args.env}: {env.clamped} pixels were NaN, inf or negative; clamped to 0", quiet)
+    out = Path(args.output) if args.output else Path(Path(args.env).stem + "-irradiance.exr")
+    if out.suffix.lower() != ".exr":
+        raise UserError(f"{out}: output must be an .exr file")
+    E, sh9 = filter_environment(env.radiance, args.size, args.method, math.radians(rotation),
+                                args.source_height)
+    write_irradiance(out, E, sh9, {
+        "method": args.method, "rotation_deg": float(rotation), "environment_sha256": env.sha256,
+        "environment": Path(args.env).name, "mapping": args.mapping,
+        "source_height": int(min(args.source_height, h)), "clamped_pixels": int(env.clamped)})
+    png = out.with_suffix(".png")
+    write_png(png, tonemap(E / np.pi))
+    result = {"output": str(out), "preview": str(png), "size": f"{args.size[0]}x{args.size[1]}",
+              "method": args.method, "rotation_deg": rotation, "environment": f"{w}x{h}",
+              "clamped_pixels": env.clamped, "sh9": np.asarray(sh9).tolist()}
+    info(f"wrote {out} ({args.size[0]}x{args.size[1]}, {args.method}, rotation {rotation:g}°) "
+         f"and {png}", quiet)
+    if not args.no_report:
+        report = filtering_errors(env.radiance, args.size, args.source_height)
+        result["errors"] = report
+        for name, label in (("sh9", "SH9"), ("exact", f"exact {args.size[0]}x{args.size[1]}")):
+            r = report[name]
+            info(f"{label:>14} vs full-resolution quadrature: mean {100 * r['mean']:.2f} %, "
+                 f"dark-side max {100 * r['dark_max']:.1f} %", quiet)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    return 0
+
+
+# --- shade ------------------------------------------------------------------------------------
+
+def _check_comparable(bundle, other) -> None:
+    if other.resolution != bundle.resolution or other.meta.get("mesh_sha256") != bundle.meta.get("mesh_sha256"):
+        raise UserError(f"{other.path}: not a bake of the same mesh at the same resolution as {bundle.path}")
+    if not np.array_equal(other.coverage, bundle.coverage):
+        raise UserError(f"{other.path}: its texel layout differs from {bundle.path}; cannot compare")
+
+
+def run_shade(args) -> int:
+    from .bundle import read_bundle
+    from .envmap import load_environment
+    from .irradiance import irradiance_map
+    from . import shading
+
+    quiet = args.quiet or args.json
+    rotation = _finite(args.rotation, "--rotation")
+    shading.check_albedo(args.albedo)
+    if args.samples < 4:
+        raise UserError(f"--samples {args.samples} must be at least 4")
+    if args.threads is not None and args.threads < 1:
+        raise UserError("--threads must be at least 1")
+    if args.compare_bundle and not args.compare:
+        args.compare = True
+    if args.output and Path(args.output).suffix.lower() != ".exr":
+        raise UserError(f"{args.output}: output must be an .exr file")
+    bundle = read_bundle(args.bundle)
+    others = [read_bundle(p) for p in args.compare_bundle]
+    for other in others:
+        _check_comparable(bundle, other)
+    env = load_environment(args.env, args.mapping)
+    if env.clamped:
+        info(f"{args.env}: {env.clamped} pixels were NaN, inf or negative; clamped to 0", quiet)
+    E = irradiance_map(env.radiance)
+    models = list(shading.MODELS) if args.compare else [args.model]
+    results: dict[str, shading.Shaded] = {}
+    for model in models:
+        progress = None
+        if model == "reference":
+            progress = Progress("reference", int(bundle.coverage.sum()), enabled=False if quiet else None)
+        results[model] = shading.shade(bundle, env.radiance, model, rotation, args.albedo,
+                                       args.samples, args.seed, args.threads, E=E, progress=progress)
+        if progress is not None:
+            progress.close()
+        r = results[model]
+        extra = (f", {r.info['samples']} samples, noise {100 * r.info['noise']:.2f} %"
+                 if model == "reference" else "")
+        info(f"{model}: {r.info['seconds']:.3f} s{extra}", quiet)
+        if not args.no_store:
+            shading.store_shaded(bundle.path, env.sha256, rotation, model, r.rgb, r.info)
+    mask = shading.texel_geometry(bundle).mask if "reference" in results or args.model == "no-occlusion" \
+        else bundle.coverage
+    chosen = results[args.model]
+    output = {"bundle": str(bundle.path), "environment": str(args.env), "env_sha256": env.sha256,
+              "rotation_deg": shading.normalise_rotation(rotation), "albedo": args.albedo,
+              "models": {m: r.info for m, r in results.items()}}
+    if args.output:
+        exr, png = shading.write_shaded_outputs(args.output, chosen.rgb, chosen.info, mask)
+        info(f"wrote {exr} and {png}", quiet)
+        output["output"] = str(exr)
+    if not args.no_store:
+        info(f"stored in {bundle.path / shading.SHADED_DIR}", quiet)
+    if args.compare:
+        ref = results["reference"].rgb
+        rows = []
+        for model in ("vm", "no-occlusion"):
+            label = f"vm ({bundle.meta.get('weighting', '?')})" if model == "vm" else model
+            rows.append({"model": label, "bundle": str(bundle.path),
+                         **shading.compare_maps(results[model].rgb, ref, mask)})
+        for other in others:
+            rgb = shading.shade(other, env.radiance, "vm", rotation, args.albedo, E=E).rgb
+            if not args.no_store:
+                shading.store_shaded(other.path, env.sha256, rotation, "vm", rgb,
+                                     {"albedo": float(args.albedo), "weighting": other.meta.get("weighting")})
+            rows.append({"model": f"vm ({other.meta.get('weighting', '?')})", "bundle": str(other.path),
+                         **shading.compare_maps(rgb, ref, mask)})
+        output["comparison"] = {"reference_noise": results["reference"].info["noise"], "rows": rows}
+        if not quiet:
+            print(f"against the reference ({results['reference'].info['samples']} samples, noise "
+                  f"{100 * results['reference'].info['noise']:.2f} %) over {rows[0]['texels']} texels:")
+            print(f"  {'model':<18} {'rel. RMSE':>10} {'bias':>9}  bundle")
+            for row in rows:
+                print(f"  {row['model']:<18} {100 * row['rel_rmse']:9.2f} % {100 * row['bias']:+8.2f} %  {row['bundle']}")
+    if args.json:
+        print(json.dumps(output, indent=2, default=float))
+    return 0

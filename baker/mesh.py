@@ -1,0 +1,354 @@
+"""Load and validate a triangle mesh: one `Mesh` with positions, faces, unit shading normals
+and (when the file has them) UVs, from OBJ, PLY, STL, OFF or glTF/GLB (via trimesh).
+
+What happens to the input, in order:
+  1. trimesh loads the file with ``process=False`` (nothing merged, nothing reordered).  A
+     scene (glTF, multi-object OBJ) is flattened: every mesh instance of the scene graph with
+     its node transform applied (normals by the inverse transpose; winding flipped for a
+     mirroring transform).  UVs are kept only when every part has them.
+  2. Validation: missing file, unreadable file, unsupported extension, no faces, a point
+     cloud, NaN/inf vertices -> one-line `UserError` naming the file.
+  3. Welding: vertices that are exactly equal in every attribute the mesh carries (position,
+     UV when present, file normal when present) are merged, so STL triangle soups become
+     connected surfaces.  Vertices that differ in UV are never merged.
+  4. Degenerate faces (a repeated vertex index after welding, or zero area) are dropped and
+     counted; a mesh with nothing left is a `UserError`.
+  5. Normals: the file's vertex normals when it has them (trimesh caches them on load only
+     when the file holds them: OBJ ``vn``, PLY ``nx ny nz``, glTF ``NORMAL``); otherwise
+     angle-weighted smooth normals with a crease angle: each face corner averages the normals
+     of the faces around its vertex that lie within ``crease_angle`` of its own face, and a
+     vertex is split where its corners disagree (a cube stays flat, a sphere is smooth).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from .bundle import sha256_file
+from .errors import UserError
+
+SUPPORTED_EXTENSIONS = (".obj", ".ply", ".stl", ".off", ".gltf", ".glb")
+
+
+@dataclass
+class Mesh:
+    vertices: np.ndarray      # (n, 3) float64, object space, +Y up
+    faces: np.ndarray         # (m, 3) int64
+    normals: np.ndarray       # (n, 3) float64 unit vertex shading normals
+    uvs: np.ndarray | None    # (n, 2) float64, OpenGL convention (v up), or None
+    name: str
+    source_sha256: str        # sha256 of the input file's bytes
+    skipped_degenerate: int   # faces dropped as degenerate (zero area, repeated index)
+
+    @property
+    def face_normals(self) -> np.ndarray:
+        """(m, 3) unit geometric normals, counter-clockwise winding (zero for zero area)."""
+        return face_normals(self.vertices, self.faces)
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    tri = vertices[faces]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+
+
+def to_trimesh(mesh: Mesh) -> trimesh.Trimesh:
+    """The mesh as a trimesh.Trimesh (no processing), with its vertex normals and UVs."""
+    visual = None
+    if mesh.uvs is not None:
+        visual = trimesh.visual.TextureVisuals(uv=np.asarray(mesh.uvs, dtype=np.float64))
+    tm = trimesh.Trimesh(vertices=mesh.vertices, faces=mesh.faces,
+                         vertex_normals=mesh.normals, visual=visual, process=False)
+    return tm
+
+
+# ----------------------------------------------------------------------------------------
+# loading
+
+def _file_vertex_normals(tm: trimesh.Trimesh) -> np.ndarray | None:
+    """Vertex normals only when they came from the file (trimesh caches them at load time
+    then; asking `tm.vertex_normals` otherwise computes and caches its own)."""
+    try:
+        if "vertex_normals" not in tm._cache:
+            return None
+        n = np.asarray(tm._cache["vertex_normals"], dtype=np.float64)
+    except Exception:   # a trimesh without this private cache: treat as absent
+        return None
+    if n.shape != tm.vertices.shape:
+        return None
+    return n
+
+
+def _uvs_of(tm: trimesh.Trimesh) -> np.ndarray | None:
+    uv = getattr(tm.visual, "uv", None)
+    if uv is None:
+        return None
+    uv = np.asarray(uv, dtype=np.float64)
+    if uv.shape != (len(tm.vertices), 2):
+        return None
+    return uv
+
+
+def _parts(loaded, where: str) -> list[tuple[np.ndarray, np.ndarray, np.ndarray | None,
+                                           np.ndarray | None]]:
+    """(vertices, faces, file normals or None, uvs or None) for each mesh part, transformed."""
+    if isinstance(loaded, trimesh.Trimesh):
+        return [(np.asarray(loaded.vertices, dtype=np.float64),
+                 np.asarray(loaded.faces, dtype=np.int64),
+                 _file_vertex_normals(loaded), _uvs_of(loaded))]
+    if isinstance(loaded, trimesh.PointCloud):
+        raise UserError(f"{where}: is a point cloud ({len(loaded.vertices)} points, no faces); "
+                        "vismap needs a triangle mesh")
+    if isinstance(loaded, trimesh.Scene):
+        parts = []
+        points = 0
+        for node in loaded.graph.nodes_geometry:
+            transform, geom_name = loaded.graph[node]
+            geom = loaded.geometry.get(geom_name)
+            if isinstance(geom, trimesh.PointCloud):
+                points += len(geom.vertices)
+                continue
+            if not isinstance(geom, trimesh.Trimesh):
+                continue   # paths and other non-mesh geometry carry no surface
+            v = np.asarray(geom.vertices, dtype=np.float64)
+            f = np.asarray(geom.faces, dtype=np.int64)
+            n = _file_vertex_normals(geom)
+            uv = _uvs_of(geom)
+            T = np.asarray(transform, dtype=np.float64)
+            if not np.allclose(T, np.eye(4)):
+                v = v @ T[:3, :3].T + T[:3, 3]
+                if n is not None:
+                    n = n @ np.linalg.inv(T[:3, :3])     # (M^-T n) as row vectors
+                if np.linalg.det(T[:3, :3]) < 0:
+                    f = f[:, ::-1].copy()                # a mirror keeps faces facing out
+            parts.append((v, f, n, uv))
+        if not parts and points:
+            raise UserError(f"{where}: is a point cloud ({points} points, no faces); "
+                            "vismap needs a triangle mesh")
+        return parts
+    raise UserError(f"{where}: holds no triangle mesh (trimesh read a {type(loaded).__name__})")
+
+
+def load_mesh(path, crease_angle: float = 60.0) -> Mesh:
+    """Load, validate, weld and give normals to the mesh in `path` (see the module doc)."""
+    path = Path(path)
+    where = str(path)
+    if not path.exists():
+        raise UserError(f"{where}: no such file")
+    if path.is_dir():
+        raise UserError(f"{where}: is a folder, not a mesh file")
+    ext = path.suffix.lower()
+    if ext not in SUPPORTED_EXTENSIONS:
+        raise UserError(f"{where}: unsupported mesh format {ext or '(no extension)'!r}; "
+                        f"use one of {', '.join(SUPPORTED_EXTENSIONS)}")
+    if not os.access(path, os.R_OK):
+        raise UserError(f"{where}: cannot be read (permission denied)")
+    if path.stat().st_size == 0:
+        raise UserError(f"{where}: is empty (0 bytes)")
+    try:
+        loaded = trimesh.load(str(path), file_type=ext[1:], process=False)
+    except UserError:
+        raise
+    except Exception as exc:   # trimesh raises many types for corrupt files
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise UserError(f"{where}: cannot read it as {ext[1:].upper()} ({reason[:120]})") from None
+
+    parts = _parts(loaded, where)
+    parts = [p for p in parts if len(p[1])]
+    if not parts:
+        raise UserError(f"{where}: holds no faces (empty or not a triangle mesh)")
+
+    verts, faces, norms, uvs = [], [], [], []
+    offset = 0
+    for v, f, n, uv in parts:
+        verts.append(v)
+        faces.append(f + offset)
+        norms.append(n)
+        uvs.append(uv)
+        offset += len(v)
+    vertices = np.concatenate(verts)
+    faces_all = np.concatenate(faces).astype(np.int64)
+    file_normals = np.concatenate(norms) if all(n is not None for n in norms) else None
+    uv_all = np.concatenate(uvs) if all(u is not None for u in uvs) else None
+
+    if faces_all.ndim != 2 or faces_all.shape[1] != 3:
+        raise UserError(f"{where}: faces are not triangles")
+    if faces_all.min() < 0 or faces_all.max() >= len(vertices):
+        raise UserError(f"{where}: a face refers to a vertex that does not exist")
+    bad = ~np.isfinite(vertices).all(axis=1)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        raise UserError(f"{where}: {int(bad.sum())} vertices are NaN or infinite "
+                        f"(the first is vertex {first + 1})")
+    if uv_all is not None and not np.isfinite(uv_all).all():
+        uv_all = None   # unusable UVs: the atlas stage rebuilds them
+    if file_normals is not None:
+        length = np.linalg.norm(file_normals, axis=1)
+        if not np.isfinite(file_normals).all() or (length < 1e-12).any():
+            file_normals = None   # broken normals in the file: compute our own
+        else:
+            file_normals = file_normals / length[:, None]
+
+    vertices, faces_all, file_normals, uv_all = weld(vertices, faces_all, file_normals, uv_all)
+
+    keep = ~degenerate_faces(vertices, faces_all)
+    skipped = int((~keep).sum())
+    if not keep.any():
+        raise UserError(f"{where}: all {len(faces_all)} faces are degenerate "
+                        "(zero area or a repeated vertex)")
+    faces_all = faces_all[keep]
+    vertices, faces_all, file_normals, uv_all = _drop_unused(vertices, faces_all,
+                                                              file_normals, uv_all)
+
+    if file_normals is not None:
+        normals = file_normals
+    else:
+        vertices, faces_all, normals, uv_all = crease_normals(vertices, faces_all, uv_all,
+                                                               crease_angle)
+    return Mesh(vertices=np.ascontiguousarray(vertices, dtype=np.float64),
+                faces=np.ascontiguousarray(faces_all, dtype=np.int64),
+                normals=np.ascontiguousarray(normals, dtype=np.float64),
+                uvs=None if uv_all is None else np.ascontiguousarray(uv_all, dtype=np.float64),
+                name=path.stem, source_sha256=sha256_file(path), skipped_degenerate=skipped)
+
+
+# ----------------------------------------------------------------------------------------
+# processing
+
+def weld(vertices, faces, normals=None, uvs=None):
+    """Merge vertices exactly equal in position and in every attribute present."""
+    cols = [vertices]
+    if normals is not None:
+        cols.append(normals)
+    if uvs is not None:
+        cols.append(uvs)
+    first, inverse = _unique_rows(np.concatenate(cols, axis=1))
+    if len(first) == len(vertices):
+        return vertices, faces, normals, uvs
+    order = np.sort(first)                   # keep the file's vertex order
+    remap = np.empty(len(first), dtype=np.int64)
+    rank = np.empty(len(vertices), dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    remap[:] = rank[first]
+    new_index = remap[inverse]
+    return (vertices[order], new_index[faces],
+            None if normals is None else normals[order],
+            None if uvs is None else uvs[order])
+
+
+def degenerate_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(m,) bool: a repeated vertex index, or an area negligible against the mesh size."""
+    repeated = ((faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2])
+                | (faces[:, 0] == faces[:, 2]))
+    tri = vertices[faces]
+    double_area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    used = vertices[np.unique(faces)] if len(faces) else vertices
+    diag = float(np.linalg.norm(used.max(axis=0) - used.min(axis=0))) if len(used) else 0.0
+    tiny = double_area <= (1e-14 * diag * diag if diag > 0 else 0.0)
+    return repeated | tiny
+
+
+def _drop_unused(vertices, faces, normals, uvs):
+    used = np.zeros(len(vertices), dtype=bool)
+    used[faces.reshape(-1)] = True
+    if used.all():
+        return vertices, faces, normals, uvs
+    remap = np.cumsum(used) - 1
+    return (vertices[used], remap[faces], None if normals is None else normals[used],
+            None if uvs is None else uvs[used])
+
+
+def _corner_angles(tri: np.ndarray) -> np.ndarray:
+    """(m, 3) interior angle at each corner of each triangle."""
+    angles = np.empty(tri.shape[:2])
+    for k in range(3):   # three corners, not a loop over triangles
+        a = tri[:, (k + 1) % 3] - tri[:, k]
+        b = tri[:, (k + 2) % 3] - tri[:, k]
+        cosang = np.einsum("ij,ij->i", a, b) / np.maximum(
+            np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-300)
+        angles[:, k] = np.arccos(np.clip(cosang, -1.0, 1.0))
+    return angles
+
+
+def crease_normals(vertices, faces, uvs, crease_angle: float = 60.0):
+    """Angle-weighted smooth normals with a crease angle; vertices split where needed.
+
+    Corners of faces around one position (vertices at the same position count as one, so a
+    UV seam does not become a crease) average the normals of those faces whose normal lies
+    within `crease_angle` degrees of their own face's.  Returns (vertices, faces, normals,
+    uvs), with vertices duplicated where their corners' normals differ.
+    """
+    m = len(faces)
+    fn = face_normals(vertices, faces)
+    weights = _corner_angles(vertices[faces])                     # (m, 3)
+    _, pos_id = _unique_rows(vertices)
+    corner_pos = pos_id[faces].reshape(-1)                        # (3m,)
+    corner_face = np.repeat(np.arange(m), 3)
+    corner_w = weights.reshape(-1)
+
+    order = np.argsort(corner_pos, kind="stable")
+    sorted_pos = corner_pos[order]
+    starts = np.flatnonzero(np.r_[True, sorted_pos[1:] != sorted_pos[:-1]])
+    sizes = np.diff(np.r_[starts, len(order)])
+    cos_crease = np.cos(np.radians(float(crease_angle)))
+
+    acc = np.zeros((3 * m, 3))
+    # pairs (corner i, corner j) in the same position group, built in chunks of groups
+    group_of = np.repeat(np.arange(len(starts)), sizes)           # group of sorted corner
+    pair_counts = sizes[group_of]                                 # each corner pairs with its group
+    cum = np.cumsum(pair_counts)
+    chunk = 4_000_000
+    lo = 0
+    while lo < len(order):
+        base = cum[lo - 1] if lo else 0
+        hi = int(np.searchsorted(cum, base + chunk, side="right"))
+        hi = max(hi, lo + 1)
+        idx = np.arange(lo, hi)
+        counts = pair_counts[idx]
+        i_sorted = np.repeat(idx, counts)
+        within = np.arange(len(i_sorted)) - np.repeat(np.cumsum(counts) - counts, counts)
+        j_sorted = starts[group_of[i_sorted]] + within
+        ci, cj = order[i_sorted], order[j_sorted]
+        fi, fj = corner_face[ci], corner_face[cj]
+        ok = np.einsum("ij,ij->i", fn[fi], fn[fj]) >= cos_crease - 1e-12
+        ok |= fi == fj
+        contrib = fn[fj[ok]] * corner_w[cj[ok]][:, None]
+        _scatter_add(acc, ci[ok], contrib)
+        lo = hi
+
+    length = np.linalg.norm(acc, axis=1, keepdims=True)
+    corner_n = np.where(length > 1e-300, acc / np.maximum(length, 1e-300), fn[corner_face])
+    # one vertex per (original vertex, corner normal); quantise to merge equal normals
+    corner_v = faces.reshape(-1)
+    q = np.round(corner_n * 1e9).astype(np.int64)
+    first, inverse = _unique_rows(np.concatenate([corner_v[:, None], q], axis=1))
+    new_vertices = vertices[corner_v[first]]
+    new_normals = corner_n[first]
+    new_uvs = None if uvs is None else uvs[corner_v[first]]
+    new_faces = inverse.reshape(m, 3).astype(np.int64)
+    return new_vertices, new_faces, new_normals, new_uvs
+
+
+def _scatter_add(target: np.ndarray, index: np.ndarray, values: np.ndarray) -> None:
+    """target[index] += values with repeated indices, via bincount (much faster than add.at)."""
+    n = len(target)
+    for k in range(target.shape[1]):
+        target[:, k] += np.bincount(index, weights=values[:, k], minlength=n)
+
+
+def _unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(index of each distinct row's first occurrence, id of every row); rows equal bit for
+    bit are one (floats: -0.0 counts as 0.0).  Much faster than np.unique(axis=0)."""
+    rows = np.asarray(rows)
+    if rows.dtype.kind == "f":
+        rows = rows.astype(np.float64) + 0.0
+    rows = np.ascontiguousarray(rows)
+    void = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).reshape(-1)
+    _, first, inverse = np.unique(void, return_index=True, return_inverse=True)
+    return first, inverse.reshape(-1)
