@@ -56,15 +56,7 @@ def _overlap_count(uv: np.ndarray, faces: np.ndarray, R: int) -> int:
     inv_len = 1.0 / np.sqrt((D ** 2).sum(axis=2))
     counts = np.zeros(R * R, dtype=np.int32)
     lo, w, n = _candidate_pairs(P, R, np.arange(len(tris)), 0.0)
-    for start, stop in _pair_chunks(n, 1 << 21):
-        c = n[start:stop]
-        total = int(c.sum())
-        if total == 0:
-            continue
-        t = np.repeat(np.arange(start, stop), c)
-        k = np.arange(total) - np.repeat(np.cumsum(c) - c, c)
-        col = lo[t, 0] + k % w[t]
-        row = lo[t, 1] + k // w[t]
+    for t, col, row in _pair_chunks(lo, w, n, 1 << 21):
         rx = col[:, None] - A[t, :, 0]
         ry = row[:, None] - A[t, :, 1]
         dist = (D[t, :, 0] * ry - D[t, :, 1] * rx) * (sign[t][:, None] * inv_len[t])
@@ -167,8 +159,11 @@ def build_atlas(mesh: Mesh, resolution: int = 400, padding: int = 2) -> Mesh:
     if atlas_count != 1 or new_faces.shape != mesh.faces.shape:
         raise RuntimeError("xatlas did not produce a single atlas of the mesh's faces")
     texel = np.asarray(out["uv"], dtype=np.float64) * np.array([width, height])
-    size = max(width, height, R)
-    uvs = texel / size                      # uniform scale: square texels, padding kept
+    # one uniform scale (square texels): the atlas' larger side becomes the map's side, so
+    # its padding is at least `padding` of the map's texels whenever it fitted in R (xatlas
+    # was asked for R; the density retries above make it fit almost always)
+    uvs = texel / max(width, height, 1)
+    uvs = np.clip(uvs, 0.0, 1.0)
     vmapping = np.asarray(out["vmapping"], dtype=np.int64)
     return replace(mesh, vertices=mesh.vertices[vmapping], normals=mesh.normals[vmapping],
                    faces=new_faces, uvs=uvs)

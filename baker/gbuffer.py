@@ -26,7 +26,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .mesh import Mesh, face_normals
 
-_PAIR_CHUNK = 1 << 20          # (triangle, texel) candidate pairs processed at once
+_PAIR_CHUNK = 1 << 19          # (triangle, texel) candidate pairs processed at once
 _SUB = 4                       # coverage subsamples per axis
 _SUB_OFFSETS = (np.arange(_SUB) + 0.5) / _SUB - 0.5
 
@@ -63,29 +63,37 @@ def _candidate_pairs(P: np.ndarray, resolution: int, tri_ids: np.ndarray, pad: f
     """(triangle, row, col) for texels whose centre is within `pad` (Chebyshev) of the
     triangle's bounding box, for the triangles `tri_ids`; generated with np.repeat."""
     pts = P[tri_ids]                                             # (t, 3, 2)
-    lo = np.ceil(pts.min(axis=1) - pad).astype(np.int64)
-    hi = np.floor(pts.max(axis=1) + pad).astype(np.int64)
+    finite = np.nan_to_num(pts, nan=-1e9, posinf=1e9, neginf=-1e9)
+    lo = np.ceil(np.clip(finite.min(axis=1) - pad, -1, resolution)).astype(np.int64)
+    hi = np.floor(np.clip(finite.max(axis=1) + pad, -1, resolution)).astype(np.int64)
     lo = np.clip(lo, 0, resolution - 1)
     hi = np.clip(hi, -1, resolution - 1)
     w = np.maximum(hi[:, 0] - lo[:, 0] + 1, 0)
     h = np.maximum(hi[:, 1] - lo[:, 1] + 1, 0)
     # a box entirely outside the map clips to an empty range
-    outside = (pts.max(axis=1) + pad < 0).any(axis=1) | (pts.min(axis=1) - pad > resolution - 1).any(axis=1)
+    outside = ((pts.max(axis=1) + pad < 0).any(axis=1)
+               | (pts.min(axis=1) - pad > resolution - 1).any(axis=1)
+               | ~np.isfinite(pts).all(axis=(1, 2)))
     n = np.where(outside, 0, w * h)
     return lo, w, n
 
 
-def _pair_chunks(n: np.ndarray, limit: int):
-    """Split triangles into consecutive runs whose candidate-pair totals stay under `limit`."""
+def _pair_chunks(lo: np.ndarray, w: np.ndarray, n: np.ndarray, limit: int):
+    """Yield (triangle, col, row) arrays of at most `limit` candidate pairs each, in pair order
+    (triangles ascending; one large triangle may span several chunks), via np.repeat-like
+    index arithmetic, so memory is bounded whatever the triangle sizes."""
     cum = np.cumsum(n)
-    start = 0
-    total = len(n)
-    while start < total:
-        base = cum[start - 1] if start else 0
-        stop = int(np.searchsorted(cum, base + limit, side="right"))
-        stop = min(max(stop, start + 1), total)
-        yield start, stop
-        start = stop
+    total = int(cum[-1]) if len(cum) else 0
+    starts = cum - n
+    for p0 in range(0, total, limit):
+        p1 = min(p0 + limit, total)
+        t0 = int(np.searchsorted(cum, p0, side="right"))
+        t1 = int(np.searchsorted(cum, p1 - 1, side="right")) + 1
+        counts = np.minimum(cum[t0:t1], p1) - np.maximum(starts[t0:t1], p0)
+        tri = np.repeat(np.arange(t0, t1), counts)
+        k = np.arange(p0, p1) - starts[tri]
+        wt = w[tri]
+        yield tri, lo[tri, 0] + k % wt, lo[tri, 1] + k // wt
 
 
 def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
@@ -125,16 +133,7 @@ def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
     coverage = np.zeros(npix)
 
     lo, w, n = _candidate_pairs(P, R, np.arange(m), 1.0)
-    for start, stop in _pair_chunks(n, _PAIR_CHUNK):
-        counts = n[start:stop]
-        total = int(counts.sum())
-        if total == 0:
-            continue
-        tri = np.repeat(np.arange(start, stop), counts)       # ascending face order
-        k = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
-        wt = w[tri]
-        col = lo[tri, 0] + k % wt
-        row = lo[tri, 1] + k // wt
+    for tri, col, row in _pair_chunks(lo, w, n, _PAIR_CHUNK):   # ascending face order
         px = col.astype(np.float64)[:, None]
         py = row.astype(np.float64)[:, None]
         C = coef[tri]                                          # (pairs, 3, 4)
@@ -214,16 +213,18 @@ def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
     normal = np.zeros((npix, 3))
     geo = np.zeros((npix, 3))
     chart = np.full(npix, -1, dtype=np.int32)
-    idx = np.flatnonzero(valid)
-    if len(idx):
+    fn = face_normals(mesh.vertices, faces)
+    charts = chart_ids(mesh)
+    valid_idx = np.flatnonzero(valid)
+    for c0 in range(0, len(valid_idx), _PAIR_CHUNK):      # bounded memory at any resolution
+        idx = valid_idx[c0:c0 + _PAIR_CHUNK]
         f = face_of[idx]
         b = np.zeros((len(idx), 3))
         # inside: barycentrics of the centre itself
         ii = np.flatnonzero(has_inside[idx])
         if len(ii):
             p = idx[ii]
-            fi = f[ii]
-            c = coef[fi]
+            c = coef[f[ii]]
             lam = (c[..., 0] * (p % R)[:, None] + c[..., 1] * (p // R)[:, None] + c[..., 2])
             lam = np.maximum(lam, 0.0)
             b[ii] = lam / lam.sum(axis=1, keepdims=True)
@@ -237,12 +238,11 @@ def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
         corners = faces[f]                                        # (k, 3)
         position[idx] = np.einsum("kj,kjd->kd", b, mesh.vertices[corners])
         ns = np.einsum("kj,kjd->kd", b, mesh.normals[corners])
-        fn = face_normals(mesh.vertices, faces)
         length = np.linalg.norm(ns, axis=1, keepdims=True)
         ns = np.where(length > 1e-12, ns / np.maximum(length, 1e-300), fn[f])
         normal[idx] = ns
         geo[idx] = fn[f]
-        chart[idx] = chart_ids(mesh)[f]
+        chart[idx] = charts[f]
     face_of = np.where(valid, face_of, -1)
     return GBuffer(position=position.reshape(R, R, 3), normal=normal.reshape(R, R, 3),
                    geometric_normal=geo.reshape(R, R, 3), chart=chart.reshape(R, R),

@@ -143,7 +143,8 @@ def _exact_fft(src: np.ndarray, height: int, width: int, rotation: float,
         # Normalisation (see _exact_direct): Σ_p k Ω_p is the DC term, the same for every i.
         norm = gspec[:, :, 0].real @ omega
         out[j] = full[:, ::f, :] * (np.pi / norm)[:, None, None]
-    return out
+    # FFT round-off leaves ±1e-16·max where E is 0 (the dark side of a small light): E ≥ 0.
+    return np.maximum(out, 0.0)
 
 
 def exact_irradiance(radiance: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,

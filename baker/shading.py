@@ -51,7 +51,10 @@ INDEX_NAME = "index.json"
 INDEX_VERSION = 1
 ROTATION_DECIMALS = 3
 _BLOCK_TEXELS = 1024           # reference: texels per batch (fixed: results do not depend on threads)
-_MISMATCH_TOLERANCE = 0.005    # fraction of covered texels where re-rasterised coverage may differ
+# Fraction of covered texels where the re-rasterised coverage may differ from the bundle's: mesh.glb
+# stores float32 UVs, and xatlas puts chart edges exactly on texel boundaries, so conservative
+# coverage flips on ~1 % of the texels of a 128² atlas (fewer at higher resolution).
+_MISMATCH_TOLERANCE = 0.05
 
 
 # --- geometry ---------------------------------------------------------------------------------
@@ -91,7 +94,8 @@ def texel_geometry(bundle: Bundle) -> TexelGeometry:
     """Position, shading and geometric normals per texel (baker.gbuffer.rasterize), cached.
 
     Raises UserError when the re-rasterised coverage disagrees with the bundle's on more than
-    0.5 % of its texels (the mesh and the map do not belong together).
+    5 % of its texels (the mesh and the map do not belong together); `mask` is where both agree
+    that there is surface.
     """
     from .gbuffer import rasterize
 
@@ -155,6 +159,7 @@ class EnvironmentSampler:
     """
 
     radiance: np.ndarray     # (H, W, 3) float32
+    lit: np.ndarray          # (H·W,) bool, pixels with any radiance
     cdf: np.ndarray          # (H·W,) float64, last = 1
     pdf_omega: np.ndarray    # (H·W,) float64 solid-angle pdf of each pixel's directions
     cos_edges: np.ndarray    # (H + 1,) cos θ at the row edges
@@ -173,7 +178,8 @@ class EnvironmentSampler:
         cdf = np.cumsum(weight) / total
         cdf[-1] = 1.0
         edges = np.cos(np.pi * np.arange(h + 1) / h)
-        return cls(radiance, cdf, weight / total / omega, edges)
+        lit = radiance.reshape(-1, 3).max(axis=1) > 0.0
+        return cls(radiance, lit, cdf, weight / total / omega, edges)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -230,12 +236,17 @@ def _reference_block(occluder, sampler: EnvironmentSampler, position, normal, ge
     """One MIS estimate of ∫ L Vis max(0, N·ω) dω for m texels; returns ((m, 3), rays traced)."""
     m = len(position)
     rot_world = equirect.rotation_y(rotation)       # map frame -> world: ω = R_y(α) d
-    # Strategy 1: the environment.
-    d_env, pix_env = sampler.sample(rng.random((m, n_env)), rng.random((m, n_env)),
-                                    rng.random((m, n_env)))
+    # Strategy 1: the environment.  The pixel choice is stratified over the texel's n_env samples
+    # (sample k draws its CDF value in [k, k+1)/n_env): a sun holding 75 % of the power then gets
+    # 75 % of them, ±1, instead of a binomial count.  Each sample stays uniform: unbiased.
+    strata = np.arange(n_env)[None, :]
+    u_pix = (strata + rng.random((m, n_env))) / n_env
+    d_env, pix_env = sampler.sample(u_pix, rng.random((m, n_env)), rng.random((m, n_env)))
     w_env = d_env @ rot_world.T
-    # Strategy 2: cosine about N (pdf cos/π).
-    xi1, xi2 = rng.random((m, n_cos)), rng.random((m, n_cos))
+    # Strategy 2: cosine about N (pdf cos/π), Latin-hypercube stratified in (ξ1, ξ2).
+    strata = np.arange(n_cos)[None, :]
+    xi2 = (strata + rng.random((m, n_cos))) / n_cos
+    xi1 = (rng.permuted(np.broadcast_to(strata, (m, n_cos)), axis=1) + rng.random((m, n_cos))) / n_cos
     r = np.sqrt(xi2)
     t, b = _frames(normal)
     lx, ly, lz = r * np.cos(2.0 * np.pi * xi1), r * np.sin(2.0 * np.pi * xi1), np.sqrt(1.0 - xi2)
@@ -249,7 +260,7 @@ def _reference_block(occluder, sampler: EnvironmentSampler, position, normal, ge
     # Balance heuristic: f / (n_env p_env + n_cos p_cos), summed over all samples of both.
     denom = n_env * sampler.pdf_omega[pix] + n_cos * np.maximum(cos_n, 0.0) / np.pi
     radiance = sampler.radiance.reshape(-1, 3)[pix]                   # (m, n, 3)
-    live = (cos_n > 0.0) & (cos_g > 0.0) & (denom > 0.0) & (radiance.max(axis=-1) > 0.0)
+    live = (cos_n > 0.0) & (cos_g > 0.0) & (denom > 0.0) & sampler.lit[pix]
     weight = np.where(live, cos_n / np.where(denom > 0.0, denom, 1.0), 0.0)
     idx = np.flatnonzero(live)
     if len(idx):

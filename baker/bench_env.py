@@ -1,0 +1,116 @@
+"""Benchmark of the environment side (issue 3): SH9 projection, exact irradiance, the diffuse
+shaded map and the ray-traced reference, each with the seed's figure where it has one.
+
+`run(quick=False) -> list[dict]` prints a table and returns its rows; `vismap bench` calls it.
+Real data from ../shared/data is used when present (rooitou_park_1k.hdr: a sunny HDRI;
+leeperrysmith_head.glb: a head scan with UVs), else the procedural clear sky and the analytic
+sphere-over-plane scene.  The reference's bundle holds the mesh's real texel layout; its V and
+B are not needed for the reference (nor for timing the vm map).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def _best_of(fn, repeats: int) -> tuple[float, object]:
+    best, out = float("inf"), None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - start)
+    return best, out
+
+
+def _environment(quick: bool):
+    from .envmap import load_environment
+
+    path = SHARED_DATA / "rooitou_park_1k.hdr"
+    if path.is_file():
+        return load_environment(path).radiance, path.name
+    from scenes.environments import PROFILES
+
+    height = 256 if quick else 512
+    return PROFILES["clear-sky"](height), f"procedural clear-sky {2 * height}x{height}"
+
+
+def _bundle(folder: Path, resolution: int):
+    """A bundle with a real mesh's texel layout (V = 1, B = N: enough for timing)."""
+    from .bundle import read_bundle, write_bundle
+    from .gbuffer import rasterize
+    from .mesh import Mesh, load_mesh, to_trimesh
+
+    path = SHARED_DATA / "leeperrysmith_head.glb"
+    if path.is_file():
+        mesh, name = load_mesh(path), path.name
+    else:
+        from scenes.analytic import sphere_over_plane
+
+        tm = sphere_over_plane()
+        mesh = Mesh(np.asarray(tm.vertices, float), np.asarray(tm.faces), np.asarray(tm.vertex_normals, float),
+                    np.asarray(tm.visual.uv, float), "sphere_over_plane", "analytic", 0)
+        name = "sphere over plane"
+    g = rasterize(mesh, resolution)
+    bent = np.where(g.valid[..., None], g.normal, [0.0, 1.0, 0.0]).astype(np.float32)
+    meta = dict(resolution=resolution, rays=0, weighting="uniform", adaptive=False, seed=0,
+                texels=int(g.valid.sum()), rays_cast=0, seconds=0.0, rays_per_second=0.0,
+                total_seconds=0.0, mesh_sha256=mesh.source_sha256, uv_source="file")
+    out = write_bundle(folder / "bench.vm", to_trimesh(mesh), np.ones(g.valid.shape, np.float32),
+                       bent, g.valid, meta)
+    return read_bundle(out), name
+
+
+def run(quick: bool = False) -> list[dict]:
+    from . import shading
+    from .irradiance import irradiance_map, sh9_project
+
+    repeats = 1 if quick else 3
+    L, env_name = _environment(quick)
+    h, w = L.shape[:2]
+    rows: list[dict] = []
+
+    t, _ = _best_of(lambda: sh9_project(L), repeats)
+    rows.append({"task": f"SH9 projection, {w}x{h} ({env_name})", "seconds": t, "seed_seconds": None,
+                 "notes": "exact per-pixel basis integrals"})
+    t, E = _best_of(lambda: irradiance_map(L, (128, 64), 128), repeats)
+    rows.append({"task": "exact irradiance 128x64 (from 256x128)", "seconds": t, "seed_seconds": None,
+                 "notes": "FFT circular convolution, = matrix product"})
+
+    resolution = 100 if quick else 400
+    with tempfile.TemporaryDirectory(prefix="vismap-bench-") as tmp:
+        bundle, mesh_name = _bundle(Path(tmp), resolution)
+        texels = int(bundle.coverage.sum())
+        t, _ = _best_of(lambda: shading.shade_vm(bundle, E, 0.5), max(repeats, 5))
+        rows.append({"task": f"diffuse shaded map (vm) {resolution}x{resolution}", "seconds": t,
+                     "seed_seconds": 1.0, "notes": "seed: about 1 s per map (Pentium III)"})
+        shading.texel_geometry(bundle)   # rasterise once, outside the timings
+        t, _ = _best_of(lambda: shading.shade_no_occlusion(bundle, E, 0.5), repeats)
+        rows.append({"task": f"no-occlusion map {resolution}x{resolution}", "seconds": t,
+                     "seed_seconds": None, "notes": ""})
+        samples = 64 if quick else shading.DEFAULT_SAMPLES
+        start = time.perf_counter()
+        ref = shading.shade_reference(bundle, L, 0.5, samples=samples)
+        t = time.perf_counter() - start
+        rows.append({"task": f"reference {resolution}x{resolution}, {samples} samples ({mesh_name})",
+                     "seconds": t, "seed_seconds": None,
+                     "notes": f"noise {100 * ref.noise:.2f} % rel. RMS, {texels} texels, "
+                              f"{ref.rays / max(t, 1e-9) / 1e6:.1f} M rays/s",
+                     "noise": ref.noise, "rays": ref.rays})
+
+    print(f"{'environment benchmark':<58} {'seconds':>9} {'seed':>6}  notes")
+    for row in rows:
+        seed = f"{row['seed_seconds']:.0f} s" if row["seed_seconds"] else "—"
+        print(f"{row['task']:<58} {row['seconds']:9.4f} {seed:>6}  {row['notes']}")
+    return rows
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import sys
+
+    run(quick="--quick" in sys.argv)
