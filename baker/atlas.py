@@ -96,19 +96,25 @@ import sys, numpy as np, xatlas
 src, dst = sys.argv[1], sys.argv[2]
 d = np.load(src)
 res, padding = int(d["resolution"]), int(d["padding"])
+p, f = d["positions"], d["indices"]
+area = 0.5 * np.linalg.norm(np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]]), axis=1).sum()
+chart = xatlas.ChartOptions()
+# xatlas' time grows steeply with chart size (31 s for the 37k-triangle mask's 9 charts, 3 s
+# with charts capped at 1/32 of the surface): cap it, the gutter fill makes seams harmless
+chart.max_chart_area = float(area) / float(d["max_charts_area_fraction"])
 def generate(tpu, r):
     atlas = xatlas.Atlas()
-    atlas.add_mesh(d["positions"], d["indices"], d["normals"])
+    atlas.add_mesh(p, f, d["normals"])
     pack = xatlas.PackOptions()
     pack.resolution = r
     pack.padding = padding
     pack.bilinear = True
     pack.texels_per_unit = float(tpu)
-    atlas.generate(xatlas.ChartOptions(), pack)
+    atlas.generate(chart, pack)
     return atlas
 atlas = generate(0.0, res)
-# xatlas only approximates the requested resolution: lower the texel density until the
-# atlas fits, so its padding is `padding` texels of the bake's map as well
+# xatlas only approximates the requested resolution (10-50 % over): lower the texel density
+# until the atlas fits, so its padding is `padding` texels of the bake's map as well
 for _ in range(4):
     if atlas.atlas_count == 1 and max(atlas.width, atlas.height) <= res:
         break
@@ -135,7 +141,7 @@ def _run_xatlas(positions, indices, normals, resolution, padding):
         for jitter in _JITTERS:
             pos = (positions + jitter * diag * noise).astype(np.float32)
             np.savez(src, positions=pos, indices=indices, normals=normals,
-                     resolution=resolution, padding=padding)
+                     resolution=resolution, padding=padding, max_charts_area_fraction=32)
             proc = subprocess.run([sys.executable, "-c", _WORKER, str(src), str(dst)],
                                   capture_output=True, text=True)
             if proc.returncode == 0 and dst.exists():

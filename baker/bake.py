@@ -7,7 +7,7 @@ load (baker.mesh) → UVs (baker.atlas) → texel G-buffer (baker.gbuffer) → V
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -80,6 +80,9 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True)
     t_start = time.perf_counter()
     mesh = load_mesh(mesh_path, crease_angle=settings.crease_angle)
     mesh, uv_source = ensure_uvs(mesh, settings.uv, settings.resolution, settings.padding)
+    # mesh.glb stores float32: bake exactly what the bundle will hold, so that re-rasterising
+    # the bundle's mesh (baker.shading, the viewer's tests) finds the very same texels
+    mesh = replace(mesh, vertices=_f32(mesh.vertices), normals=_f32(mesh.normals), uvs=_f32(mesh.uvs))
     info(f"{mesh.name}: {len(mesh.faces)} triangles, UVs from {uv_source}"
          + (f", {mesh.skipped_degenerate} degenerate faces skipped" if mesh.skipped_degenerate else ""),
          quiet)
@@ -136,6 +139,10 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True)
     meta["total_seconds"] = round(time.perf_counter() - t_start, 4)
     return BakeResult(values[..., 0].astype(np.float32), bent.astype(np.float32), gbuf.valid,
                       rays.reshape(res, res), to_trimesh(mesh), meta)
+
+
+def _f32(a: np.ndarray) -> np.ndarray:
+    return np.asarray(a, dtype=np.float32).astype(np.float64)
 
 
 def _settings_record(settings: BakeSettings) -> dict:

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UserError
-from .images import read_image, write_exr, write_png
+from .images import current_umask, read_image, write_exr, write_png
 
 BUNDLE_VERSION = 1
 VISIBILITY_CHANNELS = ("visibility", "bent.x", "bent.y", "bent.z", "coverage")
@@ -119,6 +119,7 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
         raise ValueError("visibility, bent and coverage must be (R, R), (R, R, 3), (R, R)")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    os.chmod(tmp, 0o777 & ~current_umask())  # mkdtemp makes 0700; a bundle is an ordinary folder
     try:
         vmap = np.dstack([visibility, bent, coverage.astype(np.float32)]).astype(np.float32)
         write_exr(tmp / "visibility.exr", vmap, VISIBILITY_CHANNELS, {
@@ -132,6 +133,7 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
         _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png")
         meta = dict(meta, version=BUNDLE_VERSION, bundle_mesh_sha256=sha256_file(tmp / "mesh.glb"))
         (tmp / "bake.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+        os.chmod(tmp / "bake.json", 0o666 & ~current_umask())
         _replace_folder(tmp, out)
     finally:
         if tmp.exists():

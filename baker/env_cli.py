@@ -68,14 +68,15 @@ def register(subparsers) -> None:
                     "linear EXR and a PNG, and stores the map in <bundle>/shaded/ for the viewer.")
     s.add_argument("bundle", help="bake bundle folder")
     s.add_argument("env", help="environment (.hdr/.exr)")
-    s.add_argument("--model", choices=("vm", "no-occlusion", "reference"), default="vm")
+    s.add_argument("--model", choices=("vm", "no-occlusion", "reference"), default="vm",
+                   help="vm: (ρ/π)·V·E(B); no-occlusion: (ρ/π)·E(N); reference: ray-traced (ρ/π)∫L·Vis·cos")
     s.add_argument("--rotation", type=float, default=0.0, metavar="DEG",
                    help="environment rotation about +Y, degrees")
     s.add_argument("--albedo", type=float, default=0.8, help="diffuse albedo ρ (radiance = ρ/π · ...)")
     s.add_argument("-o", "--output", help="also write the map here (EXR, plus a PNG beside it)")
     s.add_argument("--samples", type=int, default=256, help="reference: samples per texel")
     s.add_argument("--seed", type=int, default=0, help="reference: random seed")
-    s.add_argument("--threads", type=int, default=None, help="reference: threads (default: all cores)")
+    s.add_argument("--threads", type=int, default=None, help="reference: threads (None: all cores)")
     s.add_argument("--mapping", choices=("equirect", "angular"), default="equirect",
                    help="the environment's mapping")
     s.add_argument("--compare", action="store_true",
@@ -208,13 +209,17 @@ def run_shade(args) -> int:
                                      {"albedo": float(args.albedo), "weighting": other.meta.get("weighting")})
             rows.append({"model": f"vm ({other.meta.get('weighting', '?')})", "bundle": str(other.path),
                          **shading.compare_maps(rgb, ref, mask)})
-        output["comparison"] = {"reference_noise": results["reference"].info["noise"], "rows": rows}
+        noise = results["reference"].info["noise"]
+        for row in rows:   # the reference's own noise adds in quadrature: take it out
+            row["rel_rmse_excess"] = float(np.sqrt(max(row["rel_rmse"] ** 2 - noise ** 2, 0.0)))
+        output["comparison"] = {"reference_noise": noise, "rows": rows}
         if not quiet:
             print(f"against the reference ({results['reference'].info['samples']} samples, noise "
                   f"{100 * results['reference'].info['noise']:.2f} %) over {rows[0]['texels']} texels:")
-            print(f"  {'model':<18} {'rel. RMSE':>10} {'bias':>9}  bundle")
+            print(f"  {'model':<18} {'rel. RMSE':>10} {'less noise':>11} {'bias':>9}  bundle")
             for row in rows:
-                print(f"  {row['model']:<18} {100 * row['rel_rmse']:9.2f} % {100 * row['bias']:+8.2f} %  {row['bundle']}")
+                print(f"  {row['model']:<18} {100 * row['rel_rmse']:8.2f} % {100 * row['rel_rmse_excess']:9.2f} % "
+                      f"{100 * row['bias']:+8.2f} %  {row['bundle']}")
     if args.json:
         print(json.dumps(output, indent=2, default=float))
     return 0

@@ -51,6 +51,7 @@ SH9_BASIS_DOC = ("real SH bands 0-2, order [1, y, z, x, xy, yz, 3z^2-1, xz, x^2-
 METHODS = ("exact", "sh9")
 DEFAULT_SIZE = (128, 64)
 DEFAULT_SOURCE_HEIGHT = 128
+REPORT_MAX_SOURCE_HEIGHT = 1024
 
 
 # --- resampling -------------------------------------------------------------------------------
@@ -63,17 +64,17 @@ def _overlap(edges_out: np.ndarray, edges_in: np.ndarray, antiderivative) -> np.
     return antiderivative(hi) - antiderivative(lo)
 
 
-def area_downsample(radiance: np.ndarray, height: int) -> np.ndarray:
+def area_downsample(radiance: np.ndarray, height: int, chunk_rows: int = 256) -> np.ndarray:
     """Solid-angle-weighted area average of an (H, W, C) equirect map to (height, 2·height, C).
 
     Each output pixel is the mean of L over its exact footprint on the sphere (source pixels
     cut where the grids do not align), so ∫ L dω is preserved exactly.  Any sizes; a source no
-    taller than `height` is returned unchanged (as float64).
+    taller than `height` is returned unchanged (as float64).  Works through the source in
+    bands of `chunk_rows` rows, so a large float32 map is never copied whole to float64.
     """
-    radiance = np.asarray(radiance, dtype=np.float64)
     h, w = radiance.shape[:2]
     if h <= height:
-        return radiance
+        return np.asarray(radiance, dtype=np.float64)
     width = 2 * height
     # Rows: measure sin θ dθ (antiderivative −cos θ); columns: measure dφ.
     rows = _overlap(np.pi * np.arange(height + 1) / height, np.pi * np.arange(h + 1) / h,
@@ -81,8 +82,12 @@ def area_downsample(radiance: np.ndarray, height: int) -> np.ndarray:
     cols = _overlap(np.arange(width + 1) / width, np.arange(w + 1) / w, lambda t: t)
     rows /= rows.sum(axis=1, keepdims=True)
     cols /= cols.sum(axis=1, keepdims=True)
-    out = np.einsum("ai,ijc->ajc", rows, radiance, optimize=True)
-    return np.einsum("bj,ajc->abc", cols, out, optimize=True)
+    out = np.zeros((height, width, radiance.shape[2]))
+    for i0 in range(0, h, chunk_rows):
+        band = np.asarray(radiance[i0:i0 + chunk_rows], dtype=np.float64)
+        band = np.einsum("bj,ijc->ibc", cols, band, optimize=True)     # columns first
+        out += np.einsum("ai,ibc->abc", rows[:, i0:i0 + chunk_rows], band, optimize=True)
+    return out
 
 
 # --- exact convolution ------------------------------------------------------------------------
@@ -152,7 +157,6 @@ def exact_irradiance(radiance: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
                      rotation: float = 0.0) -> np.ndarray:
     """Exact E (float64) at the pixel centres of a (size[1], size[0]) map; source_height None = full."""
     width, height = size
-    radiance = np.asarray(radiance, dtype=np.float64)
     sh = radiance.shape[0] if source_height is None else min(int(source_height), radiance.shape[0])
     src = area_downsample(radiance, sh)
     if src.shape[1] % width == 0:
@@ -232,10 +236,14 @@ def sh9_project(radiance: np.ndarray) -> np.ndarray:
 
     L_k = Σ_pixels L_p ∫_pixel Y_k dω: the exact projection of the piecewise-constant image.
     """
-    radiance = np.asarray(radiance, dtype=np.float64)
     h, w = radiance.shape[:2]
     rows, cols, terms = _sh9_pixel_integrals(h, w)
-    by_col = {name: np.einsum("hwc,w->hc", radiance, col, optimize=True) for name, col in cols.items()}
+    col_matrix = np.stack(list(cols.values()), axis=1)                  # (W, 6)
+    by_col_all = np.empty((h, col_matrix.shape[1], radiance.shape[2]))
+    for i0 in range(0, h, 256):                                         # bands: bounded memory
+        band = np.asarray(radiance[i0:i0 + 256], dtype=np.float64)
+        by_col_all[i0:i0 + 256] = np.einsum("hwc,wk->hkc", band, col_matrix, optimize=True)
+    by_col = {name: by_col_all[:, k] for k, name in enumerate(cols)}
     out = np.zeros((9, radiance.shape[2]))
     for k, parts in enumerate(terms):
         for coef, r, cname in parts:
@@ -310,7 +318,8 @@ def filtering_errors(radiance: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
                      source_height: int = DEFAULT_SOURCE_HEIGHT) -> dict:
     """Relative errors of SH9 and of the exact map against full-resolution quadrature.
 
-    The reference is the exact convolution over the full map at the pixel centres of a grid
+    The reference is the exact convolution over the full map (area-averaged to 1024 rows when
+    taller) at the pixel centres of a grid
     twice as fine as the output (so the exact map is judged through its bilinear lookup, as a
     shader sees it, not only at its own pixel centres).  Relative error of luminance; "mean":
     solid-angle weighted mean over the sphere; "dark_max": the maximum over the dark side, the
@@ -318,9 +327,11 @@ def filtering_errors(radiance: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
     """
     from .envmap import luminance
 
-    radiance = np.asarray(radiance, dtype=np.float64)
     width, height = size
-    h = radiance.shape[0]
+    h = min(radiance.shape[0], REPORT_MAX_SOURCE_HEIGHT)
+    if radiance.shape[0] > h:      # the reference is area-averaged to at most 1024 rows
+        radiance = area_downsample(radiance, h)
+    radiance = np.asarray(radiance, dtype=np.float64)
     fine_h = 2 * height
     if radiance.shape[1] % (2 * fine_h) == 0:
         fine_h, fine_w = fine_h, 2 * fine_h

@@ -139,6 +139,8 @@ def load_mesh(path, crease_angle: float = 60.0) -> Mesh:
     """Load, validate, weld and give normals to the mesh in `path` (see the module doc)."""
     path = Path(path)
     where = str(path)
+    if not (np.isfinite(crease_angle) and 0.0 <= float(crease_angle) <= 180.0):
+        raise UserError(f"crease angle must be between 0 and 180 degrees, not {crease_angle}")
     if not path.exists():
         raise UserError(f"{where}: no such file")
     if path.is_dir():

@@ -54,7 +54,7 @@ _BLOCK_TEXELS = 1024           # reference: texels per batch (fixed: results do 
 # Fraction of covered texels where the re-rasterised coverage may differ from the bundle's: mesh.glb
 # stores float32 UVs, and xatlas puts chart edges exactly on texel boundaries, so conservative
 # coverage flips on ~1 % of the texels of a 128² atlas (fewer at higher resolution).
-_MISMATCH_TOLERANCE = 0.05
+_MISMATCH_TOLERANCE = 0.001  # the bake rasterises the float32 mesh it stores: exact in practice
 
 
 # --- geometry ---------------------------------------------------------------------------------
@@ -94,7 +94,7 @@ def texel_geometry(bundle: Bundle) -> TexelGeometry:
     """Position, shading and geometric normals per texel (baker.gbuffer.rasterize), cached.
 
     Raises UserError when the re-rasterised coverage disagrees with the bundle's on more than
-    5 % of its texels (the mesh and the map do not belong together); `mask` is where both agree
+    0.1 % of its texels (the mesh and the map do not belong together); `mask` is where both agree
     that there is surface.
     """
     from .gbuffer import rasterize
@@ -188,7 +188,12 @@ class EnvironmentSampler:
     def sample(self, u_pixel: np.ndarray, u_phi: np.ndarray, u_cos: np.ndarray):
         """(directions (..., 3) in the map's frame, pixel index (...,)) from three uniforms."""
         h, w = self.shape
-        pix = np.minimum(np.searchsorted(self.cdf, u_pixel, side="right"), h * w - 1)
+        # Binary search of sorted keys is several times faster (cache); the result is the same.
+        flat = np.ravel(u_pixel)
+        order = np.argsort(flat)
+        pix = np.empty(flat.shape, dtype=np.int64)
+        pix[order] = np.searchsorted(self.cdf, flat[order], side="right")
+        pix = np.minimum(pix, h * w - 1).reshape(np.shape(u_pixel))
         row, col = np.divmod(pix, w)
         phi = 2.0 * np.pi * (col + u_phi) / w
         c0, c1 = self.cos_edges[row], self.cos_edges[row + 1]
@@ -198,9 +203,10 @@ class EnvironmentSampler:
         return d, pix
 
     def pixel_of(self, d: np.ndarray) -> np.ndarray:
-        """Index of the pixel containing each direction (..., 3) (same cells as `sample`)."""
+        """Index of the pixel containing each unit direction (..., 3) (same cells as `sample`)."""
         h, w = self.shape
-        u, v = equirect.uv_from_direction(d)
+        u = np.mod(np.arctan2(d[..., 0], -d[..., 2]) / (2.0 * np.pi), 1.0)   # equirect.uv_from_direction,
+        v = np.arccos(np.clip(d[..., 1], -1.0, 1.0)) / np.pi                  # for unit directions
         col = np.minimum((u * w).astype(np.int64), w - 1)
         row = np.minimum((v * h).astype(np.int64), h - 1)
         return row * w + col

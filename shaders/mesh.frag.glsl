@@ -1,0 +1,68 @@
+#version 330 core
+// Diffuse shading of the mesh; MODE (a #define) picks the model (DESIGN.md, "Shading models").
+// Output: linear radiance before exposure and tone map, alpha 1 (colour modes: the value).
+#include "common.glsl"
+
+#define MODE_VM 0
+#define MODE_AO 1
+#define MODE_NO_OCCLUSION 2
+#define MODE_REFERENCE 3
+#define MODE_SHADED 4
+#define MODE_VISIBILITY 5
+#define MODE_BENT 6
+#define MODE_FLAT 7
+
+#ifndef MODE
+#define MODE MODE_VM
+#endif
+
+uniform sampler2D vm_map;         // RGBA: V, B.xyz (object space); rows flipped to GL's v-up
+uniform sampler2D irradiance_map; // equirect E(n), unflipped (t = v)
+uniform sampler2D shaded_map;     // texture-space radiance from baker.shading
+uniform float albedo;
+uniform float env_angle;          // alpha, radians
+uniform float shaded_scale;       // factor applied to shaded_map (albedo when it is stored for rho = 1)
+uniform vec3 flat_light;
+
+in vec3 v_normal;
+in vec2 v_uv;
+
+layout(location = 0) out vec4 out_radiance;
+#ifdef GBUFFER
+layout(location = 1) out vec4 out_uv;
+layout(location = 2) out vec4 out_normal;
+#endif
+
+// V and re-normalised B from the (mip-mapped, filtered) VM; B = N where filtering cancels it.
+vec4 visibility_and_bent(vec3 n) {
+    vec4 t = texture(vm_map, v_uv);
+    float len = length(t.yzw);
+    vec3 b = len > 1e-6 ? t.yzw / len : n;
+    return vec4(t.x, b);
+}
+
+void main() {
+    vec3 n = normalize(v_normal);
+    vec3 c;
+#if MODE == MODE_VM
+    vec4 vb = visibility_and_bent(n);
+    c = (albedo / PI) * vb.x * equirect_lookup(irradiance_map, env_dir(vb.yzw, env_angle));
+#elif MODE == MODE_AO
+    c = vec3(albedo * texture(vm_map, v_uv).x);
+#elif MODE == MODE_NO_OCCLUSION
+    c = (albedo / PI) * equirect_lookup(irradiance_map, env_dir(n, env_angle));
+#elif MODE == MODE_REFERENCE || MODE == MODE_SHADED
+    c = shaded_scale * texture(shaded_map, v_uv).rgb;
+#elif MODE == MODE_VISIBILITY
+    c = vec3(texture(vm_map, v_uv).x);
+#elif MODE == MODE_BENT
+    c = 0.5 * visibility_and_bent(n).yzw + 0.5;
+#elif MODE == MODE_FLAT
+    c = vec3(albedo * (0.1 + 0.9 * max(dot(n, flat_light), 0.0)));
+#endif
+    out_radiance = vec4(c, 1.0);
+#ifdef GBUFFER
+    out_uv = vec4(v_uv, 0.0, 1.0);
+    out_normal = vec4(n, 1.0);
+#endif
+}

@@ -1,0 +1,17 @@
+#version 330 core
+// The mesh in object space = world space (the model matrix is identity: the environment turns).
+
+uniform mat4 view_projection;
+
+in vec3 in_position;
+in vec3 in_normal;
+in vec2 in_uv;
+
+out vec3 v_normal;
+out vec2 v_uv;
+
+void main() {
+    v_normal = in_normal;
+    v_uv = in_uv;
+    gl_Position = view_projection * vec4(in_position, 1.0);
+}

@@ -1,0 +1,184 @@
+"""`vismap view` and `vismap demo` through viewer.cli.main: files written, bad input → one line, exit 2."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from baker.images import read_image, write_exr
+from viewer import synthetic
+from viewer.cli import main
+
+pytestmark = pytest.mark.gl
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _needs_egl():
+    moderngl = pytest.importorskip("moderngl")
+    try:
+        moderngl.create_standalone_context(backend="egl", require=330).release()
+    except Exception as exc:
+        pytest.skip(f"no headless OpenGL 3.3 through EGL: {exc}")
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("view")
+    bundle = synthetic.write_synthetic_bundle(tmp / "sheet.vm", mesh=synthetic.wavy_sheet(24), resolution=32)
+    env = tmp / "sky.exr"
+    write_exr(env, synthetic.sky(16))
+    return {"bundle": str(bundle), "env": str(env), "tmp": tmp}
+
+
+def view(files, *extra):
+    return main(["view", files["bundle"], "--env", files["env"], "--size", "64x48", "--msaa", "0", *extra])
+
+
+def test_png_screenshot(files, tmp_path):
+    out = tmp_path / "shot.png"
+    assert view(files, "--headless", "--screenshot", str(out), "--eye", "0.5,0.4,3", "--fov", "45") == 0
+    pixels, _ = read_image(out)
+    assert pixels.shape == (48, 64, 3)
+    assert pixels.std() > 0.02
+
+
+def test_exr_screenshot_is_linear_with_mesh_alpha(files, tmp_path):
+    out = tmp_path / "shot.exr"
+    assert view(files, "--screenshot", str(out), "--exposure", "3", "--mode", "ao", "--albedo", "0.5") == 0
+    pixels, attrs = read_image(out)
+    assert pixels.shape == (48, 64, 4)
+    alpha = pixels[..., 3]
+    assert set(np.unique(alpha)) == {0.0, 1.0}
+    on = alpha == 1
+    vis = np.asarray(synthetic.smooth_vm(32)[0])
+    # ao = rho·V, no exposure, no tone map
+    assert 0.5 * vis.min() - 1e-3 <= pixels[on, 0].min() and pixels[on, 0].max() <= 0.5 * vis.max() + 1e-3
+    assert attrs.get("vismap:mode") == "ao"
+
+
+def test_white_environment_when_env_omitted(files, tmp_path):
+    out = tmp_path / "white.exr"
+    assert main(["view", files["bundle"], "--size", "32x32", "--screenshot", str(out), "--msaa", "0"]) == 0
+    pixels, _ = read_image(out)
+    np.testing.assert_allclose(pixels[pixels[..., 3] == 0, :3], 1.0, rtol=1e-6)  # L = 1 behind
+
+
+def test_gif_turntable(files, tmp_path):
+    from PIL import Image
+
+    out = tmp_path / "turn.gif"
+    assert view(files, "--turntable", str(out), "--frames", "4") == 0
+    with Image.open(out) as gif:
+        assert gif.n_frames == 4
+        frames = []
+        for k in range(4):
+            gif.seek(k)
+            frames.append(np.asarray(gif.convert("RGB"), dtype=int))
+    assert np.abs(frames[0] - frames[2]).max() > 10  # the environment turned
+
+
+def test_mp4_without_ffmpeg_is_a_clear_error(files, tmp_path, capsys, monkeypatch):
+    from viewer import headless
+
+    monkeypatch.setattr(headless, "_ffmpeg", lambda: None)
+    assert view(files, "--turntable", str(tmp_path / "t.mp4")) == 2
+    assert "ffmpeg" in capsys.readouterr().err
+
+
+def broken_bundle(files):
+    broken = files["tmp"] / "broken.vm"
+    if not broken.exists():
+        shutil.copytree(files["bundle"], broken)
+        (broken / "bake.json").write_text("{not json")
+    return str(broken)
+
+
+BAD = {
+    "missing bundle": (lambda f: ["view", str(f["tmp"] / "nope.vm"), "--screenshot", "x.png"], "no such bundle"),
+    "broken bundle": (lambda f: ["view", broken_bundle(f), "--screenshot", "x.png"], "bake.json"),
+    "unknown mode": (lambda f: ["view", f["bundle"], "--mode", "phong", "--screenshot", "x.png"], "unknown mode"),
+    "zero size": (lambda f: ["view", f["bundle"], "--size", "0x48", "--screenshot", "x.png"], "--size"),
+    "bad size": (lambda f: ["view", f["bundle"], "--size", "big", "--screenshot", "x.png"], "--size"),
+    "huge size": (lambda f: ["view", f["bundle"], "--size", "100000x48", "--screenshot", "x.png"], "limit"),
+    "unknown format": (lambda f: ["view", f["bundle"], "--screenshot", "x.jpg"], "unknown screenshot format"),
+    "unknown turntable": (lambda f: ["view", f["bundle"], "--turntable", "x.avi"], "unknown turntable format"),
+    "malformed eye": (lambda f: ["view", f["bundle"], "--eye", "1,2", "--screenshot", "x.png"], "--eye"),
+    "eye on target": (lambda f: ["view", f["bundle"], "--eye", "0,0,0", "--target", "0,0,0",
+                                 "--screenshot", "x.png"], "same point"),
+    "unknown tonemap": (lambda f: ["view", f["bundle"], "--tonemap", "filmic", "--screenshot", "x.png"], "tone map"),
+    "headless, no output": (lambda f: ["view", f["bundle"], "--headless"], "--headless needs"),
+    "missing env": (lambda f: ["view", f["bundle"], "--env", str(f["tmp"] / "none.hdr"), "--screenshot", "x.png"],
+                    "no such file"),
+    "reference without map": (lambda f: ["view", f["bundle"], "--env", f["env"], "--mode", "reference",
+                                         "--screenshot", "x.png"], "reference"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_input_one_line_exit_2(files, case, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    argv, needle = BAD[case]
+    assert main(argv(files)) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("vismap view: error:") and needle in err
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_reference_mode_uses_the_stored_map_and_lists_others(files, tmp_path, capsys):
+    shading = pytest.importorskip("baker.shading", reason="baker.shading (the shaded-map store) not there yet")
+    from baker.bundle import sha256_file
+
+    bundle = tmp_path / "with-maps.vm"
+    shutil.copytree(files["bundle"], bundle)
+    sha = sha256_file(files["env"])
+    stored = np.full((32, 32, 3), 0.25, np.float32)
+    shading.store_shaded(bundle, sha, 30.0, "reference", stored, {"albedo": 0.5}, png=False)
+    out = tmp_path / "ref.exr"
+    argv = ["view", str(bundle), "--env", files["env"], "--size", "64x48", "--msaa", "0",
+            "--mode", "reference", "--env-rotation", "30", "--albedo", "1.0", "--screenshot", str(out)]
+    assert main(argv) == 0
+    pixels, _ = read_image(out)
+    on = pixels[..., 3] == 1
+    assert on.sum() > 300
+    np.testing.assert_allclose(pixels[on, :3], 0.5, rtol=1e-5)  # rescaled from albedo 0.5 to 1
+    argv[argv.index("30")] = "31"
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "stored: reference" in err and "rot 30" in err
+    assert main(argv[:argv.index("--mode")] + ["--mode", "shaded", "--screenshot", str(out)]) == 2
+
+
+def test_demo_headless_writes_screenshots_and_turntable(files, tmp_path, monkeypatch, capsys):
+    from viewer import view_cli
+
+    monkeypatch.setattr(view_cli, "demo_bundle", lambda quiet=False: __import__("pathlib").Path(files["bundle"]))
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    out = tmp_path / "demo-out"
+    assert main(["demo", "-o", str(out), "--size", "48x36", "--frames", "3", "--environment", "overcast"]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted([f"{m}.png" for m in view_cli.DEMO_MODES] + ["vm.exr", "turntable.gif"])
+    assert "turntable.gif" in capsys.readouterr().out
+
+
+def test_view_without_display_suggests_headless(files, monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["view", files["bundle"]]) == 2
+    err = capsys.readouterr().err
+    assert "--headless" in err and len(err.strip().splitlines()) == 1
+
+
+def test_missing_egl_names_the_system_packages(files, monkeypatch, capsys, tmp_path):
+    import moderngl
+
+    def no_egl(*args, **kwargs):
+        raise Exception("libEGL.so.1: cannot open shared object file")
+
+    monkeypatch.setattr(moderngl, "create_standalone_context", no_egl)
+    assert view(files, "--screenshot", str(tmp_path / "x.png")) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "libegl1" in err and "libgl1-mesa-dri" in err

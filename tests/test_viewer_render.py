@@ -1,0 +1,298 @@
+"""The viewer's frames (headless EGL, llvmpipe) against the same models evaluated in numpy.
+
+The mesh shader's GBUFFER variant writes the interpolated uv and normal of every pixel to two
+more attachments; numpy then evaluates each mode (viewer.model, on baker.equirect) at a few
+hundred of those pixels and the frame must agree: linear radiance to a small relative error,
+the display image within two 8-bit steps.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from baker import equirect
+from baker.irradiance import irradiance_map
+from viewer import model, synthetic
+from viewer.camera import Camera, default_camera
+from viewer.headless import HeadlessViewer, white_environment
+from viewer.renderer import SceneData, ViewSettings
+
+pytestmark = pytest.mark.gl
+SIZE = (96, 96)
+CAMERA = Camera(eye=(0.8, 0.6, 2.8), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov_y=50.0,
+                near=1.0, far=5.0)
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    moderngl = pytest.importorskip("moderngl")
+    try:
+        c = moderngl.create_standalone_context(backend="egl", require=330)
+    except Exception as exc:
+        pytest.skip(f"no headless OpenGL 3.3 through EGL: {exc}")
+    yield c
+    c.release()
+
+
+@pytest.fixture(autouse=True)
+def _gl_errors(ctx):
+    assert ctx.error == "GL_NO_ERROR"
+    yield
+    assert ctx.error == "GL_NO_ERROR"
+
+
+def scene_data(env: np.ndarray | None = None, vm=None, mesh=None) -> SceneData:
+    mesh = synthetic.wavy_sheet(32) if mesh is None else mesh
+    vis, bent = synthetic.smooth_vm(64) if vm is None else vm
+    if env is None:
+        env, irr = white_environment()
+    else:
+        irr = irradiance_map(env)
+    res = vis.shape[0]
+    uv = synthetic.texel_uv(res)
+    shaded = {"reference": np.dstack([0.2 + 0.5 * uv[..., 0], 0.3 + 0.2 * uv[..., 1], 0.4 * np.ones_like(vis)]),
+              "shaded": np.dstack([0.6 * vis, 0.5 * vis, 0.3 + 0.1 * uv[..., 0]])}
+    return SceneData(vertices=np.asarray(mesh.vertices, np.float32), normals=np.asarray(mesh.vertex_normals, np.float32),
+                     uv=np.asarray(mesh.visual.uv, np.float32), faces=np.asarray(mesh.faces, np.uint32),
+                     vm=np.dstack([vis, bent]).astype(np.float32), environment=env, irradiance=irr,
+                     shaded={k: v.astype(np.float32) for k, v in shaded.items()})
+
+
+@pytest.fixture(scope="module")
+def sky():
+    return synthetic.sky(32)
+
+
+@pytest.fixture(scope="module")
+def gviewer(ctx, sky):
+    v = HeadlessViewer(scene_data(sky), size=SIZE, gbuffer=True, ctx=ctx)
+    yield v
+    v.release()
+
+
+def pixel_rays(camera: Camera, size) -> np.ndarray:
+    """(H, W, 3) world directions through pixel centres, row 0 at the top."""
+    w, h = size
+    proj, view = camera.projection(w / h), camera.view()
+    x = ((np.arange(w) + 0.5) / w) * 2 - 1
+    y = 1 - ((np.arange(h) + 0.5) / h) * 2
+    xx, yy = np.meshgrid(x, y)
+    d_eye = np.stack([xx / proj[0, 0], yy / proj[1, 1], -np.ones_like(xx)], -1)
+    return d_eye @ view[:3, :3]  # R^T d for each row vector
+
+
+def model_frame(viewer: HeadlessViewer, settings: ViewSettings, rows, cols):
+    """numpy radiance (n, 3) of settings.mode at the chosen pixels, from the G-buffer."""
+    uv, normal = viewer.target.read_gbuffer()
+    uv, normal = uv[rows, cols].astype(np.float64), normal[rows, cols].astype(np.float64)
+    vm = viewer.scene.vm
+    v = model.bilinear_texture(vm[..., 0], uv)
+    b = model.bilinear_texture(vm[..., 1:4], uv)
+    shaded = None
+    if settings.mode in ("reference", "shaded"):
+        shaded = model.bilinear_texture(viewer.scene.shaded[settings.mode], uv)
+    return model.shade(settings.mode, v, b, normal, viewer.scene.irradiance.astype(np.float64),
+                       math.radians(settings.env_rotation), settings.albedo, shaded)
+
+
+def mesh_pixels(alpha: np.ndarray, n: int = 300, seed: int = 7):
+    rows, cols = np.nonzero(alpha > 0.5)
+    assert len(rows) > 2000, "the mesh should cover a good part of the frame"
+    pick = np.random.default_rng(seed).choice(len(rows), size=min(n, len(rows)), replace=False)
+    return rows[pick], cols[pick]
+
+
+@pytest.mark.parametrize("mode", model.MODES)
+@pytest.mark.parametrize("rotation", [0.0, 137.0])
+def test_modes_match_numpy(gviewer, mode, rotation):
+    settings = ViewSettings(mode=mode, env_rotation=rotation, albedo=0.7, exposure=0.5, mipmaps=False)
+    linear = gviewer.linear(CAMERA, settings)
+    rows, cols = mesh_pixels(linear[..., 3])
+    expected = model_frame(gviewer, settings, rows, cols)
+    got = linear[rows, cols, :3]
+    np.testing.assert_allclose(got, expected, rtol=3e-3, atol=1e-3)
+    # the display image: exposure, tone map, sRGB (colour modes: values as they are)
+    gviewer.renderer.display(gviewer.target, settings)
+    shown = gviewer.target.read_display()[rows, cols].astype(int)
+    if mode in model.COLOUR_MODES:
+        want = np.round(np.clip(expected, 0, 1) * 255)
+    else:
+        want = np.round(model.display(expected, settings.exposure, settings.tonemap) * 255)
+    assert np.abs(shown - want).max() <= 2
+
+
+@pytest.mark.parametrize("tonemap", ["aces", "reinhard", "none"])
+def test_background_is_the_rotated_environment(gviewer, sky, tonemap):
+    settings = ViewSettings(mode="vm", env_rotation=63.0, exposure=-0.5, tonemap=tonemap)
+    linear = gviewer.linear(CAMERA, settings)
+    rows, cols = np.nonzero(linear[..., 3] == 0.0)
+    assert len(rows) > 500
+    d = pixel_rays(CAMERA, SIZE)[rows, cols]
+    expected = equirect.sample_bilinear(sky.astype(np.float64),
+                                        equirect.environment_lookup_direction(d, math.radians(63.0)))
+    np.testing.assert_allclose(linear[rows, cols, :3], expected, rtol=2e-3, atol=1e-3)
+    gviewer.renderer.display(gviewer.target, settings)
+    shown = gviewer.target.read_display()[rows, cols].astype(int)
+    want = np.round(model.display(expected, settings.exposure, tonemap) * 255)
+    assert np.abs(shown - want).max() <= 2
+
+
+def test_no_background_is_transparent_black(gviewer):
+    linear = gviewer.linear(CAMERA, ViewSettings(background=False))
+    off = linear[..., 3] == 0
+    assert off.any() and (linear[off] == 0).all()
+    assert set(np.unique(linear[..., 3])) <= {0.0, 1.0}
+
+
+@pytest.fixture(scope="module")
+def viewer(ctx, sky):
+    v = HeadlessViewer(scene_data(sky), size=SIZE, ctx=ctx)
+    yield v
+    v.release()
+
+
+def test_full_turn_returns_the_same_frame(viewer):
+    a = viewer.image(CAMERA, ViewSettings(env_rotation=25.0))
+    b = viewer.image(CAMERA, ViewSettings(env_rotation=25.0 + 360.0))
+    assert np.abs(a.astype(int) - b.astype(int)).max() <= 1
+    c = viewer.image(CAMERA, ViewSettings(env_rotation=25.0 + 90.0))
+    assert np.abs(a.astype(int) - c.astype(int)).max() > 10  # rotation does change the frame
+
+
+def test_quarter_turn_equals_rotated_environment(ctx, viewer, sky):
+    # L_rot(d) = L(R_y(-90°) d); R_y(-α) moves φ to φ + α, so column i of the rotated map is
+    # column i + W/4 of the original: np.roll(L, -W/4, axis=1).
+    rolled = np.roll(sky, -sky.shape[1] // 4, axis=1)
+    other = HeadlessViewer(scene_data(rolled), size=SIZE, ctx=ctx)
+    try:
+        for mode in ("vm", "no-occlusion"):
+            a = viewer.linear(CAMERA, ViewSettings(mode=mode, env_rotation=90.0))
+            b = other.linear(CAMERA, ViewSettings(mode=mode, env_rotation=0.0))
+            np.testing.assert_allclose(a, b, rtol=2e-3, atol=2e-4)
+    finally:
+        other.release()
+
+
+def test_ao_equals_vm_under_white(ctx):
+    white = HeadlessViewer(scene_data(None), size=SIZE, ctx=ctx)
+    try:
+        for albedo in (0.5, 1.0):
+            vm = white.linear(CAMERA, ViewSettings(mode="vm", albedo=albedo, env_rotation=40.0))
+            ao = white.linear(CAMERA, ViewSettings(mode="ao", albedo=albedo))
+            assert (vm[..., 3] > 0.5).sum() > 2000
+            np.testing.assert_allclose(vm, ao, rtol=1e-5, atol=1e-6)
+    finally:
+        white.release()
+
+
+def test_msaa_frame_matches_single_sample_inside(ctx, sky):
+    v = HeadlessViewer(scene_data(sky), size=SIZE, samples=4, ctx=ctx)
+    try:
+        ms = v.linear(CAMERA, ViewSettings(mipmaps=False))
+    finally:
+        v.release()
+    single = HeadlessViewer(scene_data(sky), size=SIZE, ctx=ctx)
+    try:
+        one = single.linear(CAMERA, ViewSettings(mipmaps=False))
+    finally:
+        single.release()
+    edge = (ms[..., 3] > 0) & (ms[..., 3] < 1)
+    assert edge.sum() > 20  # silhouette pixels are blended
+    inside = (ms[..., 3] == 1) & (one[..., 3] == 1)
+    np.testing.assert_allclose(ms[inside], one[inside], rtol=0.02, atol=0.01)
+
+
+# -- mipmaps -----------------------------------------------------------------------------------
+def facing_quad(split: bool = False):
+    """A unit square facing +Z; split=True: two charts (left/right halves) apart in UV."""
+    import trimesh
+
+    if not split:
+        v = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
+        uv = (v[:, :2] + 1) / 2
+        f = [[0, 1, 2], [0, 2, 3]]
+    else:  # left half -> u in [0.04, 0.46], right half -> u in [0.54, 0.96]; seam at x = 0
+        v = np.array([[-1, -1, 0], [0, -1, 0], [0, 1, 0], [-1, 1, 0],
+                      [0, -1, 0], [1, -1, 0], [1, 1, 0], [0, 1, 0]], float)
+        uv = np.array([[0.04, 0.04], [0.46, 0.04], [0.46, 0.96], [0.04, 0.96],
+                       [0.54, 0.04], [0.96, 0.04], [0.96, 0.96], [0.54, 0.96]])
+        f = [[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]]
+    mesh = trimesh.Trimesh(vertices=v, faces=f, process=False, visual=trimesh.visual.TextureVisuals(uv=uv))
+    mesh.vertex_normals
+    return mesh
+
+
+FRONT = Camera(eye=(0.0, 0.0, 3.0), target=(0.0, 0.0, 0.0), fov_y=40.0, near=1.0, far=5.0)
+
+
+def box_down(img: np.ndarray, f: int) -> np.ndarray:
+    h, w = img.shape[:2]
+    return img.reshape(h // f, f, w // f, f, -1).mean(axis=(1, 3))
+
+
+def test_mipmaps_remove_aliasing_of_a_minified_checkerboard(ctx):
+    r = 256
+    checker = ((np.arange(r)[:, None] + np.arange(r)[None, :]) % 2).astype(np.float32)
+    bent = np.zeros((r, r, 3), np.float32)
+    bent[..., 2] = 1.0
+    data = scene_data(None, vm=(checker, bent), mesh=facing_quad())
+    settings = ViewSettings(mode="ao", albedo=1.0, background=False)
+    small = HeadlessViewer(data, size=(48, 48), ctx=ctx)
+    big = HeadlessViewer(data, size=(48 * 8, 48 * 8), ctx=ctx)
+    try:
+        mip = small.linear(FRONT, settings)
+        raw = small.linear(FRONT, settings.but(mipmaps=False))
+        ref = box_down(big.linear(FRONT, settings.but(mipmaps=False)), 8)  # supersampled
+    finally:
+        small.release()
+        big.release()
+    inside = (ref[..., 3] > 0.999) & (mip[..., 3] == 1)
+    assert inside.sum() > 400
+    err_mip = np.abs(mip[..., 0] - ref[..., 0])[inside]
+    err_raw = np.abs(raw[..., 0] - ref[..., 0])[inside]
+    assert np.abs(ref[..., 0][inside] - 0.5).max() < 0.05   # the reference is the average, 1/2
+    assert err_mip.max() < 0.06
+    assert err_raw.mean() > 5 * err_mip.mean()               # without mipmaps: aliasing
+
+
+def test_no_background_bleeding_at_chart_seams(ctx):
+    from baker.filtering import pull_push_fill
+
+    r = 128
+    uv = synthetic.texel_uv(r)
+    u = uv[..., 0]
+    valid = ((u > 0.04) & (u < 0.46)) | ((u > 0.54) & (u < 0.96))
+    valid &= (uv[..., 1] > 0.04) & (uv[..., 1] < 0.96)
+    vis = np.where(valid, 1.0, 0.0).astype(np.float32)  # chart texels 1, background 0
+    bent = np.zeros((r, r, 3), np.float32)
+    bent[..., 2] = 1.0
+    filled = pull_push_fill(vis[..., None], valid)[..., 0].astype(np.float32)
+    settings = ViewSettings(mode="ao", albedo=1.0, background=False)
+    results = {}
+    for name, v in (("filled", filled), ("unfilled", vis)):
+        viewer = HeadlessViewer(scene_data(None, vm=(v, bent), mesh=facing_quad(split=True)),
+                                size=(32, 32), ctx=ctx)
+        try:
+            results[name] = viewer.linear(FRONT, settings)
+        finally:
+            viewer.release()
+    on = results["filled"][..., 3] == 1
+    assert on.sum() > 200
+    assert results["filled"][..., 0][on].min() > 0.98         # the seam and border stay lit
+    assert results["unfilled"][..., 0][on].min() < 0.9        # the test sees bleeding when present
+
+
+def test_default_camera_frames_the_mesh(ctx, sky):
+    data = scene_data(sky)
+    v = HeadlessViewer(data, size=(64, 48), ctx=ctx)
+    try:
+        cam = default_camera(data.vertices)
+        alpha = v.linear(cam, ViewSettings())[..., 3]
+    finally:
+        v.release()
+    rows, cols = np.nonzero(alpha)
+    assert alpha.mean() > 0.15
+    assert rows.min() > 0 and cols.min() > 0 and rows.max() < 47 and cols.max() < 63  # all inside

@@ -1,0 +1,113 @@
+"""Viewer benchmark: frame time of `vm` shading at 1280×720 on the face mask against a
+flat-shaded draw of the same mesh in the same run (DESIGN.md, "How we know it works").
+
+`run(quick)` returns one dict per row and prints a table; `vismap bench` calls it.  A frame is
+what the window draws: the environment background, the mesh, and the tone-map pass, timed
+as wall time over a few frames ending in glFinish (no vsync, headless EGL).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+SIZE = (1280, 720)
+#: (label, ViewSettings changes); "flat" is the baseline: N·L of a fixed light, no textures
+CASES = (("flat", {"mode": "flat"}), ("vm", {"mode": "vm"}), ("vm, aniso off", {"mode": "vm", "anisotropy": 1.0}),
+         ("vm, no mipmaps", {"mode": "vm", "mipmaps": False}), ("ao", {"mode": "ao"}),
+         ("no-occlusion", {"mode": "no-occlusion"}))
+
+
+def face_mask_scene():
+    """(SceneData, source label): the demo bundle if it is cached, else the face-mask mesh with a
+    synthetic 400² VM (frame time does not depend on the VM's values, only its size)."""
+    from scenes import library
+
+    from . import headless, synthetic, view_cli
+    from .renderer import SceneData
+
+    env = library.scene_path(library.DEFAULT_ENVIRONMENT)
+    bundle = library.cache_dir().parent / "bundles" / (
+        f"{library.file_name(library.DEFAULT_MESH).rsplit('.', 1)[0]}-r{view_cli.DEMO_RESOLUTION}-n{view_cli.DEMO_RAYS}.vm")
+    if bundle.is_dir():
+        try:
+            return headless.load_scene(bundle, env).data, f"bundle {bundle.name}"
+        except Exception:
+            pass
+    import trimesh
+
+    mesh = trimesh.load(library.scene_path(library.DEFAULT_MESH), force="mesh", process=False)
+    vis, bent = synthetic.smooth_vm(view_cli.DEMO_RESOLUTION)
+    from baker.envmap import load_environment
+    from baker.irradiance import irradiance_map
+
+    radiance = load_environment(env).radiance
+    vertices, normals, uv, faces = headless.mesh_arrays(mesh)
+    data = SceneData(vertices=vertices, normals=normals, uv=uv, faces=faces,
+                     vm=np.dstack([vis, bent]).astype(np.float32), environment=radiance,
+                     irradiance=irradiance_map(radiance))
+    return data, "face-mask mesh, synthetic 400² VM"
+
+
+def time_frames(viewer, camera, settings, frames: int, warmup: int = 3) -> float:
+    """Mean seconds per frame (scene pass + tone-map pass), measured after `warmup` frames."""
+    for _ in range(warmup):
+        viewer.render(camera, settings)
+    viewer.ctx.finish()
+    start = time.perf_counter()
+    for _ in range(frames):
+        viewer.render(camera, settings)
+    viewer.ctx.finish()
+    return (time.perf_counter() - start) / frames
+
+
+def run(quick: bool = False) -> list[dict]:
+    """Time each case at 1280×720; rows: mode, msaa, ms (best round), ms_median, fps, vs_flat
+    (ratio of best rounds to flat's, same msaa).
+
+    The cases are interleaved round by round and each keeps its fastest round, so load from
+    other processes on a shared machine (llvmpipe runs on the CPU) biases no case.
+    quick: 2 rounds of 3 frames, no MSAA; else 5 rounds of 6 frames, MSAA off and 4×."""
+    from .headless import HeadlessViewer
+    from .renderer import ViewSettings
+
+    data, source = face_mask_scene()
+    rounds, frames = (2, 3) if quick else (5, 6)
+    rows = []
+    for samples in ((0,) if quick else (0, 4)):
+        viewer = HeadlessViewer(data, size=SIZE, samples=samples)
+        try:
+            camera = viewer.default_camera()
+            renderer = viewer.ctx.info["GL_RENDERER"]
+            times = {label: [] for label, _ in CASES}
+            for _ in range(rounds):
+                for label, changes in CASES:
+                    times[label].append(time_frames(viewer, camera, ViewSettings(**changes), frames, warmup=1))
+            flat = min(times["flat"])
+            for label, _ in CASES:
+                best = min(times[label])
+                rows.append({"benchmark": "viewer frame", "mode": label, "size": f"{SIZE[0]}x{SIZE[1]}",
+                             "msaa": viewer.target.samples, "ms": 1000.0 * best,
+                             "ms_median": 1000.0 * float(np.median(times[label])), "fps": 1.0 / best,
+                             "vs_flat": best / flat, "frames": rounds * frames,
+                             "triangles": int(len(data.faces)), "renderer": renderer, "scene": source})
+        finally:
+            viewer.release()
+    print_table(rows)
+    return rows
+
+
+def print_table(rows: list[dict]) -> None:
+    if not rows:
+        return
+    print(f"viewer frame time at {rows[0]['size']}, {rows[0]['triangles']} triangles "
+          f"({rows[0]['scene']}; {rows[0]['renderer']})")
+    print(f"{'mode':<18}{'msaa':>5}{'ms/frame':>10}{'median':>8}{'fps':>8}{'vs flat':>9}")
+    for r in rows:
+        print(f"{r['mode']:<18}{r['msaa']:>5}{r['ms']:>10.2f}{r['ms_median']:>8.1f}{r['fps']:>8.1f}"
+              f"{r['vs_flat']:>9.2f}")
+
+
+if __name__ == "__main__":
+    run()

@@ -1,0 +1,270 @@
+"""Draw a baked mesh lit by its visibility map under a rotating environment (moderngl, GL 3.3).
+
+Two passes per frame: the scene into a float framebuffer (`FrameTarget`: linear radiance,
+alpha 1 on the mesh, 0 on the background), then `display` into any 8-bit target (exposure,
+tone map, sRGB).  Nothing is re-baked when the camera, the environment or its rotation
+changes: the fragment shader does one VM fetch and one irradiance lookup.
+
+Texture orientation: maps from the bundle have row 0 at the top (v = 1) and are uploaded
+flipped so that GL's t = v; equirect maps have row 0 at +Y (v = 0) and are uploaded as they
+are, so that t = v samples row v·H exactly as baker.equirect.sample_bilinear does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from . import model, shaders
+from .camera import Camera, gl_bytes
+
+TONEMAPS = model.TONEMAPS
+
+
+@dataclass(frozen=True)
+class ViewSettings:
+    """What a frame shows. env_rotation in degrees; exposure in EV (radiance × 2^EV)."""
+
+    mode: str = "vm"
+    env_rotation: float = 0.0
+    albedo: float = 0.8
+    exposure: float = 0.0
+    tonemap: str = "aces"
+    mipmaps: bool = True
+    background: bool = True
+    anisotropy: float = 16.0   # maximum anisotropic filtering ratio with mipmaps (1: off); clamped to the GL's
+
+    def but(self, **changes) -> "ViewSettings":
+        return replace(self, **changes)
+
+
+@dataclass
+class SceneData:
+    """Everything a Renderer uploads.
+
+    vertices, normals: (n, 3) float32 object space; uv: (n, 2) float32 GL v-up; faces: (m, 3)
+    uint32; vm: (R, R, 4) float32 V, B.xyz with row 0 at the top; environment: (H, 2H, 3)
+    float32 radiance, row 0 at +Y; irradiance: (h, 2h, 3) float32 E(n), same layout;
+    shaded: {mode: (R, R, 3) float32 radiance, row 0 at the top} for 'reference'/'shaded'.
+    """
+
+    vertices: np.ndarray
+    normals: np.ndarray
+    uv: np.ndarray
+    faces: np.ndarray
+    vm: np.ndarray
+    environment: np.ndarray
+    irradiance: np.ndarray
+    shaded: dict = field(default_factory=dict)
+
+
+class FrameTarget:
+    """An offscreen float framebuffer (RGBA32F + depth), optionally multisampled, plus an
+    RGBA8 display framebuffer of the same size.  gbuffer=True adds two RGBA32F attachments
+    (interpolated uv, normal) written by the mesh shader's GBUFFER variant (tests)."""
+
+    def __init__(self, ctx, width: int, height: int, samples: int = 0, gbuffer: bool = False):
+        self.ctx, self.size, self.samples, self.gbuffer = ctx, (int(width), int(height)), int(samples), gbuffer
+        if gbuffer and samples:
+            raise ValueError("the G-buffer variant renders without multisampling")
+        w, h = self.size
+        self.color = ctx.texture((w, h), 4, dtype="f4")
+        self.color.filter = (ctx.NEAREST, ctx.NEAREST)
+        self.depth = ctx.depth_texture((w, h))
+        extra = [ctx.texture((w, h), 4, dtype="f4") for _ in range(2 if gbuffer else 0)]
+        self.extra = extra
+        self.resolved = ctx.framebuffer(color_attachments=[self.color] + extra, depth_attachment=self.depth)
+        if samples:
+            self._ms_color = ctx.renderbuffer((w, h), 4, samples=samples, dtype="f4")
+            self._ms_depth = ctx.depth_renderbuffer((w, h), samples=samples)
+            self.scene = ctx.framebuffer(color_attachments=[self._ms_color], depth_attachment=self._ms_depth)
+        else:
+            self.scene = self.resolved
+        self.display_texture = ctx.texture((w, h), 4)
+        self.display = ctx.framebuffer(color_attachments=[self.display_texture])
+
+    def resolve(self) -> None:
+        if self.samples:
+            self.ctx.copy_framebuffer(self.resolved, self.scene)
+
+    def read_linear(self) -> np.ndarray:
+        """(H, W, 4) float32 linear radiance + alpha, row 0 at the top of the frame."""
+        return self._read(self.resolved, 0)
+
+    def read_gbuffer(self) -> tuple[np.ndarray, np.ndarray]:
+        """(H, W, 2) interpolated uv and (H, W, 3) normal (zero off the mesh), row 0 at the top."""
+        return self._read(self.resolved, 1)[..., :2], self._read(self.resolved, 2)[..., :3]
+
+    def read_depth(self) -> np.ndarray:
+        """(H, W) float32 window-space depth in [0, 1] (1 = nothing drawn), row 0 at the top."""
+        w, h = self.size
+        data = np.frombuffer(self.depth.read(), dtype=np.float32).reshape(h, w)
+        return data[::-1].copy()
+
+    def read_display(self) -> np.ndarray:
+        """(H, W, 3) uint8 sRGB display image, row 0 at the top."""
+        w, h = self.size
+        data = np.frombuffer(self.display.read(components=3, alignment=1), dtype=np.uint8)
+        return data.reshape(h, w, 3)[::-1].copy()
+
+    def _read(self, fbo, attachment: int) -> np.ndarray:
+        w, h = self.size
+        data = np.frombuffer(fbo.read(components=4, dtype="f4", attachment=attachment), dtype=np.float32)
+        return data.reshape(h, w, 4)[::-1].copy()
+
+    def release(self) -> None:
+        ctx = self.ctx
+        if ctx.fbo in (self.scene, self.resolved, self.display):
+            ctx.detect_framebuffer(0).use()  # never leave a deleted framebuffer bound
+        objects = [self.scene, self.resolved, self.display, self.color, self.depth, self.display_texture,
+                   *self.extra, getattr(self, "_ms_color", None), getattr(self, "_ms_depth", None)]
+        unique = {id(obj): obj for obj in objects if obj is not None}  # scene is resolved without MSAA
+        for obj in unique.values():
+            obj.release()
+
+
+class Renderer:
+    """GL resources for one scene; draw frames with `render` then `display`."""
+
+    def __init__(self, ctx, scene: SceneData, gbuffer: bool = False):
+        self.ctx, self.scene, self.gbuffer = ctx, scene, gbuffer
+        vertex_data = np.hstack([scene.vertices, scene.normals, scene.uv]).astype("f4")
+        self._vbo = ctx.buffer(np.ascontiguousarray(vertex_data).tobytes())
+        self._ibo = ctx.buffer(np.ascontiguousarray(scene.faces, dtype="u4").tobytes())
+        self.vm_texture = self._map_texture(scene.vm, 4)
+        self.irradiance_texture = self._equirect_texture(scene.irradiance)
+        self.environment_texture = self._equirect_texture(scene.environment)
+        self.shaded_textures = {m: self._map_texture(a, 3) for m, a in scene.shaded.items()}
+        self._mesh_programs: dict = {}
+        self._background = shaders.program(ctx, "fullscreen.vert.glsl", "background.frag.glsl")
+        self._post = shaders.program(ctx, "fullscreen.vert.glsl", "post.frag.glsl")
+        self._background_vao = ctx.vertex_array(self._background, [])
+        self._post_vao = ctx.vertex_array(self._post, [])
+        self._mipmaps = None
+
+    # -- resources -------------------------------------------------------------------------
+    def _map_texture(self, image: np.ndarray, components: int):
+        img = np.ascontiguousarray(np.asarray(image, dtype=np.float32)[::-1, :, :components])
+        h, w = img.shape[:2]
+        tex = self.ctx.texture((w, h), components, img.tobytes(), dtype="f4")
+        tex.repeat_x = tex.repeat_y = False  # atlas charts end at the border: never wrap
+        tex.build_mipmaps()
+        return tex
+
+    def _equirect_texture(self, image: np.ndarray):
+        img = np.asarray(image, dtype=np.float32)[:, :, :3]
+        limit = int(self.ctx.info.get("GL_MAX_TEXTURE_SIZE", 4096))
+        if img.shape[1] > limit:  # solid-angle area average down to what the GL takes
+            from baker.irradiance import area_downsample
+
+            img = area_downsample(img, limit // 2).astype(np.float32)
+        img = np.ascontiguousarray(img)
+        h, w = img.shape[:2]
+        tex = self.ctx.texture((w, h), 3, img.tobytes(), dtype="f4")
+        tex.repeat_x, tex.repeat_y = True, False
+        tex.filter = (self.ctx.LINEAR, self.ctx.LINEAR)
+        return tex
+
+    def set_shaded(self, mode: str, image: np.ndarray) -> None:
+        """Provide (or replace) the texture-space radiance map for 'reference' or 'shaded'."""
+        if mode in self.shaded_textures:
+            self.shaded_textures[mode].release()
+        self.scene.shaded[mode] = image
+        self.shaded_textures[mode] = self._map_texture(image, 3)
+        self._mipmaps = None  # filtering of the new texture is set on the next draw
+
+    def mesh_program(self, mode: str):
+        """The compiled program and vertex array of one mode (compiled on first use)."""
+        if mode not in self._mesh_programs:
+            defines = {"MODE": model.MODE_INDEX[mode]}
+            if self.gbuffer:
+                defines["GBUFFER"] = None
+            prog = shaders.program(self.ctx, "mesh.vert.glsl", "mesh.frag.glsl", defines)
+            vao = self.ctx.vertex_array(prog, [(self._vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")],
+                                        self._ibo, skip_errors=True)
+            self._mesh_programs[mode] = (prog, vao)
+        return self._mesh_programs[mode]
+
+    def _set_filtering(self, mipmaps: bool, anisotropy: float) -> None:
+        """Trilinear (+ anisotropic) or plain bilinear filtering of the texture-space maps."""
+        state = (mipmaps, anisotropy)
+        if self._mipmaps == state:
+            return
+        ctx = self.ctx
+        aniso = float(min(max(anisotropy, 1.0), ctx.max_anisotropy or 1.0)) if mipmaps else 1.0
+        for tex in [self.vm_texture, *self.shaded_textures.values()]:
+            tex.filter = (ctx.LINEAR_MIPMAP_LINEAR if mipmaps else ctx.LINEAR, ctx.LINEAR)
+            tex.anisotropy = aniso
+        self._mipmaps = state
+
+    # -- drawing ---------------------------------------------------------------------------
+    def render(self, target: FrameTarget, camera: Camera, settings: ViewSettings) -> None:
+        """Draw the scene (linear radiance) into target's float framebuffer."""
+        ctx = self.ctx
+        w, h = target.size
+        view, proj = camera.view(), camera.projection(w / h)
+        alpha = math.radians(settings.env_rotation)
+        target.scene.use()
+        ctx.viewport = (0, 0, w, h)
+        target.scene.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        ctx.disable(ctx.BLEND | ctx.CULL_FACE)
+        ctx.enable(ctx.DEPTH_TEST)
+        ctx.depth_func = "<"
+        self._draw_mesh(camera, proj @ view, settings, alpha)
+        if settings.background:
+            # after the mesh, at depth 1 with <=: only pixels the mesh left empty are shaded
+            ctx.depth_func = "<="
+            prog = self._background
+            self.environment_texture.use(0)
+            prog["environment_map"] = 0
+            prog["view_to_world"].write(gl_bytes(view[:3, :3].T))
+            prog["inv_focal"] = (1.0 / proj[0, 0], 1.0 / proj[1, 1])
+            prog["env_angle"] = alpha
+            self._background_vao.render(vertices=3)
+            ctx.depth_func = "<"
+        target.resolve()
+
+    def _draw_mesh(self, camera, view_projection, settings, alpha) -> None:
+        mode = settings.mode
+        if mode in ("reference", "shaded") and mode not in self.shaded_textures:
+            raise KeyError(f"no {mode} map loaded")
+        self._set_filtering(settings.mipmaps, settings.anisotropy)
+        prog, vao = self.mesh_program(mode)
+        self.vm_texture.use(0)
+        self.irradiance_texture.use(1)
+        if mode in self.shaded_textures:
+            self.shaded_textures[mode].use(2)
+        values = {"vm_map": 0, "irradiance_map": 1, "shaded_map": 2, "albedo": settings.albedo,
+                  "env_angle": alpha, "shaded_scale": 1.0,
+                  "flat_light": tuple(np.array([0.3, 0.8, 0.5]) / np.linalg.norm([0.3, 0.8, 0.5]))}
+        for name, value in values.items():
+            if name in prog:
+                prog[name] = value
+        prog["view_projection"].write(gl_bytes(view_projection))
+        vao.render()
+
+    def display(self, target: FrameTarget, settings: ViewSettings, framebuffer=None) -> None:
+        """Tone-map target's linear frame into `framebuffer` (default: target.display)."""
+        ctx = self.ctx
+        fbo = framebuffer if framebuffer is not None else target.display
+        fbo.use()
+        ctx.viewport = (0, 0, *target.size)
+        ctx.disable(ctx.DEPTH_TEST | ctx.BLEND)
+        target.color.use(0)
+        prog = self._post
+        prog["radiance"] = 0
+        prog["exposure_scale"] = 2.0 ** settings.exposure
+        prog["tonemap_op"] = TONEMAPS[settings.tonemap]
+        prog["raw_mesh"] = settings.mode in model.COLOUR_MODES
+        self._post_vao.render(vertices=3)
+
+    def release(self) -> None:
+        for prog, vao in self._mesh_programs.values():
+            vao.release()
+            prog.release()
+        for obj in (self._background_vao, self._post_vao, self._background, self._post, self._vbo,
+                    self._ibo, self.vm_texture, self.irradiance_texture, self.environment_texture,
+                    *self.shaded_textures.values()):
+            obj.release()

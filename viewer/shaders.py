@@ -1,0 +1,166 @@
+"""GLSL sources from the `shaders` package: #include resolution, #defines, #line, clear errors.
+
+`resolve(name, defines)` returns one GLSL string with `#version` kept on line 1, the defines
+injected after it, every `#include "file.glsl"` replaced by that file's text framed by `#line`
+directives (so driver messages point at the line of the file that holds it), and include
+cycles refused.  `program(ctx, vertex, fragment, defines)` compiles a moderngl program; on a
+compile or link error it raises `ShaderError` whose first line is "shaders/FILE:LINE: ..."
+followed by the driver log and the numbered source around that line.
+
+GLSL 3.30's `#line N S` takes an integer source-string number S (0 for the top file, then 1,
+2, ... in order of first inclusion).  Mesa prints 0 for S whatever it was, so the file cannot
+be read back from the log; on failure the stage is compiled once more with the `#line`
+directives blanked out, and the driver's line in that text is mapped back through the table
+of origins kept while resolving.  That works the same on every driver.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.resources
+import re
+from dataclasses import dataclass
+
+_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*$')
+_VERSION = re.compile(r"^\s*#\s*version\b")
+# Mesa: "0:12(3): error: ..."; NVIDIA: "0(12) : error ...": (source string, line).
+_ERROR_LOCATION = re.compile(r"\b(\d+)[:(](\d+)\)?")
+
+
+class ShaderError(RuntimeError):
+    """A shader failed to resolve, compile or link; the message names the file and line."""
+
+
+@functools.lru_cache(maxsize=None)
+def read_shader_file(name: str) -> str:
+    """The text of shaders/<name>, read through importlib.resources (package data)."""
+    try:
+        return importlib.resources.files("shaders").joinpath(name).read_text(encoding="utf-8")
+    except (FileNotFoundError, IsADirectoryError, OSError):
+        raise ShaderError(f"shader file not found: shaders/{name}") from None
+
+
+@dataclass
+class ResolvedSource:
+    """A resolved GLSL string.
+
+    text: what is compiled; plain: the same lines with the `#line` directives blanked (same
+    line count); origins[k]: (file, line) that output line k + 1 came from, None for lines we
+    inserted; files: file names by source-string number.
+    """
+
+    name: str
+    text: str
+    plain: str
+    origins: list
+    files: list
+
+    def origin(self, resolved_line: int):
+        """(file, line) of line `resolved_line` (1-based) of `plain`, or None."""
+        if 0 < resolved_line <= len(self.origins):
+            return self.origins[resolved_line - 1]
+        return None
+
+
+def resolve(name: str, defines: dict | None = None, reader=None) -> ResolvedSource:
+    """Resolve shaders/`name` into one GLSL string; see the module docstring.
+
+    defines: {NAME: value}, injected as `#define NAME value` after `#version` (value None or
+    True gives a bare `#define NAME`).  reader: function name -> text (default: the package).
+    """
+    reader = reader or read_shader_file
+    files: list[str] = []
+    out: list[str] = []
+    origins: list = []
+    directive: list[bool] = []
+
+    def emit(line: str, origin=None, is_line_directive=False):
+        out.append(line)
+        origins.append(origin)
+        directive.append(is_line_directive)
+
+    def number(fname: str) -> int:
+        if fname not in files:
+            files.append(fname)
+        return files.index(fname)
+
+    def expand(fname: str, stack: tuple[str, ...]) -> None:
+        if fname in stack:
+            raise ShaderError("#include cycle: " + " -> ".join(stack + (fname,)))
+        idx = number(fname)
+        lines = reader(fname).splitlines()
+        top = not stack
+        start = 0
+        if top:
+            if not lines or not _VERSION.match(lines[0]):
+                raise ShaderError(f"shaders/{fname}:1: the first line must be #version")
+            emit(lines[0], (fname, 1))
+            for key, value in (defines or {}).items():
+                emit(f"#define {key}" + ("" if value is None or value is True else f" {value}"))
+            emit(f"#line 2 {idx}", is_line_directive=True)
+            start = 1
+        for lineno in range(start + 1, len(lines) + 1):
+            line = lines[lineno - 1]
+            match = _INCLUDE.match(line)
+            if match:
+                child = match.group(1)
+                emit(f"#line 1 {number(child)}", is_line_directive=True)
+                expand(child, stack + (fname,))
+                emit(f"#line {lineno + 1} {idx}", is_line_directive=True)
+            elif _VERSION.match(line):
+                if top:
+                    raise ShaderError(f"shaders/{fname}:{lineno}: #version must be on line 1 only")
+                emit("", (fname, lineno))  # a chunk may carry #version for standalone editing
+            else:
+                emit(line, (fname, lineno))
+
+    expand(name, ())
+    plain = [("" if d else line) for line, d in zip(out, directive)]
+    return ResolvedSource(name, "\n".join(out) + "\n", "\n".join(plain) + "\n", origins, files)
+
+
+def numbered(text: str, around: int | None = None, context: int = 4) -> str:
+    """`text` with line numbers: all of it, or `context` lines either side of line `around`."""
+    lines = text.splitlines()
+    lo, hi = (0, len(lines)) if around is None else (max(0, around - 1 - context),
+                                                      min(len(lines), around + context))
+    mark = lambda i: ">" if around is not None and i + 1 == around else " "
+    return "\n".join(f"{mark(i)}{i + 1:4d}| {lines[i]}" for i in range(lo, hi))
+
+
+def program(ctx, vertex: str, fragment: str | None, defines: dict | None = None,
+            varyings=(), reader=None):
+    """A moderngl Program from shader files of the package; raises ShaderError on failure."""
+    reader = reader or read_shader_file
+    vs = resolve(vertex, defines, reader)
+    fs = resolve(fragment, defines, reader) if fragment else None
+    try:
+        return ctx.program(vertex_shader=vs.text, fragment_shader=fs.text if fs else None,
+                           varyings=tuple(varyings))
+    except Exception as exc:  # moderngl raises moderngl.Error carrying the driver log
+        raise _explain(ctx, vs, fs, str(exc), reader, varyings) from None
+
+
+def _explain(ctx, vs, fs, message: str, reader, varyings) -> ShaderError:
+    """Turn a driver log into a ShaderError naming file and line, with numbered source."""
+    stage = fs if (fs is not None and "fragment_shader" in message) else vs
+    log = message
+    try:  # recompile the failing stage without #line to learn the resolved line
+        if stage is vs:
+            ctx.program(vertex_shader=vs.plain, fragment_shader=fs.text if fs else None,
+                        varyings=tuple(varyings))
+        else:
+            ctx.program(vertex_shader=vs.text, fragment_shader=fs.plain, varyings=tuple(varyings))
+    except Exception as again:
+        log = str(again)
+    body = log.split("===============", 1)[-1]
+    match = _ERROR_LOCATION.search(body)
+    origin = stage.origin(int(match.group(2))) if match else None
+    if origin is None:
+        return ShaderError(f"shaders/{stage.name}: GLSL error (link or unknown location)\n"
+                           f"{message.strip()}\n{numbered(stage.text)}")
+    fname, line = origin
+    first = next((ln.strip() for ln in body.splitlines() if ln.strip()), "error")
+    first = _ERROR_LOCATION.sub("", first, count=1).lstrip(": ")
+    return ShaderError(f"shaders/{fname}:{line}: {first}\n{message.strip()}\n"
+                       f"--- shaders/{fname} ---\n{numbered(reader(fname), line)}")

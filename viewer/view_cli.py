@@ -1,0 +1,286 @@
+"""`vismap view BUNDLE` (live window or headless frames) and `vismap demo`: thin CLI layers.
+
+The parsers build a `ViewRequest` (camera pieces, ViewSettings, outputs); `run` validates it,
+then hands it to viewer.headless (screenshots, turntables) or viewer.app (the glfw window).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from baker.errors import UserError
+
+from .model import MODES, TONEMAPS
+from .renderer import ViewSettings
+
+DEMO_MODES = ("vm", "ao", "no-occlusion", "visibility", "bent")
+DEMO_RESOLUTION, DEMO_RAYS = 400, 100
+
+
+def register(subparsers) -> None:
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    p = subparsers.add_parser(
+        "view", help="show a bundle lit by an environment (window, or headless frames)",
+        description="Shade a baked mesh with its visibility map under a rotating environment "
+                    "(seed: (rho/pi) V E(B)). Without --headless a glfw window opens; press H there.",
+        formatter_class=fmt)
+    p.add_argument("bundle", help="bake bundle folder (from `vismap bake`)")
+    add_view_arguments(p)
+    p.set_defaults(func=run)
+
+    d = subparsers.add_parser(
+        "demo", help="bake the face mask (cached) and show it under the default environment",
+        description="Bake the default face-mask scene under the default environment (cached after "
+                    "the first run); open the live viewer when a display is available, else write "
+                    "screenshots of a few modes and a turntable GIF.", formatter_class=fmt)
+    d.add_argument("-o", "--output", default="demo-out", help="folder for the headless results")
+    d.add_argument("--headless", action="store_true", help="write files even when a display exists")
+    d.add_argument("--size", default="640x480", help="frame size WxH of the headless results")
+    d.add_argument("--frames", type=int, default=36, help="turntable frames")
+    d.add_argument("--environment", default=None,
+                   help="named environment (overcast, clear-sky, interior); default: the library's")
+    d.add_argument("--quiet", action="store_true", help="no progress")
+    d.set_defaults(func=run_demo)
+
+
+def add_view_arguments(p) -> None:
+    p.add_argument("--env", help="HDR environment (.hdr/.exr); omitted: a white environment, L = 1")
+    p.add_argument("--irradiance", help="precomputed irradiance EXR (from `vismap filter-env`) "
+                                        "instead of filtering --env on load")
+    p.add_argument("--mapping", default="equirect", help="environment mapping: equirect or angular")
+    p.add_argument("--headless", action="store_true", help="no window: render through EGL")
+    p.add_argument("--screenshot", metavar="OUT.png|OUT.exr",
+                   help="write one frame: PNG tone-mapped sRGB, EXR linear radiance with alpha")
+    p.add_argument("--turntable", metavar="OUT.gif|OUT.mp4",
+                   help="write the environment turning a full circle")
+    p.add_argument("--frames", type=int, default=36, help="turntable frames")
+    p.add_argument("--fps", type=float, default=15.0, help="turntable frame rate")
+    p.add_argument("--mode", default="vm", help=f"shading: {', '.join(MODES)}")
+    p.add_argument("--size", default="960x720", metavar="WxH", help="frame (or window) size")
+    p.add_argument("--eye", metavar="X,Y,Z", help="camera position; omitted: framing the mesh")
+    p.add_argument("--target", metavar="X,Y,Z", help="point looked at; omitted: the mesh's centre")
+    p.add_argument("--up", metavar="X,Y,Z", help="camera up; omitted: +Y")
+    p.add_argument("--fov", type=float, default=35.0, help="vertical field of view, degrees")
+    p.add_argument("--env-rotation", type=float, default=0.0, help="environment rotation about +Y, degrees")
+    p.add_argument("--albedo", type=float, default=0.8, help="diffuse albedo rho")
+    p.add_argument("--exposure", default="0", help="exposure in EV (radiance x 2^EV), or 'auto' "
+                                                   "(the mesh's median radiance to 0.3)")
+    p.add_argument("--tonemap", default="aces", help=f"tone map: {', '.join(TONEMAPS)}")
+    p.add_argument("--no-mipmaps", action="store_true", help="sample the VM without mipmaps")
+    p.add_argument("--anisotropy", type=float, default=16.0,
+                   help="anisotropic filtering of the VM with mipmaps (1: off; clamped to the GL's maximum)")
+    p.add_argument("--no-background", action="store_true", help="black background instead of the environment")
+    p.add_argument("--msaa", type=int, default=4, help="multisample count (0: off)")
+    p.add_argument("--auto-rotate", action="store_true", help="window: start with the environment turning")
+
+
+@dataclass(frozen=True)
+class ViewRequest:
+    bundle: str
+    env: str | None
+    irradiance: str | None
+    mapping: str
+    settings: ViewSettings
+    size: tuple
+    eye: tuple | None
+    target: tuple | None
+    up: tuple | None
+    fov: float
+    msaa: int
+    screenshot: str | None
+    turntable: str | None
+    frames: int
+    fps: float
+    headless: bool
+    auto_rotate: bool
+    auto_exposure: bool = False
+
+
+def parse_vec3(text: str | None, flag: str):
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise UserError(f"{flag} {text!r}: expected three numbers X,Y,Z")
+    return values
+
+
+def request_from_args(args) -> ViewRequest:
+    from .headless import parse_size
+
+    if args.mode not in MODES:
+        raise UserError(f"unknown mode {args.mode!r} (choose {', '.join(MODES)})")
+    if args.tonemap not in TONEMAPS:
+        raise UserError(f"unknown tone map {args.tonemap!r} (choose {', '.join(TONEMAPS)})")
+    if not 0.0 < args.fov < 180.0:
+        raise UserError(f"--fov {args.fov}: must be between 0 and 180 degrees")
+    if args.anisotropy < 1.0:
+        raise UserError(f"--anisotropy {args.anisotropy}: must be 1 (off) or more")
+    if args.msaa < 0:
+        raise UserError(f"--msaa {args.msaa}: must be 0 or more")
+    auto = str(args.exposure).lower() == "auto"
+    try:
+        exposure = 0.0 if auto else float(args.exposure)
+    except ValueError:
+        raise UserError(f"--exposure {args.exposure!r}: expected a number of EV or 'auto'") from None
+    settings = ViewSettings(mode=args.mode, env_rotation=args.env_rotation, albedo=args.albedo,
+                            exposure=exposure, tonemap=args.tonemap,
+                            mipmaps=not args.no_mipmaps, background=not args.no_background,
+                            anisotropy=args.anisotropy)
+    return ViewRequest(bundle=args.bundle, env=args.env, irradiance=args.irradiance, mapping=args.mapping,
+                       settings=settings, size=parse_size(args.size),
+                       eye=parse_vec3(args.eye, "--eye"), target=parse_vec3(args.target, "--target"),
+                       up=parse_vec3(args.up, "--up"), fov=args.fov, msaa=args.msaa,
+                       screenshot=args.screenshot, turntable=args.turntable, frames=args.frames,
+                       fps=args.fps, headless=args.headless, auto_rotate=args.auto_rotate,
+                       auto_exposure=auto)
+
+
+def camera_for(request: ViewRequest, vertices):
+    """The default framing camera with any of eye/target/up/fov the user gave replaced."""
+    import numpy as np
+
+    from .camera import bounding_sphere, default_camera
+
+    cam = default_camera(vertices, fov_y=request.fov)
+    cam = replace(cam, eye=request.eye or cam.eye, target=request.target or cam.target,
+                  up=request.up or cam.up)
+    forward = np.subtract(cam.target, cam.eye)
+    if np.linalg.norm(forward) == 0:
+        raise UserError("--eye and --target are the same point")
+    if np.linalg.norm(np.cross(forward, cam.up)) < 1e-9 * np.linalg.norm(forward) * np.linalg.norm(cam.up):
+        raise UserError("--up is parallel to the viewing direction (or zero)")
+    center, radius = bounding_sphere(vertices)
+    return cam.with_clip_for(center, radius)
+
+
+def check_outputs(request: ViewRequest) -> None:
+    from .headless import SCREENSHOT_FORMATS, check_turntable_path
+
+    if request.screenshot and Path(request.screenshot).suffix.lower() not in SCREENSHOT_FORMATS:
+        raise UserError(f"{request.screenshot}: unknown screenshot format "
+                        f"(use {' or '.join(SCREENSHOT_FORMATS)})")
+    if request.turntable:
+        check_turntable_path(request.turntable)
+        if request.frames < 1:
+            raise UserError(f"--frames {request.frames}: need at least one frame")
+        if not request.fps > 0:
+            raise UserError(f"--fps {request.fps}: must be positive")
+    if request.headless and not (request.screenshot or request.turntable):
+        raise UserError("--headless needs --screenshot OUT.png|OUT.exr or --turntable OUT.gif|OUT.mp4")
+
+
+def run(args) -> int:
+    request = request_from_args(args)
+    check_outputs(request)
+    from . import headless
+
+    scene = headless.load_scene(request.bundle, request.env, request.irradiance, request.mapping)
+    mode = request.settings.mode
+    if mode in headless.SHADED_MODELS:
+        scene.data.shaded[mode] = headless.shaded_map(scene, mode, request.settings.env_rotation,
+                                                       request.settings.albedo)
+        if request.turntable:
+            raise UserError(f"--turntable turns the environment; mode {mode!r} shows a map "
+                            "stored for one rotation")
+    if request.screenshot or request.turntable or request.headless:
+        return render_files(request, scene)
+    from . import app
+
+    return app.run_window(scene, request)
+
+
+def render_files(request: ViewRequest, scene) -> int:
+    from . import headless
+
+    viewer = headless.HeadlessViewer(scene.data, size=request.size, samples=request.msaa)
+    try:
+        camera = camera_for(request, scene.data.vertices)
+        settings = request.settings
+        if request.auto_exposure:
+            settings = settings.but(exposure=headless.auto_exposure(viewer, camera, settings))
+            print(f"exposure {settings.exposure:+.2f} EV (auto)")
+        request = replace(request, settings=settings)
+        if request.screenshot:
+            path = headless.write_screenshot(viewer, request.screenshot, camera, request.settings)
+            print(f"wrote {path}")
+        if request.turntable:
+            path = headless.write_turntable(viewer, request.turntable, camera, request.settings,
+                                            frames=request.frames, fps=request.fps)
+            print(f"wrote {path} ({request.frames} frames)")
+    finally:
+        viewer.release()
+    return 0
+
+
+# -- demo -----------------------------------------------------------------------------------
+def demo_bundle(quiet: bool = False) -> Path:
+    """The face mask's bundle, baked once (resolution 400, 100 rays) into the scene cache."""
+    from baker.bundle import read_bundle
+    from scenes import library
+
+    mesh = library.scene_path(library.DEFAULT_MESH)
+    out = library.cache_dir().parent / "bundles" / f"{mesh.stem}-r{DEMO_RESOLUTION}-n{DEMO_RAYS}.vm"
+    if out.is_dir():
+        try:
+            read_bundle(out)
+            return out
+        except UserError:
+            pass  # stale or broken: bake again
+    from baker.bake_cli import bake_file
+
+    if not quiet:
+        print(f"baking {mesh.name} ({DEMO_RESOLUTION}² texels, {DEMO_RAYS} rays each) into {out} "
+              "(once; cached)", file=sys.stderr)
+    return bake_file(mesh, out, resolution=DEMO_RESOLUTION, rays=DEMO_RAYS, force=True, quiet=quiet)
+
+
+def run_demo(args) -> int:
+    from scenes import library
+
+    from . import context as glcontext
+    from . import headless
+
+    size = headless.parse_size(args.size)
+    env_name = args.environment or library.DEFAULT_ENVIRONMENT
+    if env_name not in library.ENVIRONMENT_NAMES:
+        raise UserError(f"unknown environment {env_name!r} (choose {', '.join(library.ENVIRONMENT_NAMES)})")
+    bundle = demo_bundle(quiet=args.quiet)
+    env = library.scene_path(env_name)
+    scene = headless.load_scene(bundle, env)
+    base = dict(bundle=str(bundle), env=str(env), irradiance=None, mapping="equirect",
+                settings=ViewSettings(), size=size, eye=None, target=None, up=None, fov=35.0,
+                msaa=4, screenshot=None, turntable=None, frames=args.frames, fps=15.0,
+                headless=True, auto_rotate=True, auto_exposure=True)
+    if not args.headless and glcontext.display_available():
+        from . import app
+
+        return app.run_window(scene, ViewRequest(**dict(base, size=(1280, 720), headless=False)))
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    request = ViewRequest(**base)
+    viewer = headless.HeadlessViewer(scene.data, size=size, samples=4)
+    try:
+        camera = camera_for(request, scene.data.vertices)
+        request = replace(request, settings=request.settings.but(
+            exposure=headless.auto_exposure(viewer, camera, request.settings)))
+        written = []
+        for mode in DEMO_MODES:
+            # ao is ρ·V under a white environment: its natural scale needs no exposure
+            settings = request.settings.but(mode=mode, **({"exposure": 0.0} if mode == "ao" else {}))
+            written.append(headless.write_screenshot(viewer, out / f"{mode}.png", camera, settings))
+        written.append(headless.write_screenshot(viewer, out / "vm.exr", camera, request.settings))
+        written.append(headless.write_turntable(viewer, out / "turntable.gif", camera,
+                                                request.settings, frames=args.frames))
+    finally:
+        viewer.release()
+    for path in written:
+        print(f"wrote {path}")
+    return 0
