@@ -51,10 +51,9 @@ INDEX_NAME = "index.json"
 INDEX_VERSION = 1
 ROTATION_DECIMALS = 3
 _BLOCK_TEXELS = 1024           # reference: texels per batch (fixed: results do not depend on threads)
-# Fraction of covered texels where the re-rasterised coverage may differ from the bundle's: mesh.glb
-# stores float32 UVs, and xatlas puts chart edges exactly on texel boundaries, so conservative
-# coverage flips on ~1 % of the texels of a 128² atlas (fewer at higher resolution).
-_MISMATCH_TOLERANCE = 0.001  # the bake rasterises the float32 mesh it stores: exact in practice
+# Fraction of covered texels where the re-rasterised coverage may differ from the bundle's.  The
+# bake rasterises exactly the float32 mesh that mesh.glb stores, so in practice none differ.
+_MISMATCH_TOLERANCE = 0.001
 
 
 # --- geometry ---------------------------------------------------------------------------------
