@@ -163,7 +163,8 @@ def build_atlas(mesh: Mesh, resolution: int = 400, padding: int = 2) -> Mesh:
     width, height, atlas_count, _ = (int(x) for x in out["size"])
     new_faces = np.asarray(out["indices"], dtype=np.int64)
     if atlas_count != 1 or new_faces.shape != mesh.faces.shape:
-        raise RuntimeError("xatlas did not produce a single atlas of the mesh's faces")
+        raise UserError(f"{mesh.name}: xatlas could not pack the mesh into one atlas; give the "
+                        "mesh its own non-overlapping UVs and use --uv keep")
     texel = np.asarray(out["uv"], dtype=np.float64) * np.array([width, height])
     # one uniform scale (square texels): the atlas' larger side becomes the map's side, so
     # its padding is at least `padding` of the map's texels whenever it fitted in R (xatlas

@@ -109,7 +109,10 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True)
     values = pull_push_fill(values, gbuf.valid)
     bent = values[..., 1:]
     length = np.linalg.norm(bent, axis=-1, keepdims=True)
-    bent = np.where(length > 1e-9, bent / np.maximum(length, 1e-300), [0.0, 1.0, 0.0])
+    # a zero mean (opposite directions cancelled by blur or fill) falls back to the texel's
+    # shading normal on the surface, +Y in the gutters
+    fallback = np.where(gbuf.valid[..., None], gbuf.normal, [0.0, 1.0, 0.0])
+    bent = np.where(length > 1e-9, bent / np.maximum(length, 1e-300), fallback)
     rays = np.zeros(res * res, dtype=np.int32)
     rays[texels] = point.rays
     rays_cast = int(point.rays.sum(dtype=np.int64))

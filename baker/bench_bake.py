@@ -104,9 +104,9 @@ def adaptive_vs_fixed(path: Path, resolution: int = 400, sample: int = 3000,
                       reference_rays: int = 4096, seed: int = 1) -> dict:
     """Rays per texel that fixed and adaptive sampling need for the same error in V.
 
-    On `sample` random texels: a `reference_rays` reference; fixed counts and adaptive
-    tolerances give (mean rays, RMSE of V) curves; the fixed count that matches each adaptive
-    error is interpolated in log-log.
+    On `sample` random texels: a `reference_rays` reference; fixed counts and adaptive settings
+    (full VM criterion: V and B) give (mean rays, RMSE of V, RMS angle of B) points; the fixed
+    count that matches each adaptive V error is interpolated in log-log.
     """
     mesh, (position, normal, geo), texels = _prepare(path, resolution)
     pick = np.sort(np.random.default_rng(seed).choice(len(texels), min(sample, len(texels)), replace=False))
@@ -114,26 +114,37 @@ def adaptive_vs_fixed(path: Path, resolution: int = 400, sample: int = 3000,
     args = (position[pick], normal[pick], geo[pick], texels[pick])
 
     def run(**kw):
-        res = visibility_at_points(occ, *args, RaySettings(**kw), resolution * resolution)
-        return res.rays.mean(), res.visibility.astype(np.float64)
+        return visibility_at_points(occ, *args, RaySettings(**kw), resolution * resolution)
 
-    _, ref = run(rays=reference_rays)
+    ref = run(rays=reference_rays)
+
+    def errors(res):
+        v = float(np.sqrt(np.mean((res.visibility.astype(np.float64) - ref.visibility) ** 2)))
+        cos = np.clip(np.sum(res.bent.astype(np.float64) * ref.bent, axis=1), -1, 1)
+        return v, float(np.degrees(np.sqrt(np.mean(np.arccos(cos) ** 2))))
+
     fixed = []
     for n in (16, 32, 64, 100, 160, 256, 512):
-        mean_rays, v = run(rays=n)
-        fixed.append((mean_rays, float(np.sqrt(np.mean((v - ref) ** 2)))))
+        fixed.append((n, *errors(run(rays=n))))
+    f_rays = np.log([f[0] for f in fixed])
+    f_err = np.log([f[1] for f in fixed])
+    order = np.argsort(f_err)
     adaptive = []
-    for tol in (0.04, 0.02, 0.01, 0.005):
-        mean_rays, v = run(rays=1024, adaptive=True, batch=16, patience=2, tolerance=tol, ao_only=True)
-        err = float(np.sqrt(np.mean((v - ref) ** 2)))
-        f_rays, f_err = np.log([f[0] for f in fixed]), np.log([f[1] for f in fixed])
-        order = np.argsort(f_err)
-        equal = float(np.exp(np.interp(np.log(err), f_err[order], f_rays[order])))
-        adaptive.append({"tolerance": tol, "mean_rays": round(float(mean_rays), 1), "rmse": round(err, 5),
+    for batch, patience, tol in ((16, 2, 0.02), (16, 2, 0.01), (16, 3, 0.01), (16, 2, 0.005),
+                                 (32, 2, 0.005)):
+        res = run(rays=1024, adaptive=True, batch=batch, patience=patience, tolerance=tol)
+        v_err, b_err = errors(res)
+        equal = float(np.exp(np.interp(np.log(v_err), f_err[order], f_rays[order])))
+        mean_rays = float(res.rays.mean())
+        adaptive.append({"batch": batch, "patience": patience, "tolerance": tol,
+                         "mean_rays": round(mean_rays, 1), "rmse": round(v_err, 5),
+                         "bent_rms_deg": round(b_err, 3),
                          "fixed_rays_at_equal_error": round(equal, 1),
                          "rays_saved": round(1 - mean_rays / equal, 3)})
     return {"mesh": path.name, "texels": int(len(pick)), "reference_rays": reference_rays,
-            "fixed": [{"rays": int(r), "rmse": round(e, 5)} for r, e in fixed], "adaptive": adaptive}
+            "fixed": [{"rays": int(r), "rmse": round(e, 5), "bent_rms_deg": round(b, 3)}
+                      for r, e, b in fixed],
+            "adaptive": adaptive}
 
 
 def meshes(quick: bool) -> list[Path]:
@@ -164,11 +175,16 @@ def run(quick: bool = False) -> list[dict]:
     a = adaptive_vs_fixed(meshes(True)[0], resolution, 500 if quick else 3000, 1024 if quick else 4096)
     print(f"\n## Adaptive vs fixed rays at equal error (V RMSE against {a['reference_rays']} rays, "
           f"{a['texels']} texels of {a['mesh']})\n")
-    print("fixed: " + ", ".join(f"{f['rays']} rays → {f['rmse']:.4f}" for f in a["fixed"]) + "\n")
-    print("| tolerance | adaptive mean rays | RMSE | fixed rays at equal RMSE | rays saved |")
-    print("|---|---|---|---|---|")
+    print("| fixed rays | " + " | ".join(str(f["rays"]) for f in a["fixed"]) + " |")
+    print("|---" * (len(a["fixed"]) + 1) + "|")
+    print("| V RMSE | " + " | ".join(f"{f['rmse']:.4f}" for f in a["fixed"]) + " |")
+    print("| B RMS angle | " + " | ".join(f"{f['bent_rms_deg']:.2f}°" for f in a["fixed"]) + " |\n")
+    print("| adaptive (batch, patience, tolerance) | mean rays | V RMSE | B RMS angle | "
+          "fixed rays at equal V RMSE | rays saved |")
+    print("|---|---|---|---|---|---|")
     for r in a["adaptive"]:
-        print(f"| {r['tolerance']} | {r['mean_rays']:.1f} | {r['rmse']:.4f} | "
-              f"{r['fixed_rays_at_equal_error']:.1f} | {100 * r['rays_saved']:.0f} % |")
+        print(f"| {r['batch']}, {r['patience']}, {r['tolerance']} | {r['mean_rays']:.1f} | "
+              f"{r['rmse']:.4f} | {r['bent_rms_deg']:.2f}° | {r['fixed_rays_at_equal_error']:.1f} | "
+              f"{100 * r['rays_saved']:.0f} % |")
     rows.append(a)
     return rows

@@ -80,8 +80,11 @@ def load_bundle_mesh(path: Path):
     """Load mesh.glb as one trimesh.Trimesh with UVs (no processing: vertices stay as written)."""
     import trimesh
 
-    scene = trimesh.load(str(path), force="scene", process=False)
-    meshes = [g for g in scene.dump()] if hasattr(scene, "dump") else [scene]
+    try:
+        scene = trimesh.load(str(path), force="scene", process=False)
+        meshes = [g for g in scene.dump()] if hasattr(scene, "dump") else [scene]
+    except Exception as exc:  # trimesh raises many types for a corrupt file
+        raise UserError(f"{path}: unreadable mesh ({exc.__class__.__name__}: {exc})") from None
     if len(meshes) != 1:
         raise UserError(f"{path}: expected one mesh in the bundle, found {len(meshes)}")
     return meshes[0]
@@ -93,8 +96,16 @@ def is_bundle(path: Path) -> bool:
 
 
 def check_output_folder(path: Path, force: bool) -> None:
-    """Refuse to replace a non-empty folder that is not a bundle, unless forced."""
+    """Refuse to replace a non-empty folder that is not a bundle, unless forced; refuse a
+    target whose parent cannot hold a folder.  Called before any work, so nothing is wasted."""
     path = Path(path)
+    parent = path.resolve().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise UserError(f"{path}: cannot create it, {parent} is not a folder")
+    if not os.access(parent, os.W_OK):
+        raise UserError(f"{path}: cannot write in {parent}")
     if path.exists() and not path.is_dir():
         raise UserError(f"{path}: output exists and is not a folder")
     if path.is_dir() and any(path.iterdir()) and not is_bundle(path) and not force:
@@ -183,12 +194,17 @@ def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:
         meta = json.loads(meta_path.read_text())
     except (OSError, ValueError) as exc:
         raise UserError(f"{meta_path}: unreadable bake.json ({exc})") from None
+    if not isinstance(meta, dict):
+        raise UserError(f"{meta_path}: not a bake record (expected a JSON object)")
     if meta.get("version") != BUNDLE_VERSION:
         raise UserError(f"{path}: bundle version {meta.get('version')!r}, this vismap reads "
                         f"version {BUNDLE_VERSION}; bake it again")
     missing = [k for k in REQUIRED_KEYS if k not in meta]
     if missing:
         raise UserError(f"{meta_path}: missing keys {', '.join(missing)}")
+    res = meta["resolution"]
+    if not isinstance(res, int) or isinstance(res, bool) or res < 1:
+        raise UserError(f"{meta_path}: resolution {res!r} is not a positive integer")
     for name in BUNDLE_FILES:
         if not (path / name).is_file():
             raise UserError(f"{path}: bundle is missing {name}")
@@ -202,7 +218,6 @@ def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:
         index = [names.index(c) for c in VISIBILITY_CHANNELS]
     except ValueError:
         raise UserError(f"{path / 'visibility.exr'}: channels {names}, expected {VISIBILITY_CHANNELS}") from None
-    res = int(meta["resolution"])
     if pixels.shape[:2] != (res, res):
         raise UserError(f"{path / 'visibility.exr'}: size {pixels.shape[1]}×{pixels.shape[0]}, "
                         f"bake.json says {res}")

@@ -94,8 +94,7 @@ def register(subparsers) -> None:
 def run_filter_env(args) -> int:
     from .envmap import load_environment
     from .irradiance import filter_environment, filtering_errors, write_irradiance
-    from .images import write_png
-    from .shading import tonemap
+    from .images import srgb_preview, write_png
 
     quiet = args.quiet or args.json
     rotation = _finite(args.rotation, "--rotation")
@@ -115,7 +114,7 @@ def run_filter_env(args) -> int:
         "environment": Path(args.env).name, "mapping": args.mapping,
         "source_height": int(min(args.source_height, h)), "clamped_pixels": int(env.clamped)})
     png = out.with_suffix(".png")
-    write_png(png, tonemap(E / np.pi))
+    write_png(png, srgb_preview(E / np.pi))
     result = {"output": str(out), "preview": str(png), "size": f"{args.size[0]}x{args.size[1]}",
               "method": args.method, "rotation_deg": rotation, "environment": f"{w}x{h}",
               "clamped_pixels": env.clamped, "sh9": np.asarray(sh9).tolist()}

@@ -26,7 +26,7 @@ import numpy as np
 from . import equirect
 from .bundle import sha256_file
 from .errors import UserError
-from .images import read_image
+from .images import luminance, read_image
 
 MAPPINGS = ("equirect", "angular")
 
@@ -188,7 +188,3 @@ def rotate_environment(radiance: np.ndarray, alpha: float) -> np.ndarray:
     return ((1.0 - frac) * base + frac * nxt).astype(radiance.dtype)
 
 
-def luminance(rgb: np.ndarray) -> np.ndarray:
-    """Rec. 709 / sRGB luminance of linear RGB (..., 3)."""
-    rgb = np.asarray(rgb)
-    return 0.2126 * rgb[..., 0] + 0.7152 * rgb[..., 1] + 0.0722 * rgb[..., 2]

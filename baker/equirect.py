@@ -4,7 +4,9 @@ H×W maps with W = 2H, row 0 at the top (+Y). For row j, column i:
     θ = π (j + ½) / H  (polar angle from +Y),   φ = 2π (i + ½) / W,
     d(θ, φ) = (sin θ sin φ, cos θ, −sin θ cos φ)
 so the image centre (φ = π) looks along +Z.  Inverse: u = atan2(d.x, −d.z) / 2π mod 1,
-v = acos(d.y) / π.  Pixel solid angle: (2π/W)(π/H) sin θ.
+v = acos(d.y) / π.  Pixel solid angle: DESIGN's midpoint weight is (2π/W)(π/H) sin θ;
+we use the exact band area (2π/W)(cos θ_top − cos θ_bottom), which sums to 4π exactly and
+makes a constant environment give E = π to rounding at any resolution.
 
 Environment rotation by α about +Y: radiance arriving from world direction d is
 L_env(R_y(−α) d), with R_y(α) = [[cos α, 0, sin α], [0, 1, 0], [−sin α, 0, cos α]].
@@ -38,18 +40,6 @@ def pixel_directions(height: int, width: int | None = None) -> np.ndarray:
     v = (np.arange(height) + 0.5) / height
     u = (np.arange(width) + 0.5) / width
     return direction_from_uv(u[None, :], v[:, None])
-
-
-def pixel_solid_angles(height: int, width: int | None = None) -> np.ndarray:
-    """Solid angle of each pixel, (H, W) float64: (2π/W)(π/H) sin θ_j. Sums to ≈ 4π.
-
-    This is the midpoint-rule weight the DESIGN fixes; `exact_pixel_solid_angles` gives the
-    exact band areas (2π/W)(cos θ_top − cos θ_bottom), which sum to exactly 4π.
-    """
-    width = 2 * height if width is None else width
-    theta = np.pi * (np.arange(height) + 0.5) / height
-    row = (2.0 * np.pi / width) * (np.pi / height) * np.sin(theta)
-    return np.repeat(row[:, None], width, axis=1)
 
 
 def exact_pixel_solid_angles(height: int, width: int | None = None) -> np.ndarray:

@@ -9,42 +9,44 @@ level of the map read surface values, never background.
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
 
 
-def _shifted(a: np.ndarray, dy: int, dx: int, fill) -> np.ndarray:
-    """a shifted so that out[y, x] = a[y + dy, x + dx], `fill` outside the image."""
-    out = np.full_like(a, fill)
-    h, w = a.shape[:2]
-    ys, yd = (slice(dy, h), slice(0, h - dy)) if dy >= 0 else (slice(0, h + dy), slice(-dy, h))
-    xs, xd = (slice(dx, w), slice(0, w - dx)) if dx >= 0 else (slice(0, w + dx), slice(-dx, w))
-    out[yd, xd] = a[ys, xs]
-    return out
+def gaussian_kernel(sigma: float) -> np.ndarray:
+    """Normalised 1-D Gaussian weights over ±⌈3σ⌉ texels."""
+    radius = max(1, int(np.ceil(3.0 * sigma)))
+    x = np.arange(-radius, radius + 1, dtype=np.float64)
+    w = np.exp(-x * x / (2.0 * sigma * sigma))
+    return w / w.sum()
 
 
 def chart_blur(values: np.ndarray, chart: np.ndarray, sigma: float) -> np.ndarray:
     """Gaussian blur of (R, R, C) values in texels, mixing only texels of the same chart.
 
-    chart (R, R) int, −1 for empty texels (left unchanged).  Out[t] = Σ w_o v[t+o] / Σ w_o over
-    offsets o within 3σ whose texel lies in t's chart (normalised convolution).
+    chart (R, R) int, −1 for empty texels (left unchanged).  Per chart c, the normalised
+    convolution Out = G * (v · 1_c) / G * 1_c over the ±⌈3σ⌉ square window (G separable), on
+    the chart's bounding box only: O(texels · σ) in all, whatever the number of charts.
     """
+    values = np.asarray(values, dtype=np.float64)
     if sigma <= 0:
         return values.copy()
-    values = np.asarray(values, dtype=np.float64)
-    radius = max(1, int(np.ceil(3.0 * sigma)))
-    acc = np.zeros_like(values)
-    weight = np.zeros(chart.shape, dtype=np.float64)
-    for dy in range(-radius, radius + 1):
-        for dx in range(-radius, radius + 1):
-            g = np.exp(-(dx * dx + dy * dy) / (2.0 * sigma * sigma))
-            if g < 1e-4:
-                continue
-            same = (_shifted(chart, dy, dx, -1) == chart) & (chart >= 0)
-            w = g * same
-            acc += w[..., None] * _shifted(values, dy, dx, 0.0)
-            weight += w
+    kernel = gaussian_kernel(sigma)
+    radius = len(kernel) // 2
     out = values.copy()
-    inside = chart >= 0
-    out[inside] = acc[inside] / weight[inside][:, None]
+    labels = chart + 1  # scipy's labels: 0 is background
+    for index, box in enumerate(ndimage.find_objects(labels)):
+        if box is None:
+            continue
+        rows = slice(max(box[0].start - radius, 0), min(box[0].stop + radius, chart.shape[0]))
+        cols = slice(max(box[1].start - radius, 0), min(box[1].stop + radius, chart.shape[1]))
+        inside = labels[rows, cols] == index + 1
+        weight = inside.astype(np.float64)
+        acc = values[rows, cols] * weight[..., None]
+        for axis in (0, 1):
+            weight = ndimage.correlate1d(weight, kernel, axis=axis, mode="constant")
+            acc = ndimage.correlate1d(acc, kernel, axis=axis, mode="constant")
+        region = out[rows, cols]
+        region[inside] = acc[inside] / weight[inside][:, None]
     return out
 
 

@@ -25,8 +25,13 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     A failed or interrupted write leaves the previous file (or none), never a partial one.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    if path.is_dir():
+        raise UserError(f"{path}: is a folder, expected a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    except OSError as exc:
+        raise UserError(f"{path}: cannot write here ({exc.strerror})") from None
     os.close(fd)
     tmp = Path(tmp)
     try:
@@ -117,3 +122,24 @@ def linear_to_srgb(x: np.ndarray) -> np.ndarray:
     """sRGB transfer function (IEC 61966-2-1) of linear values clipped to [0, 1]."""
     x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+
+
+def luminance(rgb: np.ndarray) -> np.ndarray:
+    """Rec. 709 / sRGB luminance of linear RGB (..., 3)."""
+    rgb = np.asarray(rgb)
+    return 0.2126 * rgb[..., 0] + 0.7152 * rgb[..., 1] + 0.0722 * rgb[..., 2]
+
+
+def srgb_preview(rgb: np.ndarray, mask: np.ndarray | None = None, exposure: float | None = None) -> np.ndarray:
+    """sRGB-encoded [0, 1] preview of linear RGB for PNG files beside EXRs: rgb · 2^exposure,
+    clipped; exposure None = auto (the 99th percentile of Rec. 709 luminance over `mask` maps
+    to 0.9).  The viewer's display pipeline (exposure, named tone maps) is viewer.model."""
+    rgb = np.asarray(rgb, dtype=np.float64)
+    if exposure is None:
+        lum = luminance(rgb)
+        sel = lum[mask] if mask is not None else lum.reshape(-1)
+        sel = sel[sel > 0]
+        scale = 0.9 / float(np.percentile(sel, 99)) if sel.size else 1.0
+    else:
+        scale = 2.0 ** float(exposure)
+    return linear_to_srgb(rgb * scale)

@@ -19,7 +19,7 @@ same Cartesian formulas as R&H's, applied to our axes without any swap):
     Y0 = √(1/4π)                 Y1 = √(3/4π) y        Y2 = √(3/4π) z      Y3 = √(3/4π) x
     Y4 = √(15/4π) x y            Y5 = √(15/4π) y z     Y6 = √(5/16π) (3 z² − 1)
     Y7 = √(15/4π) x z            Y8 = √(15/16π) (x² − y²)
-E(n) = Σ_k A_l(k) L_k Y_k(n).  The viewer's GLSL must use exactly this order and these constants.
+E(n) = Σ_k A_l(k) L_k Y_k(n).  Readers of the EXR header (vismap:sh9_*) must use this order.
 
 Rotation (DESIGN.md): the environment rotated by α gives E_α(n) = E(R_y(−α) n); every function
 here that takes `rotation` rotates the lookup directions, never resamples the map.
@@ -386,6 +386,13 @@ def write_irradiance(path: str | os.PathLike, E: np.ndarray, sh9: np.ndarray,
     for key, value in (attributes or {}).items():
         attrs[key if key.startswith("vismap:") else f"vismap:{key}"] = value
     write_exr(path, E, ("R", "G", "B"), attrs)
+
+
+def irradiance_attributes(path: str | os.PathLike) -> dict:
+    """The "vismap:*" header attributes of an irradiance EXR (e.g. environment_sha256,
+    rotation_deg, method), without the "vismap:" prefix; {} for a foreign file."""
+    _, attrs = read_image(path)
+    return {k[len("vismap:"):]: v for k, v in attrs.items() if k.startswith("vismap:")}
 
 
 def read_irradiance(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:

@@ -101,16 +101,16 @@ def direction_pdf(cos_theta: np.ndarray, weighting: str) -> np.ndarray:
 
 
 def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Orthonormal tangents (t, b) with t × b = n for unit normals (k, 3).
+    """Orthonormal tangents (t, b) with t × b = n for unit normals (..., 3).
 
     Branchless construction of Duff et al., "Building an Orthonormal Basis, Revisited" (2017).
     """
     n = np.asarray(normals, dtype=np.float64)
-    sign = np.where(n[:, 2] >= 0, 1.0, -1.0)
-    a = -1.0 / (sign + n[:, 2])
-    b = n[:, 0] * n[:, 1] * a
-    t = np.stack([1.0 + sign * n[:, 0] ** 2 * a, sign * b, -sign * n[:, 0]], axis=-1)
-    bt = np.stack([b, sign + n[:, 1] ** 2 * a, -n[:, 1]], axis=-1)
+    sign = np.where(n[..., 2] >= 0, 1.0, -1.0)
+    a = -1.0 / (sign + n[..., 2])
+    b = n[..., 0] * n[..., 1] * a
+    t = np.stack([1.0 + sign * n[..., 0] ** 2 * a, sign * b, -sign * n[..., 0]], axis=-1)
+    bt = np.stack([b, sign + n[..., 1] ** 2 * a, -n[..., 1]], axis=-1)
     return t, bt
 
 

@@ -36,11 +36,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import equirect
+from . import equirect, sampling
 from .bundle import Bundle, sha256_file
 from .envmap import luminance
 from .errors import UserError
-from .images import atomic_path, linear_to_srgb, read_image, write_exr, write_png
+from .images import atomic_path, read_image, srgb_preview, write_exr, write_png
 from .irradiance import irradiance_map
 
 MODELS = ("vm", "no-occlusion", "reference")
@@ -204,21 +204,10 @@ class EnvironmentSampler:
     def pixel_of(self, d: np.ndarray) -> np.ndarray:
         """Index of the pixel containing each unit direction (..., 3) (same cells as `sample`)."""
         h, w = self.shape
-        u = np.mod(np.arctan2(d[..., 0], -d[..., 2]) / (2.0 * np.pi), 1.0)   # equirect.uv_from_direction,
-        v = np.arccos(np.clip(d[..., 1], -1.0, 1.0)) / np.pi                  # for unit directions
+        u, v = equirect.uv_from_direction(d)
         col = np.minimum((u * w).astype(np.int64), w - 1)
         row = np.minimum((v * h).astype(np.int64), h - 1)
         return row * w + col
-
-
-def _frames(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Orthonormal tangents (t, b) for unit normals (..., 3) (Duff et al. 2017, branchless)."""
-    sign = np.where(n[..., 2] >= 0.0, 1.0, -1.0)
-    a = -1.0 / (sign + n[..., 2])
-    b = n[..., 0] * n[..., 1] * a
-    t = np.stack([1.0 + sign * n[..., 0] ** 2 * a, sign * b, -sign * n[..., 0]], axis=-1)
-    bt = np.stack([b, sign + n[..., 1] ** 2 * a, -n[..., 1]], axis=-1)
-    return t, bt
 
 
 @dataclass
@@ -253,7 +242,7 @@ def _reference_block(occluder, sampler: EnvironmentSampler, position, normal, ge
     xi2 = (strata + rng.random((m, n_cos))) / n_cos
     xi1 = (rng.permuted(np.broadcast_to(strata, (m, n_cos)), axis=1) + rng.random((m, n_cos))) / n_cos
     r = np.sqrt(xi2)
-    t, b = _frames(normal)
+    t, b = sampling.tangent_frames(normal)
     lx, ly, lz = r * np.cos(2.0 * np.pi * xi1), r * np.sin(2.0 * np.pi * xi1), np.sqrt(1.0 - xi2)
     w_cos = (lx[..., None] * t[:, None, :] + ly[..., None] * b[:, None, :]
              + lz[..., None] * normal[:, None, :])
@@ -367,7 +356,9 @@ def shade(bundle: Bundle, radiance: np.ndarray, model: str, rotation_deg: float 
     else:
         if E is None:
             E = irradiance_map(radiance)
-        info.update(irradiance="exact 128x64")
+            info.update(irradiance="exact 128x64")
+        else:
+            info.update(irradiance=f"given {E.shape[1]}x{E.shape[0]}")
         rgb = (shade_vm if model == "vm" else shade_no_occlusion)(bundle, E, alpha, albedo)
     info["seconds"] = round(time.perf_counter() - start, 4)
     return Shaded(rgb=rgb, model=model, info=info)
@@ -446,7 +437,7 @@ def store_shaded(bundle_path, env_sha256: str, rotation_deg: float, model: str, 
     with _index_lock(folder):
         write_exr(folder / name, rgb, ("R", "G", "B"), attrs)
         if png:
-            write_png((folder / name).with_suffix(".png"), tonemap(rgb))
+            write_png((folder / name).with_suffix(".png"), srgb_preview(rgb))
         entries = [e for e in _read_index(folder)
                    if not (e.get("env_sha256") == env_sha256 and e.get("rotation_deg") == rot
                            and e.get("model") == model)]
@@ -507,39 +498,19 @@ def compare_maps(candidate: np.ndarray, reference: np.ndarray, mask: np.ndarray)
             "texels": int(mask.sum())}
 
 
-def tonemap(rgb: np.ndarray, mask: np.ndarray | None = None, exposure: float | None = None) -> np.ndarray:
-    """sRGB-encoded [0, 1] preview: rgb · 2^exposure, clipped; exposure None = auto (the 99th
-    percentile of luminance over `mask` maps to 0.9)."""
-    rgb = np.asarray(rgb, dtype=np.float64)
-    if exposure is None:
-        lum = luminance(rgb)
-        sel = lum[mask] if mask is not None else lum.reshape(-1)
-        sel = sel[sel > 0]
-        scale = 0.9 / float(np.percentile(sel, 99)) if sel.size else 1.0
-    else:
-        scale = 2.0 ** float(exposure)
-    return linear_to_srgb(rgb * scale)
-
-
 def write_shaded_outputs(path, rgb: np.ndarray, info: dict, mask: np.ndarray | None = None) -> tuple[Path, Path]:
     """Write OUT.exr (linear radiance, info in the header) and OUT.png (tone-mapped) atomically."""
     path = Path(path)
     write_exr(path, rgb, ("R", "G", "B"), {"vismap:kind": "shaded",
                                            "vismap:entry": json.dumps(info, sort_keys=True)})
     png = path.with_suffix(".png")
-    write_png(png, tonemap(rgb, mask))
+    write_png(png, srgb_preview(rgb, mask))
     return path, png
-
-
-def environment_key(path) -> str:
-    """The storage key of an environment file: the sha256 of its bytes."""
-    return sha256_file(path)
 
 
 __all__ = [
     "MODELS", "DEFAULT_ALBEDO", "DEFAULT_SAMPLES", "TexelGeometry", "texel_geometry",
     "shade_vm_texels", "shade_vm", "shade_no_occlusion", "shade_reference", "ReferenceResult",
     "EnvironmentSampler", "shade", "Shaded", "store_shaded", "find_shaded", "list_shaded",
-    "describe_shaded", "normalise_rotation", "compare_maps", "tonemap", "write_shaded_outputs",
-    "environment_key",
+    "describe_shaded", "normalise_rotation", "compare_maps", "write_shaded_outputs",
 ]

@@ -33,13 +33,29 @@ def test_blur_is_a_normalised_gaussian_inside_a_chart(rng):
     values = rng.random((33, 33, 1))
     out = chart_blur(values, chart, sigma=1.5)
     # the centre texel: an explicit normalised Gaussian sum over the 3σ window
-    r = 5
+    r = 5  # ⌈3σ⌉
     dy, dx = np.mgrid[-r:r + 1, -r:r + 1]
     w = np.exp(-(dx ** 2 + dy ** 2) / (2 * 1.5 ** 2))
-    w[w < 1e-4] = 0
     expected = np.sum(w * values[16 - r:16 + r + 1, 16 - r:16 + r + 1, 0]) / w.sum()
     assert abs(out[16, 16, 0] - expected) < 1e-12
     assert out.std() < values.std()
+
+
+def test_blur_near_a_chart_edge_uses_only_that_charts_texels(rng):
+    """At a texel beside another chart: the explicit normalised sum over same-chart texels."""
+    chart = two_charts()
+    values = rng.random(chart.shape + (1,))
+    out = chart_blur(values, chart, sigma=1.0)
+    r = 3
+    for y, x in ((14, 19), (8, 22), (29, 33)):
+        c = chart[y, x]
+        assert c >= 0
+        dy, dx = np.mgrid[-r:r + 1, -r:r + 1]
+        yy, xx = y + dy, x + dx
+        ok = (yy >= 0) & (yy < 40) & (xx >= 0) & (xx < 40)
+        yy, xx = np.clip(yy, 0, 39), np.clip(xx, 0, 39)
+        w = np.exp(-(dx ** 2 + dy ** 2) / 2.0) * ok * (chart[yy, xx] == c)
+        assert abs(out[y, x, 0] - np.sum(w * values[yy, xx, 0]) / w.sum()) < 1e-12
 
 
 def test_pull_push_keeps_valid_texels_and_fills_the_rest(rng):

@@ -69,6 +69,22 @@ def plane_bundle(tmp_path_factory):
     return write_bundle(tmp_path_factory.mktemp("plane") / "plane.vm", tm, V, B, g.valid, _meta("uniform"))
 
 
+@pytest.fixture(scope="module")
+def wall_bundle(tmp_path_factory):
+    """The open plane turned to face +X (a normal that rotation about +Y moves), B = N."""
+    import trimesh
+
+    tm = analytic.open_plane()
+    turn = trimesh.transformations.rotation_matrix(-np.pi / 2, [0, 0, 1])  # +Y → +X
+    tm = trimesh.Trimesh(tm.vertices @ turn[:3, :3].T, tm.faces, vertex_normals=tm.vertex_normals @ turn[:3, :3].T,
+                         visual=tm.visual, process=False)
+    g = _geometry(tm)
+    assert np.allclose(g.normal[g.valid], [1, 0, 0])
+    V = np.ones((R, R), np.float32)
+    B = np.tile(np.array([1, 0, 0], np.float32), (R, R, 1))
+    return write_bundle(tmp_path_factory.mktemp("wall") / "wall.vm", tm, V, B, g.valid, _meta("uniform"))
+
+
 def clear_sky(height=64):
     envs = pytest.importorskip("scenes.environments")
     return envs.PROFILES["clear-sky"](height)
@@ -126,6 +142,33 @@ def test_no_occlusion_on_open_plane(plane_bundle):
                                                                               np.radians(20.0))) / np.pi
     np.testing.assert_allclose(rgb[bundle.coverage], np.broadcast_to(expected, (bundle.coverage.sum(), 3)),
                                rtol=1e-5)
+
+
+def test_no_occlusion_and_vm_rotate_a_sideways_normal(wall_bundle):
+    """Normal +X under the clear sky turned by α: E(R_y(−α) X)/π, and clearly not E(R_y(+α) X)/π."""
+    bundle = read_bundle(wall_bundle)
+    L = clear_sky(64)
+    E = irradiance_map(L, (64, 32), 64)
+    alpha = np.radians(70.0)
+    x = np.array([[1.0, 0, 0]])
+    right = brute_force_irradiance(L, equirect.environment_lookup_direction(x, alpha))[0] / np.pi
+    wrong = brute_force_irradiance(L, equirect.environment_lookup_direction(x, -alpha))[0] / np.pi
+    assert np.abs(right - wrong).max() > 0.2 * np.abs(right).max()   # the control can tell them apart
+    for rgb in (shading.shade_no_occlusion(bundle, E, alpha, albedo=1.0),
+                shading.shade_vm(bundle, E, alpha, albedo=1.0)):
+        got = rgb[bundle.coverage].mean(axis=0)
+        np.testing.assert_allclose(got, right, rtol=0.02)
+
+
+def test_reference_rotates_a_sideways_normal(wall_bundle):
+    """Reference on the +X plane (nothing occludes it) converges to E(R_y(−α) X)/π."""
+    bundle = read_bundle(wall_bundle)
+    L = clear_sky(64)
+    alpha = np.radians(70.0)
+    res = shading.shade_reference(bundle, L, alpha, albedo=1.0, samples=64, seed=2)
+    x = np.array([[1.0, 0, 0]])
+    right = brute_force_irradiance(L, equirect.environment_lookup_direction(x, alpha))[0] / np.pi
+    np.testing.assert_allclose(res.rgb[res.mask].mean(axis=0), right, rtol=5e-3)
 
 
 # --- reference ------------------------------------------------------------------------------------

@@ -22,8 +22,15 @@ VERB_MODULES = (
 )
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with usage errors on one line (exit 2), like every other vismap user error."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="vismap", description="Image-based diffuse lighting with visibility maps.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks for errors")
     subparsers = parser.add_subparsers(dest="verb", metavar="VERB")
