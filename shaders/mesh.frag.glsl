@@ -18,10 +18,9 @@
 
 uniform sampler2D vm_map;         // RGBA: V, B.xyz (object space); rows flipped to GL's v-up
 uniform sampler2D irradiance_map; // equirect E(n), unflipped (t = v)
-uniform sampler2D shaded_map;     // texture-space radiance from baker.shading
+uniform sampler2D shaded_map;     // texture-space radiance from baker.shading, at the view's albedo
 uniform float albedo;
 uniform float env_angle;          // alpha, radians
-uniform float shaded_scale;       // factor applied to shaded_map (albedo when it is stored for rho = 1)
 uniform vec3 flat_light;
 
 in vec3 v_normal;
@@ -52,7 +51,7 @@ void main() {
 #elif MODE == MODE_NO_OCCLUSION
     c = (albedo / PI) * equirect_lookup(irradiance_map, env_dir(n, env_angle));
 #elif MODE == MODE_REFERENCE || MODE == MODE_SHADED
-    c = shaded_scale * texture(shaded_map, v_uv).rgb;
+    c = texture(shaded_map, v_uv).rgb;
 #elif MODE == MODE_VISIBILITY
     c = vec3(texture(vm_map, v_uv).x);
 #elif MODE == MODE_BENT

@@ -113,6 +113,23 @@ BAD = {
                     "no such file"),
     "reference without map": (lambda f: ["view", f["bundle"], "--env", f["env"], "--mode", "reference",
                                          "--screenshot", "x.png"], "reference"),
+    "irradiance without env": (lambda f: ["view", f["bundle"], "--irradiance", f["env"], "--screenshot", "x.png"],
+                               "--irradiance needs --env"),
+    "albedo nan": (lambda f: ["view", f["bundle"], "--albedo", "nan", "--screenshot", "x.png"], "--albedo"),
+    "albedo above 1": (lambda f: ["view", f["bundle"], "--albedo", "1.5", "--screenshot", "x.png"], "--albedo"),
+    "albedo negative": (lambda f: ["view", f["bundle"], "--albedo", "-0.1", "--screenshot", "x.png"], "--albedo"),
+    "rotation inf": (lambda f: ["view", f["bundle"], "--env-rotation", "inf", "--screenshot", "x.png"],
+                     "--env-rotation"),
+    "rotation nan": (lambda f: ["view", f["bundle"], "--env-rotation", "nan", "--screenshot", "x.png"],
+                     "--env-rotation"),
+    "exposure nan": (lambda f: ["view", f["bundle"], "--exposure", "nan", "--screenshot", "x.png"], "--exposure"),
+    "exposure -inf": (lambda f: ["view", f["bundle"], "--exposure=-inf", "--screenshot", "x.png"], "--exposure"),
+    "exposure word": (lambda f: ["view", f["bundle"], "--exposure", "bright", "--screenshot", "x.png"], "--exposure"),
+    "too many frames": (lambda f: ["view", f["bundle"], "--turntable", "x.gif", "--frames", "3601"], "at most 3600"),
+    "no frames": (lambda f: ["view", f["bundle"], "--turntable", "x.gif", "--frames", "0"], "--frames"),
+    "fps nan": (lambda f: ["view", f["bundle"], "--turntable", "x.gif", "--fps", "nan"], "--fps"),
+    "anisotropy nan": (lambda f: ["view", f["bundle"], "--anisotropy", "nan", "--screenshot", "x.png"],
+                       "--anisotropy"),
 }
 
 
@@ -182,3 +199,89 @@ def test_missing_egl_names_the_system_packages(files, monkeypatch, capsys, tmp_p
     assert view(files, "--screenshot", str(tmp_path / "x.png")) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "libegl1" in err and "libgl1-mesa-dri" in err
+
+
+# -- --irradiance: only with the environment it was filtered from, at rotation 0 -------------
+def filter_env(files, out, *extra):
+    assert main(["filter-env", files["env"], "-o", str(out), "--size", "64x32", "--no-report", "-q", *extra]) == 0
+    return str(out)
+
+
+def mesh_radiance(path):
+    pixels, _ = read_image(path)
+    on = pixels[..., 3] == 1
+    assert on.sum() > 300
+    return pixels[on, :3]
+
+
+def test_irradiance_from_filter_env_is_used(files, tmp_path):
+    irr = filter_env(files, tmp_path / "irr.exr")
+    with_irr, without = tmp_path / "with.exr", tmp_path / "without.exr"
+    assert view(files, "--irradiance", irr, "--screenshot", str(with_irr), "--env-rotation", "40") == 0
+    assert view(files, "--screenshot", str(without), "--env-rotation", "40") == 0
+    a, b = mesh_radiance(with_irr), mesh_radiance(without)
+    assert np.abs(a - b).mean() / b.mean() < 0.03  # the same E, filtered at another size
+
+
+def test_irradiance_of_another_environment_is_refused(files, tmp_path, capsys):
+    other = tmp_path / "other.exr"
+    write_exr(other, np.roll(synthetic.sky(16), 5, axis=1))
+    irr = main(["filter-env", str(other), "-o", str(tmp_path / "irr.exr"), "--size", "64x32",
+                "--no-report", "-q"])
+    assert irr == 0
+    out = tmp_path / "x.png"
+    assert view(files, "--irradiance", str(tmp_path / "irr.exr"), "--screenshot", str(out)) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "another environment" in err and "sha256" in err
+    assert not out.exists()
+
+
+def test_pre_rotated_irradiance_is_refused(files, tmp_path, capsys):
+    irr = filter_env(files, tmp_path / "irr30.exr", "--rotation", "30")
+    out = tmp_path / "x.png"
+    assert view(files, "--irradiance", irr, "--screenshot", str(out)) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "rotated by 30°" in err and "--env-rotation" in err
+    assert not out.exists()
+    # a full turn is no rotation at all
+    irr360 = filter_env(files, tmp_path / "irr360.exr", "--rotation", "360")
+    assert view(files, "--irradiance", irr360, "--screenshot", str(out)) == 0
+
+
+def test_foreign_irradiance_exr_is_accepted(files, tmp_path):
+    from baker.irradiance import irradiance_map
+
+    foreign = tmp_path / "foreign.exr"
+    E = irradiance_map(synthetic.sky(16))
+    write_exr(foreign, np.full_like(E, 2.0 * np.pi))  # no vismap header: taken as it is
+    out = tmp_path / "f.exr"
+    assert view(files, "--irradiance", str(foreign), "--mode", "no-occlusion", "--albedo", "0.5",
+                "--screenshot", str(out)) == 0
+    np.testing.assert_allclose(mesh_radiance(out), 0.5 / np.pi * 2.0 * np.pi, rtol=1e-5)
+
+
+# -- shader errors reach the command line as file:line and numbered source, no traceback ------
+def test_broken_shader_is_reported_with_file_and_line(files, tmp_path, capsys, monkeypatch):
+    from viewer import shaders
+
+    original = shaders.read_shader_file
+
+    def broken(name):
+        text = original(name)
+        if name == "mesh.frag.glsl":
+            lines = text.splitlines()
+            k = next(i for i, ln in enumerate(lines) if ln.strip().startswith("out_radiance ="))
+            lines[k] = "    out_radiance = vec4(c, undefined_thing);"
+            text = "\n".join(lines) + "\n"
+        return text
+
+    monkeypatch.setattr(shaders, "read_shader_file", broken)
+    line = next(i + 1 for i, ln in enumerate(broken("mesh.frag.glsl").splitlines()) if "undefined_thing" in ln)
+    assert view(files, "--screenshot", str(tmp_path / "x.png")) == 2
+    err = capsys.readouterr().err
+    first = err.splitlines()[0]
+    assert first.startswith(f"vismap view: error: shaders/mesh.frag.glsl:{line}: error"), first
+    assert "undefined_thing" in first
+    assert f">{line:4d}|     out_radiance = vec4(c, undefined_thing);" in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "x.png").exists()

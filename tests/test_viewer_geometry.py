@@ -79,17 +79,6 @@ def linear_depth(window_depth: np.ndarray, near: float, far: float) -> np.ndarra
 
 
 @pytest.fixture(scope="module")
-def ctx():
-    moderngl = pytest.importorskip("moderngl")
-    try:
-        c = moderngl.create_standalone_context(backend="egl", require=330)
-    except Exception as exc:
-        pytest.skip(f"no headless OpenGL 3.3 through EGL: {exc}")
-    yield c
-    c.release()
-
-
-@pytest.fixture(scope="module")
 def pyrender_depths(tmp_path_factory):
     pytest.importorskip("pyrender")
     tmp = tmp_path_factory.mktemp("pyrender")

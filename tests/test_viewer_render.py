@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from baker import equirect
+from baker.gbuffer import texel_centres_uv
 from baker.irradiance import irradiance_map
 from viewer import model, synthetic
 from viewer.camera import Camera, default_camera
@@ -24,17 +25,6 @@ pytestmark = pytest.mark.gl
 SIZE = (96, 96)
 CAMERA = Camera(eye=(0.8, 0.6, 2.8), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov_y=50.0,
                 near=1.0, far=5.0)
-
-
-@pytest.fixture(scope="module")
-def ctx():
-    moderngl = pytest.importorskip("moderngl")
-    try:
-        c = moderngl.create_standalone_context(backend="egl", require=330)
-    except Exception as exc:
-        pytest.skip(f"no headless OpenGL 3.3 through EGL: {exc}")
-    yield c
-    c.release()
 
 
 @pytest.fixture(autouse=True)
@@ -52,7 +42,7 @@ def scene_data(env: np.ndarray | None = None, vm=None, mesh=None) -> SceneData:
     else:
         irr = irradiance_map(env)
     res = vis.shape[0]
-    uv = synthetic.texel_uv(res)
+    uv = texel_centres_uv(res)
     shaded = {"reference": np.dstack([0.2 + 0.5 * uv[..., 0], 0.3 + 0.2 * uv[..., 1], 0.4 * np.ones_like(vis)]),
               "shaded": np.dstack([0.6 * vis, 0.5 * vis, 0.3 + 0.1 * uv[..., 0]])}
     return SceneData(vertices=np.asarray(mesh.vertices, np.float32), normals=np.asarray(mesh.vertex_normals, np.float32),
@@ -262,7 +252,7 @@ def test_no_background_bleeding_at_chart_seams(ctx):
     from baker.filtering import pull_push_fill
 
     r = 128
-    uv = synthetic.texel_uv(r)
+    uv = texel_centres_uv(r)
     u = uv[..., 0]
     valid = ((u > 0.04) & (u < 0.46)) | ((u > 0.54) & (u < 0.96))
     valid &= (uv[..., 1] > 0.04) & (uv[..., 1] < 0.96)

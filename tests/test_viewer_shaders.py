@@ -79,22 +79,6 @@ def test_package_shaders_resolve():
         assert text.count("#version") == 1
 
 
-@pytest.fixture(scope="module")
-def ctx():
-    moderngl = pytest.importorskip("moderngl")
-    try:
-        c = moderngl.create_standalone_context(backend="egl", require=330)
-    except Exception as exc:
-        pytest.skip(f"no headless OpenGL 3.3 through EGL: {exc}")
-    # a surfaceless EGL context has no complete default framebuffer; transform feedback
-    # draws still need one bound
-    fbo = c.simple_framebuffer((1, 1))
-    fbo.use()
-    yield c
-    fbo.release()
-    c.release()
-
-
 @pytest.fixture(autouse=True)
 def _gl_errors(request):
     if "ctx" not in request.fixturenames:

@@ -62,9 +62,7 @@ class App:
         self.scene, self.request = scene, request
         self.settings = request.settings
         self.samples = min(request.msaa, glcontext.limits(self.ctx)["max_samples"])
-        self.renderer = Renderer(self.ctx, scene.data)
-        for mode, image in scene.data.shaded.items():
-            self.renderer.set_shaded(mode, image)
+        self.renderer = Renderer(self.ctx, scene.data)  # uploads scene.data.shaded too
         self.home = camera_for(request, scene.data.vertices)
         self.camera = self.home
         self._sphere = bounding_sphere(scene.data.vertices)
@@ -126,7 +124,7 @@ class App:
             try:
                 image = headless.shaded_map(self.scene, mode, self.settings.env_rotation,
                                             self.settings.albedo)
-            except UserError as exc:
+            except UserError:
                 self.status = f"no stored {mode} map for this environment and rotation (vismap shade)"
                 return
             self.renderer.set_shaded(mode, image)

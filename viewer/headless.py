@@ -9,6 +9,7 @@ or MP4.
 from __future__ import annotations
 
 import shutil
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from .renderer import FrameTarget, Renderer, SceneData, ViewSettings
 SCREENSHOT_FORMATS = (".png", ".exr")
 TURNTABLE_FORMATS = (".gif", ".mp4")
 WHITE_HEIGHT = 16
+MAX_TURNTABLE_FRAMES = 3600   # a frame per 0.1° of turn; GIF frames are held until written
 
 
 @dataclass
@@ -64,6 +66,9 @@ def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = 
     vertices, normals, uv, faces = mesh_arrays(mesh)
     vm = np.dstack([bundle.visibility, bundle.bent]).astype(np.float32)
     if env_path is None:
+        if irradiance_path is not None:
+            raise UserError("--irradiance needs --env (the environment it was filtered from: "
+                            "the background and the shaded-map keys come from it)")
         environment, irradiance = white_environment()
         sha, label = None, "white (L = 1)"
     else:
@@ -73,12 +78,43 @@ def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = 
         env = load_environment(env_path, mapping=mapping)
         environment, sha, label = env.radiance, env.sha256, Path(env_path).name
         if irradiance_path is not None:
+            check_irradiance_matches(irradiance_path, env_path, env.sha256)
             irradiance, _ = read_irradiance(irradiance_path)
         else:
             irradiance = irradiance_map(environment)
     data = SceneData(vertices=vertices, normals=normals, uv=uv, faces=faces, vm=vm,
                      environment=environment, irradiance=irradiance)
     return LoadedScene(data=data, bundle_path=Path(bundle_path), env_sha256=sha, env_label=label)
+
+
+def check_irradiance_matches(irradiance_path, env_path, env_sha256: str) -> None:
+    """UserError unless the irradiance EXR can be used with this environment as the viewer
+    uses it: its header (from `vismap filter-env`), when present, must name the same
+    environment and no rotation (the viewer rotates at lookup; a pre-rotated map would turn
+    twice).  A foreign EXR without our header is accepted as it is."""
+    from baker.irradiance import irradiance_attributes
+
+    try:
+        attrs = irradiance_attributes(irradiance_path)
+    except UserError:
+        raise
+    except Exception as exc:
+        raise UserError(f"{irradiance_path}: unreadable irradiance map ({exc})") from None
+    stored_sha = attrs.get("environment_sha256")
+    if stored_sha is not None and str(stored_sha) != env_sha256:
+        raise UserError(f"{irradiance_path}: filtered from another environment than {env_path} "
+                        f"(sha256 {str(stored_sha)[:12]}… ≠ {env_sha256[:12]}…); "
+                        "run `vismap filter-env` on this one or omit --irradiance")
+    rotation = attrs.get("rotation_deg")
+    if rotation is not None:
+        try:
+            value = float(rotation)
+        except (TypeError, ValueError):
+            raise UserError(f"{irradiance_path}: unreadable vismap:rotation_deg {rotation!r}") from None
+        if value % 360.0 != 0.0:
+            raise UserError(f"{irradiance_path}: filtered with the environment rotated by {value:g}°; "
+                            "the viewer rotates at lookup (--env-rotation), so give it a map "
+                            "filtered at rotation 0")
 
 
 # -- shaded maps (baker.shading) ------------------------------------------------------------
@@ -166,12 +202,14 @@ def auto_exposure(viewer, camera: Camera, settings: ViewSettings,
     """An exposure (EV) that maps the median radiance on the mesh to `key` before the tone map,
     at the brightest of a few environment rotations (so a turntable never blows out); 0 when
     nothing is lit.  viewer: anything with `linear(camera, settings)` (HeadlessViewer, App)."""
+    from baker.envmap import luminance
+
     medians = []
     for angle in angles:
         frame = viewer.linear(camera, settings.but(env_rotation=settings.env_rotation + angle))
         on = frame[..., 3] > 0.5
         if on.any():
-            medians.append(float(np.median(frame[on, :3] @ np.array([0.2126, 0.7152, 0.0722]))))
+            medians.append(float(np.median(luminance(frame[on, :3]))))
     top = max(medians, default=0.0)
     return float(np.log2(key / top)) if top > 0 else 0.0
 
@@ -209,26 +247,48 @@ def check_turntable_path(path) -> None:
                         f"`pip install imageio-ffmpeg`), or write a .gif")
 
 
+def check_frames(frames: int) -> None:
+    """UserError unless 1 ≤ frames ≤ MAX_TURNTABLE_FRAMES."""
+    if frames < 1:
+        raise UserError(f"--frames {frames}: need at least one frame")
+    if frames > MAX_TURNTABLE_FRAMES:
+        raise UserError(f"--frames {frames}: at most {MAX_TURNTABLE_FRAMES} "
+                        f"(one frame per 0.1° of turn)")
+
+
 def write_turntable(viewer: HeadlessViewer, path, camera: Camera, settings: ViewSettings,
                     frames: int = 36, fps: float = 15.0) -> Path:
-    """A GIF (PIL) or MP4 (ffmpeg) of the environment turning once around the mesh, atomically."""
+    """A GIF (PIL) or MP4 (ffmpeg) of the environment turning once around the mesh, atomically.
+
+    Frames are streamed as they are rendered: into ffmpeg's stdin for MP4; for GIF, each is
+    quantised to a palette image (1 byte a pixel) as it is produced and handed to PIL through
+    a generator (PIL keeps the palette frames until it writes the file, never the RGB ones).
+    """
     from baker.images import atomic_path
 
     path = Path(path)
     check_turntable_path(path)
-    if frames < 1:
-        raise UserError(f"--frames {frames}: need at least one frame")
-    images = list(turntable_frames(viewer, camera, settings, frames))
+    check_frames(frames)
+    images = turntable_frames(viewer, camera, settings, frames)
     with atomic_path(path) as tmp:
         if path.suffix.lower() == ".gif":
-            from PIL import Image
-
-            pil = [Image.fromarray(f) for f in images]
-            pil[0].save(tmp, format="GIF", save_all=True, append_images=pil[1:],
-                        duration=int(round(1000.0 / fps)), loop=0)
+            _write_gif(tmp, images, fps)
         else:
             _write_mp4(tmp, images, fps)
     return path
+
+
+def _write_gif(path: Path, images, fps: float) -> None:
+    from PIL import Image
+
+    def palette_frames():
+        for frame in images:
+            yield Image.fromarray(np.ascontiguousarray(frame)).convert("P", palette=Image.Palette.ADAPTIVE)
+
+    frames = palette_frames()
+    first = next(frames)
+    first.save(path, format="GIF", save_all=True, append_images=frames,
+               duration=int(round(1000.0 / fps)), loop=0)
 
 
 def _ffmpeg() -> str | None:
@@ -243,15 +303,34 @@ def _ffmpeg() -> str | None:
         return None
 
 
-def _write_mp4(path: Path, images: list, fps: float) -> None:
+def _write_mp4(path: Path, images, fps: float) -> None:
+    """Pipe (H, W, 3) uint8 frames one by one into ffmpeg (H.264, yuv420p)."""
     import subprocess
 
-    h, w = images[0].shape[:2]
+    images = iter(images)
+    first = np.ascontiguousarray(next(images))
+    h, w = first.shape[:2]
     pad_w, pad_h = w + (w % 2), h + (h % 2)  # yuv420p needs even sizes
     cmd = [_ffmpeg(), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
            "-s", f"{w}x{h}", "-r", f"{fps}", "-i", "-", "-vf", f"pad={pad_w}:{pad_h}",
            "-pix_fmt", "yuv420p", "-f", "mp4", str(path)]
-    proc = subprocess.run(cmd, input=b"".join(np.ascontiguousarray(f).tobytes() for f in images),
-                          capture_output=True)
-    if proc.returncode != 0:
-        raise UserError(f"{path}: ffmpeg failed ({proc.stderr.decode(errors='replace').strip()[:200]})")
+    with tempfile.TemporaryFile() as errors:
+        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=errors)
+        try:
+            try:
+                proc.stdin.write(first.tobytes())
+                for frame in images:
+                    proc.stdin.write(np.ascontiguousarray(frame).tobytes())
+            except BrokenPipeError:
+                pass  # ffmpeg stopped early: its exit status and log say why
+            finally:
+                proc.stdin.close()
+            returncode = proc.wait()
+        except BaseException:
+            proc.kill()
+            proc.wait()
+            raise
+        if returncode != 0:
+            errors.seek(0)
+            log = errors.read().decode(errors="replace").strip()
+            raise UserError(f"{path}: ffmpeg failed ({log[:200]})")

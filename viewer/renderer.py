@@ -237,7 +237,7 @@ class Renderer:
         if mode in self.shaded_textures:
             self.shaded_textures[mode].use(2)
         values = {"vm_map": 0, "irradiance_map": 1, "shaded_map": 2, "albedo": settings.albedo,
-                  "env_angle": alpha, "shaded_scale": 1.0,
+                  "env_angle": alpha,
                   "flat_light": tuple(np.array([0.3, 0.8, 0.5]) / np.linalg.norm([0.3, 0.8, 0.5]))}
         for name, value in values.items():
             if name in prog:

@@ -4,8 +4,10 @@
 injected after it, every `#include "file.glsl"` replaced by that file's text framed by `#line`
 directives (so driver messages point at the line of the file that holds it), and include
 cycles refused.  `program(ctx, vertex, fragment, defines)` compiles a moderngl program; on a
-compile or link error it raises `ShaderError` whose first line is "shaders/FILE:LINE: ..."
-followed by the driver log and the numbered source around that line.
+compile or link error it raises `ShaderError`; where the error has a place (a compile error,
+a bad #include or #version) it is a `ShaderSourceError`, also a UserError, whose first line
+is "shaders/FILE:LINE: ..." followed by the driver log and the numbered source around that
+line, which the command line prints as it is (no traceback).
 
 GLSL 3.30's `#line N S` takes an integer source-string number S (0 for the top file, then 1,
 2, ... in order of first inclusion).  Mesa prints 0 for S whatever it was, so the file cannot
@@ -21,14 +23,34 @@ import importlib.resources
 import re
 from dataclasses import dataclass
 
+from baker.errors import UserError
+
 _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*$')
 _VERSION = re.compile(r"^\s*#\s*version\b")
 # Mesa: "0:12(3): error: ..."; NVIDIA: "0(12) : error ...": (source string, line).
 _ERROR_LOCATION = re.compile(r"\b(\d+)[:(](\d+)\)?")
+# the same at the start of a log line, with Mesa's "(column)" and the separator after it
+_LEADING_LOCATION = re.compile(r"^\s*\d+[:(]\d+\)?(?:\(\d+\))?\s*:?\s*")
 
 
 class ShaderError(RuntimeError):
-    """A shader failed to resolve, compile or link; the message names the file and line."""
+    """A shader failed to resolve, compile or link.  Where the place is known (see
+    `ShaderSourceError`) the message's first line is "shaders/FILE:LINE: what"."""
+
+
+class ShaderSourceError(ShaderError, UserError):
+    """A ShaderError located at a file and line: its first line is "shaders/FILE:LINE: what",
+    then the driver log and the numbered source.  Being a UserError, it reaches the command
+    line as that message, without a traceback (a shader edited by hand is the user's input);
+    errors without a place (a link error, a missing top-level file) stay plain ShaderErrors."""
+
+
+_LOCATED = re.compile(r"^shaders/[^\s:]+:\d+: ")
+
+
+def shader_error(message: str) -> ShaderError:
+    """ShaderSourceError when the first line of `message` names shaders/FILE:LINE, else ShaderError."""
+    return (ShaderSourceError if _LOCATED.match(message) else ShaderError)(message)
 
 
 @functools.lru_cache(maxsize=None)
@@ -84,16 +106,21 @@ def resolve(name: str, defines: dict | None = None, reader=None) -> ResolvedSour
             files.append(fname)
         return files.index(fname)
 
-    def expand(fname: str, stack: tuple[str, ...]) -> None:
+    def expand(fname: str, stack: tuple[str, ...], at: tuple[str, int] | None = None) -> None:
+        # at: (file, line) of the #include that brought fname in (None for the top file)
+        where = f"shaders/{at[0]}:{at[1]}: " if at else ""
         if fname in stack:
-            raise ShaderError("#include cycle: " + " -> ".join(stack + (fname,)))
+            raise shader_error(where + "#include cycle: " + " -> ".join(stack + (fname,)))
         idx = number(fname)
-        lines = reader(fname).splitlines()
+        try:
+            lines = reader(fname).splitlines()
+        except ShaderError as exc:
+            raise shader_error(where + str(exc)) from None
         top = not stack
         start = 0
         if top:
             if not lines or not _VERSION.match(lines[0]):
-                raise ShaderError(f"shaders/{fname}:1: the first line must be #version")
+                raise shader_error(f"shaders/{fname}:1: the first line must be #version")
             emit(lines[0], (fname, 1))
             for key, value in (defines or {}).items():
                 emit(f"#define {key}" + ("" if value is None or value is True else f" {value}"))
@@ -105,11 +132,11 @@ def resolve(name: str, defines: dict | None = None, reader=None) -> ResolvedSour
             if match:
                 child = match.group(1)
                 emit(f"#line 1 {number(child)}", is_line_directive=True)
-                expand(child, stack + (fname,))
+                expand(child, stack + (fname,), (fname, lineno))
                 emit(f"#line {lineno + 1} {idx}", is_line_directive=True)
             elif _VERSION.match(line):
                 if top:
-                    raise ShaderError(f"shaders/{fname}:{lineno}: #version must be on line 1 only")
+                    raise shader_error(f"shaders/{fname}:{lineno}: #version must be on line 1 only")
                 emit("", (fname, lineno))  # a chunk may carry #version for standalone editing
             else:
                 emit(line, (fname, lineno))
@@ -161,6 +188,6 @@ def _explain(ctx, vs, fs, message: str, reader, varyings) -> ShaderError:
                            f"{message.strip()}\n{numbered(stage.text)}")
     fname, line = origin
     first = next((ln.strip() for ln in body.splitlines() if ln.strip()), "error")
-    first = _ERROR_LOCATION.sub("", first, count=1).lstrip(": ")
-    return ShaderError(f"shaders/{fname}:{line}: {first}\n{message.strip()}\n"
+    first = _LEADING_LOCATION.sub("", first, count=1)
+    return shader_error(f"shaders/{fname}:{line}: {first}\n{message.strip()}\n"
                        f"--- shaders/{fname} ---\n{numbered(reader(fname), line)}")

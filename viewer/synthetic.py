@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from baker import equirect
+from baker.gbuffer import texel_centres_uv
 
 
 def wavy_sheet(n: int = 48, amplitude: float = 0.25):
@@ -32,17 +33,10 @@ def wavy_sheet(n: int = 48, amplitude: float = 0.25):
     return mesh
 
 
-def texel_uv(resolution: int) -> np.ndarray:
-    """(R, R, 2) GL uv of texel centres for a map stored row 0 = top (v = 1)."""
-    c = (np.arange(resolution) + 0.5) / resolution
-    u, v = np.meshgrid(c, 1.0 - c)
-    return np.stack([u, v], axis=-1)
-
-
 def smooth_vm(resolution: int = 64) -> tuple[np.ndarray, np.ndarray]:
     """(V (R, R), B (R, R, 3)) float32, row 0 at the top; V ∈ [0.2, 0.9], B unit, mostly +Z;
     neither is symmetric in u or v, so a flipped upload shows."""
-    uv = texel_uv(resolution)
+    uv = texel_centres_uv(resolution)  # row 0 at the top: v = 1 − (r + ½)/R
     u, v = uv[..., 0], uv[..., 1]
     vis = 0.55 + 0.35 * np.sin(2 * np.pi * 1.5 * u) * np.cos(1.5 * np.pi * v + 0.4)
     bent = np.stack([0.5 * np.sin(2 * np.pi * u), 0.3 + 0.4 * np.cos(1.5 * np.pi * v + 0.4), np.ones_like(u)], -1)

@@ -40,7 +40,7 @@ def register(subparsers) -> None:
     d.add_argument("-o", "--output", default="demo-out", help="folder for the headless results")
     d.add_argument("--headless", action="store_true", help="write files even when a display exists")
     d.add_argument("--size", default="640x480", help="frame size WxH of the headless results")
-    d.add_argument("--frames", type=int, default=36, help="turntable frames")
+    d.add_argument("--frames", type=int, default=36, help="turntable frames (1 to 3600)")
     d.add_argument("--environment", default=None,
                    help="named environment (overcast, clear-sky, interior); default: the library's")
     d.add_argument("--quiet", action="store_true", help="no progress")
@@ -57,7 +57,7 @@ def add_view_arguments(p) -> None:
                    help="write one frame: PNG tone-mapped sRGB, EXR linear radiance with alpha")
     p.add_argument("--turntable", metavar="OUT.gif|OUT.mp4",
                    help="write the environment turning a full circle")
-    p.add_argument("--frames", type=int, default=36, help="turntable frames")
+    p.add_argument("--frames", type=int, default=36, help="turntable frames (1 to 3600)")
     p.add_argument("--fps", type=float, default=15.0, help="turntable frame rate")
     p.add_argument("--mode", default="vm", help=f"shading: {', '.join(MODES)}")
     p.add_argument("--size", default="960x720", metavar="WxH", help="frame (or window) size")
@@ -112,6 +112,16 @@ def parse_vec3(text: str | None, flag: str):
     return values
 
 
+def check_albedo(albedo: float) -> None:
+    """UserError unless ρ is finite and 0 ≤ ρ ≤ 1: baker.shading's rule, worded for the flag."""
+    from baker.shading import check_albedo as shading_check_albedo
+
+    try:
+        shading_check_albedo(albedo)
+    except UserError:
+        raise UserError(f"--albedo {albedo}: must be a number between 0 and 1") from None
+
+
 def request_from_args(args) -> ViewRequest:
     from .headless import parse_size
 
@@ -121,15 +131,22 @@ def request_from_args(args) -> ViewRequest:
         raise UserError(f"unknown tone map {args.tonemap!r} (choose {', '.join(TONEMAPS)})")
     if not 0.0 < args.fov < 180.0:
         raise UserError(f"--fov {args.fov}: must be between 0 and 180 degrees")
-    if args.anisotropy < 1.0:
+    if not (math.isfinite(args.anisotropy) and args.anisotropy >= 1.0):
         raise UserError(f"--anisotropy {args.anisotropy}: must be 1 (off) or more")
     if args.msaa < 0:
         raise UserError(f"--msaa {args.msaa}: must be 0 or more")
-    auto = str(args.exposure).lower() == "auto"
+    if not math.isfinite(args.env_rotation):
+        raise UserError(f"--env-rotation {args.env_rotation}: must be a finite number of degrees")
+    check_albedo(args.albedo)
+    if args.irradiance is not None and args.env is None:
+        raise UserError("--irradiance needs --env (the environment it was filtered from)")
+    auto = str(args.exposure).strip().lower() == "auto"
     try:
         exposure = 0.0 if auto else float(args.exposure)
     except ValueError:
         raise UserError(f"--exposure {args.exposure!r}: expected a number of EV or 'auto'") from None
+    if not math.isfinite(exposure):
+        raise UserError(f"--exposure {args.exposure!r}: must be a finite number of EV or 'auto'")
     settings = ViewSettings(mode=args.mode, env_rotation=args.env_rotation, albedo=args.albedo,
                             exposure=exposure, tonemap=args.tonemap,
                             mipmaps=not args.no_mipmaps, background=not args.no_background,
@@ -162,16 +179,15 @@ def camera_for(request: ViewRequest, vertices):
 
 
 def check_outputs(request: ViewRequest) -> None:
-    from .headless import SCREENSHOT_FORMATS, check_turntable_path
+    from .headless import SCREENSHOT_FORMATS, check_frames, check_turntable_path
 
     if request.screenshot and Path(request.screenshot).suffix.lower() not in SCREENSHOT_FORMATS:
         raise UserError(f"{request.screenshot}: unknown screenshot format "
                         f"(use {' or '.join(SCREENSHOT_FORMATS)})")
     if request.turntable:
         check_turntable_path(request.turntable)
-        if request.frames < 1:
-            raise UserError(f"--frames {request.frames}: need at least one frame")
-        if not request.fps > 0:
+        check_frames(request.frames)
+        if not (math.isfinite(request.fps) and request.fps > 0):
             raise UserError(f"--fps {request.fps}: must be positive")
     if request.headless and not (request.screenshot or request.turntable):
         raise UserError("--headless needs --screenshot OUT.png|OUT.exr or --turntable OUT.gif|OUT.mp4")
@@ -249,6 +265,7 @@ def run_demo(args) -> int:
     from . import headless
 
     size = headless.parse_size(args.size)
+    headless.check_frames(args.frames)
     env_name = args.environment or library.DEFAULT_ENVIRONMENT
     if env_name not in library.ENVIRONMENT_NAMES:
         raise UserError(f"unknown environment {env_name!r} (choose {', '.join(library.ENVIRONMENT_NAMES)})")
