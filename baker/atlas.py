@@ -112,7 +112,7 @@ def generate(tpu, r):
     pack.texels_per_unit = float(tpu)
     atlas.generate(chart, pack)
     return atlas
-atlas = generate(0.0, res)
+atlas = generate(0.0, int(0.8 * res))  # xatlas overshoots: aim low, then scale up to fit
 # xatlas only approximates the requested resolution (10-50 % over): lower the texel density
 # until the atlas fits, so its padding is `padding` texels of the bake's map as well
 for _ in range(4):

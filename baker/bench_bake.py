@@ -78,11 +78,13 @@ def raw_embree_rate(occluder: Occluder, geometry, texels, resolution, settings: 
 def bench_mesh(path: Path, resolution: int, rays: int) -> dict:
     """Full bake, raw Embree on the same rays, AO-only, peak memory, for one mesh."""
     settings = BakeSettings(resolution=resolution, rays=RaySettings(rays=rays))
-    tracemalloc.start()
     full = bake_mesh(path, settings)
+    ao = bake_mesh(path, BakeSettings(resolution=resolution, rays=RaySettings(rays=rays, ao_only=True)))
+    # memory in a run of its own: tracing every allocation slows numpy down by a third
+    tracemalloc.start()
+    bake_mesh(path, settings)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    ao = bake_mesh(path, BakeSettings(resolution=resolution, rays=RaySettings(rays=rays, ao_only=True)))
     mesh, geometry, texels = _prepare(path, resolution)
     occluder = Occluder(mesh.vertices, mesh.faces)
     raw = raw_embree_rate(occluder, geometry, texels, resolution, settings.rays)
@@ -130,13 +132,15 @@ def adaptive_vs_fixed(path: Path, resolution: int = 400, sample: int = 3000,
     f_err = np.log([f[1] for f in fixed])
     order = np.argsort(f_err)
     adaptive = []
-    for batch, patience, tol in ((16, 2, 0.02), (16, 2, 0.01), (16, 3, 0.01), (16, 2, 0.005),
-                                 (32, 2, 0.005)):
-        res = run(rays=1024, adaptive=True, batch=batch, patience=patience, tolerance=tol)
+    for batch, patience, tol, ao_only in ((16, 2, 0.02, False), (16, 2, 0.01, False),
+                                          (16, 3, 0.01, False), (16, 2, 0.005, False),
+                                          (32, 2, 0.005, False), (16, 2, 0.01, True)):
+        res = run(rays=1024, adaptive=True, batch=batch, patience=patience, tolerance=tol,
+                  ao_only=ao_only)
         v_err, b_err = errors(res)
         equal = float(np.exp(np.interp(np.log(v_err), f_err[order], f_rays[order])))
         mean_rays = float(res.rays.mean())
-        adaptive.append({"batch": batch, "patience": patience, "tolerance": tol,
+        adaptive.append({"batch": batch, "patience": patience, "tolerance": tol, "ao_only": ao_only,
                          "mean_rays": round(mean_rays, 1), "rmse": round(v_err, 5),
                          "bent_rms_deg": round(b_err, 3),
                          "fixed_rays_at_equal_error": round(equal, 1),
@@ -183,8 +187,9 @@ def run(quick: bool = False) -> list[dict]:
           "fixed rays at equal V RMSE | rays saved |")
     print("|---|---|---|---|---|---|")
     for r in a["adaptive"]:
-        print(f"| {r['batch']}, {r['patience']}, {r['tolerance']} | {r['mean_rays']:.1f} | "
-              f"{r['rmse']:.4f} | {r['bent_rms_deg']:.2f}° | {r['fixed_rays_at_equal_error']:.1f} | "
-              f"{100 * r['rays_saved']:.0f} % |")
+        label = f"{r['batch']}, {r['patience']}, {r['tolerance']}" + (" (AO only: V test)" if r["ao_only"] else "")
+        bent = "—" if r["ao_only"] else f"{r['bent_rms_deg']:.2f}°"
+        print(f"| {label} | {r['mean_rays']:.1f} | {r['rmse']:.4f} | {bent} | "
+              f"{r['fixed_rays_at_equal_error']:.1f} | {100 * r['rays_saved']:.0f} % |")
     rows.append(a)
     return rows
