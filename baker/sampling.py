@@ -127,20 +127,22 @@ def world_directions(points: np.ndarray, offsets: np.ndarray, weighting: str, no
 
     points (s, 2), offsets (k, 2), unit normals and geometric normals (k, 3).  Returns world
     directions (k, s, 3) float32 and `above` (k, s) bool: d · N_g > 0.  Equal to the two-step
-    form to float32 rounding (tested); written with in-place ufuncs so each ray costs a few
-    dozen flops and no temporaries of shape (k, s, 3).
+    form to float32 rounding (tested).
+
+    The texel's offset o₁ turns its tangent frame instead of every ray: with t' = cos 2πo₁ t +
+    sin 2πo₁ b and b' = cos 2πo₁ b − sin 2πo₁ t,
+        d = √(1 − z²) (cos 2πh₁ t' + sin 2πh₁ b') + z n,
+    so per ray there remain z = (h₂ + o₂) mod 1 (√ for cosine), √(1 − z²) and one small
+    matrix product with the texel's frame (t', b', n).
     """
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}")
     h = np.asarray(points, dtype=np.float64)
     o = np.asarray(offsets, dtype=np.float64)
-    ch, sh = np.cos(2 * np.pi * h[:, 0]).astype(_F32), np.sin(2 * np.pi * h[:, 0]).astype(_F32)
-    co = np.cos(2 * np.pi * o[:, 0]).astype(_F32)[:, None]
-    so = np.sin(2 * np.pi * o[:, 0]).astype(_F32)[:, None]
-    x = co * ch
-    x -= so * sh                       # cos 2π(h₁ + o₁)
-    y = so * ch
-    y += co * sh                       # sin 2π(h₁ + o₁)
+    n = np.asarray(normals, dtype=np.float64)
+    t, b = tangent_frames(n)
+    co, so = np.cos(2 * np.pi * o[:, 0])[:, None], np.sin(2 * np.pi * o[:, 0])[:, None]
+    frame = np.stack([co * t + so * b, co * b - so * t, n], axis=1)          # (k, 3, 3) rows t', b', n
     z = h[:, 1].astype(_F32)[None, :] + o[:, 1].astype(_F32)[:, None]
     np.subtract(z, _F32(1), out=z, where=z >= 1)
     if weighting == "cosine":
@@ -149,23 +151,11 @@ def world_directions(points: np.ndarray, offsets: np.ndarray, weighting: str, no
     np.subtract(_F32(1), r, out=r)
     np.maximum(r, _F32(0), out=r)
     np.sqrt(r, out=r)
-    x *= r
-    y *= r
-    n64 = np.asarray(normals, dtype=np.float64)
-    t64, b64 = tangent_frames(n64)
-    t, b, n = t64.astype(_F32), b64.astype(_F32), n64.astype(_F32)
-    world = np.empty(x.shape + (3,), dtype=_F32)
-    tmp = np.empty_like(x)
-    for j in range(3):
-        out = world[..., j]
-        np.multiply(x, t[:, j, None], out=out)
-        np.multiply(y, b[:, j, None], out=tmp)
-        out += tmp
-        np.multiply(z, n[:, j, None], out=tmp)
-        out += tmp
+    local = np.empty(z.shape + (3,), dtype=_F32)                             # (r cos, r sin, z)
+    np.multiply(r, np.cos(2 * np.pi * h[:, 0]).astype(_F32), out=local[..., 0])
+    np.multiply(r, np.sin(2 * np.pi * h[:, 0]).astype(_F32), out=local[..., 1])
+    local[..., 2] = z
+    world = np.matmul(local, frame.astype(_F32))
     g = np.asarray(geo_normals, dtype=np.float64)
-    g_local = np.stack([np.sum(t64 * g, 1), np.sum(b64 * g, 1), np.sum(n64 * g, 1)], 1).astype(_F32)
-    height = x * g_local[:, 0, None]
-    height += y * g_local[:, 1, None]
-    height += z * g_local[:, 2, None]
+    height = np.matmul(local, (frame @ g[:, :, None]).astype(_F32))[..., 0]   # d · N_g
     return world, height > 0

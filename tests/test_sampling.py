@@ -218,3 +218,22 @@ def test_pdf_integrates_to_one(weighting):
     z = np.linspace(0, 1, 200_001)
     # ∫ pdf dω = 2π ∫₀¹ pdf(z) dz
     assert abs(2 * np.pi * np.trapezoid(sampling.direction_pdf(z, weighting), z) - 1) < 1e-6
+
+
+@pytest.mark.parametrize("weighting", ["uniform", "cosine"])
+def test_fused_world_directions_equal_the_two_step_form(weighting, rng):
+    """The bake's fused hot path against canonical_directions + to_world (float32 rounding)."""
+    normals = rng.normal(size=(300, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    geo = normals + 0.3 * rng.normal(size=(300, 3))
+    geo /= np.linalg.norm(geo, axis=1, keepdims=True)
+    points, offsets = sampling.halton_2d(64), rng.random((300, 2))
+    world, above = sampling.world_directions(points, offsets, weighting, normals, geo)
+    expected = sampling.to_world(sampling.canonical_directions(points, offsets, weighting), normals)
+    assert world.dtype == np.float32 and world.shape == (300, 64, 3)
+    # float32 rounding, amplified by d√(1−z²)/dz = −z/√(1−z²) for rays near the normal
+    np.testing.assert_allclose(world, expected, atol=1e-5)
+    height = np.einsum("ksj,kj->ks", expected.astype(np.float64), geo)
+    clear = np.abs(height) > 1e-5
+    np.testing.assert_array_equal(above[clear], height[clear] > 0)
+    assert 0.02 < (~above).mean() < 0.5   # the tilted geometric normals do cut the hemisphere
