@@ -7,6 +7,7 @@ triangles at a moderate resolution, vectorised (see `uv_problems`).
 
 from __future__ import annotations
 
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -91,44 +92,11 @@ def ensure_uvs(mesh: Mesh, mode: str = "auto", resolution: int = 400,
 # out for the jittered surface, which is indistinguishable at texel scale; the mesh keeps its
 # exact positions).
 _JITTERS = (0.0, 3e-5, 3e-4, 1e-3)     # fractions of the bounding-box diagonal
-_WORKER = r"""
-import sys, numpy as np, xatlas
-src, dst = sys.argv[1], sys.argv[2]
-d = np.load(src)
-res, padding = int(d["resolution"]), int(d["padding"])
-p, f = d["positions"], d["indices"]
-area = 0.5 * np.linalg.norm(np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]]), axis=1).sum()
-chart = xatlas.ChartOptions()
-# xatlas' time grows steeply with chart size (31 s for the 37k-triangle mask's 9 charts, 3 s
-# with charts capped at 1/32 of the surface): cap it, the gutter fill makes seams harmless
-chart.max_chart_area = float(area) / float(d["max_charts_area_fraction"])
-def generate(tpu, r):
-    atlas = xatlas.Atlas()
-    atlas.add_mesh(p, f, d["normals"])
-    pack = xatlas.PackOptions()
-    pack.resolution = r
-    pack.padding = padding
-    pack.bilinear = True
-    pack.texels_per_unit = float(tpu)
-    atlas.generate(chart, pack)
-    return atlas
-atlas = generate(0.0, int(0.8 * res))  # xatlas overshoots: aim low, then scale up to fit
-# xatlas only approximates the requested resolution (10-50 % over): lower the texel density
-# until the atlas fits, so its padding is `padding` texels of the bake's map as well
-for _ in range(4):
-    if atlas.atlas_count == 1 and max(atlas.width, atlas.height) <= res:
-        break
-    scale = min(res / max(atlas.width, atlas.height, 1), 1.0) * 0.97
-    atlas = generate(atlas.texels_per_unit * scale, 0)
-vmapping, indices, uv = atlas[0]
-np.savez(dst, vmapping=vmapping, indices=indices, uv=uv,
-         size=np.array([atlas.width, atlas.height, atlas.atlas_count, atlas.chart_count]))
-"""
+WORKER_COMMAND = (sys.executable, "-m", "baker.xatlas_worker")  # + IN.npz OUT.npz
 
 
 def _run_xatlas(positions, indices, normals, resolution, padding):
     import subprocess
-    import sys
     import tempfile
     from pathlib import Path
 
@@ -142,7 +110,7 @@ def _run_xatlas(positions, indices, normals, resolution, padding):
             pos = (positions + jitter * diag * noise).astype(np.float32)
             np.savez(src, positions=pos, indices=indices, normals=normals,
                      resolution=resolution, padding=padding, max_charts_area_fraction=32)
-            proc = subprocess.run([sys.executable, "-c", _WORKER, str(src), str(dst)],
+            proc = subprocess.run([*WORKER_COMMAND, str(src), str(dst)],
                                   capture_output=True, text=True)
             if proc.returncode == 0 and dst.exists():
                 with np.load(dst) as out:

@@ -1,5 +1,6 @@
 """UVs: keep valid ones, rebuild bad ones with xatlas; the overlap test; xatlas' crashes."""
 
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -141,18 +142,21 @@ def test_xatlas_atlas_in_unit_square_without_overlap_and_with_padding():
             assert not clash.any(), (dr, dc)
 
 
-def test_xatlas_crash_is_retried_then_reported(monkeypatch):
+def test_xatlas_crash_is_retried_then_reported(monkeypatch, tmp_path):
     mesh = sphere_mesh(1)
-    real = atlas_mod._WORKER
     # the first attempt dies like a segfaulting xatlas; the retry (jittered) works
-    crash_once = ("import os, sys\n"
-                  "flag = sys.argv[2] + '.tried'\n"
-                  "if not os.path.exists(flag):\n"
-                  "    open(flag, 'w').close(); os.abort()\n")
-    monkeypatch.setattr(atlas_mod, "_WORKER", crash_once + real)
+    crash_once = tmp_path / "crash_once.py"
+    crash_once.write_text("import os, runpy, sys\n"
+                          "flag = sys.argv[2] + '.tried'\n"
+                          "if not os.path.exists(flag):\n"
+                          "    open(flag, 'w').close(); os.abort()\n"
+                          "runpy.run_module('baker.xatlas_worker', run_name='__main__')\n")
+    monkeypatch.setattr(atlas_mod, "WORKER_COMMAND", (sys.executable, str(crash_once)))
     out, source = ensure_uvs(mesh, "atlas", resolution=64)
     assert source == "xatlas" and uv_problems(out) is None
     # always crashing: one clear UserError
-    monkeypatch.setattr(atlas_mod, "_WORKER", "import os\nos.abort()\n")
+    always = tmp_path / "always.py"
+    always.write_text("import os\nos.abort()\n")
+    monkeypatch.setattr(atlas_mod, "WORKER_COMMAND", (sys.executable, str(always)))
     with pytest.raises(UserError, match="xatlas"):
         ensure_uvs(mesh, "atlas", resolution=64)

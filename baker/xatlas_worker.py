@@ -1,0 +1,53 @@
+"""Child process of baker.atlas: one xatlas atlas from an .npz of positions, indices, normals.
+
+`python -m baker.xatlas_worker IN.npz OUT.npz`.  It runs apart because xatlas segfaults on
+some inputs (jpcy/xatlas#146); the parent retries on jittered positions when it dies.
+"""
+
+import sys
+
+import numpy as np
+import xatlas
+
+
+def generate_atlas(p, f, normals, res: int, padding: int, max_chart_area: float):
+    """xatlas with charts capped at `max_chart_area`, regenerated at lower texel density until
+    it fits in res × res (xatlas only approximates the requested size, 10-50 % over)."""
+    chart = xatlas.ChartOptions()
+    # xatlas' time grows steeply with chart size (31 s for the 37k-triangle mask's 9 charts,
+    # 3 s with charts capped at 1/32 of the surface): cap it, the gutter fill makes seams harmless
+    chart.max_chart_area = max_chart_area
+
+    def generate(tpu, r):
+        atlas = xatlas.Atlas()
+        atlas.add_mesh(p, f, normals)
+        pack = xatlas.PackOptions()
+        pack.resolution = r
+        pack.padding = padding
+        pack.bilinear = True
+        pack.texels_per_unit = float(tpu)
+        atlas.generate(chart, pack)
+        return atlas
+
+    atlas = generate(0.0, int(0.8 * res))  # xatlas overshoots: aim low, then scale up to fit
+    for _ in range(4):
+        if atlas.atlas_count == 1 and max(atlas.width, atlas.height) <= res:
+            break
+        scale = min(res / max(atlas.width, atlas.height, 1), 1.0) * 0.97
+        atlas = generate(atlas.texels_per_unit * scale, 0)
+    return atlas
+
+
+def main(src: str, dst: str) -> None:
+    d = np.load(src)
+    p, f = d["positions"], d["indices"]
+    area = 0.5 * np.linalg.norm(np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]]), axis=1).sum()
+    atlas = generate_atlas(p, f, d["normals"], int(d["resolution"]), int(d["padding"]),
+                           float(area) / float(d["max_charts_area_fraction"]))
+    vmapping, indices, uv = atlas[0]
+    np.savez(dst, vmapping=vmapping, indices=indices, uv=uv,
+             size=np.array([atlas.width, atlas.height, atlas.atlas_count, atlas.chart_count]))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2])
