@@ -134,9 +134,9 @@ def build_atlas(mesh: Mesh, resolution: int = 400, padding: int = 2) -> Mesh:
         raise UserError(f"{mesh.name}: xatlas could not pack the mesh into one atlas; give the "
                         "mesh its own non-overlapping UVs and use --uv keep")
     texel = np.asarray(out["uv"], dtype=np.float64) * np.array([width, height])
-    # one uniform scale (square texels): the atlas' larger side becomes the map's side, so
-    # its padding is at least `padding` of the map's texels whenever it fitted in R (xatlas
-    # was asked for R; the density retries above make it fit almost always)
+    # one uniform scale (square texels): the atlas' larger side becomes the map's side; the
+    # worker accepts atlases up to R / 0.8, so chart gaps keep ≥ 0.8 of their 2·padding + 1
+    # texels, more than the two one-texel conservative bands that meet there
     uvs = texel / max(width, height, 1)
     uvs = np.clip(uvs, 0.0, 1.0)
     vmapping = np.asarray(out["vmapping"], dtype=np.int64)

@@ -12,7 +12,7 @@ import xatlas
 
 def generate_atlas(p, f, normals, res: int, padding: int, max_chart_area: float):
     """xatlas with charts capped at `max_chart_area`, regenerated at lower texel density until
-    it fits in res × res (xatlas only approximates the requested size, 10-50 % over)."""
+    it fits in res × res up to a 0.8 shrink (xatlas only approximates the size, 10-65 % over)."""
     chart = xatlas.ChartOptions()
     # xatlas' time grows steeply with chart size (31 s for the 37k-triangle mask's 9 charts,
     # 3 s with charts capped at 1/32 of the surface): cap it, the gutter fill makes seams harmless
@@ -31,7 +31,9 @@ def generate_atlas(p, f, normals, res: int, padding: int, max_chart_area: float)
 
     atlas = generate(0.0, int(0.8 * res))  # xatlas overshoots: aim low, then scale up to fit
     for _ in range(4):
-        if atlas.atlas_count == 1 and max(atlas.width, atlas.height) <= res:
+        # baker.atlas scales the atlas to the map: a shrink to ≥ 0.8 keeps the gap between
+        # charts (≥ 2·padding texels, 2·padding + 1 measured) wider than two conservative bands
+        if atlas.atlas_count == 1 and max(atlas.width, atlas.height) <= res / 0.8:
             break
         scale = min(res / max(atlas.width, atlas.height, 1), 1.0) * 0.97
         atlas = generate(atlas.texels_per_unit * scale, 0)
