@@ -18,7 +18,7 @@ from .bundle import check_output_folder, write_bundle
 from .errors import UserError
 from .filtering import chart_blur, pull_push_fill
 from .gbuffer import rasterize
-from .mesh import load_mesh, to_trimesh
+from .mesh import Mesh, load_mesh, to_trimesh
 from .progress import Progress, info
 from .raytrace import Occluder
 from .vismap import RaySettings, visibility_at_points
@@ -72,17 +72,29 @@ class BakeResult:
     rays_per_texel: np.ndarray  # (R, R) int32, 0 outside the surface
     mesh: object                # trimesh.Trimesh with the UVs that were baked
     meta: dict
+    baked: tuple[Mesh, str]     # (baker.mesh.Mesh as baked, uv_source): `prepared` for re-bakes
 
 
-def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True) -> BakeResult:
-    """Run the bake of one mesh file in memory (no files written)."""
-    settings.validate()
-    t_start = time.perf_counter()
+def prepare_mesh(mesh_path: str | Path, settings: BakeSettings) -> tuple[Mesh, str]:
+    """The mesh as it will be baked, and where its UVs came from ("mesh" or "xatlas")."""
     mesh = load_mesh(mesh_path, crease_angle=settings.crease_angle)
     mesh, uv_source = ensure_uvs(mesh, settings.uv, settings.resolution, settings.padding)
     # mesh.glb stores float32: bake exactly what the bundle will hold, so that re-rasterising
     # the bundle's mesh (baker.shading, the viewer's tests) finds the very same texels
     mesh = replace(mesh, vertices=_f32(mesh.vertices), normals=_f32(mesh.normals), uvs=_f32(mesh.uvs))
+    return mesh, uv_source
+
+
+def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
+              prepared: tuple[Mesh, str] | None = None) -> BakeResult:
+    """Run the bake of one mesh file in memory (no files written).
+
+    `prepared`: the (mesh, uv_source) of an earlier `prepare_mesh` or BakeResult with the
+    same resolution and UV settings, to skip loading and the atlas (benchmarks re-bake).
+    """
+    settings.validate()
+    t_start = time.perf_counter()
+    mesh, uv_source = prepared if prepared is not None else prepare_mesh(mesh_path, settings)
     info(f"{mesh.name}: {len(mesh.faces)} triangles, UVs from {uv_source}"
          + (f", {mesh.skipped_degenerate} degenerate faces skipped" if mesh.skipped_degenerate else ""),
          quiet)
@@ -141,7 +153,7 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True)
     }
     meta["total_seconds"] = round(time.perf_counter() - t_start, 4)
     return BakeResult(values[..., 0].astype(np.float32), bent.astype(np.float32), gbuf.valid,
-                      rays.reshape(res, res), to_trimesh(mesh), meta)
+                      rays.reshape(res, res), to_trimesh(mesh), meta, (mesh, uv_source))
 
 
 def _f32(a: np.ndarray) -> np.ndarray:

@@ -16,10 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from . import sampling
-from .atlas import ensure_uvs
-from .bake import BakeSettings, bake_mesh
+from .bake import BakeSettings, bake_mesh, prepare_mesh
 from .gbuffer import rasterize
-from .mesh import load_mesh
 from .raytrace import CHUNK_RAYS, Occluder
 from .vismap import RaySettings, block_rays, visibility_at_points
 
@@ -41,8 +39,9 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
-def _prepare(path: Path, resolution: int):
-    mesh, _ = ensure_uvs(load_mesh(path), "auto", resolution, 2)
+def _prepare(path: Path, resolution: int, prepared=None):
+    """(mesh, (position, normal, geometric normal) of the covered texels, texel indices)."""
+    mesh, _ = prepared or prepare_mesh(path, BakeSettings(resolution=resolution))
     gbuf = rasterize(mesh, resolution)
     texels = np.flatnonzero(gbuf.valid.reshape(-1))
     flat = lambda a: a.reshape(-1, 3)[texels]
@@ -79,13 +78,15 @@ def bench_mesh(path: Path, resolution: int, rays: int) -> dict:
     """Full bake, raw Embree on the same rays, AO-only, peak memory, for one mesh."""
     settings = BakeSettings(resolution=resolution, rays=RaySettings(rays=rays))
     full = bake_mesh(path, settings)
-    ao = bake_mesh(path, BakeSettings(resolution=resolution, rays=RaySettings(rays=rays, ao_only=True)))
+    # the re-bakes reuse the baked mesh: loading and the atlas are timed once, in `full`
+    ao = bake_mesh(path, BakeSettings(resolution=resolution, rays=RaySettings(rays=rays, ao_only=True)),
+                   prepared=full.baked)
     # memory in a run of its own: tracing every allocation slows numpy down by a third
     tracemalloc.start()
-    bake_mesh(path, settings)
+    bake_mesh(path, settings, prepared=full.baked)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    mesh, geometry, texels = _prepare(path, resolution)
+    mesh, geometry, texels = _prepare(path, resolution, full.baked)
     occluder = Occluder(mesh.vertices, mesh.faces)
     raw = raw_embree_rate(occluder, geometry, texels, resolution, settings.rays)
     m = full.meta

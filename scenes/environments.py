@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from baker.equirect import direction_from_uv, exact_pixel_solid_angles
+from baker.equirect import direction_from_uv
 from baker.images import write_exr
 
 SUN_ELEVATION_DEG = 35.0
@@ -176,12 +176,6 @@ def interior(height: int = 256) -> np.ndarray:
 
 
 PROFILES = {"overcast": overcast, "clear-sky": clear_sky, "interior": interior}
-
-
-def total_power(img: np.ndarray) -> np.ndarray:
-    """∫ L dω per channel (exact pixel solid angles), (3,)."""
-    w = exact_pixel_solid_angles(img.shape[0], img.shape[1])
-    return np.tensordot(w, img.astype(np.float64), axes=([0, 1], [0, 1]))
 
 
 def write_environment(name: str, path: str | os.PathLike, height: int = 256) -> Path:
