@@ -21,7 +21,7 @@ from .gbuffer import rasterize
 from .mesh import Mesh, load_mesh, to_trimesh
 from .progress import Progress, info
 from .raytrace import Occluder
-from .vismap import RaySettings, visibility_at_points
+from .visibility import RaySettings, visibility_at_points
 
 RESOLUTION_RANGE = (8, 8192)
 RAYS_RANGE = (1, 65536)

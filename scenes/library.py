@@ -1,7 +1,9 @@
 """Named scenes as files, generated on first use and cached.
 
 `scene_path(name)` returns a file for each named scene, generating it once (atomically) in the
-cache folder: `$VISMAP_CACHE` if set, else `~/.cache/vismap/scenes`.
+cache folder: `$VISMAP_CACHE` if set, else `~/.cache/vismap/scenes`.  This module is also the
+one place that knows where cached bundles (`bundle_cache_path`) and the real data beside the
+repository (`shared_data_dir`) live.
 
 * meshes (`MESH_NAMES`): binary glTF (`.glb`) with POSITION, NORMAL and TEXCOORD_0 (the
   generator's UVs; trimesh flips v on export and back on load, so `trimesh.load(path)` gives
@@ -58,6 +60,17 @@ def cache_dir() -> Path:
     """The scene cache folder (not created here)."""
     env = os.environ.get("VISMAP_CACHE")
     return Path(env) if env else Path.home() / ".cache" / "vismap" / "scenes"
+
+
+def bundle_cache_path(name: str, resolution: int, rays: int) -> Path:
+    """Where a cached bake of the named mesh lives (the demo's and the viewer benchmark's)."""
+    return cache_dir().parent / "bundles" / f"{Path(file_name(name)).stem}-r{resolution}-n{rays}.vm"
+
+
+def shared_data_dir() -> Path:
+    """`../shared/data` beside the repository: real meshes and HDRIs for benchmarks, the real
+    Figure 4 table and the tests that skip where it is absent (never copied into the repo)."""
+    return Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
 def make_mesh(name: str) -> trimesh.Trimesh:

@@ -7,7 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+from scenes.library import shared_data_dir
+
+SHARED_DATA = shared_data_dir()
 
 
 @pytest.fixture

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from baker import bake as bake_module
-from baker import raytrace, vismap
+from baker import raytrace
+from baker import visibility
 from baker.bundle import read_bundle, sha256_file
 from baker.errors import UserError
 from baker.filtering import box_mip_chain
@@ -148,7 +149,7 @@ def test_sphere_over_plane_bundle(tmp_path, weighting):
 def test_same_seed_same_bytes_whatever_threads_and_blocks(tmp_path, monkeypatch):
     args = ("--resolution", "40", "--rays", "32", "--seed", "5")
     one = bake(tmp_path, "sphere-over-plane", *args, "--threads", "1", name="a.vm")
-    monkeypatch.setattr(vismap, "BLOCK_RAYS", 999)
+    monkeypatch.setattr(visibility, "BLOCK_RAYS", 999)
     two = bake(tmp_path, "sphere-over-plane", *args, "--threads", "2", name="b.vm")
     for f in ("visibility.exr", "ao.png", "bent_normals.png", "mesh.glb"):
         assert sha256_file(one.path / f) == sha256_file(two.path / f), f

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from viewer import cli
-from viewer.figures import MANIFEST, OUTPUTS
+from viewer.figures.cli import MANIFEST, OUTPUTS
 
 
 @pytest.fixture(scope="module")

@@ -329,7 +329,7 @@ def test_texel_geometry_rejects_foreign_mesh(tmp_path):
 
 
 def test_bench_env_quick(capsys):
-    from baker import bench_env
+    from viewer.bench import env as bench_env
 
     rows = bench_env.run(quick=True)
     assert len(rows) == 5 and all(r["seconds"] > 0 for r in rows)

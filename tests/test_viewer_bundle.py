@@ -31,6 +31,7 @@ from baker.envmap import load_environment
 from baker.images import write_exr
 from baker.irradiance import irradiance_map
 from viewer import headless
+from viewer import scene as scenes
 from viewer.renderer import ViewSettings
 
 pytestmark = pytest.mark.gl
@@ -68,9 +69,9 @@ def real(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def viewer(ctx, real):
-    scene = headless.load_scene(real["bundle"], real["env"])
+    scene = scenes.load_scene(real["bundle"], real["env"])
     # the stored map at +α, found by the key the CLI uses (environment hash, rotation, model)
-    scene.data.shaded["shaded"] = headless.shaded_map(scene, "shaded", ALPHA_DEG, ALBEDO)
+    scene.data.shaded["shaded"] = scenes.shaded_map(scene, "shaded", ALPHA_DEG, ALBEDO)
     v = headless.HeadlessViewer(scene.data, size=SIZE, samples=0, gbuffer=True, ctx=ctx)
     yield v
     v.release()
@@ -116,8 +117,8 @@ def test_map_shaded_at_minus_alpha_disagrees(viewer, real):
 
 def test_stored_map_is_turned_by_the_rotation_it_was_stored_for(viewer, real):
     """find_shaded's key: the map stored at −70° (normalised 290°) is found at 290°."""
-    scene = headless.load_scene(real["bundle"], real["env"])
-    found = headless.shaded_map(scene, "shaded", 360.0 - ALPHA_DEG, ALBEDO)
+    scene = scenes.load_scene(real["bundle"], real["env"])
+    found = scenes.shaded_map(scene, "shaded", 360.0 - ALPHA_DEG, ALBEDO)
     np.testing.assert_allclose(found, real["maps"]["vm", -1], rtol=1e-6, atol=1e-7)
 
 

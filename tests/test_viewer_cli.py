@@ -80,9 +80,9 @@ def test_gif_turntable(files, tmp_path):
 
 
 def test_mp4_without_ffmpeg_is_a_clear_error(files, tmp_path, capsys, monkeypatch):
-    from viewer import headless
+    from viewer import capture
 
-    monkeypatch.setattr(headless, "_ffmpeg", lambda: None)
+    monkeypatch.setattr(capture, "_ffmpeg", lambda: None)
     assert view(files, "--turntable", str(tmp_path / "t.mp4")) == 2
     assert "ffmpeg" in capsys.readouterr().err
 
@@ -169,15 +169,15 @@ def test_reference_mode_uses_the_stored_map_and_lists_others(files, tmp_path, ca
 
 
 def test_demo_headless_writes_screenshots_and_turntable(files, tmp_path, monkeypatch, capsys):
-    from viewer import view_cli
+    from viewer.cli import demo
 
-    monkeypatch.setattr(view_cli, "demo_bundle", lambda quiet=False: __import__("pathlib").Path(files["bundle"]))
+    monkeypatch.setattr(demo, "demo_bundle", lambda quiet=False: __import__("pathlib").Path(files["bundle"]))
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     out = tmp_path / "demo-out"
     assert main(["demo", "-o", str(out), "--size", "48x36", "--frames", "3", "--environment", "overcast"]) == 0
     names = sorted(p.name for p in out.iterdir())
-    assert names == sorted([f"{m}.png" for m in view_cli.DEMO_MODES] + ["vm.exr", "turntable.gif"])
+    assert names == sorted([f"{m}.png" for m in demo.DEMO_MODES] + ["vm.exr", "turntable.gif"])
     assert "turntable.gif" in capsys.readouterr().out
 
 

@@ -15,7 +15,8 @@ import pytest
 
 from viewer import synthetic
 from viewer.camera import Camera, default_camera
-from viewer.headless import HeadlessViewer, white_environment
+from viewer.headless import HeadlessViewer
+from viewer.scene import white_environment
 from viewer.renderer import SceneData, ViewSettings
 
 pytestmark = pytest.mark.gl

@@ -16,9 +16,11 @@ import pytest
 from baker import equirect
 from baker.gbuffer import texel_centres_uv
 from baker.irradiance import irradiance_map
-from viewer import model, synthetic
+from viewer import numpy_shading
+from viewer import synthetic
 from viewer.camera import Camera, default_camera
-from viewer.headless import HeadlessViewer, white_environment
+from viewer.headless import HeadlessViewer
+from viewer.scene import white_environment
 from viewer.renderer import SceneData, ViewSettings
 
 pytestmark = pytest.mark.gl
@@ -79,12 +81,12 @@ def model_frame(viewer: HeadlessViewer, settings: ViewSettings, rows, cols):
     uv, normal = viewer.target.read_gbuffer()
     uv, normal = uv[rows, cols].astype(np.float64), normal[rows, cols].astype(np.float64)
     vm = viewer.scene.vm
-    v = model.bilinear_texture(vm[..., 0], uv)
-    b = model.bilinear_texture(vm[..., 1:4], uv)
+    v = numpy_shading.bilinear_texture(vm[..., 0], uv)
+    b = numpy_shading.bilinear_texture(vm[..., 1:4], uv)
     shaded = None
     if settings.mode in ("reference", "shaded"):
-        shaded = model.bilinear_texture(viewer.scene.shaded[settings.mode], uv)
-    return model.shade(settings.mode, v, b, normal, viewer.scene.irradiance.astype(np.float64),
+        shaded = numpy_shading.bilinear_texture(viewer.scene.shaded[settings.mode], uv)
+    return numpy_shading.shade(settings.mode, v, b, normal, viewer.scene.irradiance.astype(np.float64),
                        math.radians(settings.env_rotation), settings.albedo, shaded)
 
 
@@ -95,7 +97,7 @@ def mesh_pixels(alpha: np.ndarray, n: int = 300, seed: int = 7):
     return rows[pick], cols[pick]
 
 
-@pytest.mark.parametrize("mode", model.MODES)
+@pytest.mark.parametrize("mode", numpy_shading.MODES)
 @pytest.mark.parametrize("rotation", [0.0, 137.0])
 def test_modes_match_numpy(gviewer, mode, rotation):
     settings = ViewSettings(mode=mode, env_rotation=rotation, albedo=0.7, exposure=0.5, mipmaps=False)
@@ -107,10 +109,10 @@ def test_modes_match_numpy(gviewer, mode, rotation):
     # the display image: exposure, tone map, sRGB (colour modes: values as they are)
     gviewer.renderer.display(gviewer.target, settings)
     shown = gviewer.target.read_display()[rows, cols].astype(int)
-    if mode in model.COLOUR_MODES:
+    if mode in numpy_shading.COLOUR_MODES:
         want = np.round(np.clip(expected, 0, 1) * 255)
     else:
-        want = np.round(model.display(expected, settings.exposure, settings.tonemap) * 255)
+        want = np.round(numpy_shading.display(expected, settings.exposure, settings.tonemap) * 255)
     assert np.abs(shown - want).max() <= 2
 
 
@@ -126,7 +128,7 @@ def test_background_is_the_rotated_environment(gviewer, sky, tonemap):
     np.testing.assert_allclose(linear[rows, cols, :3], expected, rtol=2e-3, atol=1e-3)
     gviewer.renderer.display(gviewer.target, settings)
     shown = gviewer.target.read_display()[rows, cols].astype(int)
-    want = np.round(model.display(expected, settings.exposure, tonemap) * 255)
+    want = np.round(numpy_shading.display(expected, settings.exposure, tonemap) * 255)
     assert np.abs(shown - want).max() <= 2
 
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from baker import equirect
-from viewer import model, shaders
+from viewer import numpy_shading
+from viewer import shaders
 
 FILES = {
     "top.glsl": '#version 330 core\n// top\n#include "a.glsl"\nfloat top_value() { return A + B; }\n',
@@ -154,8 +155,8 @@ def test_glsl_equirect_rotation_and_tonemaps_match_numpy(ctx):
     np.testing.assert_allclose(got[:, 1], v, atol=1e-4)
     np.testing.assert_allclose(got[:, 2:5], equirect.environment_lookup_direction(d, alpha), atol=2e-6)
     x = np.abs(d) * 4.0
-    np.testing.assert_allclose(got[:, 5:8], model.tonemap(x, "aces"), atol=2e-6)
-    np.testing.assert_allclose(got[:, 8:11], model.tonemap(x, "reinhard"), atol=2e-6)
+    np.testing.assert_allclose(got[:, 5:8], numpy_shading.tonemap(x, "aces"), atol=2e-6)
+    np.testing.assert_allclose(got[:, 8:11], numpy_shading.tonemap(x, "reinhard"), atol=2e-6)
     np.testing.assert_allclose(got[:, 11:14], linear_to_srgb(np.abs(d)), atol=2e-6)
     for obj in (vao, out, vbo, prog):
         obj.release()

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from baker.errors import UserError
-from viewer import headless
+from viewer import capture
 from viewer.camera import Camera
 from viewer.renderer import ViewSettings
 
@@ -59,7 +59,7 @@ def test_gif_frames_are_streamed_not_held(tmp_path):
     from PIL import Image
 
     viewer, frames = FakeViewer(), 96  # one pixel of shift a frame: no two frames alike
-    peak = traced_peak(lambda n: headless.write_turntable(viewer, tmp_path / "t.gif", CAMERA,
+    peak = traced_peak(lambda n: capture.write_turntable(viewer, tmp_path / "t.gif", CAMERA,
                                                           ViewSettings(), frames=n or frames))
     assert viewer.calls == 2 + frames
     # a list of the RGB frames would be 96 frames' worth; streaming holds a handful at most
@@ -91,9 +91,9 @@ def fake_ffmpeg(tmp_path):
 
 def test_mp4_frames_are_piped_one_by_one(tmp_path, monkeypatch):
     exe = fake_ffmpeg(tmp_path)
-    monkeypatch.setattr(headless, "_ffmpeg", lambda: exe)
+    monkeypatch.setattr(capture, "_ffmpeg", lambda: exe)
     viewer, frames, out = FakeViewer(), 60, tmp_path / "t.mp4"
-    peak = traced_peak(lambda n: headless.write_turntable(viewer, out, CAMERA, ViewSettings(),
+    peak = traced_peak(lambda n: capture.write_turntable(viewer, out, CAMERA, ViewSettings(),
                                                           frames=n or frames))
     assert out.stat().st_size == frames * frame_bytes(viewer)  # every frame reached ffmpeg
     assert peak < 20 * frame_bytes(viewer), peak / frame_bytes(viewer)
@@ -101,21 +101,21 @@ def test_mp4_frames_are_piped_one_by_one(tmp_path, monkeypatch):
 
 def test_mp4_ffmpeg_failure_is_a_user_error_and_leaves_nothing(tmp_path, monkeypatch):
     exe = fake_ffmpeg(tmp_path)
-    monkeypatch.setattr(headless, "_ffmpeg", lambda: exe)
+    monkeypatch.setattr(capture, "_ffmpeg", lambda: exe)
     monkeypatch.setenv("FAKE_FFMPEG_FAIL", "1")
     with pytest.raises(UserError, match="ffmpeg failed.*fake failure"):
-        headless.write_turntable(FakeViewer(), tmp_path / "t.mp4", CAMERA, ViewSettings(), frames=3)
+        capture.write_turntable(FakeViewer(), tmp_path / "t.mp4", CAMERA, ViewSettings(), frames=3)
     assert not (tmp_path / "t.mp4").exists()
 
 
-@pytest.mark.parametrize("frames", [0, -3, headless.MAX_TURNTABLE_FRAMES + 1])
+@pytest.mark.parametrize("frames", [0, -3, capture.MAX_TURNTABLE_FRAMES + 1])
 def test_frame_count_is_capped(tmp_path, frames):
     viewer = FakeViewer()
     with pytest.raises(UserError, match="--frames"):
-        headless.write_turntable(viewer, tmp_path / "t.gif", CAMERA, ViewSettings(), frames=frames)
+        capture.write_turntable(viewer, tmp_path / "t.gif", CAMERA, ViewSettings(), frames=frames)
     assert viewer.calls == 0 and not (tmp_path / "t.gif").exists()
 
 
 def test_the_cap_itself_is_allowed():
-    headless.check_frames(headless.MAX_TURNTABLE_FRAMES)
-    headless.check_frames(1)
+    capture.check_frames(capture.MAX_TURNTABLE_FRAMES)
+    capture.check_frames(1)

@@ -26,12 +26,14 @@ pytestmark = pytest.mark.window
 SCRIPT = textwrap.dedent("""
     import json, sys
     import glfw, numpy as np
-    from viewer import app as appmod, headless, view_cli
+    from viewer import app as appmod
+    from viewer import scene as scenes
+    from viewer.cli import view as view_cli
     import argparse
     bundle, env, shots = sys.argv[1:4]
     p = argparse.ArgumentParser(); p.add_argument("bundle"); view_cli.add_view_arguments(p)
     request = view_cli.request_from_args(p.parse_args([bundle, "--env", env, "--size", "160x120"]))
-    app = appmod.App(headless.load_scene(bundle, env), request, screenshot_dir=shots)
+    app = appmod.App(scenes.load_scene(bundle, env), request, screenshot_dir=shots)
     report = {}
     app.run(max_frames=5)
     shown = app.frame(capture=True)

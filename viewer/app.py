@@ -15,7 +15,7 @@ import numpy as np
 from baker.errors import UserError
 
 from . import context as glcontext
-from .model import MODES
+from .numpy_shading import MODES
 
 KEY_MODES = {str(i + 1): m for i, m in enumerate(MODES)}
 HELP = [
@@ -34,10 +34,9 @@ class App:
     def __init__(self, scene, request, screenshot_dir: str | Path = ".", title: str = "vismap"):
         import glfw
 
-        from .camera import bounding_sphere
+        from .camera import bounding_sphere, framing_camera
         from .overlay import Overlay
         from .renderer import FrameTarget, Renderer
-        from .view_cli import camera_for
 
         if not glcontext.display_available():
             raise UserError("no display to open a window on (DISPLAY is not set); "
@@ -63,7 +62,7 @@ class App:
         self.settings = request.settings
         self.samples = min(request.msaa, glcontext.limits(self.ctx)["max_samples"])
         self.renderer = Renderer(self.ctx, scene.data)  # uploads scene.data.shaded too
-        self.home = camera_for(request, scene.data.vertices)
+        self.home = framing_camera(scene.data.vertices, request.fov, request.eye, request.target, request.up)
         self.camera = self.home
         self._sphere = bounding_sphere(scene.data.vertices)
         self._FrameTarget = FrameTarget
@@ -118,11 +117,11 @@ class App:
             self.camera = self.home
 
     def set_mode(self, mode: str) -> None:
-        from . import headless
+        from . import scene as scenes
 
-        if mode in headless.SHADED_MODELS:
+        if mode in scenes.SHADED_MODELS:
             try:
-                image = headless.shaded_map(self.scene, mode, self.settings.env_rotation,
+                image = scenes.shaded_map(self.scene, mode, self.settings.env_rotation,
                                             self.settings.albedo)
             except UserError:
                 self.status = f"no stored {mode} map for this environment and rotation (vismap shade)"

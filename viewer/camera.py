@@ -93,6 +93,24 @@ def default_camera(vertices: np.ndarray, fov_y: float = 35.0, direction=(0.35, 0
     return cam.with_clip_for(center, radius)
 
 
+def framing_camera(vertices: np.ndarray, fov_y: float = 35.0, eye=None, target=None, up=None) -> Camera:
+    """The default framing camera with any of eye/target/up the user gave, clipped to the mesh.
+
+    Raises UserError when eye and target coincide or up is parallel to the view (or zero).
+    """
+    from baker.errors import UserError
+
+    cam = default_camera(vertices, fov_y=fov_y)
+    cam = replace(cam, eye=eye or cam.eye, target=target or cam.target, up=up or cam.up)
+    forward = np.subtract(cam.target, cam.eye)
+    if np.linalg.norm(forward) == 0:
+        raise UserError("--eye and --target are the same point")
+    if np.linalg.norm(np.cross(forward, cam.up)) < 1e-9 * np.linalg.norm(forward) * np.linalg.norm(cam.up):
+        raise UserError("--up is parallel to the viewing direction (or zero)")
+    center, radius = bounding_sphere(vertices)
+    return cam.with_clip_for(center, radius)
+
+
 def orbit(camera: Camera, d_azimuth: float, d_elevation: float, zoom: float = 1.0) -> Camera:
     """The camera turned about its target by azimuth/elevation (radians) and scaled in distance."""
     eye, target = np.asarray(camera.eye, float), np.asarray(camera.target, float)

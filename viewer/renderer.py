@@ -17,10 +17,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import model, shaders
+from . import numpy_shading
+from . import shaders
 from .camera import Camera, gl_bytes
 
-TONEMAPS = model.TONEMAPS
+TONEMAPS = numpy_shading.TONEMAPS
 
 
 @dataclass(frozen=True)
@@ -178,7 +179,7 @@ class Renderer:
     def mesh_program(self, mode: str):
         """The compiled program and vertex array of one mode (compiled on first use)."""
         if mode not in self._mesh_programs:
-            defines = {"MODE": model.MODE_INDEX[mode]}
+            defines = {"MODE": numpy_shading.MODE_INDEX[mode]}
             if self.gbuffer:
                 defines["GBUFFER"] = None
             prog = shaders.program(self.ctx, "mesh.vert.glsl", "mesh.frag.glsl", defines)
@@ -257,7 +258,7 @@ class Renderer:
         prog["radiance"] = 0
         prog["exposure_scale"] = 2.0 ** settings.exposure
         prog["tonemap_op"] = TONEMAPS[settings.tonemap]
-        prog["raw_mesh"] = settings.mode in model.COLOUR_MODES
+        prog["raw_mesh"] = settings.mode in numpy_shading.COLOUR_MODES
         self._post_vao.render(vertices=3)
 
     def release(self) -> None:

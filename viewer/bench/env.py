@@ -16,7 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+from scenes.library import shared_data_dir
+
+SHARED_DATA = shared_data_dir()
 
 
 def _best_of(fn, repeats: int) -> tuple[float, object]:
@@ -29,7 +31,7 @@ def _best_of(fn, repeats: int) -> tuple[float, object]:
 
 
 def _environment(quick: bool):
-    from .envmap import load_environment
+    from baker.envmap import load_environment
 
     path = SHARED_DATA / "rooitou_park_1k.hdr"
     if path.is_file():
@@ -42,9 +44,9 @@ def _environment(quick: bool):
 
 def _bundle(folder: Path, resolution: int):
     """A bundle with a real mesh's texel layout (V = 1, B = N: enough for timing)."""
-    from .bundle import read_bundle, write_bundle
-    from .gbuffer import rasterize
-    from .mesh import Mesh, load_mesh, to_trimesh
+    from baker.bundle import read_bundle, write_bundle
+    from baker.gbuffer import rasterize
+    from baker.mesh import Mesh, load_mesh, to_trimesh
 
     path = SHARED_DATA / "leeperrysmith_head.glb"
     if path.is_file():
@@ -67,8 +69,8 @@ def _bundle(folder: Path, resolution: int):
 
 
 def run(quick: bool = False) -> list[dict]:
-    from . import shading
-    from .irradiance import irradiance_map, sh9_project
+    from baker import shading
+    from baker.irradiance import irradiance_map, sh9_project
 
     repeats = 1 if quick else 3
     L, env_name = _environment(quick)

@@ -14,11 +14,12 @@ import sys
 from baker.errors import UserError
 
 VERB_MODULES = (
-    "baker.bake_cli",      # vismap bake
-    "baker.env_cli",       # vismap filter-env, vismap shade
-    "viewer.view_cli",     # vismap view, vismap demo
-    "viewer.figures",      # vismap figures
-    "viewer.bench_cli",    # vismap bench
+    "viewer.cli.bake",     # vismap bake
+    "viewer.cli.env",      # vismap filter-env, vismap shade
+    "viewer.cli.view",     # vismap view
+    "viewer.cli.demo",     # vismap demo
+    "viewer.figures.cli",  # vismap figures
+    "viewer.bench.cli",    # vismap bench
 )
 
 
@@ -35,13 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks for errors")
     subparsers = parser.add_subparsers(dest="verb", metavar="VERB")
     for name in VERB_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name != name:
-                raise
-            continue
-        module.register(subparsers)
+        importlib.import_module(name).register(subparsers)
     return parser
 
 

@@ -15,9 +15,9 @@ from pathlib import Path
 from baker.errors import UserError
 
 SECTIONS = {
-    "bake": "baker.bench_bake",
-    "env": "baker.bench_env",
-    "viewer": "viewer.bench_view",
+    "bake": "viewer.bench.bake",
+    "env": "viewer.bench.env",
+    "viewer": "viewer.bench.view",
 }
 
 

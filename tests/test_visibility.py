@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from baker import raytrace, vismap
+from baker import raytrace
+from baker import visibility
 from baker.raytrace import Occluder
-from baker.vismap import RaySettings, visibility_at_points
+from baker.visibility import RaySettings, visibility_at_points
 
 UP = np.array([0.0, 1.0, 0.0])
 
@@ -159,7 +160,7 @@ def test_result_independent_of_threads_and_blocks(rng, monkeypatch):
     mesh = sphere_scene()
     p = points_on_floor(500, rng, 2.0)
     _, one = run(mesh, p, UP, rays=50, threads=1)
-    monkeypatch.setattr(vismap, "BLOCK_RAYS", 777)
+    monkeypatch.setattr(visibility, "BLOCK_RAYS", 777)
     _, two = run(mesh, p, UP, rays=50, threads=2)
     np.testing.assert_array_equal(one.visibility, two.visibility)
     np.testing.assert_array_equal(one.bent, two.bent)

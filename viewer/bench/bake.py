@@ -15,14 +15,15 @@ from pathlib import Path
 
 import numpy as np
 
-from . import sampling
-from .bake import BakeSettings, bake_mesh, prepare_mesh
-from .gbuffer import rasterize
-from .raytrace import CHUNK_RAYS, Occluder
-from .vismap import RaySettings, block_rays, visibility_at_points
+from baker import sampling
+from baker.bake import BakeSettings, bake_mesh, prepare_mesh
+from baker.gbuffer import rasterize
+from baker.raytrace import CHUNK_RAYS, Occluder
+from baker.visibility import RaySettings, block_rays, visibility_at_points
+from scenes.library import shared_data_dir
 
 SEED_SECONDS = 300.0  # seed §1: 400×400, 100 rays, "about 5 minutes" on a 1 GHz Pentium III
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
+SHARED = shared_data_dir()
 
 
 def machine() -> str:

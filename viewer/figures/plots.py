@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from .figures_layout import INK, MUTED, clean, font
+from .layout import INK, MUTED, clean, font
 
 
 # --- point light (Figure 1, 6) -----------------------------------------------------------------
@@ -32,7 +32,7 @@ def point_light_radiance(viewer, camera, light: np.ndarray, albedo: float = 0.8,
     """Lambertian radiance (ρ/π)·I·max(0, N·l)/d² per pixel of a G-buffer HeadlessViewer (no
     shadows: "diffusely shaded with a point light"), and the mesh mask.  N: the interpolated
     shading normal the viewer's fragment shader sees."""
-    from .renderer import ViewSettings
+    from ..renderer import ViewSettings
 
     viewer.linear(camera, ViewSettings(mode="ao", albedo=1.0, background=False))
     uv, normal = viewer.target.read_gbuffer()

@@ -12,6 +12,8 @@ import time
 
 import numpy as np
 
+from baker.errors import UserError
+
 SIZE = (1280, 720)
 #: (label, ViewSettings changes); "flat" is the baseline: N·L of a fixed light, no textures
 CASES = (("flat", {"mode": "flat"}), ("vm", {"mode": "vm"}), ("vm, aniso off", {"mode": "vm", "anisotropy": 1.0}),
@@ -24,26 +26,27 @@ def face_mask_scene():
     synthetic 400² VM (frame time does not depend on the VM's values, only its size)."""
     from scenes import library
 
-    from . import headless, synthetic, view_cli
-    from .renderer import SceneData
+    from .. import scene as scenes
+    from .. import synthetic
+    from ..cli.demo import DEMO_RAYS, DEMO_RESOLUTION
+    from ..renderer import SceneData
 
     env = library.scene_path(library.DEFAULT_ENVIRONMENT)
-    bundle = library.cache_dir().parent / "bundles" / (
-        f"{library.file_name(library.DEFAULT_MESH).rsplit('.', 1)[0]}-r{view_cli.DEMO_RESOLUTION}-n{view_cli.DEMO_RAYS}.vm")
+    bundle = library.bundle_cache_path(library.DEFAULT_MESH, DEMO_RESOLUTION, DEMO_RAYS)
     if bundle.is_dir():
         try:
-            return headless.load_scene(bundle, env).data, f"bundle {bundle.name}"
-        except Exception:
-            pass
+            return scenes.load_scene(bundle, env).data, f"bundle {bundle.name}"
+        except UserError:
+            pass  # stale or broken: fall back to the synthetic VM
     import trimesh
 
     mesh = trimesh.load(library.scene_path(library.DEFAULT_MESH), force="mesh", process=False)
-    vis, bent = synthetic.smooth_vm(view_cli.DEMO_RESOLUTION)
+    vis, bent = synthetic.smooth_vm(DEMO_RESOLUTION)
     from baker.envmap import load_environment
     from baker.irradiance import irradiance_map
 
     radiance = load_environment(env).radiance
-    vertices, normals, uv, faces = headless.mesh_arrays(mesh)
+    vertices, normals, uv, faces = scenes.mesh_arrays(mesh)
     data = SceneData(vertices=vertices, normals=normals, uv=uv, faces=faces,
                      vm=np.dstack([vis, bent]).astype(np.float32), environment=radiance,
                      irradiance=irradiance_map(radiance))
@@ -69,8 +72,8 @@ def run(quick: bool = False) -> list[dict]:
     The cases are interleaved round by round and each keeps its fastest round, so load from
     other processes on a shared machine (llvmpipe runs on the CPU) biases no case.
     quick: 2 rounds of 3 frames, no MSAA; else 5 rounds of 6 frames, MSAA off and 4×."""
-    from .headless import HeadlessViewer
-    from .renderer import ViewSettings
+    from ..headless import HeadlessViewer
+    from ..renderer import ViewSettings
 
     data, source = face_mask_scene()
     rounds, frames = (2, 3) if quick else (5, 6)

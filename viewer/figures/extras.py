@@ -8,16 +8,17 @@ from pathlib import Path
 
 import numpy as np
 
-from . import figures_layout as lay
-from . import figures_plots as plots
-from .figures_layout import Cell
-from .renderer import ViewSettings
+from . import layout as lay
+from . import plots
+from .layout import Cell
+from ..renderer import ViewSettings
 
 
 def animation(work, out: Path) -> dict:
     from PIL import ImageDraw
 
-    from .headless import auto_exposure, turntable_frames
+    from ..capture import turntable_frames
+    from ..headless import auto_exposure
 
     s = work.sizes
     data = work.scene(work.main_bundle, "clear-sky")
@@ -42,7 +43,7 @@ def animation(work, out: Path) -> dict:
 
 def adaptive(work, out: Path) -> dict:
     from baker.bake import BakeSettings, bake_mesh
-    from baker.vismap import RaySettings
+    from baker.visibility import RaySettings
 
     s = work.sizes
     res = s.adaptive_resolution
@@ -123,7 +124,7 @@ def mipmaps(work, out: Path) -> dict:
         try:
             camera = work.camera(data)
             if mode != "ao":
-                from .headless import auto_exposure
+                from ..headless import auto_exposure
 
                 base = base.but(exposure=auto_exposure(small, camera, base, angles=(0.0,)))
             truth = plots.box_down(big.linear(camera, base), ss)

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import UserError
-from .progress import Progress, info
+from baker.errors import UserError
+from baker.progress import Progress, info
 
 SIZE_LIMIT = 4096
 
@@ -92,9 +92,9 @@ def register(subparsers) -> None:
 # --- filter-env -------------------------------------------------------------------------------
 
 def run_filter_env(args) -> int:
-    from .envmap import load_environment
-    from .irradiance import filter_environment, filtering_errors, write_irradiance
-    from .images import srgb_preview, write_png
+    from baker.envmap import load_environment
+    from baker.irradiance import filter_environment, filtering_errors, write_irradiance
+    from baker.images import srgb_preview, write_png
 
     quiet = args.quiet or args.json
     rotation = _finite(args.rotation, "--rotation")
@@ -142,10 +142,10 @@ def _check_comparable(bundle, other) -> None:
 
 
 def run_shade(args) -> int:
-    from .bundle import read_bundle
-    from .envmap import load_environment
-    from .irradiance import irradiance_map
-    from . import shading
+    from baker.bundle import read_bundle
+    from baker.envmap import load_environment
+    from baker.irradiance import irradiance_map
+    from baker import shading
 
     quiet = args.quiet or args.json
     rotation = _finite(args.rotation, "--rotation")

@@ -6,9 +6,9 @@ import argparse
 import json
 from pathlib import Path
 
-from .bake import BakeSettings, bake_file, default_output  # noqa: F401  (bake_file is re-exported)
-from .progress import info
-from .vismap import RaySettings
+from baker.bake import BakeSettings, bake_file, default_output  # noqa: F401  (bake_file is re-exported)
+from baker.progress import info
+from baker.visibility import RaySettings
 
 
 def register(subparsers) -> None:

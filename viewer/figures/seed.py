@@ -1,6 +1,6 @@
 """Figures 1–6 and the real-data table of `vismap figures`, one function each:
 (Work, out folder) → record for the manifest.  The animation, adaptive sampling and
-mip-mapping figures are in viewer.figures_extras."""
+mip-mapping figures are in viewer.figures.extras."""
 
 from __future__ import annotations
 
@@ -12,11 +12,11 @@ import numpy as np
 
 from baker.images import atomic_path
 
-from . import figures_layout as lay
-from . import figures_plots as plots
-from . import figures_quality as quality
-from .figures_layout import Cell
-from .renderer import ViewSettings
+from . import layout as lay
+from . import plots
+from . import quality
+from .layout import Cell
+from ..renderer import ViewSettings
 
 ENV_LABELS = {"overcast": "overcast\n(low frequency,\nlow range)",
               "clear-sky": "clear sky\n(sun 10⁴ × sky)",
@@ -29,7 +29,7 @@ SHORT_LABELS = {"overcast": "overcast (low frequency, low range)", "clear-sky": 
 
 def _light(data) -> np.ndarray:
     """The point light of Figures 1 and 6: above, left of and in front of the mask."""
-    from .camera import bounding_sphere
+    from ..camera import bounding_sphere
 
     center, radius = bounding_sphere(data.vertices)
     return center + radius * np.array([-1.3, 1.6, 2.4])
@@ -66,7 +66,7 @@ def figure1(work, out: Path) -> dict:
     finally:
         viewer.release()
     # a close-up of the triangles around the mask's right eye and the side of the nose
-    from .camera import bounding_sphere
+    from ..camera import bounding_sphere
 
     center, radius = bounding_sphere(data.vertices)
     d = max(s.figure1 // 2, 48)
@@ -161,7 +161,7 @@ def figure3(work, out: Path) -> dict:
         data = work.scene(b, name)
         viewer = work.viewer(data, (s.cell, s.cell))
         try:
-            from .headless import auto_exposure
+            from ..headless import auto_exposure
 
             camera = work.camera(data)
             settings = ViewSettings(mode="vm", background=False)
@@ -189,7 +189,7 @@ def figure3(work, out: Path) -> dict:
 
 
 def quality_envs():
-    from .figures import ENVIRONMENTS
+    from .work import ENVIRONMENTS
 
     return ENVIRONMENTS
 

@@ -3,7 +3,7 @@ environment-rotation animation, adaptive sampling and mip-mapping — from the b
 
 Everything is made here from `scenes.library` (the face mask, the three procedural
 environments), baked fresh in a temporary folder (so the printed bake times are this run's),
-rendered through the headless viewer (EGL) and laid out with PIL (viewer.figures_layout).
+rendered through the headless viewer (EGL) and laid out with PIL (viewer.figures.layout).
 `--real` adds the Figure 4 table for the HDRs in ../shared/data.  `--size small` (or `--quick`)
 runs the same pipeline at tiny resolutions, ray and sample counts: that is what the test runs.
 
@@ -18,16 +18,14 @@ import json
 import sys
 import tempfile
 import time
-from dataclasses import asdict, dataclass
-from functools import cached_property
+from dataclasses import asdict
 from pathlib import Path
 
-import numpy as np
-
 from baker.errors import UserError
+from scenes.library import shared_data_dir
 
-DATA_DIR = Path(__file__).resolve().parents[2] / "shared" / "data"
-ENVIRONMENTS = ("overcast", "clear-sky", "interior")
+from .work import SIZES, Work
+
 FIGURES = ("1", "2", "3", "4", "5", "6", "animation", "adaptive", "mipmaps")
 OUTPUTS = {
     "1": ["figure1-face-mask.png"],
@@ -44,41 +42,6 @@ REAL_OUTPUTS = ["figure4-quality-real.md", "figure4-quality-real.json"]
 MANIFEST = "figures.json"
 
 
-@dataclass(frozen=True)
-class Sizes:
-    """Resolutions and counts of one figure set."""
-
-    name: str
-    vm_resolution: int = 400          # Figures 2, 3, 6, animation, mipmaps: the seed's 400×400 …
-    vm_rays: int = 100                # … with 100 rays
-    quality_resolution: int = 128     # Figure 4 (texture-space comparison)
-    reference_samples: int = 2048     # per texel, per rotation
-    rotations: tuple = (0.0, 90.0, 180.0, 270.0)
-    image_rotation: float = 90.0      # the rotation Figure 4's pictures show
-    cell: int = 240                   # rendered frames in Figures 3, 4
-    figure1: int = 400
-    env_width: int = 256
-    gif_size: tuple = (320, 240)
-    gif_frames: int = 36
-    adaptive_resolution: int = 200
-    adaptive_cap: int = 256
-    adaptive_reference: int = 1024
-    fixed_counts: tuple = (16, 32, 64, 128, 256)
-    mip_frame: int = 56
-    mip_zoom: int = 4
-    mip_supersample: int = 8
-    msaa: int = 4
-
-
-SIZES = {
-    "full": Sizes("full"),
-    "small": Sizes("small", vm_resolution=48, vm_rays=16, quality_resolution=32, reference_samples=1024,
-                   cell=64, figure1=96, env_width=64, gif_size=(64, 48), gif_frames=4,
-                   adaptive_resolution=32, adaptive_cap=64, adaptive_reference=256,
-                   fixed_counts=(8, 16, 32, 64), mip_frame=24, mip_zoom=2, mip_supersample=4, msaa=0),
-}
-
-
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "figures", help="regenerate the seed's figures, the quality table and the animation",
@@ -93,7 +56,7 @@ def register(subparsers) -> None:
     p.add_argument("--quick", action="store_true", help="same as --size small")
     p.add_argument("--real", action="store_true",
                    help="also the Figure 4 table for the HDR environments in --data")
-    p.add_argument("--data", default=str(DATA_DIR), help="folder of real .hdr environments for --real")
+    p.add_argument("--data", default=str(shared_data_dir()), help="folder of real .hdr environments for --real")
     p.add_argument("--only", default=",".join(FIGURES),
                    help=f"comma-separated subset of {','.join(FIGURES)}")
     p.add_argument("--threads", type=int, default=None, help="threads for ray tracing (None: all cores)")
@@ -132,8 +95,8 @@ def run(args) -> int:
     with tempfile.TemporaryDirectory(prefix="vismap-figures-") as tmp:
         work = Work(sizes, Path(tmp), args.threads, log)
         try:
-            from . import figures_extras as extras
-            from . import figures_make as make
+            from . import extras
+            from . import seed as make
 
             steps = {"1": make.figure1, "2": make.figure2, "3": make.figure3, "4": make.figure4,
                      "5": make.figure5, "6": make.figure6, "animation": extras.animation,
@@ -184,90 +147,3 @@ def _read_manifest(out: Path) -> dict:
         return data if isinstance(data, dict) else {}
     except (OSError, ValueError):
         return {}
-
-
-class Work:
-    """What several figures share, made once on first use: bundles, environments, a GL context."""
-
-    def __init__(self, sizes: Sizes, tmp: Path, threads: int | None, log: Log):
-        self.sizes, self.tmp, self.threads, self.log = sizes, tmp, threads, log
-        self._ctx = None
-
-    # -- scenes --------------------------------------------------------------------------------
-    @cached_property
-    def mesh_path(self) -> Path:
-        from scenes.library import scene_path
-
-        return scene_path("face-mask")
-
-    def bake(self, name: str, resolution: int, rays: int, weighting: str = "uniform"):
-        from baker.bake import bake_file
-        from baker.bundle import read_bundle
-
-        self.log(f"baking the face mask: {resolution}×{resolution}, {rays} rays, {weighting}")
-        path = bake_file(self.mesh_path, self.tmp / f"{name}.vm", resolution=resolution, rays=rays,
-                         weighting=weighting, threads=self.threads, force=True, quiet=True)
-        bundle = read_bundle(path)
-        m = bundle.meta
-        self.log(f"  {m['texels']:,} texels, {m['rays_cast']:,} rays in {m['seconds']:.2f} s "
-                 f"({m['rays_per_second'] / 1e6:.2f} M rays/s)")
-        return bundle
-
-    @cached_property
-    def main_bundle(self):
-        return self.bake("face-mask", self.sizes.vm_resolution, self.sizes.vm_rays)
-
-    @cached_property
-    def quality_bundles(self):
-        res = self.sizes.quality_resolution
-        return (self.bake("quality-uniform", res, self.sizes.vm_rays),
-                self.bake("quality-cosine", res, self.sizes.vm_rays, "cosine"))
-
-    @cached_property
-    def environments(self) -> dict:
-        """name → (radiance (H, 2H, 3), exact irradiance map E)."""
-        from baker.envmap import load_environment
-        from baker.irradiance import irradiance_map
-        from scenes.library import scene_path
-
-        envs = {}
-        for name in ENVIRONMENTS:
-            env = load_environment(scene_path(name))
-            envs[name] = (env.radiance, irradiance_map(env.radiance).astype(np.float32))
-        return envs
-
-    # -- rendering -----------------------------------------------------------------------------
-    @property
-    def ctx(self):
-        if self._ctx is None:
-            from . import context
-
-            self._ctx = context.headless_context()
-        return self._ctx
-
-    def scene(self, bundle, env: str | None):
-        """SceneData of a bundle under a named environment (None: white, L = 1)."""
-        from .headless import mesh_arrays, white_environment
-        from .renderer import SceneData
-
-        vertices, normals, uv, faces = mesh_arrays(bundle.mesh())
-        radiance, E = white_environment() if env is None else self.environments[env]
-        vm = np.dstack([bundle.visibility, bundle.bent]).astype(np.float32)
-        return SceneData(vertices=vertices, normals=normals, uv=uv, faces=faces, vm=vm,
-                         environment=radiance, irradiance=E)
-
-    def viewer(self, data, size, gbuffer: bool = False, msaa: int | None = None):
-        from .headless import HeadlessViewer
-
-        samples = 0 if gbuffer else (self.sizes.msaa if msaa is None else msaa)
-        return HeadlessViewer(data, size=tuple(size), samples=samples, gbuffer=gbuffer, ctx=self.ctx)
-
-    def camera(self, data):
-        from .camera import default_camera
-
-        return default_camera(data.vertices, fov_y=35.0)
-
-    def release(self) -> None:
-        if self._ctx is not None:
-            self._ctx.release()
-            self._ctx = None

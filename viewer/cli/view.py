@@ -1,25 +1,21 @@
-"""`vismap view BUNDLE` (live window or headless frames) and `vismap demo`: thin CLI layers.
+"""`vismap view BUNDLE` (live window or headless frames): a thin CLI layer.
 
-The parsers build a `ViewRequest` (camera pieces, ViewSettings, outputs); `run` validates it,
-then hands it to viewer.headless (screenshots, turntables) or viewer.app (the glfw window).
+The parser builds a `ViewRequest` (camera pieces, ViewSettings, outputs); `run` validates it,
+loads the scene (viewer.scene), then hands it to viewer.headless and viewer.capture
+(screenshots, turntables) or viewer.app (the glfw window).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 from baker.errors import UserError
 
-from .model import MODES, TONEMAPS
-from .renderer import ViewSettings
-
-DEMO_MODES = ("vm", "ao", "no-occlusion", "visibility", "bent")
-DEMO_RESOLUTION, DEMO_RAYS = 400, 100
-
+from ..numpy_shading import MODES, TONEMAPS
+from ..renderer import ViewSettings
 
 def register(subparsers) -> None:
     fmt = argparse.ArgumentDefaultsHelpFormatter
@@ -31,20 +27,6 @@ def register(subparsers) -> None:
     p.add_argument("bundle", help="bake bundle folder (from `vismap bake`)")
     add_view_arguments(p)
     p.set_defaults(func=run)
-
-    d = subparsers.add_parser(
-        "demo", help="bake the face mask (cached) and show it under the default environment",
-        description="Bake the default face-mask scene under the default environment (cached after "
-                    "the first run); open the live viewer when a display is available, else write "
-                    "screenshots of a few modes and a turntable GIF.", formatter_class=fmt)
-    d.add_argument("-o", "--output", default="demo-out", help="folder for the headless results")
-    d.add_argument("--headless", action="store_true", help="write files even when a display exists")
-    d.add_argument("--size", default="640x480", help="frame size WxH of the headless results")
-    d.add_argument("--frames", type=int, default=36, help="turntable frames (1 to 3600)")
-    d.add_argument("--environment", default=None,
-                   help="named environment (overcast, clear-sky, interior); default: the library's")
-    d.add_argument("--quiet", action="store_true", help="no progress")
-    d.set_defaults(func=run_demo)
 
 
 def add_view_arguments(p) -> None:
@@ -123,8 +105,6 @@ def check_albedo(albedo: float) -> None:
 
 
 def request_from_args(args) -> ViewRequest:
-    from .headless import parse_size
-
     if args.mode not in MODES:
         raise UserError(f"unknown mode {args.mode!r} (choose {', '.join(MODES)})")
     if args.tonemap not in TONEMAPS:
@@ -160,26 +140,25 @@ def request_from_args(args) -> ViewRequest:
                        auto_exposure=auto)
 
 
+def parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise UserError(f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 1280x720") from None
+    if w <= 0 or h <= 0:
+        raise UserError(f"--size {text!r}: width and height must be positive")
+    return w, h
+
+
 def camera_for(request: ViewRequest, vertices):
-    """The default framing camera with any of eye/target/up/fov the user gave replaced."""
-    import numpy as np
+    """The framing camera of the request's mesh, with the eye/target/up/fov the user gave."""
+    from ..camera import framing_camera
 
-    from .camera import bounding_sphere, default_camera
-
-    cam = default_camera(vertices, fov_y=request.fov)
-    cam = replace(cam, eye=request.eye or cam.eye, target=request.target or cam.target,
-                  up=request.up or cam.up)
-    forward = np.subtract(cam.target, cam.eye)
-    if np.linalg.norm(forward) == 0:
-        raise UserError("--eye and --target are the same point")
-    if np.linalg.norm(np.cross(forward, cam.up)) < 1e-9 * np.linalg.norm(forward) * np.linalg.norm(cam.up):
-        raise UserError("--up is parallel to the viewing direction (or zero)")
-    center, radius = bounding_sphere(vertices)
-    return cam.with_clip_for(center, radius)
+    return framing_camera(vertices, request.fov, request.eye, request.target, request.up)
 
 
 def check_outputs(request: ViewRequest) -> None:
-    from .headless import SCREENSHOT_FORMATS, check_frames, check_turntable_path
+    from ..capture import SCREENSHOT_FORMATS, check_frames, check_turntable_path
 
     if request.screenshot and Path(request.screenshot).suffix.lower() not in SCREENSHOT_FORMATS:
         raise UserError(f"{request.screenshot}: unknown screenshot format "
@@ -196,25 +175,25 @@ def check_outputs(request: ViewRequest) -> None:
 def run(args) -> int:
     request = request_from_args(args)
     check_outputs(request)
-    from . import headless
+    from .. import scene as scenes
 
-    scene = headless.load_scene(request.bundle, request.env, request.irradiance, request.mapping)
+    scene = scenes.load_scene(request.bundle, request.env, request.irradiance, request.mapping)
     mode = request.settings.mode
-    if mode in headless.SHADED_MODELS:
-        scene.data.shaded[mode] = headless.shaded_map(scene, mode, request.settings.env_rotation,
+    if mode in scenes.SHADED_MODELS:
+        scene.data.shaded[mode] = scenes.shaded_map(scene, mode, request.settings.env_rotation,
                                                        request.settings.albedo)
         if request.turntable:
             raise UserError(f"--turntable turns the environment; mode {mode!r} shows a map "
                             "stored for one rotation")
     if request.screenshot or request.turntable or request.headless:
         return render_files(request, scene)
-    from . import app
+    from .. import app
 
     return app.run_window(scene, request)
 
 
 def render_files(request: ViewRequest, scene) -> int:
-    from . import headless
+    from .. import capture, headless
 
     viewer = headless.HeadlessViewer(scene.data, size=request.size, samples=request.msaa)
     try:
@@ -225,79 +204,12 @@ def render_files(request: ViewRequest, scene) -> int:
             print(f"exposure {settings.exposure:+.2f} EV (auto)")
         request = replace(request, settings=settings)
         if request.screenshot:
-            path = headless.write_screenshot(viewer, request.screenshot, camera, request.settings)
+            path = capture.write_screenshot(viewer, request.screenshot, camera, request.settings)
             print(f"wrote {path}")
         if request.turntable:
-            path = headless.write_turntable(viewer, request.turntable, camera, request.settings,
+            path = capture.write_turntable(viewer, request.turntable, camera, request.settings,
                                             frames=request.frames, fps=request.fps)
             print(f"wrote {path} ({request.frames} frames)")
     finally:
         viewer.release()
-    return 0
-
-
-# -- demo -----------------------------------------------------------------------------------
-def demo_bundle(quiet: bool = False) -> Path:
-    """The face mask's bundle, baked once (resolution 400, 100 rays) into the scene cache."""
-    from baker.bundle import read_bundle
-    from scenes import library
-
-    mesh = library.scene_path(library.DEFAULT_MESH)
-    out = library.cache_dir().parent / "bundles" / f"{mesh.stem}-r{DEMO_RESOLUTION}-n{DEMO_RAYS}.vm"
-    if out.is_dir():
-        try:
-            read_bundle(out)
-            return out
-        except UserError:
-            pass  # stale or broken: bake again
-    from baker.bake_cli import bake_file
-
-    if not quiet:
-        print(f"baking {mesh.name} ({DEMO_RESOLUTION}² texels, {DEMO_RAYS} rays each) into {out} "
-              "(once; cached)", file=sys.stderr)
-    return bake_file(mesh, out, resolution=DEMO_RESOLUTION, rays=DEMO_RAYS, force=True, quiet=quiet)
-
-
-def run_demo(args) -> int:
-    from scenes import library
-
-    from . import context as glcontext
-    from . import headless
-
-    size = headless.parse_size(args.size)
-    headless.check_frames(args.frames)
-    env_name = args.environment or library.DEFAULT_ENVIRONMENT
-    if env_name not in library.ENVIRONMENT_NAMES:
-        raise UserError(f"unknown environment {env_name!r} (choose {', '.join(library.ENVIRONMENT_NAMES)})")
-    bundle = demo_bundle(quiet=args.quiet)
-    env = library.scene_path(env_name)
-    scene = headless.load_scene(bundle, env)
-    base = dict(bundle=str(bundle), env=str(env), irradiance=None, mapping="equirect",
-                settings=ViewSettings(), size=size, eye=None, target=None, up=None, fov=35.0,
-                msaa=4, screenshot=None, turntable=None, frames=args.frames, fps=15.0,
-                headless=True, auto_rotate=True, auto_exposure=True)
-    if not args.headless and glcontext.display_available():
-        from . import app
-
-        return app.run_window(scene, ViewRequest(**dict(base, size=(1280, 720), headless=False)))
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    request = ViewRequest(**base)
-    viewer = headless.HeadlessViewer(scene.data, size=size, samples=4)
-    try:
-        camera = camera_for(request, scene.data.vertices)
-        request = replace(request, settings=request.settings.but(
-            exposure=headless.auto_exposure(viewer, camera, request.settings)))
-        written = []
-        for mode in DEMO_MODES:
-            # ao is ρ·V under a white environment: its natural scale needs no exposure
-            settings = request.settings.but(mode=mode, **({"exposure": 0.0} if mode == "ao" else {}))
-            written.append(headless.write_screenshot(viewer, out / f"{mode}.png", camera, settings))
-        written.append(headless.write_screenshot(viewer, out / "vm.exr", camera, request.settings))
-        written.append(headless.write_turntable(viewer, out / "turntable.gif", camera,
-                                                request.settings, frames=args.frames))
-    finally:
-        viewer.release()
-    for path in written:
-        print(f"wrote {path}")
     return 0

@@ -1,0 +1,1 @@
+"""`vismap bench`: benchmark tables as ratios within one run (an application, above the library)."""

@@ -1,0 +1,1 @@
+"""`vismap figures`: the seed's figures, tables and animation (an application, above the library)."""

@@ -1,0 +1,130 @@
+"""Scenes for the viewer: a bundle and an environment (file or white) loaded into a SceneData.
+
+`load_scene` reads the files and checks that they belong together (an irradiance map filtered
+from this environment, at rotation 0); `shaded_map` finds a texture-space map that
+`vismap shade` stored in the bundle for the modes that show one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from baker.errors import UserError
+
+from .renderer import SceneData
+
+WHITE_HEIGHT = 16
+
+
+@dataclass
+class LoadedScene:
+    """A SceneData plus what the CLI needs to report and key shaded maps."""
+
+    data: SceneData
+    bundle_path: Path
+    env_sha256: str | None      # None: the white environment (L = 1)
+    env_label: str
+
+
+def white_environment() -> tuple[np.ndarray, np.ndarray]:
+    """L = 1 everywhere and its exact irradiance E = π (DESIGN.md: a constant L = 1 gives π)."""
+    env = np.ones((WHITE_HEIGHT, 2 * WHITE_HEIGHT, 3), np.float32)
+    return env, np.full_like(env, np.pi)
+
+
+def mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(vertices, normals, uv, faces) of a trimesh mesh with UVs, as the renderer wants them."""
+    uv = getattr(mesh.visual, "uv", None)
+    if uv is None or len(uv) != len(mesh.vertices):
+        raise UserError("the bundle's mesh has no per-vertex UVs (bake it again)")
+    return (np.asarray(mesh.vertices, np.float32), np.asarray(mesh.vertex_normals, np.float32),
+            np.asarray(uv, np.float32), np.asarray(mesh.faces, np.uint32))
+
+
+def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = "equirect") -> LoadedScene:
+    """Read a bundle and an environment (None: white) into a LoadedScene; UserError on bad input."""
+    from baker.bundle import read_bundle
+
+    bundle = read_bundle(bundle_path)
+    try:
+        mesh = bundle.mesh()
+    except UserError:
+        raise
+    except Exception as exc:  # trimesh raises many types for a corrupt glb
+        raise UserError(f"{bundle.path / 'mesh.glb'}: unreadable mesh ({exc})") from None
+    vertices, normals, uv, faces = mesh_arrays(mesh)
+    vm = np.dstack([bundle.visibility, bundle.bent]).astype(np.float32)
+    if env_path is None:
+        if irradiance_path is not None:
+            raise UserError("--irradiance needs --env (the environment it was filtered from: "
+                            "the background and the shaded-map keys come from it)")
+        environment, irradiance = white_environment()
+        sha, label = None, "white (L = 1)"
+    else:
+        from baker.envmap import load_environment
+        from baker.irradiance import irradiance_map, read_irradiance
+
+        env = load_environment(env_path, mapping=mapping)
+        environment, sha, label = env.radiance, env.sha256, Path(env_path).name
+        if irradiance_path is not None:
+            check_irradiance_matches(irradiance_path, env_path, env.sha256)
+            irradiance, _ = read_irradiance(irradiance_path)
+        else:
+            irradiance = irradiance_map(environment)
+    data = SceneData(vertices=vertices, normals=normals, uv=uv, faces=faces, vm=vm,
+                     environment=environment, irradiance=irradiance)
+    return LoadedScene(data=data, bundle_path=Path(bundle_path), env_sha256=sha, env_label=label)
+
+
+def check_irradiance_matches(irradiance_path, env_path, env_sha256: str) -> None:
+    """UserError unless the irradiance EXR can be used with this environment as the viewer
+    uses it: its header (from `vismap filter-env`), when present, must name the same
+    environment and no rotation (the viewer rotates at lookup; a pre-rotated map would turn
+    twice).  A foreign EXR without our header is accepted as it is."""
+    from baker.irradiance import irradiance_attributes
+
+    try:
+        attrs = irradiance_attributes(irradiance_path)
+    except UserError:
+        raise
+    except Exception as exc:
+        raise UserError(f"{irradiance_path}: unreadable irradiance map ({exc})") from None
+    stored_sha = attrs.get("environment_sha256")
+    if stored_sha is not None and str(stored_sha) != env_sha256:
+        raise UserError(f"{irradiance_path}: filtered from another environment than {env_path} "
+                        f"(sha256 {str(stored_sha)[:12]}… ≠ {env_sha256[:12]}…); "
+                        "run `vismap filter-env` on this one or omit --irradiance")
+    rotation = attrs.get("rotation_deg")
+    if rotation is not None:
+        try:
+            value = float(rotation)
+        except (TypeError, ValueError):
+            raise UserError(f"{irradiance_path}: unreadable vismap:rotation_deg {rotation!r}") from None
+        if value % 360.0 != 0.0:
+            raise UserError(f"{irradiance_path}: filtered with the environment rotated by {value:g}°; "
+                            "the viewer rotates at lookup (--env-rotation), so give it a map "
+                            "filtered at rotation 0")
+
+
+# Viewer modes that show a stored texture-space map, and the baker model each one shows.
+SHADED_MODELS = {"reference": "reference", "shaded": "vm"}
+
+
+def shaded_map(scene: LoadedScene, mode: str, rotation_deg: float, albedo: float) -> np.ndarray:
+    """The stored texture-space radiance map of `mode` for this environment, rotation and
+    albedo (baker.shading rescales the stored map, radiance being linear in ρ), or UserError
+    listing what the bundle holds."""
+    from baker.shading import describe_shaded, find_shaded
+
+    model_name = SHADED_MODELS[mode]
+    found = None
+    if scene.env_sha256 is not None:
+        found = find_shaded(scene.bundle_path, scene.env_sha256, rotation_deg, model_name, albedo=albedo)
+    if found is None:
+        raise UserError(f"{scene.bundle_path}: no {model_name!r} map for environment {scene.env_label} "
+                        f"at rotation {rotation_deg:g}° (make one with `vismap shade`); "
+                        f"{describe_shaded(scene.bundle_path)}")
+    return np.asarray(found, dtype=np.float32)
