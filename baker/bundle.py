@@ -46,7 +46,8 @@ class Bundle:
 
     visibility: (R, R) float32 in [0, 1];  bent: (R, R, 3) float32 unit vectors, object space;
     coverage: (R, R) bool, texels that hold surface values (baked or conservatively covered);
-    meta: the bake.json dictionary.  `mesh()` loads mesh.glb (trimesh, with UVs).
+    meta: the bake.json dictionary.  `mesh()` loads mesh.glb (trimesh, with UVs);
+    texel_geometry: baker.texels' re-rasterised surface, kept here once computed.
     """
 
     path: Path
@@ -55,6 +56,7 @@ class Bundle:
     bent: np.ndarray
     coverage: np.ndarray
     _mesh: object = field(default=None, repr=False)
+    texel_geometry: object = field(default=None, repr=False)
 
     @property
     def resolution(self) -> int:

@@ -11,11 +11,12 @@ import json
 import numpy as np
 import pytest
 
-from baker import equirect, shading
+from baker import equirect, reference, shaded_store, shading
 from baker.bundle import read_bundle, write_bundle
 from baker.errors import UserError
 from baker.images import write_exr
 from baker.irradiance import brute_force_irradiance, irradiance_map
+from baker.texels import texel_geometry
 from viewer.cli import main
 
 analytic = pytest.importorskip("scenes.analytic")
@@ -165,7 +166,7 @@ def test_reference_rotates_a_sideways_normal(wall_bundle):
     bundle = read_bundle(wall_bundle)
     L = clear_sky(64)
     alpha = np.radians(70.0)
-    res = shading.shade_reference(bundle, L, alpha, albedo=1.0, samples=64, seed=2)
+    res = reference.shade_reference(bundle, L, alpha, albedo=1.0, samples=64, seed=2)
     x = np.array([[1.0, 0, 0]])
     right = brute_force_irradiance(L, equirect.environment_lookup_direction(x, alpha))[0] / np.pi
     np.testing.assert_allclose(res.rgb[res.mask].mean(axis=0), right, rtol=5e-3)
@@ -178,7 +179,7 @@ def test_reference_equals_cosine_visibility_under_constant_environment(sphere_bu
     _, cos_path, good, vcos = sphere_bundles
     bundle = read_bundle(cos_path)
     L = np.ones((32, 64, 3), np.float32)
-    res = shading.shade_reference(bundle, L, albedo=1.0, samples=256, seed=3)
+    res = reference.shade_reference(bundle, L, albedo=1.0, samples=256, seed=3)
     err = res.rgb[good, 0] - vcos[good]
     sigma = np.sqrt(np.mean((res.halves[0][:, 0] - res.halves[1][:, 0]) ** 2)) / 2   # per-texel noise
     assert abs(err.mean()) < 5 * sigma / np.sqrt(good.sum())     # unbiased
@@ -192,7 +193,7 @@ def test_reference_without_occlusion_matches_irradiance_on_a_sunny_sky(plane_bun
     bundle = read_bundle(plane_bundle)
     L = clear_sky(64)
     alpha = np.radians(100.0)
-    res = shading.shade_reference(bundle, L, alpha, albedo=1.0, samples=64, seed=1)
+    res = reference.shade_reference(bundle, L, alpha, albedo=1.0, samples=64, seed=1)
     n = equirect.environment_lookup_direction(np.array([[0, 1.0, 0]]), alpha)
     expected = brute_force_irradiance(L, n)[0] / np.pi
     mask = res.mask
@@ -203,9 +204,9 @@ def test_reference_without_occlusion_matches_irradiance_on_a_sunny_sky(plane_bun
 def test_reference_is_deterministic_and_thread_independent(sphere_bundles):
     bundle = read_bundle(sphere_bundles[0])
     L = clear_sky(32)
-    a = shading.shade_reference(bundle, L, 0.3, samples=16, seed=7, threads=1)
-    b = shading.shade_reference(bundle, L, 0.3, samples=16, seed=7, threads=2)
-    c = shading.shade_reference(bundle, L, 0.3, samples=16, seed=8, threads=2)
+    a = reference.shade_reference(bundle, L, 0.3, samples=16, seed=7, threads=1)
+    b = reference.shade_reference(bundle, L, 0.3, samples=16, seed=7, threads=2)
+    c = reference.shade_reference(bundle, L, 0.3, samples=16, seed=8, threads=2)
     np.testing.assert_array_equal(a.rgb, b.rgb)
     assert not np.array_equal(a.rgb, c.rgb)
 
@@ -219,25 +220,25 @@ def test_store_find_list(tmp_path, plane_bundle):
     shutil.copytree(plane_bundle, path)
     rgb = np.random.default_rng(0).random((R, R, 3)).astype(np.float32)
     sha = "ab" * 32
-    assert shading.find_shaded(path, sha, 0.0, "vm") is None
-    shading.store_shaded(path, sha, 360.0004, "vm", rgb, {"albedo": 0.5})
-    shading.store_shaded(path, sha, 90.0, "reference", 2 * rgb, {"albedo": 0.5})
-    np.testing.assert_array_equal(shading.find_shaded(path, sha, 0.0, "vm"), rgb)
-    np.testing.assert_array_equal(shading.find_shaded(path, sha, -270.0, "reference"), 2 * rgb)
-    np.testing.assert_allclose(shading.find_shaded(path, sha, 0.0, "vm", albedo=1.0), 2 * rgb, rtol=1e-6)
-    assert shading.find_shaded(path, sha, 1.0, "vm") is None
-    assert shading.find_shaded(path, "cd" * 32, 0.0, "vm") is None
-    shading.store_shaded(path, sha, 0.0, "vm", 3 * rgb)          # same key: replaced
-    entries = shading.list_shaded(path)
+    assert shaded_store.find_shaded(path, sha, 0.0, "vm") is None
+    shaded_store.store_shaded(path, sha, 360.0004, "vm", rgb, {"albedo": 0.5})
+    shaded_store.store_shaded(path, sha, 90.0, "reference", 2 * rgb, {"albedo": 0.5})
+    np.testing.assert_array_equal(shaded_store.find_shaded(path, sha, 0.0, "vm"), rgb)
+    np.testing.assert_array_equal(shaded_store.find_shaded(path, sha, -270.0, "reference"), 2 * rgb)
+    np.testing.assert_allclose(shaded_store.find_shaded(path, sha, 0.0, "vm", albedo=1.0), 2 * rgb, rtol=1e-6)
+    assert shaded_store.find_shaded(path, sha, 1.0, "vm") is None
+    assert shaded_store.find_shaded(path, "cd" * 32, 0.0, "vm") is None
+    shaded_store.store_shaded(path, sha, 0.0, "vm", 3 * rgb)          # same key: replaced
+    entries = shaded_store.list_shaded(path)
     assert sorted((e["model"], e["rotation_deg"]) for e in entries) == [("reference", 90.0), ("vm", 0.0)]
     index = json.loads((path / "shaded" / "index.json").read_text())
     assert index["version"] == 1 and len(index["entries"]) == 2
-    assert "stored:" in shading.describe_shaded(path)
+    assert "stored:" in shaded_store.describe_shaded(path)
     # a re-baked mesh makes old entries stale
     meta = json.loads((path / "bake.json").read_text())
     meta["bundle_mesh_sha256"] = "0" * 64
     (path / "bake.json").write_text(json.dumps(meta))
-    assert shading.list_shaded(path) == [] and shading.find_shaded(path, sha, 0.0, "vm") is None
+    assert shaded_store.list_shaded(path) == [] and shaded_store.find_shaded(path, sha, 0.0, "vm") is None
 
 
 # --- the shade verb -------------------------------------------------------------------------------
@@ -261,12 +262,12 @@ def test_shade_cli_vm_and_reference(sphere_bundles, env_file, tmp_path, capsys):
     from baker.envmap import load_environment
 
     sha = load_environment(env_file).sha256
-    assert shading.find_shaded(bundle, sha, 30.0, "vm") is not None
+    assert shaded_store.find_shaded(bundle, sha, 30.0, "vm") is not None
     assert main(["shade", str(bundle), str(env_file), "--model", "reference", "--samples", "8",
                  "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["models"]["reference"]["samples"] == 8 and result["models"]["reference"]["noise"] > 0
-    assert shading.find_shaded(bundle, sha, 0.0, "reference") is not None
+    assert shaded_store.find_shaded(bundle, sha, 0.0, "reference") is not None
 
 
 def test_shade_cli_compare(sphere_bundles, tmp_path, capsys):
@@ -325,7 +326,7 @@ def test_texel_geometry_rejects_foreign_mesh(tmp_path):
     path = write_bundle(tmp_path / "mixed.vm", quad, np.ones((R, R), np.float32),
                         np.tile(np.float32([0, 1, 0]), (R, R, 1)), full, _meta("uniform"))
     with pytest.raises(UserError, match="does not match"):
-        shading.texel_geometry(read_bundle(path))
+        texel_geometry(read_bundle(path))
 
 
 def test_bench_env_quick(capsys):

@@ -25,7 +25,7 @@ import math
 import numpy as np
 import pytest
 
-from baker import shading
+from baker import shaded_store, shading
 from baker.bundle import read_bundle
 from baker.envmap import load_environment
 from baker.images import write_exr
@@ -62,7 +62,7 @@ def real(tmp_path_factory):
         alpha = math.radians(sign * ALPHA_DEG)
         maps["vm", sign] = shading.shade_vm(bundle, E, alpha, ALBEDO)
         maps["no-occlusion", sign] = shading.shade_no_occlusion(bundle, E, alpha, ALBEDO)
-        shading.store_shaded(bundle_path, env.sha256, sign * ALPHA_DEG, "vm", maps["vm", sign],
+        shaded_store.store_shaded(bundle_path, env.sha256, sign * ALPHA_DEG, "vm", maps["vm", sign],
                              {"albedo": ALBEDO}, png=False)
     return {"bundle": bundle_path, "env": env_path, "maps": maps}
 

@@ -145,14 +145,14 @@ def test_bad_input_one_line_exit_2(files, case, capsys, tmp_path, monkeypatch):
 
 
 def test_reference_mode_uses_the_stored_map_and_lists_others(files, tmp_path, capsys):
-    shading = pytest.importorskip("baker.shading", reason="baker.shading (the shaded-map store) not there yet")
+    from baker import shaded_store
     from baker.bundle import sha256_file
 
     bundle = tmp_path / "with-maps.vm"
     shutil.copytree(files["bundle"], bundle)
     sha = sha256_file(files["env"])
     stored = np.full((32, 32, 3), 0.25, np.float32)
-    shading.store_shaded(bundle, sha, 30.0, "reference", stored, {"albedo": 0.5}, png=False)
+    shaded_store.store_shaded(bundle, sha, 30.0, "reference", stored, {"albedo": 0.5}, png=False)
     out = tmp_path / "ref.exr"
     argv = ["view", str(bundle), "--env", files["env"], "--size", "64x48", "--msaa", "0",
             "--mode", "reference", "--env-rotation", "30", "--albedo", "1.0", "--screenshot", str(out)]

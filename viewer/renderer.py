@@ -17,8 +17,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import numpy_shading
-from . import shaders
+from baker.shading_models import DEFAULT_ALBEDO
+
+from . import numpy_shading, shaders
 from .camera import Camera, gl_bytes
 
 TONEMAPS = numpy_shading.TONEMAPS
@@ -30,7 +31,7 @@ class ViewSettings:
 
     mode: str = "vm"
     env_rotation: float = 0.0
-    albedo: float = 0.8
+    albedo: float = DEFAULT_ALBEDO
     exposure: float = 0.0
     tonemap: str = "aces"
     mipmaps: bool = True

@@ -115,9 +115,9 @@ SHADED_MODELS = {"reference": "reference", "shaded": "vm"}
 
 def shaded_map(scene: LoadedScene, mode: str, rotation_deg: float, albedo: float) -> np.ndarray:
     """The stored texture-space radiance map of `mode` for this environment, rotation and
-    albedo (baker.shading rescales the stored map, radiance being linear in ρ), or UserError
+    albedo (baker.shaded_store rescales the stored map, radiance being linear in ρ), or UserError
     listing what the bundle holds."""
-    from baker.shading import describe_shaded, find_shaded
+    from baker.shaded_store import describe_shaded, find_shaded
 
     model_name = SHADED_MODELS[mode]
     found = None

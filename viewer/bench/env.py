@@ -69,7 +69,9 @@ def _bundle(folder: Path, resolution: int):
 
 
 def run(quick: bool = False) -> list[dict]:
-    from baker import shading
+    from baker import reference, shading
+    from baker.shading_models import DEFAULT_SAMPLES
+    from baker.texels import texel_geometry
     from baker.irradiance import irradiance_map, sh9_project
 
     repeats = 1 if quick else 3
@@ -91,13 +93,13 @@ def run(quick: bool = False) -> list[dict]:
         t, _ = _best_of(lambda: shading.shade_vm(bundle, E, 0.5), max(repeats, 5))
         rows.append({"task": f"diffuse shaded map (vm) {resolution}x{resolution}", "seconds": t,
                      "seed_seconds": 1.0, "notes": "seed: about 1 s per map (Pentium III)"})
-        shading.texel_geometry(bundle)   # rasterise once, outside the timings
+        texel_geometry(bundle)   # rasterise once, outside the timings
         t, _ = _best_of(lambda: shading.shade_no_occlusion(bundle, E, 0.5), repeats)
         rows.append({"task": f"no-occlusion map {resolution}x{resolution}", "seconds": t,
                      "seed_seconds": None, "notes": ""})
-        samples = 64 if quick else shading.DEFAULT_SAMPLES
+        samples = 64 if quick else DEFAULT_SAMPLES
         start = time.perf_counter()
-        ref = shading.shade_reference(bundle, L, 0.5, samples=samples)
+        ref = reference.shade_reference(bundle, L, 0.5, samples=samples)
         t = time.perf_counter() - start
         rows.append({"task": f"reference {resolution}x{resolution}, {samples} samples ({mesh_name})",
                      "seconds": t, "seed_seconds": None,

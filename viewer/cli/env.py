@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from baker.errors import UserError
+from baker.shading_models import DEFAULT_ALBEDO
 from baker.progress import Progress, info
 
 SIZE_LIMIT = 4096
@@ -72,7 +73,7 @@ def register(subparsers) -> None:
                    help="vm: (ρ/π)·V·E(B); no-occlusion: (ρ/π)·E(N); reference: ray-traced (ρ/π)∫L·Vis·cos")
     s.add_argument("--rotation", type=float, default=0.0, metavar="DEG",
                    help="environment rotation about +Y, degrees")
-    s.add_argument("--albedo", type=float, default=0.8, help="diffuse albedo ρ (radiance = ρ/π · ...)")
+    s.add_argument("--albedo", type=float, default=DEFAULT_ALBEDO, help="diffuse albedo ρ (radiance = ρ/π · ...)")
     s.add_argument("-o", "--output", help="also write the map here (EXR, plus a PNG beside it)")
     s.add_argument("--samples", type=int, default=256, help="reference: samples per texel")
     s.add_argument("--seed", type=int, default=0, help="reference: random seed")
@@ -145,11 +146,12 @@ def run_shade(args) -> int:
     from baker.bundle import read_bundle
     from baker.envmap import load_environment
     from baker.irradiance import irradiance_map
-    from baker import shading
+    from baker import metrics, shaded_store, shading, shading_models
+    from baker.texels import texel_geometry
 
     quiet = args.quiet or args.json
     rotation = _finite(args.rotation, "--rotation")
-    shading.check_albedo(args.albedo)
+    shading_models.check_albedo(args.albedo)
     if args.samples < 4:
         raise UserError(f"--samples {args.samples} must be at least 4")
     if args.threads is not None and args.threads < 1:
@@ -166,7 +168,7 @@ def run_shade(args) -> int:
     if env.clamped:
         info(f"{args.env}: {env.clamped} pixels were NaN, inf or negative; clamped to 0", quiet)
     E = irradiance_map(env.radiance)
-    models = list(shading.MODELS) if args.compare else [args.model]
+    models = list(shading_models.MODELS) if args.compare else [args.model]
     results: dict[str, shading.Shaded] = {}
     for model in models:
         progress = None
@@ -181,33 +183,33 @@ def run_shade(args) -> int:
                  if model == "reference" else "")
         info(f"{model}: {r.info['seconds']:.3f} s{extra}", quiet)
         if not args.no_store:
-            shading.store_shaded(bundle.path, env.sha256, rotation, model, r.rgb, r.info)
-    mask = shading.texel_geometry(bundle).mask if "reference" in results or args.model == "no-occlusion" \
+            shaded_store.store_shaded(bundle.path, env.sha256, rotation, model, r.rgb, r.info)
+    mask = texel_geometry(bundle).mask if "reference" in results or args.model == "no-occlusion" \
         else bundle.coverage
     chosen = results[args.model]
     output = {"bundle": str(bundle.path), "environment": str(args.env), "env_sha256": env.sha256,
-              "rotation_deg": shading.normalise_rotation(rotation), "albedo": args.albedo,
+              "rotation_deg": shaded_store.normalise_rotation(rotation), "albedo": args.albedo,
               "models": {m: r.info for m, r in results.items()}}
     if args.output:
         exr, png = shading.write_shaded_outputs(args.output, chosen.rgb, chosen.info, mask)
         info(f"wrote {exr} and {png}", quiet)
         output["output"] = str(exr)
     if not args.no_store:
-        info(f"stored in {bundle.path / shading.SHADED_DIR}", quiet)
+        info(f"stored in {bundle.path / shaded_store.SHADED_DIR}", quiet)
     if args.compare:
         ref = results["reference"].rgb
         rows = []
         for model in ("vm", "no-occlusion"):
             label = f"vm ({bundle.meta.get('weighting', '?')})" if model == "vm" else model
             rows.append({"model": label, "bundle": str(bundle.path),
-                         **shading.compare_maps(results[model].rgb, ref, mask)})
+                         **metrics.compare_maps(results[model].rgb, ref, mask)})
         for other in others:
             rgb = shading.shade(other, env.radiance, "vm", rotation, args.albedo, E=E).rgb
             if not args.no_store:
-                shading.store_shaded(other.path, env.sha256, rotation, "vm", rgb,
+                shaded_store.store_shaded(other.path, env.sha256, rotation, "vm", rgb,
                                      {"albedo": float(args.albedo), "weighting": other.meta.get("weighting")})
             rows.append({"model": f"vm ({other.meta.get('weighting', '?')})", "bundle": str(other.path),
-                         **shading.compare_maps(rgb, ref, mask)})
+                         **metrics.compare_maps(rgb, ref, mask)})
         noise = results["reference"].info["noise"]
         for row in rows:   # the reference's own noise adds in quadrature: take it out
             row["rel_rmse_excess"] = float(np.sqrt(max(row["rel_rmse"] ** 2 - noise ** 2, 0.0)))

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from baker import shading_models
 from baker.errors import UserError
 
 from ..numpy_shading import MODES, TONEMAPS
@@ -48,7 +49,7 @@ def add_view_arguments(p) -> None:
     p.add_argument("--up", metavar="X,Y,Z", help="camera up; omitted: +Y")
     p.add_argument("--fov", type=float, default=35.0, help="vertical field of view, degrees")
     p.add_argument("--env-rotation", type=float, default=0.0, help="environment rotation about +Y, degrees")
-    p.add_argument("--albedo", type=float, default=0.8, help="diffuse albedo rho")
+    p.add_argument("--albedo", type=float, default=shading_models.DEFAULT_ALBEDO, help="diffuse albedo rho")
     p.add_argument("--exposure", default="0", help="exposure in EV (radiance x 2^EV), or 'auto' "
                                                    "(the mesh's median radiance to 0.3)")
     p.add_argument("--tonemap", default="aces", help=f"tone map: {', '.join(TONEMAPS)}")
@@ -96,10 +97,8 @@ def parse_vec3(text: str | None, flag: str):
 
 def check_albedo(albedo: float) -> None:
     """UserError unless ρ is finite and 0 ≤ ρ ≤ 1: baker.shading's rule, worded for the flag."""
-    from baker.shading import check_albedo as shading_check_albedo
-
     try:
-        shading_check_albedo(albedo)
+        shading_models.check_albedo(albedo)
     except UserError:
         raise UserError(f"--albedo {albedo}: must be a number between 0 and 1") from None
 

@@ -9,6 +9,8 @@ import math
 
 import numpy as np
 
+from baker.shading_models import DEFAULT_ALBEDO
+
 from .layout import INK, MUTED, clean, font
 
 
@@ -27,7 +29,7 @@ def world_positions(depth: np.ndarray, camera, size) -> np.ndarray:
     return p[..., :3] / p[..., 3:4]
 
 
-def point_light_radiance(viewer, camera, light: np.ndarray, albedo: float = 0.8,
+def point_light_radiance(viewer, camera, light: np.ndarray, albedo: float = DEFAULT_ALBEDO,
                          intensity: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Lambertian radiance (ρ/π)·I·max(0, N·l)/d² per pixel of a G-buffer HeadlessViewer (no
     shadows: "diffusely shaded with a point light"), and the mesh mask.  N: the interpolated

@@ -2,8 +2,8 @@
 
 For one mesh baked twice at the same resolution (the seed's uniform VM and a cosine-weighted
 VM) and one environment, every model is evaluated in texture space over the texels with
-surface (baker.shading.texel_geometry's mask), at several environment rotations, against the
-ray-traced reference (baker.shading.shade_reference, which reports its own noise):
+surface (baker.texels.texel_geometry's mask), at several environment rotations, against the
+ray-traced reference (baker.reference.shade_reference, which reports its own noise):
 
     relative RMSE  sqrt(Σ (X − R)² / Σ R²)      bias  (Σ X − Σ R) / Σ R
 
@@ -24,7 +24,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from baker import shading
+from baker import reference, shading
+from baker.shading_models import DEFAULT_ALBEDO
+from baker.texels import texel_geometry
 
 MODELS = ("no-occlusion", "vm-uniform", "vm-cosine")
 MODEL_LABELS = {"no-occlusion": "no occlusion", "vm-uniform": "uniform VM (seed)",
@@ -74,13 +76,13 @@ class EnvironmentQuality:
 
 def evaluate(name: str, uniform, cosine, radiance: np.ndarray, E: np.ndarray, rotations,
              samples: int, image_rotation: float | None = None, threads: int | None = None,
-             albedo: float = shading.DEFAULT_ALBEDO, log=None) -> EnvironmentQuality:
+             albedo: float = DEFAULT_ALBEDO, log=None) -> EnvironmentQuality:
     """Compare the models for bundles `uniform` and `cosine` (same mesh and resolution) under an
     environment (radiance, its irradiance map E), at `rotations` (degrees); `log(line)` reports
     each rotation."""
     start = time.perf_counter()
-    mask = shading.texel_geometry(uniform).mask
-    cos_mask = shading.texel_geometry(cosine).mask
+    mask = texel_geometry(uniform).mask
+    cos_mask = texel_geometry(cosine).mask
     if cos_mask.shape != mask.shape:
         raise ValueError("the uniform and cosine bundles must have the same resolution")
     mask = mask & cos_mask
@@ -88,7 +90,7 @@ def evaluate(name: str, uniform, cosine, radiance: np.ndarray, E: np.ndarray, ro
     per_rotation, maps, used = [], {}, samples
     for rot in rotations:
         alpha = math.radians(rot)
-        ref = shading.shade_reference(uniform, radiance, alpha, albedo, samples, seed=0, threads=threads)
+        ref = reference.shade_reference(uniform, radiance, alpha, albedo, samples, seed=0, threads=threads)
         candidates = {"no-occlusion": shading.shade_no_occlusion(uniform, E, alpha, albedo),
                       "vm-uniform": shading.shade_vm(uniform, E, alpha, albedo),
                       "vm-cosine": shading.shade_vm(cosine, E, alpha, albedo)}
