@@ -13,8 +13,9 @@ from dataclasses import replace
 import numpy as np
 
 from .errors import UserError
-from .gbuffer import _candidate_pairs, _pair_chunks, chart_ids, texel_coordinates  # noqa: F401
+from .gbuffer import texel_coordinates
 from .mesh import Mesh
+from .triangles import TriangleEdges, candidate_pairs, pair_chunks
 
 UV_MODES = ("auto", "keep", "atlas")
 _OVERLAP_TOLERANCE = 1e-3      # texels: centres this close to an edge do not count as inside
@@ -43,21 +44,16 @@ def uv_problems(mesh: Mesh, resolution: int | None = None) -> str | None:
 def _overlap_count(uv: np.ndarray, faces: np.ndarray, R: int) -> int:
     """Texel centres strictly inside (by more than a tolerance) two or more triangles."""
     P = texel_coordinates(uv, R)[faces]
-    area2 = ((P[:, 1, 0] - P[:, 0, 0]) * (P[:, 2, 1] - P[:, 0, 1])
-             - (P[:, 1, 1] - P[:, 0, 1]) * (P[:, 2, 0] - P[:, 0, 0]))
-    tris = np.flatnonzero(np.abs(area2) > 1e-12)
-    if not len(tris):
+    P = P[np.abs(TriangleEdges.of(P).area2) > 1e-12]        # zero-area triangles hold no centre
+    if not len(P):
         return 0
-    P = P[tris]
-    area2 = area2[tris]
-    A = P[:, [1, 2, 0]]
-    D = P[:, [2, 0, 1]] - A
-    sign = np.where(area2 < 0, -1.0, 1.0)
+    edges = TriangleEdges.of(P)                              # baker.triangles
+    A, D, sign = edges.A, edges.D, edges.sign
     # edge functions divided by the edge length: signed distance in texels
     inv_len = 1.0 / np.sqrt((D ** 2).sum(axis=2))
     counts = np.zeros(R * R, dtype=np.int32)
-    lo, w, n = _candidate_pairs(P, R, np.arange(len(tris)), 0.0)
-    for t, col, row in _pair_chunks(lo, w, n, 1 << 21):
+    lo, w, n = candidate_pairs(P, R, 0.0)
+    for t, col, row in pair_chunks(lo, w, n, 1 << 21):
         rx = col[:, None] - A[t, :, 0]
         ry = row[:, None] - A[t, :, 1]
         dist = (D[t, :, 0] * ry - D[t, :, 1] * rx) * (sign[t][:, None] * inv_len[t])

@@ -123,8 +123,6 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
     coverage (R, R) bool, all with row 0 at the top (v = 1).  meta: bake.json content; version
     and bundle_mesh_sha256 are filled in here.
     """
-    import trimesh
-
     out = Path(out)
     check_output_folder(out, force)
     res = visibility.shape[0]

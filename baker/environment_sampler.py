@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import equirect
-from .images import luminance
+from .display import luminance
 
 
 @dataclass
@@ -63,7 +63,7 @@ class EnvironmentSampler:
         c0, c1 = self.cos_edges[row], self.cos_edges[row + 1]
         cos_t = c0 + u_cos * (c1 - c0)
         sin_t = np.sqrt(np.maximum(0.0, 1.0 - cos_t * cos_t))
-        d = np.stack([sin_t * np.sin(phi), cos_t, -sin_t * np.cos(phi)], axis=-1)
+        d = equirect.direction_from_angles(cos_t, sin_t, phi)
         return d, pix
 
     def pixel_of(self, d: np.ndarray) -> np.ndarray:

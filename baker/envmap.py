@@ -24,9 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from . import equirect
+from .bilinear import bilinear
 from .bundle import sha256_file
 from .errors import UserError
-from .images import luminance, read_image
+from .images import read_image
 
 MAPPINGS = ("equirect", "angular")
 
@@ -114,20 +115,6 @@ def angular_direction_from_uv(u: np.ndarray, v: np.ndarray) -> np.ndarray:
                      -np.cos(np.pi * np.minimum(rho, 1.0))], axis=-1)
 
 
-def _sample_square_bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Bilinear lookup at continuous pixel coordinates (x right, y down; centres at +½), clamped."""
-    h, w = image.shape[:2]
-    x = np.clip(x - 0.5, 0.0, w - 1.0)
-    y = np.clip(y - 0.5, 0.0, h - 1.0)
-    x0 = np.minimum(np.floor(x).astype(np.int64), w - 1)
-    y0 = np.minimum(np.floor(y).astype(np.int64), h - 1)
-    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
-    fx, fy = (x - x0)[..., None], (y - y0)[..., None]
-    top = image[y0, x0] * (1 - fx) + image[y0, x1] * fx
-    bottom = image[y1, x0] * (1 - fx) + image[y1, x1] * fx
-    return top * (1 - fy) + bottom * fy
-
-
 def angular_to_equirect(probe: np.ndarray, height: int | None = None,
                         supersample: int = 2) -> np.ndarray:
     """Resample a square (N, N, C) angular probe to an (H, 2H, C) equirect map (H = N/2).
@@ -144,9 +131,9 @@ def angular_to_equirect(probe: np.ndarray, height: int | None = None,
     u = (np.arange(width)[:, None] + offsets[None, :]).reshape(-1) / width
     d = equirect.direction_from_uv(u[None, :], v[:, None])  # (H·s, W·s, 3)
     pu, pv = angular_uv_from_direction(d)
-    x = (pu + 1.0) * 0.5 * n
-    y = (1.0 - pv) * 0.5 * n
-    samples = _sample_square_bilinear(np.asarray(probe, dtype=np.float64), x, y)
+    x = (pu + 1.0) * 0.5 * n - 0.5      # texel coordinates (centres at the integers)
+    y = (1.0 - pv) * 0.5 * n - 0.5
+    samples = bilinear(np.asarray(probe, dtype=np.float64), x, y)
     c = samples.shape[-1]
     out = samples.reshape(height, s, width, s, c).mean(axis=(1, 3))
     return out.astype(np.float32)
@@ -163,28 +150,3 @@ def equirect_to_angular(radiance: np.ndarray, size: int) -> np.ndarray:
     out = equirect.sample_bilinear(np.asarray(radiance, dtype=np.float64), d)
     out[~inside] = 0.0
     return out.astype(np.float32)
-
-
-# --- rotation and resampling ------------------------------------------------------------------
-
-def rotate_environment(radiance: np.ndarray, alpha: float) -> np.ndarray:
-    """The environment rotated by α radians about +Y, resampled on the same grid.
-
-    rotated(d) = L(R_y(−α) d).  Since R_y(−α) d(θ, φ) = d(θ, φ + α), this is a shift of
-    α·W/2π columns: exact for whole-pixel shifts, linear interpolation in u otherwise (which
-    blurs by up to half a pixel; consumers that can should rotate their lookup instead).
-    """
-    radiance = np.asarray(radiance)
-    w = radiance.shape[1]
-    shift = (alpha / (2.0 * np.pi)) * w
-    k = int(np.floor(shift))
-    frac = shift - k
-    base = np.roll(radiance, -k, axis=1)
-    if abs(frac) < 1e-9:
-        return base.copy()
-    if abs(frac - 1.0) < 1e-9:
-        return np.roll(base, -1, axis=1)
-    nxt = np.roll(base, -1, axis=1)
-    return ((1.0 - frac) * base + frac * nxt).astype(radiance.dtype)
-
-

@@ -13,7 +13,8 @@ Each texel takes the surface values of one triangle:
     (Euclidean, in UV space) of its closest triangle: clamped barycentrics, so the position
     is a real point of that triangle, on its boundary.
 `coverage` is the fraction of the texel's square inside triangles, from 4×4 subsamples
-(exact 1 for squares wholly inside one triangle), clipped to 1.
+(exact 1 for squares wholly inside one triangle), clipped to 1.  The edge functions and the
+(triangle, texel) candidate pairs come from baker.triangles (shared with baker.atlas).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .mesh import Mesh, face_normals
+from .triangles import TriangleEdges, candidate_pairs, pair_chunks
 
 _PAIR_CHUNK = 1 << 19          # (triangle, texel) candidate pairs processed at once
 _SUB = 4                       # coverage subsamples per axis
@@ -59,43 +61,6 @@ def texel_centres_uv(resolution: int) -> np.ndarray:
     return np.stack([u, v], axis=-1)
 
 
-def _candidate_pairs(P: np.ndarray, resolution: int, tri_ids: np.ndarray, pad: float):
-    """(triangle, row, col) for texels whose centre is within `pad` (Chebyshev) of the
-    triangle's bounding box, for the triangles `tri_ids`; generated with np.repeat."""
-    pts = P[tri_ids]                                             # (t, 3, 2)
-    finite = np.nan_to_num(pts, nan=-1e9, posinf=1e9, neginf=-1e9)
-    lo = np.ceil(np.clip(finite.min(axis=1) - pad, -1, resolution)).astype(np.int64)
-    hi = np.floor(np.clip(finite.max(axis=1) + pad, -1, resolution)).astype(np.int64)
-    lo = np.clip(lo, 0, resolution - 1)
-    hi = np.clip(hi, -1, resolution - 1)
-    w = np.maximum(hi[:, 0] - lo[:, 0] + 1, 0)
-    h = np.maximum(hi[:, 1] - lo[:, 1] + 1, 0)
-    # a box entirely outside the map clips to an empty range
-    outside = ((pts.max(axis=1) + pad < 0).any(axis=1)
-               | (pts.min(axis=1) - pad > resolution - 1).any(axis=1)
-               | ~np.isfinite(pts).all(axis=(1, 2)))
-    n = np.where(outside, 0, w * h)
-    return lo, w, n
-
-
-def _pair_chunks(lo: np.ndarray, w: np.ndarray, n: np.ndarray, limit: int):
-    """Yield (triangle, col, row) arrays of at most `limit` candidate pairs each, in pair order
-    (triangles ascending; one large triangle may span several chunks), via np.repeat-like
-    index arithmetic, so memory is bounded whatever the triangle sizes."""
-    cum = np.cumsum(n)
-    total = int(cum[-1]) if len(cum) else 0
-    starts = cum - n
-    for p0 in range(0, total, limit):
-        p1 = min(p0 + limit, total)
-        t0 = int(np.searchsorted(cum, p0, side="right"))
-        t1 = int(np.searchsorted(cum, p1 - 1, side="right")) + 1
-        counts = np.minimum(cum[t0:t1], p1) - np.maximum(starts[t0:t1], p0)
-        tri = np.repeat(np.arange(t0, t1), counts)
-        k = np.arange(p0, p1) - starts[tri]
-        wt = w[tri]
-        yield tri, lo[tri, 0] + k % wt, lo[tri, 1] + k // wt
-
-
 def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
     """The texel G-buffer of `mesh` (which must have UVs) at `resolution` × `resolution`."""
     if mesh.uvs is None:
@@ -104,24 +69,12 @@ def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
     if R < 1:
         raise ValueError("resolution must be positive")
     faces = np.asarray(mesh.faces, dtype=np.int64)
-    m = len(faces)
     P = texel_coordinates(mesh.uvs, R)[faces]                     # (m, 3, 2)
-    area2 = ((P[:, 1, 0] - P[:, 0, 0]) * (P[:, 2, 1] - P[:, 0, 1])
-             - (P[:, 1, 1] - P[:, 0, 1]) * (P[:, 2, 0] - P[:, 0, 0]))
-    flat = np.abs(area2) <= 1e-12
+    edges = TriangleEdges.of(P)                                  # baker.triangles
+    flat = np.abs(edges.area2) <= 1e-12
     any_flat = bool(flat.any())
-    # edge k runs from a = P[k+1] to b = P[k+2], opposite vertex k; its oriented edge
-    # function E_k(x, y) = α x + β y + γ is ≥ 0 on the triangle's side (either winding),
-    # E_k / |2·area| is barycentric k, and E_k + (|dx| + |dy|)·h ≥ 0 for all k is the
-    # separating-axis test of the square of half-size h about (x, y) against the edge lines.
-    A = P[:, [1, 2, 0]]                                          # (m, 3, 2)
-    D = P[:, [2, 0, 1]] - A                                      # (m, 3, 2) edge vectors
-    sign = np.where(area2 < 0, -1.0, 1.0)[:, None]
-    coef = np.empty((m, 3, 4))
-    coef[..., 0] = -D[..., 1] * sign
-    coef[..., 1] = D[..., 0] * sign
-    coef[..., 2] = (D[..., 1] * A[..., 0] - D[..., 0] * A[..., 1]) * sign
-    coef[..., 3] = np.abs(D).sum(axis=2)
+    A, D = edges.A, edges.D                                      # (m, 3, 2) edge starts, vectors
+    coef = edges.coefficients()                                  # (m, 3, 4) edge functions
     len2 = np.maximum((D ** 2).sum(axis=2), 1e-300)
 
     npix = R * R
@@ -132,8 +85,8 @@ def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
     out_t = np.zeros(npix)
     coverage = np.zeros(npix)
 
-    lo, w, n = _candidate_pairs(P, R, np.arange(m), 1.0)
-    for tri, col, row in _pair_chunks(lo, w, n, _PAIR_CHUNK):   # ascending face order
+    lo, w, n = candidate_pairs(P, R, 1.0)
+    for tri, col, row in pair_chunks(lo, w, n, _PAIR_CHUNK):    # ascending face order
         px = col.astype(np.float64)[:, None]
         py = row.astype(np.float64)[:, None]
         C = coef[tri]                                          # (pairs, 3, 4)

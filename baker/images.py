@@ -15,6 +15,7 @@ from typing import Iterator
 import numpy as np
 import OpenImageIO as oiio
 
+from .display import linear_to_srgb, luminance, luminance_statistic, scale_for_key
 from .errors import UserError
 
 
@@ -118,28 +119,13 @@ def _write(path: str | os.PathLike, spec: "oiio.ImageSpec", data: np.ndarray) ->
             out.close()
 
 
-def linear_to_srgb(x: np.ndarray) -> np.ndarray:
-    """sRGB transfer function (IEC 61966-2-1) of linear values clipped to [0, 1]."""
-    x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
-
-
-def luminance(rgb: np.ndarray) -> np.ndarray:
-    """Rec. 709 / sRGB luminance of linear RGB (..., 3)."""
-    rgb = np.asarray(rgb)
-    return 0.2126 * rgb[..., 0] + 0.7152 * rgb[..., 1] + 0.0722 * rgb[..., 2]
-
-
 def srgb_preview(rgb: np.ndarray, mask: np.ndarray | None = None, exposure: float | None = None) -> np.ndarray:
     """sRGB-encoded [0, 1] preview of linear RGB for PNG files beside EXRs: rgb · 2^exposure,
-    clipped; exposure None = auto (the 99th percentile of Rec. 709 luminance over `mask` maps
-    to 0.9).  The viewer's display pipeline (exposure, named tone maps) is viewer.model."""
+    clipped; exposure None = auto (the 99th percentile of the positive Rec. 709 luminance over
+    `mask` maps to 0.9).  The rules (luminance, key, sRGB) are baker.display's."""
     rgb = np.asarray(rgb, dtype=np.float64)
     if exposure is None:
-        lum = luminance(rgb)
-        sel = lum[mask] if mask is not None else lum.reshape(-1)
-        sel = sel[sel > 0]
-        scale = 0.9 / float(np.percentile(sel, 99)) if sel.size else 1.0
+        scale = scale_for_key(luminance_statistic(luminance(rgb), 99, mask, positive_only=True), 0.9)
     else:
         scale = 2.0 ** float(exposure)
     return linear_to_srgb(rgb * scale)

@@ -18,6 +18,9 @@ What happens to the input, in order:
      angle-weighted smooth normals with a crease angle: each face corner averages the normals
      of the faces around its vertex that lie within ``crease_angle`` of its own face, and a
      vertex is split where its corners disagree (a cube stays flat, a sphere is smooth).
+
+Length: about 350 lines, because steps 1–5 are one pipeline over the same arrays (each step
+needs the previous one's output and its checks); split, the parts would only hand them on.
 """
 
 from __future__ import annotations
@@ -74,12 +77,9 @@ def to_trimesh(mesh: Mesh) -> trimesh.Trimesh:
 def _file_vertex_normals(tm: trimesh.Trimesh) -> np.ndarray | None:
     """Vertex normals only when they came from the file (trimesh caches them at load time
     then; asking `tm.vertex_normals` otherwise computes and caches its own)."""
-    try:
-        if "vertex_normals" not in tm._cache:
-            return None
-        n = np.asarray(tm._cache["vertex_normals"], dtype=np.float64)
-    except Exception:   # a trimesh without this private cache: treat as absent
+    if "vertex_normals" not in tm._cache:
         return None
+    n = np.asarray(tm._cache["vertex_normals"], dtype=np.float64)
     if n.shape != tm.vertices.shape:
         return None
     return n
@@ -155,8 +155,6 @@ def load_mesh(path, crease_angle: float = 60.0) -> Mesh:
         raise UserError(f"{where}: is empty (0 bytes)")
     try:
         loaded = trimesh.load(str(path), file_type=ext[1:], process=False)
-    except UserError:
-        raise
     except Exception as exc:   # trimesh raises many types for corrupt files
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise UserError(f"{where}: cannot read it as {ext[1:].upper()} ({reason[:120]})") from None

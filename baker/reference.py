@@ -54,15 +54,16 @@ def _reference_block(occluder, sampler: EnvironmentSampler, position, normal, ge
     u_pix = (strata + rng.random((m, n_env))) / n_env
     d_env, pix_env = sampler.sample(u_pix, rng.random((m, n_env)), rng.random((m, n_env)))
     w_env = d_env @ rot_world.T
-    # Strategy 2: cosine about N (pdf cos/π), Latin-hypercube stratified in (ξ1, ξ2).
+    # Strategy 2: cosine about N (sampling.cosine_hemisphere, pdf cos/π), Latin-hypercube
+    # stratified in (ξ1, ξ2).  The warp is fed 1 − ξ2 (z = √(1 − ξ2), sin θ = √ξ2), which keeps
+    # the strata where this estimator has always put them.
     strata = np.arange(n_cos)[None, :]
     xi2 = (strata + rng.random((m, n_cos))) / n_cos
     xi1 = (rng.permuted(np.broadcast_to(strata, (m, n_cos)), axis=1) + rng.random((m, n_cos))) / n_cos
-    r = np.sqrt(xi2)
+    local = sampling.cosine_hemisphere(np.stack([xi1, 1.0 - xi2], axis=-1))   # (m, n_cos, 3)
     t, b = sampling.tangent_frames(normal)
-    lx, ly, lz = r * np.cos(2.0 * np.pi * xi1), r * np.sin(2.0 * np.pi * xi1), np.sqrt(1.0 - xi2)
-    w_cos = (lx[..., None] * t[:, None, :] + ly[..., None] * b[:, None, :]
-             + lz[..., None] * normal[:, None, :])
+    w_cos = (local[..., 0:1] * t[:, None, :] + local[..., 1:2] * b[:, None, :]
+             + local[..., 2:3] * normal[:, None, :])
     pix_cos = sampler.pixel_of(w_cos @ rot_world)     # d = R_y(−α) ω = ω @ R_y(α)
     omega = np.concatenate([w_env, w_cos], axis=1)    # (m, n, 3) world directions
     pix = np.concatenate([pix_env, pix_cos], axis=1)

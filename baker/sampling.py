@@ -6,11 +6,20 @@ within 10,000 points): that drift *is* the seed's sequence.  Each texel adds its
 random offsets modulo 1 (Cranley–Patterson rotation), drawn once per bake from a seeded RNG,
 so a direction is a pure function of (texel, sample index, seed): a bake is identical whatever
 the batch size or thread count.
+
+The hemisphere warps map ξ = (ξ₁, ξ₂) ∈ [0, 1)² to directions about +Z (seed §3, from Dutré's
+compendium), φ = 2πξ₁ and (x, y, z) = (cos φ · √(1 − z²), sin φ · √(1 − z²), z):
+    uniform:  z = ξ₂      pdf(ω) = 1 / 2π         (solid angle)
+    cosine:   z = √ξ₂     pdf(ω) = cos θ / π
+Each is a triple (`WARPS`): sample (ξ → ω), pdf (ω → density in solid angle, 0 below the
+horizon) and inverse (ω → ξ), exported as functions and tested together (χ², round trip).
+The bake's hot path (`world_directions`) inlines the same warps, fused with the frame.
 """
 
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -66,16 +75,76 @@ def texel_offsets(count: int, seed: int) -> np.ndarray:
     return np.random.default_rng(seed).random((count, 2))
 
 
-def canonical_directions(points: np.ndarray, offsets: np.ndarray, weighting: str = "uniform") -> np.ndarray:
-    """Hemisphere directions about +Z for Halton points and per-texel offsets.
+# --- hemisphere warps ---------------------------------------------------------------------------
 
-    points (s, 2) in [0, 1)², offsets (t, 2); returns (t, s, 3) float32 unit vectors with z ≥ 0:
-    ξ = (h + o) mod 1, then (seed §3, from Dutré's compendium)
-        uniform: z = ξ₂               pdf = 1 / 2π
-        cosine:  z = √ξ₂              pdf = cos θ / π
-        x, y = cos 2πξ₁ · √(1 − z²), sin 2πξ₁ · √(1 − z²).
-    cos 2π(h₁ + o₁) is expanded by the angle-addition rule (the mod 1 does not change it), so
-    the per-ray work is a few multiplies rather than two transcendental calls.
+def _lift(cos_phi: np.ndarray, sin_phi: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """(cos φ · √(1 − z²), sin φ · √(1 − z²), z), (..., 3), in the dtype of z."""
+    r = np.sqrt(np.maximum(1 - z * z, 0))
+    return np.stack([cos_phi * r, sin_phi * r, z], axis=-1)
+
+
+def _azimuth(d: np.ndarray) -> np.ndarray:
+    """ξ₁ = φ / 2π ∈ [0, 1) of directions (..., 3)."""
+    return np.mod(np.arctan2(d[..., 1], d[..., 0]) / (2 * np.pi), 1.0)
+
+
+def uniform_hemisphere(xi: np.ndarray) -> np.ndarray:
+    """Uniform in solid angle over the hemisphere z ≥ 0: z = ξ₂, φ = 2πξ₁; (..., 2) → (..., 3)."""
+    xi = np.asarray(xi)
+    phi = 2 * np.pi * xi[..., 0]
+    return _lift(np.cos(phi), np.sin(phi), xi[..., 1])
+
+
+def uniform_hemisphere_pdf(d: np.ndarray) -> np.ndarray:
+    """Solid-angle pdf of `uniform_hemisphere` at directions (..., 3): 1/2π for z ≥ 0, else 0."""
+    return np.where(np.asarray(d)[..., 2] >= 0, 1.0 / (2 * np.pi), 0.0)
+
+
+def uniform_hemisphere_inverse(d: np.ndarray) -> np.ndarray:
+    """ξ (..., 2) with uniform_hemisphere(ξ) = d for unit directions d (..., 3), z ≥ 0."""
+    d = np.asarray(d, dtype=np.float64)
+    return np.stack([_azimuth(d), d[..., 2]], axis=-1)
+
+
+def cosine_hemisphere(xi: np.ndarray) -> np.ndarray:
+    """Cosine-distributed over the hemisphere z ≥ 0: z = √ξ₂, φ = 2πξ₁; (..., 2) → (..., 3)."""
+    xi = np.asarray(xi)
+    phi = 2 * np.pi * xi[..., 0]
+    return _lift(np.cos(phi), np.sin(phi), np.sqrt(xi[..., 1]))
+
+
+def cosine_hemisphere_pdf(d: np.ndarray) -> np.ndarray:
+    """Solid-angle pdf of `cosine_hemisphere` at unit directions (..., 3): cos θ / π = z/π for
+    z ≥ 0, else 0."""
+    z = np.asarray(d, dtype=np.float64)[..., 2]
+    return np.where(z >= 0, z / np.pi, 0.0)
+
+
+def cosine_hemisphere_inverse(d: np.ndarray) -> np.ndarray:
+    """ξ (..., 2) with cosine_hemisphere(ξ) = d for unit directions d (..., 3), z ≥ 0: ξ₂ = z²."""
+    d = np.asarray(d, dtype=np.float64)
+    return np.stack([_azimuth(d), d[..., 2] ** 2], axis=-1)
+
+
+class Warp(NamedTuple):
+    """A warp of [0, 1)² onto the hemisphere: sample ξ → ω, its pdf(ω), its inverse ω → ξ."""
+
+    sample: Callable[[np.ndarray], np.ndarray]
+    pdf: Callable[[np.ndarray], np.ndarray]
+    inverse: Callable[[np.ndarray], np.ndarray]
+
+
+WARPS = {"uniform": Warp(uniform_hemisphere, uniform_hemisphere_pdf, uniform_hemisphere_inverse),
+         "cosine": Warp(cosine_hemisphere, cosine_hemisphere_pdf, cosine_hemisphere_inverse)}
+
+
+def canonical_directions(points: np.ndarray, offsets: np.ndarray, weighting: str = "uniform") -> np.ndarray:
+    """The warp `weighting` of Halton points rotated by per-texel offsets, about +Z.
+
+    points (s, 2) in [0, 1)², offsets (t, 2); returns (t, s, 3) float32 unit vectors with z ≥ 0,
+    WARPS[weighting].sample(ξ) for ξ = (h + o) mod 1 to float32 rounding.  cos 2π(h₁ + o₁) is
+    expanded by the angle-addition rule (the mod 1 does not change it), so the per-ray work is
+    a few multiplies rather than two transcendental calls.
     """
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}")
@@ -87,17 +156,7 @@ def canonical_directions(points: np.ndarray, offsets: np.ndarray, weighting: str
     sin_phi = (so[:, None] * ch[None, :] + co[:, None] * sh[None, :]).astype(np.float32)
     xi2 = h[None, :, 1] + o[:, None, 1]
     xi2 = (xi2 - np.floor(xi2)).astype(np.float32)
-    z = np.sqrt(xi2) if weighting == "cosine" else xi2
-    r = np.sqrt(np.maximum(_F32(1) - z * z, _F32(0)))
-    return np.stack([cos_phi * r, sin_phi * r, z], axis=-1)
-
-
-def direction_pdf(cos_theta: np.ndarray, weighting: str) -> np.ndarray:
-    """Solid-angle pdf of `canonical_directions` at polar cosine cos θ (the warp's pdf)."""
-    cos_theta = np.asarray(cos_theta, dtype=np.float64)
-    if weighting == "cosine":
-        return np.where(cos_theta >= 0, cos_theta / np.pi, 0.0)
-    return np.where(cos_theta >= 0, 1.0 / (2 * np.pi), 0.0)
+    return _lift(cos_phi, sin_phi, np.sqrt(xi2) if weighting == "cosine" else xi2)
 
 
 def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

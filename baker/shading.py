@@ -27,7 +27,7 @@ from . import equirect
 from .bundle import Bundle
 from .errors import UserError
 from .images import srgb_preview, write_exr, write_png
-from .irradiance import irradiance_map
+from .irradiance import DEFAULT_SIZE, irradiance_map
 from .reference import shade_reference
 from .shaded_store import normalise_rotation
 from .shading_models import DEFAULT_ALBEDO, DEFAULT_SAMPLES, MODELS, check_albedo
@@ -88,7 +88,7 @@ def shade(bundle: Bundle, radiance: np.ndarray, model: str, rotation_deg: float 
     else:
         if E is None:
             E = irradiance_map(radiance)
-            info.update(irradiance="exact 128x64")
+            info.update(irradiance="exact {}x{}".format(*DEFAULT_SIZE))
         else:
             info.update(irradiance=f"given {E.shape[1]}x{E.shape[0]}")
         rgb = (shade_vm if model == "vm" else shade_no_occlusion)(bundle, E, alpha, albedo)

@@ -1,16 +1,8 @@
 #version 330 core
 // Diffuse shading of the mesh; MODE (a #define) picks the model (DESIGN.md, "Shading models").
 // Output: linear radiance before exposure and tone map, alpha 1 (colour modes: the value).
+// MODE_VM, MODE_AO, ...: numbers injected by viewer/shaders.py from viewer/numpy_shading.py.
 #include "common.glsl"
-
-#define MODE_VM 0
-#define MODE_AO 1
-#define MODE_NO_OCCLUSION 2
-#define MODE_REFERENCE 3
-#define MODE_SHADED 4
-#define MODE_VISIBILITY 5
-#define MODE_BENT 6
-#define MODE_FLAT 7
 
 #ifndef MODE
 #define MODE MODE_VM
@@ -18,7 +10,7 @@
 
 uniform sampler2D vm_map;         // RGBA: V, B.xyz (object space); rows flipped to GL's v-up
 uniform sampler2D irradiance_map; // equirect E(n), unflipped (t = v)
-uniform sampler2D shaded_map;     // texture-space radiance from baker.shading, at the view's albedo
+uniform sampler2D shaded_map;     // a stored texture-space map: the baker's reference or vm radiance
 uniform float albedo;
 uniform float env_angle;          // alpha, radians
 uniform vec3 flat_light;

@@ -1,8 +1,6 @@
-// Tone maps and the sRGB transfer function (viewer/model.py mirrors these in numpy).
-
-#define TONEMAP_NONE 0
-#define TONEMAP_ACES 1
-#define TONEMAP_REINHARD 2
+// Tone maps and the sRGB transfer function (baker/display.py is the numpy reference).
+// TONEMAP_NONE, TONEMAP_ACES, TONEMAP_REINHARD: numbers injected by viewer/shaders.py from
+// viewer/numpy_shading.py (the values of post.frag.glsl's `tonemap_op`).
 
 // Narkowicz 2015, "ACES Filmic Tone Mapping Curve" (fit of the ACES RRT+ODT).
 vec3 tonemap_aces(vec3 x) {

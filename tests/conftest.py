@@ -1,7 +1,11 @@
-"""Shared test fixtures: seeded RNG, the real-data folder (skip cleanly when absent)."""
+"""Shared test fixtures: seeded RNG, the real-data folder (skip cleanly when absent), the GL
+context and its error check, and the images a failing frame comparison leaves behind."""
 
 from __future__ import annotations
 
+import contextlib
+import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -49,3 +53,85 @@ def ctx():
     yield context
     fbo.release()
     context.release()
+
+
+@pytest.fixture(autouse=True)
+def _gl_errors(request):
+    """ctx.error is GL_NO_ERROR before and after every test that uses the GL context, directly
+    or through another fixture (moderngl's tests/conftest.py)."""
+    if "ctx" not in request.fixturenames:
+        yield
+        return
+    context = request.getfixturevalue("ctx")
+    assert context.error == "GL_NO_ERROR"
+    yield
+    assert context.error == "GL_NO_ERROR"
+
+
+ARTIFACTS = "VISMAP_TEST_ARTIFACTS"
+
+
+@pytest.fixture
+def frame_artifacts(request, tmp_path_factory):
+    """`with frame_artifacts(name, expected, actual): <assertions>` — when an assertion in the
+    block fails, the expected and actual images and their difference are written as PNGs to
+    $VISMAP_TEST_ARTIFACTS/<test>/ (default: <pytest's tmp folder>/frame-artifacts/<test>/)
+    and named in the failure's message.  expected, actual: (H, W) or (H, W, C) arrays, C ≥ 3
+    (RGB shown): linear values, shown sRGB-encoded at a common scale, or with encoded=True
+    display values in [0, 1] as they are; with at=(rows, cols, (H, W)) the arrays are the (n, C)
+    values at those pixels of an H × W frame (black elsewhere)."""
+    test = re.sub(r"[^\w.-]+", "_", request.node.nodeid).strip("_")
+    root = os.environ.get(ARTIFACTS)
+    base = Path(root) if root else tmp_path_factory.getbasetemp() / "frame-artifacts"
+
+    @contextlib.contextmanager
+    def guard(name: str, expected, actual, at=None, encoded: bool = False):
+        try:
+            yield
+        except AssertionError as exc:
+            if at is not None:
+                expected, actual = (_scatter(at, values) for values in (expected, actual))
+            written = write_frame_diff(base / test, name, expected, actual, encoded)
+            listing = "\n".join(f"  {label}: {path}" for label, path in written.items())
+            raise AssertionError(f"{exc}\nframes of {name!r} written:\n{listing}").with_traceback(
+                exc.__traceback__) from None
+
+    return guard
+
+
+def write_frame_diff(folder: Path, name: str, expected, actual, encoded: bool = False) -> dict[str, Path]:
+    """Write NAME-expected.png, NAME-actual.png and NAME-difference.png (|actual − expected|
+    summed over RGB, white = the largest) to `folder`; returns {label: path}.  Linear values
+    are shown sRGB-encoded, both scaled by one factor; encoded=True: values in [0, 1] as they are."""
+    from PIL import Image
+
+    from baker.display import linear_to_srgb, to_uint8
+
+    def rgb(a):
+        a = np.nan_to_num(np.asarray(a, dtype=np.float64))
+        return np.repeat(a[..., None], 3, axis=-1) if a.ndim == 2 else a[..., :3]
+
+    e, a = rgb(expected), rgb(actual)
+    if encoded:
+        show = to_uint8
+    else:
+        scale = max(float(np.percentile(np.abs(np.concatenate([e.ravel(), a.ravel()])), 99.5)), 1e-12)
+        show = lambda x: to_uint8(linear_to_srgb(x / scale))
+    diff = np.abs(a - e).sum(axis=-1)
+    images = {"expected": show(e), "actual": show(a), "difference": to_uint8(diff / max(float(diff.max()), 1e-30))}
+    folder.mkdir(parents=True, exist_ok=True)
+    written, stem = {}, re.sub(r"[^\w.-]+", "_", name)
+    for label, image in images.items():
+        path = folder / f"{stem}-{label}.png"
+        Image.fromarray(image).save(path)
+        written[label] = path
+    return written
+
+
+def _scatter(at, values) -> np.ndarray:
+    """An (H, W, C) image, zero but for `values` (n, C) at the pixels at = (rows, cols, (H, W))."""
+    rows, cols, (h, w) = at
+    values = np.asarray(values, dtype=np.float64)
+    image = np.zeros((h, w) + values.shape[1:])
+    image[rows, cols] = values
+    return image

@@ -4,7 +4,6 @@ bad input (one line, exit 2, nothing half-written) and interruption."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -7,7 +7,8 @@ import pytest
 
 from baker import equirect
 from baker.envmap import (angular_direction_from_uv, angular_to_equirect, angular_uv_from_direction,
-                          equirect_to_angular, load_environment, rotate_environment)
+                          equirect_to_angular, load_environment)
+from baker.equirect import rotate_environment
 from baker.errors import UserError
 from baker.images import write_exr
 from viewer.cli import main

@@ -31,6 +31,7 @@ def figures(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", [f for files in OUTPUTS.values() for f in files])
 def test_every_output_exists_and_is_not_blank(figures, name):
     path = figures / name
@@ -50,12 +51,14 @@ def test_every_output_exists_and_is_not_blank(figures, name):
         assert "| overcast |" in text and "| interior |" in text
 
 
+@pytest.mark.slow
 def test_real_table_skipped_cleanly_without_data(figures):
     assert not (figures / "figure4-quality-real.md").exists()
     manifest = json.loads((figures / MANIFEST).read_text())
     assert "real" not in manifest and set(manifest["figures"]) == set(OUTPUTS)
 
 
+@pytest.mark.slow
 def test_figure4_ordering_holds(figures):
     record = json.loads((figures / "figure4-quality.json").read_text())
     table = {e["environment"]: e["models"] for e in record["environments"]}

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baker import equirect, irradiance as ir
-from baker.envmap import luminance, rotate_environment
+from baker import equirect, irradiance as ir, sh9
+from baker.display import luminance
 from baker.errors import UserError
 
 
@@ -23,7 +23,7 @@ def profiles(height=128):
 # --- constant environment (white furnace) -------------------------------------------------------
 
 def test_constant_environment_sh9_coefficients_exact():
-    coeffs = ir.sh9_project(np.ones((64, 128, 3)))
+    coeffs = sh9.sh9_project(np.ones((64, 128, 3)))
     expected = np.zeros((9, 3))
     expected[0] = 2.0 * np.sqrt(np.pi)          # ∫ Y00 dω = 4π / √(4π)
     np.testing.assert_allclose(coeffs, expected, rtol=0, atol=1e-13)
@@ -38,8 +38,8 @@ def test_constant_environment_gives_pi_exact(size, source):
 def test_constant_environment_gives_pi_sh9(rng):
     E = ir.irradiance_map(np.ones((64, 128, 3)), (64, 32), method="sh9")   # float32 map
     np.testing.assert_allclose(E, np.pi, rtol=1e-7)
-    coeffs = ir.sh9_project(np.ones((32, 64, 3)))
-    np.testing.assert_allclose(ir.sh9_irradiance(coeffs, unit(rng, 100)), np.pi, rtol=1e-12)
+    coeffs = sh9.sh9_project(np.ones((32, 64, 3)))
+    np.testing.assert_allclose(sh9.sh9_irradiance(coeffs, unit(rng, 100)), np.pi, rtol=1e-12)
 
 
 # --- one small bright patch ---------------------------------------------------------------------
@@ -76,10 +76,10 @@ def test_small_patch_matches_clamped_cosine(rng):
     assert np.abs(exact_centres[cc < -0.05]).max() < 1e-12 * exact_centres.max()
     assert np.abs(got[dark]).max() < 1e-12 * exact_centres.max() and np.all(got[lit] > 0)
     # SH9 of a point light (addition theorem): LΩ [1/4 + (n·s)/2 + (5/16)(3(n·s)² − 1)/2]
-    coeffs = ir.sh9_project(L)
+    coeffs = sh9.sh9_project(L)
     omega = equirect.exact_pixel_solid_angles(h, w)[row, col]
     expected = value * omega * (0.25 + cos / 2 + (5 / 32) * (3 * cos ** 2 - 1))
-    np.testing.assert_allclose(ir.sh9_irradiance(coeffs, normals)[:, 0], expected, rtol=2e-4,
+    np.testing.assert_allclose(sh9.sh9_irradiance(coeffs, normals)[:, 0], expected, rtol=2e-4,
                                atol=1e-4 * value * omega)
 
 
@@ -100,7 +100,7 @@ def _check_against_brute_force(L, rng, k, exact_mean, exact_max, sh9_mean):
     assert _relative(full, bf).max() < 1e-4
     rel = _relative(E.reshape(-1, 3)[idx], bf)
     assert rel.mean() < exact_mean and rel.max() < exact_max
-    sh = _relative(ir.sh9_irradiance(ir.sh9_project(L), dirs), bf)
+    sh = _relative(sh9.sh9_irradiance(sh9.sh9_project(L), dirs), bf)
     assert sh.mean() < sh9_mean
     return rel, sh
 
@@ -136,7 +136,7 @@ def test_band_limited_environment_sh9_is_exact(rng):
     L = (1.5 + 0.6 * y + 0.3 * x - 0.2 * z + 0.4 * x * z + 0.3 * (x * x - y * y))[..., None] * [1, 1, 1]
     normals = unit(rng, 50)
     bf = ir.brute_force_irradiance(L, normals)
-    np.testing.assert_allclose(ir.sh9_irradiance(ir.sh9_project(L), normals), bf, rtol=2e-4)
+    np.testing.assert_allclose(sh9.sh9_irradiance(sh9.sh9_project(L), normals), bf, rtol=2e-4)
 
 
 def test_fft_equals_matrix_product(rng):
@@ -151,11 +151,11 @@ def test_fft_equals_matrix_product(rng):
 def test_area_downsample_preserves_power(rng):
     L = rng.random((96, 192, 3))
     for height in (48, 20, 7):
-        small = ir.area_downsample(L, height)
+        small = equirect.area_downsample(L, height)
         assert small.shape == (height, 2 * height, 3)
         power = lambda m: (m * equirect.exact_pixel_solid_angles(*m.shape[:2])[..., None]).sum((0, 1))
         np.testing.assert_allclose(power(small), power(L), rtol=1e-12)
-    np.testing.assert_allclose(ir.area_downsample(np.full((96, 192, 1), 2.0), 10), 2.0, rtol=1e-12)
+    np.testing.assert_allclose(equirect.area_downsample(np.full((96, 192, 1), 2.0), 10), 2.0, rtol=1e-12)
 
 
 # --- rotation -----------------------------------------------------------------------------------
@@ -164,10 +164,10 @@ def test_filtering_rotated_environment_equals_rotating_filtered(rng):
     L = profiles(64)["interior"]
     h, w = L.shape[:2]
     alpha = 2 * np.pi * 37 / w               # a whole number of pixels: the resampling is exact
-    rotated = rotate_environment(L, alpha)
+    rotated = equirect.rotate_environment(L, alpha)
     np.testing.assert_allclose(ir.irradiance_map(rotated, (64, 32), 64),
                                ir.irradiance_map(L, (64, 32), 64, rotation=alpha), rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(ir.sh9_project(rotated), ir.sh9_rotate_y(ir.sh9_project(L), alpha),
+    np.testing.assert_allclose(sh9.sh9_project(rotated), sh9.sh9_rotate_y(sh9.sh9_project(L), alpha),
                                rtol=1e-9, atol=1e-9)
     # any angle: E_α(n) = E(R_y(−α) n), against brute force on the unrotated map
     alpha = 1.234
@@ -178,7 +178,7 @@ def test_filtering_rotated_environment_equals_rotating_filtered(rng):
     np.testing.assert_allclose(E[idx], expected, rtol=1e-3)
     # and the convention itself: the rotated map shows L(R_y(−α) d)
     d = unit(rng, 20)
-    shifted = rotate_environment(L, 2 * np.pi * 5 / w)
+    shifted = equirect.rotate_environment(L, 2 * np.pi * 5 / w)
     np.testing.assert_allclose(
         equirect.sample_bilinear(shifted, d),
         equirect.sample_bilinear(L, equirect.environment_lookup_direction(d, 2 * np.pi * 5 / w)), rtol=1e-5)
@@ -189,9 +189,9 @@ def test_filter_environment_sh9_rotation(rng):
     alpha = np.radians(70.0)
     E_sh, sh = ir.filter_environment(L, (32, 16), "sh9", alpha)
     dirs = equirect.pixel_directions(16, 32)
-    direct = ir.sh9_irradiance(ir.sh9_project(L), equirect.environment_lookup_direction(dirs, alpha))
+    direct = sh9.sh9_irradiance(sh9.sh9_project(L), equirect.environment_lookup_direction(dirs, alpha))
     np.testing.assert_allclose(E_sh, direct, rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose(ir.sh9_irradiance(sh, dirs), direct, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(sh9.sh9_irradiance(sh, dirs), direct, rtol=1e-9, atol=1e-9)
 
 
 # --- files --------------------------------------------------------------------------------------

@@ -1,4 +1,5 @@
-"""The sampler against the seed's own C++ class, and the warps' distributions (χ²)."""
+"""The sampler against the seed's own C++ class; the warps (sample, pdf, inverse) by χ²,
+round trips and known values; the fused hot path against the two-step form."""
 
 from __future__ import annotations
 
@@ -126,36 +127,117 @@ def test_halton_prefix_is_stable():
     np.testing.assert_array_equal(sampling.halton_2d(37), sampling.halton_2d(5000)[:37])
 
 
-def _direction_bins(dirs: np.ndarray, nz: int, nphi: int) -> np.ndarray:
+# --- the warps: χ² against the pdf each exports, round trips, known values -----------------
+
+NZ, NPHI = 10, 21          # equal-solid-angle cells: equal steps in z = cos θ and in φ
+
+
+def _cells(dirs: np.ndarray) -> np.ndarray:
+    """Counts of directions (..., 3) per (z, φ) cell, (NZ·NPHI,)."""
     z = dirs[..., 2].ravel()
     phi = np.mod(np.arctan2(dirs[..., 1], dirs[..., 0]).ravel(), 2 * np.pi)
-    iz = np.minimum((z * nz).astype(int), nz - 1)
-    ip = np.minimum((phi / (2 * np.pi) * nphi).astype(int), nphi - 1)
-    return np.bincount(iz * nphi + ip, minlength=nz * nphi)
+    iz = np.minimum((z * NZ).astype(int), NZ - 1)
+    ip = np.minimum((phi / (2 * np.pi) * NPHI).astype(int), NPHI - 1)
+    return np.bincount(iz * NPHI + ip, minlength=NZ * NPHI)
+
+
+def _cell_probabilities(pdf) -> np.ndarray:
+    """∫ pdf dω over each cell (dω = dz dφ), by 5×5-point Gauss–Legendre per cell."""
+    x, w = np.polynomial.legendre.leggauss(5)
+    z = (np.arange(NZ)[:, None] + 0.5 + 0.5 * x[None, :]) / NZ                   # (NZ, 5)
+    phi = 2 * np.pi * (np.arange(NPHI)[:, None] + 0.5 + 0.5 * x[None, :]) / NPHI   # (NPHI, 5)
+    zz, pp = z[:, None, :, None], phi[None, :, None, :]
+    r = np.sqrt(1 - zz ** 2)
+    d = np.stack(np.broadcast_arrays(r * np.cos(pp), r * np.sin(pp), zz), axis=-1)
+    weights = np.outer(w, w) * 0.25 * (1 / NZ) * (2 * np.pi / NPHI)
+    return (pdf(d) * weights).sum(axis=(2, 3)).ravel()
+
+
+def _chi2_p(counts: np.ndarray, probabilities: np.ndarray) -> float:
+    """χ² p-value, cells with expected count < 5 pooled into one (as Mitsuba's χ² test does)."""
+    expected = probabilities * counts.sum()
+    small = expected < 5
+    obs = np.r_[counts[~small], counts[small].sum()] if small.any() else counts
+    exp = np.r_[expected[~small], expected[small].sum()] if small.any() else expected
+    keep = exp > 0
+    assert abs(exp.sum() - obs.sum()) < 1e-6 * obs.sum()
+    return float(stats.chisquare(obs[keep], exp[keep])[1])
 
 
 @pytest.mark.parametrize("weighting", ["uniform", "cosine"])
-def test_hemisphere_chi2_equal_solid_angle_bins(weighting, rng):
-    """χ² over equal-solid-angle bins (equal steps in z and φ) against each warp's pdf."""
-    nz, nphi = 9, 17  # odd sizes, as Mitsuba's χ² tests use
+def test_warp_chi2_against_its_exported_pdf(weighting):
+    """i.i.d. ξ through the exported sample function, binned, against the exported pdf."""
+    warp = sampling.WARPS[weighting]
+    dirs = warp.sample(np.random.default_rng(5).random((200_000, 2)))
+    assert _chi2_p(_cells(dirs), _cell_probabilities(warp.pdf)) > 1e-3
+
+
+@pytest.mark.parametrize("weighting", ["uniform", "cosine"])
+def test_bake_directions_chi2_against_the_exported_pdf(weighting, rng):
+    """The bake's canonical directions (Halton + per-texel offsets) follow the same pdf."""
     offsets = rng.random((4000, 2))
     dirs = sampling.canonical_directions(sampling.halton_2d(25), offsets, weighting)
-    counts = _direction_bins(dirs, nz, nphi)
-    edges = np.linspace(0, 1, nz + 1)
-    # P(z bin) = ∫ pdf dω over the band: uniform Δz, cosine Δ(z²); φ uniform.
-    pz = np.diff(edges) if weighting == "uniform" else np.diff(edges ** 2)
-    expected = np.repeat(pz, nphi) / nphi * counts.sum()
-    assert expected.min() > 5
-    _, p = stats.chisquare(counts, expected)
-    assert p > 1e-3, f"χ² rejects the {weighting} warp (p = {p:.2e})"
+    assert _chi2_p(_cells(dirs), _cell_probabilities(sampling.WARPS[weighting].pdf)) > 1e-3
 
 
-def test_chi2_detects_the_wrong_warp(rng):
-    """The χ² test has power: cosine-warped points fail against the uniform pdf."""
-    dirs = sampling.canonical_directions(sampling.halton_2d(25), rng.random((4000, 2)), "cosine")
-    counts = _direction_bins(dirs, 9, 17)
-    expected = np.full(counts.size, counts.sum() / counts.size)
-    assert stats.chisquare(counts, expected)[1] < 1e-6
+def test_chi2_detects_the_wrong_warp():
+    """The χ² test has power: cosine-warped points fail against the uniform pdf and back, with
+    few enough samples (3000) that the cosine pdf's horizon cells are pooled, where the right
+    pdf still passes."""
+    xi = np.random.default_rng(6).random((3000, 2))
+    cosine_cells = _cell_probabilities(sampling.WARPS["cosine"].pdf)
+    assert (cosine_cells * len(xi) < 5).sum() > 20                 # pooling is exercised
+    for sample, pdf in (("cosine", "uniform"), ("uniform", "cosine")):
+        counts = _cells(sampling.WARPS[sample].sample(xi))
+        assert _chi2_p(counts, _cell_probabilities(sampling.WARPS[pdf].pdf)) < 1e-6
+    assert _chi2_p(_cells(sampling.cosine_hemisphere(xi)), cosine_cells) > 1e-3
+
+
+@pytest.mark.parametrize("weighting", ["uniform", "cosine"])
+def test_pdf_integrates_to_one_and_vanishes_below(weighting):
+    pdf = sampling.WARPS[weighting].pdf
+    assert abs(_cell_probabilities(pdf).sum() - 1) < 1e-12
+    below = np.array([[0.6, 0.0, -0.8], [0.0, 0.0, -1.0]])
+    np.testing.assert_array_equal(pdf(below), 0.0)
+
+
+@pytest.mark.parametrize("weighting", ["uniform", "cosine"])
+def test_warp_round_trips(weighting, rng):
+    warp = sampling.WARPS[weighting]
+    xi = rng.random((10_000, 2))
+    d = warp.sample(xi)
+    np.testing.assert_allclose(np.linalg.norm(d, axis=-1), 1.0, atol=1e-12)
+    back = warp.inverse(d)
+    dphi = np.abs((back[:, 0] - xi[:, 0] + 0.5) % 1.0 - 0.5)      # ξ₁ is an angle: compare mod 1
+    assert dphi.max() < 1e-9 and np.abs(back[:, 1] - xi[:, 1]).max() < 1e-12
+    d2 = np.concatenate([rng.normal(size=(5000, 2)), np.abs(rng.normal(size=(5000, 1)))], axis=1)
+    d2 /= np.linalg.norm(d2, axis=1, keepdims=True)
+    np.testing.assert_allclose(warp.sample(warp.inverse(d2)), d2, atol=1e-12)
+
+
+def test_warp_known_values():
+    s3 = np.sqrt(0.75)
+    xi = np.array([[0.0, 0.0], [0.25, 0.5], [0.5, 0.25], [0.75, 1.0]])
+    np.testing.assert_allclose(sampling.uniform_hemisphere(xi),
+                               [[1, 0, 0], [0, s3, 0.5], [-np.sqrt(1 - 0.0625), 0, 0.25], [0, 0, 1]],
+                               atol=1e-15)
+    np.testing.assert_allclose(sampling.cosine_hemisphere(xi),
+                               [[1, 0, 0], [0, np.sqrt(0.5), np.sqrt(0.5)], [-s3, 0, 0.5], [0, 0, 1]],
+                               atol=1e-15)
+    d = np.array([[1.0, 0, 0], [0, s3, 0.5], [0, 0, 1]])
+    np.testing.assert_allclose(sampling.uniform_hemisphere_pdf(d), 1 / (2 * np.pi))
+    np.testing.assert_allclose(sampling.cosine_hemisphere_pdf(d), [0, 0.5 / np.pi, 1 / np.pi])
+    np.testing.assert_allclose(sampling.uniform_hemisphere_inverse(d[1:2]), [[0.25, 0.5]])
+    np.testing.assert_allclose(sampling.cosine_hemisphere_inverse(d[1:2]), [[0.25, 0.25]])
+
+
+@pytest.mark.parametrize("weighting", ["uniform", "cosine"])
+def test_canonical_directions_are_the_exported_warp(weighting, rng):
+    """The bake's directions are WARPS[w].sample((h + o) mod 1), to float32 rounding."""
+    points, offsets = sampling.halton_2d(64), rng.random((50, 2))
+    xi = np.mod(points.astype(np.float64)[None, :, :] + offsets[:, None, :], 1.0)
+    np.testing.assert_allclose(sampling.canonical_directions(points, offsets, weighting),
+                               sampling.WARPS[weighting].sample(xi), atol=2e-6)
 
 
 @pytest.mark.parametrize("weighting", ["uniform", "cosine"])
@@ -211,13 +293,6 @@ def test_directions_are_pure_function_of_texel_sample_seed():
     np.testing.assert_array_equal(parts, whole[order])
     np.testing.assert_array_equal(sampling.texel_offsets(50, 7), offsets)
     assert not np.array_equal(sampling.texel_offsets(50, 8), offsets)
-
-
-@pytest.mark.parametrize("weighting", ["uniform", "cosine"])
-def test_pdf_integrates_to_one(weighting):
-    z = np.linspace(0, 1, 200_001)
-    # ∫ pdf dω = 2π ∫₀¹ pdf(z) dz
-    assert abs(2 * np.pi * np.trapezoid(sampling.direction_pdf(z, weighting), z) - 1) < 1e-6
 
 
 @pytest.mark.parametrize("weighting", ["uniform", "cosine"])

@@ -122,16 +122,18 @@ def test_vm_map_equals_per_texel_formula(sphere_bundles, rng):
         np.testing.assert_allclose(rgb[r, c], expected, rtol=2e-6, atol=1e-7)
 
 
-def test_vm_milliseconds_at_400():
-    import time
+def test_vm_map_at_400_under_constant_irradiance():
+    """A full 400² map, rotated: a constant E gives (ρ/π)·V·E per channel whatever B.
 
+    (Its speed is `vismap bench`'s business: viewer/bench/env.py times shade_vm at 400².)
+    """
     V = np.random.default_rng(0).random((400, 400)).astype(np.float32)
     B = np.random.default_rng(1).normal(size=(400, 400, 3))
     B = (B / np.linalg.norm(B, axis=-1, keepdims=True)).astype(np.float32)
-    E = np.ones((64, 128, 3), np.float32)
-    start = time.perf_counter()
-    shading.shade_vm_texels(V, B, E, 0.4)
-    assert time.perf_counter() - start < 1.0   # the seed's ~1 s per map; typically ~30 ms
+    E = np.broadcast_to(np.array([1.0, 2.0, 3.0], np.float32), (64, 128, 3))
+    rgb = shading.shade_vm_texels(V, B, E, 0.4, albedo=0.5)
+    assert rgb.shape == (400, 400, 3) and rgb.dtype == np.float32
+    np.testing.assert_allclose(rgb, 0.5 / np.pi * V[..., None] * np.array([1.0, 2.0, 3.0]), rtol=1e-6)
 
 
 def test_no_occlusion_on_open_plane(plane_bundle):
@@ -329,6 +331,7 @@ def test_texel_geometry_rejects_foreign_mesh(tmp_path):
         texel_geometry(read_bundle(path))
 
 
+@pytest.mark.slow
 def test_bench_env_quick(capsys):
     from viewer.bench import env as bench_env
 

@@ -77,13 +77,6 @@ def viewer(ctx, real):
     v.release()
 
 
-@pytest.fixture(autouse=True)
-def _gl_errors(ctx):
-    assert ctx.error == "GL_NO_ERROR"
-    yield
-    assert ctx.error == "GL_NO_ERROR"
-
-
 def frame(viewer, mode: str, rotation: float = ALPHA_DEG) -> np.ndarray:
     camera = viewer.clip(viewer.default_camera())
     settings = ViewSettings(mode=mode, env_rotation=rotation, albedo=ALBEDO, background=False)
@@ -97,22 +90,26 @@ def mean_relative_difference(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(a[on, :3] - b[on, :3]).mean() / np.abs(b[on, :3]).mean())
 
 
-def test_stored_vm_map_agrees_with_the_viewer_vm_frame(viewer):
+def test_stored_vm_map_agrees_with_the_viewer_vm_frame(viewer, frame_artifacts):
     vm = frame(viewer, "vm")
-    shaded = frame(viewer, "shaded")
-    assert mean_relative_difference(shaded, vm) < TOLERANCE
+    shaded = frame(viewer, "shaded")  # the stored map of the baker's vm model
+    with frame_artifacts("stored-vm", vm, shaded):
+        assert mean_relative_difference(shaded, vm) < TOLERANCE
 
 
-def test_map_shaded_at_minus_alpha_disagrees(viewer, real):
+def test_map_shaded_at_minus_alpha_disagrees(viewer, real, frame_artifacts):
     vm = frame(viewer, "vm")
     viewer.renderer.set_shaded("shaded", real["maps"]["vm", -1])
     try:
         wrong = frame(viewer, "shaded")
     finally:
         viewer.renderer.set_shaded("shaded", real["maps"]["vm", +1])
-    assert mean_relative_difference(wrong, vm) > 10 * TOLERANCE
+    with frame_artifacts("stored-vm-minus-alpha", vm, wrong):
+        assert mean_relative_difference(wrong, vm) > 10 * TOLERANCE
     # ... and the viewer turned the other way agrees with it: the sign, not the maps, differs
-    assert mean_relative_difference(wrong, frame(viewer, "vm", -ALPHA_DEG)) < TOLERANCE
+    turned = frame(viewer, "vm", -ALPHA_DEG)
+    with frame_artifacts("vm-minus-alpha", turned, wrong):
+        assert mean_relative_difference(wrong, turned) < TOLERANCE
 
 
 def test_stored_map_is_turned_by_the_rotation_it_was_stored_for(viewer, real):
@@ -122,7 +119,7 @@ def test_stored_map_is_turned_by_the_rotation_it_was_stored_for(viewer, real):
     np.testing.assert_allclose(found, real["maps"]["vm", -1], rtol=1e-6, atol=1e-7)
 
 
-def test_no_occlusion_agrees_with_baker_normals_off_the_y_axis(viewer, real):
+def test_no_occlusion_agrees_with_baker_normals_off_the_y_axis(viewer, real, frame_artifacts):
     frame(viewer, "no-occlusion")
     _, normals = viewer.target.read_gbuffer()
     on = np.linalg.norm(normals, axis=-1) > 0.5
@@ -130,9 +127,14 @@ def test_no_occlusion_agrees_with_baker_normals_off_the_y_axis(viewer, real):
     viewer.renderer.set_shaded("reference", real["maps"]["no-occlusion", +1])
     live = frame(viewer, "no-occlusion")
     stored = frame(viewer, "reference")
-    assert mean_relative_difference(stored, live) < TOLERANCE
+    with frame_artifacts("stored-no-occlusion", live, stored):
+        assert mean_relative_difference(stored, live) < TOLERANCE
     # controls: turned the wrong way, or read upside down (row 0 taken as v = 0)
     viewer.renderer.set_shaded("reference", real["maps"]["no-occlusion", -1])
-    assert mean_relative_difference(frame(viewer, "reference"), live) > 10 * TOLERANCE
+    wrong = frame(viewer, "reference")
+    with frame_artifacts("stored-no-occlusion-minus-alpha", live, wrong):
+        assert mean_relative_difference(wrong, live) > 10 * TOLERANCE
     viewer.renderer.set_shaded("reference", real["maps"]["no-occlusion", +1][::-1].copy())
-    assert mean_relative_difference(frame(viewer, "reference"), live) > 10 * TOLERANCE
+    flipped = frame(viewer, "reference")
+    with frame_artifacts("stored-no-occlusion-flipped", live, flipped):
+        assert mean_relative_difference(flipped, live) > 10 * TOLERANCE

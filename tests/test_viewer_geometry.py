@@ -100,20 +100,23 @@ def pyrender_depths(tmp_path_factory):
 
 
 @pytest.mark.parametrize("name", ["sheet", "torus"])
-def test_silhouette_and_depth_match_pyrender(ctx, pyrender_depths, name):
+def test_silhouette_and_depth_match_pyrender(ctx, pyrender_depths, name, frame_artifacts):
     mesh = meshes()[name]
     viewer = HeadlessViewer(scene_of(mesh), size=SIZE, ctx=ctx)
     try:
-        for cam, theirs in zip(cameras(mesh.vertices), pyrender_depths[name]):
+        for k, (cam, theirs) in enumerate(zip(cameras(mesh.vertices), pyrender_depths[name])):
             frame = viewer.linear(cam, ViewSettings(mode="ao", background=False))
             ours_mask = frame[..., 3] > 0.5
             their_mask = theirs > 0
             iou = (ours_mask & their_mask).sum() / (ours_mask | their_mask).sum()
             assert their_mask.sum() > 1000
-            assert iou >= 0.99, f"IoU {iou:.4f}"
+            with frame_artifacts(f"{name}-{k}-silhouette", their_mask.astype(float), ours_mask.astype(float),
+                                 encoded=True):
+                assert iou >= 0.99, f"IoU {iou:.4f}"
             both = ours_mask & their_mask
             ours = linear_depth(viewer.target.read_depth(), cam.near, cam.far)
             rel = np.abs(ours[both] - theirs[both]) / theirs[both]
-            assert np.median(rel) < 1e-3 and np.percentile(rel, 99) < 1e-2
+            with frame_artifacts(f"{name}-{k}-depth", np.where(both, theirs, 0), np.where(both, ours, 0)):
+                assert np.median(rel) < 1e-3 and np.percentile(rel, 99) < 1e-2
     finally:
         viewer.release()

@@ -1,9 +1,10 @@
 """The viewer's frames (headless EGL, llvmpipe) against the same models evaluated in numpy.
 
 The mesh shader's GBUFFER variant writes the interpolated uv and normal of every pixel to two
-more attachments; numpy then evaluates each mode (viewer.model, on baker.equirect) at a few
-hundred of those pixels and the frame must agree: linear radiance to a small relative error,
-the display image within two 8-bit steps.
+more attachments; numpy then evaluates each mode (viewer.numpy_shading, on baker.equirect) at a
+few hundred of those pixels and the frame must agree: linear radiance to a small relative
+error, the display image (baker.display) within two 8-bit steps.  A failing comparison leaves
+the expected, actual and difference images behind (conftest's `frame_artifacts`).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from baker import equirect
+from baker import display, equirect
 from baker.gbuffer import texel_centres_uv
 from baker.irradiance import irradiance_map
 from viewer import numpy_shading
@@ -27,13 +28,6 @@ pytestmark = pytest.mark.gl
 SIZE = (96, 96)
 CAMERA = Camera(eye=(0.8, 0.6, 2.8), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov_y=50.0,
                 near=1.0, far=5.0)
-
-
-@pytest.fixture(autouse=True)
-def _gl_errors(ctx):
-    assert ctx.error == "GL_NO_ERROR"
-    yield
-    assert ctx.error == "GL_NO_ERROR"
 
 
 def scene_data(env: np.ndarray | None = None, vm=None, mesh=None) -> SceneData:
@@ -99,37 +93,43 @@ def mesh_pixels(alpha: np.ndarray, n: int = 300, seed: int = 7):
 
 @pytest.mark.parametrize("mode", numpy_shading.MODES)
 @pytest.mark.parametrize("rotation", [0.0, 137.0])
-def test_modes_match_numpy(gviewer, mode, rotation):
+def test_modes_match_numpy(gviewer, mode, rotation, frame_artifacts):
     settings = ViewSettings(mode=mode, env_rotation=rotation, albedo=0.7, exposure=0.5, mipmaps=False)
     linear = gviewer.linear(CAMERA, settings)
     rows, cols = mesh_pixels(linear[..., 3])
+    at = (rows, cols, linear.shape[:2])
     expected = model_frame(gviewer, settings, rows, cols)
     got = linear[rows, cols, :3]
-    np.testing.assert_allclose(got, expected, rtol=3e-3, atol=1e-3)
+    with frame_artifacts(f"{mode}-{rotation:g}-linear", expected, got, at=at):
+        np.testing.assert_allclose(got, expected, rtol=3e-3, atol=1e-3)
     # the display image: exposure, tone map, sRGB (colour modes: values as they are)
     gviewer.renderer.display(gviewer.target, settings)
     shown = gviewer.target.read_display()[rows, cols].astype(int)
     if mode in numpy_shading.COLOUR_MODES:
         want = np.round(np.clip(expected, 0, 1) * 255)
     else:
-        want = np.round(numpy_shading.display(expected, settings.exposure, settings.tonemap) * 255)
-    assert np.abs(shown - want).max() <= 2
+        want = np.round(display.display(expected, settings.exposure, settings.tonemap) * 255)
+    with frame_artifacts(f"{mode}-{rotation:g}-display", want / 255, shown / 255, at=at, encoded=True):
+        assert np.abs(shown - want).max() <= 2
 
 
 @pytest.mark.parametrize("tonemap", ["aces", "reinhard", "none"])
-def test_background_is_the_rotated_environment(gviewer, sky, tonemap):
+def test_background_is_the_rotated_environment(gviewer, sky, tonemap, frame_artifacts):
     settings = ViewSettings(mode="vm", env_rotation=63.0, exposure=-0.5, tonemap=tonemap)
     linear = gviewer.linear(CAMERA, settings)
     rows, cols = np.nonzero(linear[..., 3] == 0.0)
     assert len(rows) > 500
+    at = (rows, cols, linear.shape[:2])
     d = pixel_rays(CAMERA, SIZE)[rows, cols]
     expected = equirect.sample_bilinear(sky.astype(np.float64),
                                         equirect.environment_lookup_direction(d, math.radians(63.0)))
-    np.testing.assert_allclose(linear[rows, cols, :3], expected, rtol=2e-3, atol=1e-3)
+    with frame_artifacts("background-linear", expected, linear[rows, cols, :3], at=at):
+        np.testing.assert_allclose(linear[rows, cols, :3], expected, rtol=2e-3, atol=1e-3)
     gviewer.renderer.display(gviewer.target, settings)
     shown = gviewer.target.read_display()[rows, cols].astype(int)
-    want = np.round(numpy_shading.display(expected, settings.exposure, tonemap) * 255)
-    assert np.abs(shown - want).max() <= 2
+    want = np.round(display.display(expected, settings.exposure, tonemap) * 255)
+    with frame_artifacts(f"background-{tonemap}", want / 255, shown / 255, at=at, encoded=True):
+        assert np.abs(shown - want).max() <= 2
 
 
 def test_no_background_is_transparent_black(gviewer):
@@ -146,15 +146,16 @@ def viewer(ctx, sky):
     v.release()
 
 
-def test_full_turn_returns_the_same_frame(viewer):
+def test_full_turn_returns_the_same_frame(viewer, frame_artifacts):
     a = viewer.image(CAMERA, ViewSettings(env_rotation=25.0))
     b = viewer.image(CAMERA, ViewSettings(env_rotation=25.0 + 360.0))
-    assert np.abs(a.astype(int) - b.astype(int)).max() <= 1
+    with frame_artifacts("turned-360", a / 255, b / 255, encoded=True):
+        assert np.abs(a.astype(int) - b.astype(int)).max() <= 1
     c = viewer.image(CAMERA, ViewSettings(env_rotation=25.0 + 90.0))
     assert np.abs(a.astype(int) - c.astype(int)).max() > 10  # rotation does change the frame
 
 
-def test_quarter_turn_equals_rotated_environment(ctx, viewer, sky):
+def test_quarter_turn_equals_rotated_environment(ctx, viewer, sky, frame_artifacts):
     # L_rot(d) = L(R_y(-90°) d); R_y(-α) moves φ to φ + α, so column i of the rotated map is
     # column i + W/4 of the original: np.roll(L, -W/4, axis=1).
     rolled = np.roll(sky, -sky.shape[1] // 4, axis=1)
@@ -163,24 +164,26 @@ def test_quarter_turn_equals_rotated_environment(ctx, viewer, sky):
         for mode in ("vm", "no-occlusion"):
             a = viewer.linear(CAMERA, ViewSettings(mode=mode, env_rotation=90.0))
             b = other.linear(CAMERA, ViewSettings(mode=mode, env_rotation=0.0))
-            np.testing.assert_allclose(a, b, rtol=2e-3, atol=2e-4)
+            with frame_artifacts(f"{mode}-turned-90", b, a):
+                np.testing.assert_allclose(a, b, rtol=2e-3, atol=2e-4)
     finally:
         other.release()
 
 
-def test_ao_equals_vm_under_white(ctx):
+def test_ao_equals_vm_under_white(ctx, frame_artifacts):
     white = HeadlessViewer(scene_data(None), size=SIZE, ctx=ctx)
     try:
         for albedo in (0.5, 1.0):
             vm = white.linear(CAMERA, ViewSettings(mode="vm", albedo=albedo, env_rotation=40.0))
             ao = white.linear(CAMERA, ViewSettings(mode="ao", albedo=albedo))
             assert (vm[..., 3] > 0.5).sum() > 2000
-            np.testing.assert_allclose(vm, ao, rtol=1e-5, atol=1e-6)
+            with frame_artifacts(f"ao-vm-{albedo:g}", ao, vm):
+                np.testing.assert_allclose(vm, ao, rtol=1e-5, atol=1e-6)
     finally:
         white.release()
 
 
-def test_msaa_frame_matches_single_sample_inside(ctx, sky):
+def test_msaa_frame_matches_single_sample_inside(ctx, sky, frame_artifacts):
     v = HeadlessViewer(scene_data(sky), size=SIZE, samples=4, ctx=ctx)
     try:
         ms = v.linear(CAMERA, ViewSettings(mipmaps=False))
@@ -194,7 +197,8 @@ def test_msaa_frame_matches_single_sample_inside(ctx, sky):
     edge = (ms[..., 3] > 0) & (ms[..., 3] < 1)
     assert edge.sum() > 20  # silhouette pixels are blended
     inside = (ms[..., 3] == 1) & (one[..., 3] == 1)
-    np.testing.assert_allclose(ms[inside], one[inside], rtol=0.02, atol=0.01)
+    with frame_artifacts("msaa", np.where(inside[..., None], one, 0), np.where(inside[..., None], ms, 0)):
+        np.testing.assert_allclose(ms[inside], one[inside], rtol=0.02, atol=0.01)
 
 
 # -- mipmaps -----------------------------------------------------------------------------------
@@ -225,7 +229,7 @@ def box_down(img: np.ndarray, f: int) -> np.ndarray:
     return img.reshape(h // f, f, w // f, f, -1).mean(axis=(1, 3))
 
 
-def test_mipmaps_remove_aliasing_of_a_minified_checkerboard(ctx):
+def test_mipmaps_remove_aliasing_of_a_minified_checkerboard(ctx, frame_artifacts):
     r = 256
     checker = ((np.arange(r)[:, None] + np.arange(r)[None, :]) % 2).astype(np.float32)
     bent = np.zeros((r, r, 3), np.float32)
@@ -246,8 +250,10 @@ def test_mipmaps_remove_aliasing_of_a_minified_checkerboard(ctx):
     err_mip = np.abs(mip[..., 0] - ref[..., 0])[inside]
     err_raw = np.abs(raw[..., 0] - ref[..., 0])[inside]
     assert np.abs(ref[..., 0][inside] - 0.5).max() < 0.05   # the reference is the average, 1/2
-    assert err_mip.max() < 0.06
-    assert err_raw.mean() > 5 * err_mip.mean()               # without mipmaps: aliasing
+    with frame_artifacts("mipmaps", ref, mip):
+        assert err_mip.max() < 0.06
+    with frame_artifacts("no-mipmaps", ref, raw):
+        assert err_raw.mean() > 5 * err_mip.mean()           # without mipmaps: aliasing
 
 
 def test_no_background_bleeding_at_chart_seams(ctx):

@@ -1,12 +1,16 @@
-"""The shader loader (#include, #define, #line, cycles, error locations) and the GLSL maths
-of shaders/common.glsl and shaders/tonemap.glsl against numpy over arrays (transform feedback)."""
+"""The shader loader (#include, #define, #line, cycles, error locations, the program cache,
+the injected table of mode and tone-map numbers) and the GLSL maths of shaders/common.glsl
+and shaders/tonemap.glsl against numpy over arrays (transform feedback)."""
 
 from __future__ import annotations
+
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from baker import equirect
+from baker import display, equirect
 from viewer import numpy_shading
 from viewer import shaders
 
@@ -33,7 +37,10 @@ def test_include_keeps_version_first_and_injects_defines():
     src = shaders.resolve("top.glsl", {"MODE": 3, "GBUFFER": None}, reader)
     lines = src.text.splitlines()
     assert lines[0] == "#version 330 core"
-    assert lines[1:3] == ["#define MODE 3", "#define GBUFFER"]
+    table = [f"#define {k} {v}" for k, v in numpy_shading.GLSL_CONSTANTS.items()]
+    n = len(table)
+    assert lines[1:1 + n] == table  # the mode and tone-map numbers first, then the caller's
+    assert lines[1 + n:3 + n] == ["#define MODE 3", "#define GBUFFER"]
     assert "#define A 1.0" in lines and "#define B 2.0" in lines
     assert not any("#include" in ln for ln in lines)
     assert src.files == ["top.glsl", "a.glsl", "b.glsl"]
@@ -75,20 +82,24 @@ def test_missing_version_and_missing_file():
 def test_package_shaders_resolve():
     for name in ("mesh.vert.glsl", "mesh.frag.glsl", "background.frag.glsl", "post.frag.glsl",
                  "fullscreen.vert.glsl", "overlay.vert.glsl", "overlay.frag.glsl"):
-        text = shaders.resolve(name, {"MODE": 0}).text
+        text = shaders.resolve(name, {"MODE": "MODE_VM"}).text
         assert text.startswith("#version 330 core\n")
         assert text.count("#version") == 1
 
 
-@pytest.fixture(autouse=True)
-def _gl_errors(request):
-    if "ctx" not in request.fixturenames:
-        yield
-        return
-    c = request.getfixturevalue("ctx")
-    assert c.error == "GL_NO_ERROR"
-    yield
-    assert c.error == "GL_NO_ERROR"
+def test_the_glsl_names_modes_and_tone_maps_and_python_numbers_them():
+    """Every mode and tone map has its GLSL name in the injected table, and no shader file
+    gives a MODE_* or TONEMAP_* name a number of its own."""
+    assert {numpy_shading.glsl_name("MODE", m) for m in numpy_shading.MODE_INDEX} | {
+        numpy_shading.glsl_name("TONEMAP", t) for t in display.TONEMAPS} == set(numpy_shading.GLSL_CONSTANTS)
+    assert sorted(numpy_shading.TONEMAP_INDEX.values()) == list(range(len(display.TONEMAPS)))
+    assert sorted(numpy_shading.MODE_INDEX.values()) == list(range(len(numpy_shading.MODE_INDEX)))
+    folder = Path(shaders.__file__).resolve().parents[1] / "shaders"
+    numbered = re.compile(r"^\s*#\s*define\s+(MODE|TONEMAP)_\w+", re.M)
+    for path in sorted(folder.glob("*.glsl")):
+        assert not numbered.search(path.read_text()), f"{path.name} numbers a mode or tone map itself"
+    used = {name for path in folder.glob("*.glsl") for name in re.findall(r"\b(?:MODE|TONEMAP)_\w+", path.read_text())}
+    assert used <= set(numpy_shading.GLSL_CONSTANTS), used - set(numpy_shading.GLSL_CONSTANTS)
 
 
 @pytest.mark.gl
@@ -102,22 +113,61 @@ def test_compile_error_names_file_and_line(ctx):
 
 
 @pytest.mark.gl
-@pytest.mark.parametrize("mode", range(8))
+@pytest.mark.parametrize("mode", numpy_shading.MODE_INDEX)
 def test_every_mesh_variant_compiles(ctx, mode):
-    for defines in ({"MODE": mode}, {"MODE": mode, "GBUFFER": None}):
-        shaders.program(ctx, "mesh.vert.glsl", "mesh.frag.glsl", defines).release()
+    for defines in ({"MODE": numpy_shading.glsl_name("MODE", mode)},
+                    {"MODE": numpy_shading.glsl_name("MODE", mode), "GBUFFER": None}):
+        shaders.program(ctx, "mesh.vert.glsl", "mesh.frag.glsl", defines)
+
+
+@pytest.mark.gl
+def test_programs_are_compiled_once_per_context_sources_and_defines(ctx):
+    post = shaders.program(ctx, "fullscreen.vert.glsl", "post.frag.glsl")
+    assert shaders.program(ctx, "fullscreen.vert.glsl", "post.frag.glsl") is post
+    vm = shaders.program(ctx, "mesh.vert.glsl", "mesh.frag.glsl", {"MODE": "MODE_VM"})
+    assert shaders.program(ctx, "mesh.vert.glsl", "mesh.frag.glsl", {"MODE": "MODE_VM"}) is vm
+    ao = shaders.program(ctx, "mesh.vert.glsl", "mesh.frag.glsl", {"MODE": "MODE_AO"})
+    assert ao is not vm and ao.glo != vm.glo
+    gbuffer = shaders.program(ctx, "mesh.vert.glsl", "mesh.frag.glsl", {"MODE": "MODE_VM", "GBUFFER": None})
+    assert gbuffer is not vm
+    assert shaders.program(ctx, "fullscreen.vert.glsl", "background.frag.glsl") is not post
+
+
+MODE_FEEDBACK = """#version 330 core
+flat out int out_mode;
+void main() {
+    out_mode = MODE;
+}
+"""
+
+
+@pytest.mark.gl
+def test_mode_define_carries_the_number_of_the_python_table(ctx):
+    files = {"mode.vert.glsl": MODE_FEEDBACK}
+    read = lambda n: files[n] if n in files else shaders.read_shader_file(n)
+    for mode, number in numpy_shading.MODE_INDEX.items():
+        prog = shaders.program(ctx, "mode.vert.glsl", None, {"MODE": numpy_shading.glsl_name("MODE", mode)},
+                               varyings=("out_mode",), reader=read)
+        out = ctx.buffer(reserve=4)
+        vao = ctx.vertex_array(prog, [])
+        vao.transform(out, vertices=1)
+        assert np.frombuffer(out.read(), dtype=np.int32)[0] == number, mode
+        vao.release()
+        out.release()
 
 
 FEEDBACK = """#version 330 core
 #include "common.glsl"
 #include "tonemap.glsl"
 uniform float alpha;
+uniform int tonemap_op;
 in vec3 in_dir;
 out vec2 out_uv;
 out vec3 out_rotated;
 out vec3 out_aces;
 out vec3 out_reinhard;
 out vec3 out_srgb;
+out vec3 out_op;
 void main() {
     out_uv = equirect_uv(in_dir);
     out_rotated = env_dir(in_dir, alpha);
@@ -125,29 +175,30 @@ void main() {
     out_aces = tonemap(x, TONEMAP_ACES);
     out_reinhard = tonemap(x, TONEMAP_REINHARD);
     out_srgb = linear_to_srgb(abs(in_dir));
+    out_op = tonemap(x, tonemap_op);
 }
 """
+VARYINGS = ("out_uv", "out_rotated", "out_aces", "out_reinhard", "out_srgb", "out_op")
+FLOATS = 17
 
 
 @pytest.mark.gl
 def test_glsl_equirect_rotation_and_tonemaps_match_numpy(ctx):
-    from baker.images import linear_to_srgb
-
     rng = np.random.default_rng(3)
     d = rng.normal(size=(2000, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     d = d[np.abs(d[:, 0]) + np.abs(d[:, 2]) > 1e-3]  # away from the poles, where u is arbitrary
     files = dict(FILES, **{"feedback.vert.glsl": FEEDBACK})
-    prog = shaders.program(ctx, "feedback.vert.glsl", None, varyings=(
-        "out_uv", "out_rotated", "out_aces", "out_reinhard", "out_srgb"),
-        reader=lambda n: files[n] if n in files else shaders.read_shader_file(n))
+    prog = shaders.program(ctx, "feedback.vert.glsl", None, varyings=VARYINGS,
+                           reader=lambda n: files[n] if n in files else shaders.read_shader_file(n))
     alpha = 1.234
     prog["alpha"] = alpha
+    prog["tonemap_op"] = numpy_shading.TONEMAP_INDEX["aces"]
     vbo = ctx.buffer(d.astype("f4").tobytes())
-    out = ctx.buffer(reserve=len(d) * 14 * 4)
+    out = ctx.buffer(reserve=len(d) * FLOATS * 4)
     vao = ctx.vertex_array(prog, [(vbo, "3f", "in_dir")])
     vao.transform(out, vertices=len(d))
-    got = np.frombuffer(out.read(), dtype=np.float32).reshape(len(d), 14).astype(np.float64)
+    got = np.frombuffer(out.read(), dtype=np.float32).reshape(len(d), FLOATS).astype(np.float64)
     u, v = equirect.uv_from_direction(d)
     du = np.abs(got[:, 0] - u)
     # GPU atan/acos are approximations (llvmpipe: ~5e-5): 1e-4 is 1/150 texel at 64 rows
@@ -155,24 +206,45 @@ def test_glsl_equirect_rotation_and_tonemaps_match_numpy(ctx):
     np.testing.assert_allclose(got[:, 1], v, atol=1e-4)
     np.testing.assert_allclose(got[:, 2:5], equirect.environment_lookup_direction(d, alpha), atol=2e-6)
     x = np.abs(d) * 4.0
-    np.testing.assert_allclose(got[:, 5:8], numpy_shading.tonemap(x, "aces"), atol=2e-6)
-    np.testing.assert_allclose(got[:, 8:11], numpy_shading.tonemap(x, "reinhard"), atol=2e-6)
-    np.testing.assert_allclose(got[:, 11:14], linear_to_srgb(np.abs(d)), atol=2e-6)
-    for obj in (vao, out, vbo, prog):
+    np.testing.assert_allclose(got[:, 5:8], display.tonemap(x, "aces"), atol=2e-6)
+    np.testing.assert_allclose(got[:, 8:11], display.tonemap(x, "reinhard"), atol=2e-6)
+    np.testing.assert_allclose(got[:, 11:14], display.linear_to_srgb(np.abs(d)), atol=2e-6)
+    for obj in (vao, out, vbo):
+        obj.release()
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("name", display.TONEMAPS)
+def test_tonemap_number_from_the_python_table_selects_that_tone_map(ctx, name):
+    """The renderer sets post.frag.glsl's `tonemap_op` from TONEMAP_INDEX: each number makes
+    the GLSL apply the tone map of that name (x up to 40, beyond every curve's knee)."""
+    x = np.abs(np.random.default_rng(5).normal(size=(500, 3))) * 10.0
+    files = {"feedback.vert.glsl": FEEDBACK}
+    prog = shaders.program(ctx, "feedback.vert.glsl", None, varyings=VARYINGS,
+                           reader=lambda n: files[n] if n in files else shaders.read_shader_file(n))
+    prog["alpha"] = 0.0
+    prog["tonemap_op"] = numpy_shading.TONEMAP_INDEX[name]
+    vbo, out = ctx.buffer((x / 4.0).astype("f4").tobytes()), ctx.buffer(reserve=len(x) * FLOATS * 4)
+    vao = ctx.vertex_array(prog, [(vbo, "3f", "in_dir")])
+    vao.transform(out, vertices=len(x))
+    got = np.frombuffer(out.read(), dtype=np.float32).reshape(len(x), FLOATS)[:, 14:17]
+    np.testing.assert_allclose(got, display.tonemap(x, name), atol=2e-6)
+    others = [t for t in display.TONEMAPS if t != name]
+    assert all(np.abs(got - display.tonemap(x, t)).max() > 0.05 for t in others)
+    for obj in (vao, out, vbo):
         obj.release()
 
 
 @pytest.mark.gl
 def test_glsl_uv_at_the_poles_is_finite(ctx):
     files = {"feedback.vert.glsl": FEEDBACK}
-    prog = shaders.program(ctx, "feedback.vert.glsl", None, varyings=(
-        "out_uv", "out_rotated", "out_aces", "out_reinhard", "out_srgb"),
-        reader=lambda n: files[n] if n in files else shaders.read_shader_file(n))
+    prog = shaders.program(ctx, "feedback.vert.glsl", None, varyings=VARYINGS,
+                           reader=lambda n: files[n] if n in files else shaders.read_shader_file(n))
     prog["alpha"] = 0.0
     d = np.array([[0, 1, 0], [0, -1, 0]], "f4")
-    vbo, out = ctx.buffer(d.tobytes()), ctx.buffer(reserve=2 * 14 * 4)
+    vbo, out = ctx.buffer(d.tobytes()), ctx.buffer(reserve=2 * FLOATS * 4)
     vao = ctx.vertex_array(prog, [(vbo, "3f", "in_dir")])
     vao.transform(out, vertices=2)
-    got = np.frombuffer(out.read(), dtype=np.float32).reshape(2, 14)
+    got = np.frombuffer(out.read(), dtype=np.float32).reshape(2, FLOATS)
     assert np.isfinite(got).all()
     np.testing.assert_allclose(got[:, 1], [0.0, 1.0], atol=1e-6)

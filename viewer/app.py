@@ -19,7 +19,7 @@ from .numpy_shading import MODES
 
 KEY_MODES = {str(i + 1): m for i, m in enumerate(MODES)}
 HELP = [
-    "1-7  mode: " + "  ".join(f"{k} {m}" for k, m in KEY_MODES.items()),
+    f"1-{len(MODES)}  mode: " + "  ".join(f"{k} {m}" for k, m in KEY_MODES.items()),
     "drag orbit   right/shift-drag turn environment   scroll zoom",
     "A auto-rotate   E / Shift-E exposure +/-   T tone map   B background",
     "M mipmaps   S or F12 screenshot   R reset camera   H help   Esc/Q quit",
@@ -77,7 +77,7 @@ class App:
         self._last = time.perf_counter()
         self._fps, self._frames, self._fps_clock = 0.0, 0, self._last
         self.frames_drawn = 0
-        if getattr(request, "auto_exposure", False):
+        if request.auto_exposure:
             from .headless import auto_exposure
 
             self.settings = self.settings.but(exposure=auto_exposure(self, self.camera, self.settings))

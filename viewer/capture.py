@@ -102,11 +102,10 @@ def _ffmpeg() -> str | None:
     if exe:
         return exe
     try:
-        import imageio_ffmpeg
-
-        return imageio_ffmpeg.get_ffmpeg_exe()
-    except Exception:
+        import imageio_ffmpeg  # optional: a bundled ffmpeg
+    except ImportError:
         return None
+    return imageio_ffmpeg.get_ffmpeg_exe()
 
 
 def _write_mp4(path: Path, images, fps: float) -> None:

@@ -50,8 +50,8 @@ def limits(ctx) -> dict:
         "max_texture_size": int(info.get("GL_MAX_TEXTURE_SIZE", 4096)),
         "max_renderbuffer_size": int(info.get("GL_MAX_RENDERBUFFER_SIZE", 4096)),
         "max_viewport": tuple(int(v) for v in viewport),
-        "max_samples": int(getattr(ctx, "max_samples", 0) or 0),
-        "max_anisotropy": float(getattr(ctx, "max_anisotropy", 1.0) or 1.0),
+        "max_samples": int(ctx.max_samples),
+        "max_anisotropy": float(ctx.max_anisotropy or 1.0),   # 0 without the extension
     }
 
 

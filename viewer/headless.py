@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from baker.display import exposure_for_key, luminance, luminance_statistic
 from baker.errors import UserError
 
 from . import context as glcontext
@@ -64,16 +65,14 @@ class HeadlessViewer:
 
 def auto_exposure(viewer, camera: Camera, settings: ViewSettings,
                   angles=(0.0, 90.0, 180.0, 270.0), key: float = 0.3) -> float:
-    """An exposure (EV) that maps the median radiance on the mesh to `key` before the tone map,
+    """An exposure (EV) that maps the median luminance on the mesh to `key` before the tone map,
     at the brightest of a few environment rotations (so a turntable never blows out); 0 when
-    nothing is lit.  viewer: anything with `linear(camera, settings)` (HeadlessViewer, App)."""
-    from baker.envmap import luminance
-
+    nothing is lit (baker.display's key rule).  viewer: anything with `linear(camera,
+    settings)` (HeadlessViewer, App)."""
     medians = []
     for angle in angles:
         frame = viewer.linear(camera, settings.but(env_rotation=settings.env_rotation + angle))
         on = frame[..., 3] > 0.5
         if on.any():
-            medians.append(float(np.median(luminance(frame[on, :3]))))
-    top = max(medians, default=0.0)
-    return float(np.log2(key / top)) if top > 0 else 0.0
+            medians.append(luminance_statistic(luminance(frame[..., :3]), "median", on))
+    return exposure_for_key(max(medians, default=0.0), key)

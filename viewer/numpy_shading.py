@@ -1,7 +1,11 @@
-"""The viewer's shading and display maths in numpy: the reference its GLSL is tested against.
+"""The viewer's shading maths in numpy, the reference its GLSL is tested against, and the one
+table of the numbers the GLSL selects by.
 
 Everything follows DESIGN.md ("Shading models", "Colour") and baker/equirect.py; the GLSL
-twins live in shaders/mesh.frag.glsl, shaders/tonemap.glsl and shaders/post.frag.glsl.
+twins live in shaders/mesh.frag.glsl (`shade`) and shaders/tonemap.glsl (baker.display's
+`tonemap`, `linear_to_srgb`).  The shaders name modes and tone maps only (MODE_VM,
+TONEMAP_ACES, ...): `GLSL_CONSTANTS` gives those names their numbers, from MODE_INDEX and
+TONEMAP_INDEX, and viewer.shaders injects them into every shader as #defines.
 """
 
 from __future__ import annotations
@@ -9,11 +13,24 @@ from __future__ import annotations
 import numpy as np
 
 from baker import equirect
+from baker.display import TONEMAPS
 
+# Viewer modes.  "shaded" shows the texture-space map of the baker's `vm` model that
+# `vismap shade` stored in the bundle (viewer.scene.SHADED_MODELS), "reference" the stored
+# ray-traced one; "flat" (a fixed directional light, no maps) is for the figures only.
 MODES = ("vm", "ao", "no-occlusion", "reference", "shaded", "visibility", "bent")
-MODE_INDEX = {name: i for i, name in enumerate(MODES)} | {"flat": 7}
+MODE_INDEX = {name: i for i, name in enumerate(MODES)} | {"flat": len(MODES)}
 COLOUR_MODES = ("visibility", "bent")       # shown as values, not as radiance
-TONEMAPS = {"none": 0, "aces": 1, "reinhard": 2}
+TONEMAP_INDEX = {name: i for i, name in enumerate(TONEMAPS)}
+
+
+def glsl_name(prefix: str, name: str) -> str:
+    """The GLSL name of a mode or tone map: glsl_name("MODE", "no-occlusion") = "MODE_NO_OCCLUSION"."""
+    return f"{prefix}_{name.upper().replace('-', '_')}"
+
+
+GLSL_CONSTANTS = ({glsl_name("MODE", m): i for m, i in MODE_INDEX.items()}
+                  | {glsl_name("TONEMAP", t): i for t, i in TONEMAP_INDEX.items()})
 
 
 def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarray,
@@ -44,40 +61,13 @@ def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarra
     raise ValueError(f"unknown mode {mode!r}")
 
 
-def tonemap(x: np.ndarray, name: str) -> np.ndarray:
-    """Tone map linear values (after exposure) into [0, 1]: 'aces' (Narkowicz fit), 'reinhard', 'none'."""
-    x = np.maximum(np.asarray(x, dtype=np.float64), 0.0)
-    if name == "aces":
-        return np.clip(x * (2.51 * x + 0.03) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0)
-    if name == "reinhard":
-        return x / (1.0 + x)
-    if name == "none":
-        return np.clip(x, 0.0, 1.0)
-    raise ValueError(f"unknown tone map {name!r}")
-
-
-def display(radiance: np.ndarray, exposure: float, tonemap_name: str) -> np.ndarray:
-    """Display values in [0, 1] (sRGB-encoded) of linear radiance: ×2^EV, tone map, sRGB."""
-    from baker.images import linear_to_srgb
-
-    return linear_to_srgb(tonemap(np.asarray(radiance) * 2.0 ** exposure, tonemap_name))
-
-
 def bilinear_texture(image_top_first: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """GL_LINEAR + CLAMP_TO_EDGE lookup of a map stored row 0 = top (v = 1) at GL uv (..., 2).
 
     The viewer uploads such maps flipped, so GL's t = v addresses row (1 − v)·R from the top.
     """
+    from baker.bilinear import bilinear
+
     img = np.asarray(image_top_first, dtype=np.float64)[::-1]
     h, w = img.shape[:2]
-    x = np.clip(uv[..., 0] * w - 0.5, 0.0, w - 1.0)
-    y = np.clip(uv[..., 1] * h - 0.5, 0.0, h - 1.0)
-    x0 = np.minimum(np.floor(x).astype(np.int64), w - 1)
-    y0 = np.minimum(np.floor(y).astype(np.int64), h - 1)
-    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
-    fx, fy = x - x0, y - y0
-    if img.ndim == 3:
-        fx, fy = fx[..., None], fy[..., None]
-    top = img[y0, x0] * (1 - fx) + img[y0, x1] * fx
-    bottom = img[y1, x0] * (1 - fx) + img[y1, x1] * fx
-    return top * (1 - fy) + bottom * fy
+    return bilinear(img, uv[..., 0] * w - 0.5, uv[..., 1] * h - 0.5)

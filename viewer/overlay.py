@@ -73,6 +73,7 @@ class Overlay:
         ctx.disable(ctx.BLEND)
 
     def release(self) -> None:
-        for obj in (self.vao, self.program, self.texture):
-            if obj is not None:
-                obj.release()
+        """Release the vertex array and texture (the program is viewer.shaders' to keep)."""
+        self.vao.release()
+        if self.texture is not None:
+            self.texture.release()

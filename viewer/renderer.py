@@ -22,12 +22,12 @@ from baker.shading_models import DEFAULT_ALBEDO
 from . import numpy_shading, shaders
 from .camera import Camera, gl_bytes
 
-TONEMAPS = numpy_shading.TONEMAPS
-
 
 @dataclass(frozen=True)
 class ViewSettings:
-    """What a frame shows. env_rotation in degrees; exposure in EV (radiance × 2^EV)."""
+    """What a frame shows. mode: one of viewer.numpy_shading.MODE_INDEX ("shaded": the stored
+    baker `vm` map); env_rotation in degrees; exposure in EV (radiance × 2^EV); tonemap: one
+    of baker.display.TONEMAPS."""
 
     mode: str = "vm"
     env_rotation: float = 0.0
@@ -49,7 +49,8 @@ class SceneData:
     vertices, normals: (n, 3) float32 object space; uv: (n, 2) float32 GL v-up; faces: (m, 3)
     uint32; vm: (R, R, 4) float32 V, B.xyz with row 0 at the top; environment: (H, 2H, 3)
     float32 radiance, row 0 at +Y; irradiance: (h, 2h, 3) float32 E(n), same layout;
-    shaded: {mode: (R, R, 3) float32 radiance, row 0 at the top} for 'reference'/'shaded'.
+    shaded: {mode: (R, R, 3) float32 radiance, row 0 at the top} for the modes that show a
+    stored texture-space map: 'reference' (ray traced) and 'shaded' (the baker's vm model).
     """
 
     vertices: np.ndarray
@@ -83,6 +84,7 @@ class FrameTarget:
             self._ms_depth = ctx.depth_renderbuffer((w, h), samples=samples)
             self.scene = ctx.framebuffer(color_attachments=[self._ms_color], depth_attachment=self._ms_depth)
         else:
+            self._ms_color = self._ms_depth = None
             self.scene = self.resolved
         self.display_texture = ctx.texture((w, h), 4)
         self.display = ctx.framebuffer(color_attachments=[self.display_texture])
@@ -121,7 +123,7 @@ class FrameTarget:
         if ctx.fbo in (self.scene, self.resolved, self.display):
             ctx.detect_framebuffer(0).use()  # never leave a deleted framebuffer bound
         objects = [self.scene, self.resolved, self.display, self.color, self.depth, self.display_texture,
-                   *self.extra, getattr(self, "_ms_color", None), getattr(self, "_ms_depth", None)]
+                   *self.extra, self._ms_color, self._ms_depth]
         unique = {id(obj): obj for obj in objects if obj is not None}  # scene is resolved without MSAA
         for obj in unique.values():
             obj.release()
@@ -139,7 +141,7 @@ class Renderer:
         self.irradiance_texture = self._equirect_texture(scene.irradiance)
         self.environment_texture = self._equirect_texture(scene.environment)
         self.shaded_textures = {m: self._map_texture(a, 3) for m, a in scene.shaded.items()}
-        self._mesh_programs: dict = {}
+        self._mesh_programs: dict = {}   # mode -> (program, vertex array); programs are shared
         self._background = shaders.program(ctx, "fullscreen.vert.glsl", "background.frag.glsl")
         self._post = shaders.program(ctx, "fullscreen.vert.glsl", "post.frag.glsl")
         self._background_vao = ctx.vertex_array(self._background, [])
@@ -159,7 +161,7 @@ class Renderer:
         img = np.asarray(image, dtype=np.float32)[:, :, :3]
         limit = int(self.ctx.info.get("GL_MAX_TEXTURE_SIZE", 4096))
         if img.shape[1] > limit:  # solid-angle area average down to what the GL takes
-            from baker.irradiance import area_downsample
+            from baker.equirect import area_downsample
 
             img = area_downsample(img, limit // 2).astype(np.float32)
         img = np.ascontiguousarray(img)
@@ -178,9 +180,11 @@ class Renderer:
         self._mipmaps = None  # filtering of the new texture is set on the next draw
 
     def mesh_program(self, mode: str):
-        """The compiled program and vertex array of one mode (compiled on first use)."""
+        """The program (viewer.shaders' cache) and this scene's vertex array of one mode."""
         if mode not in self._mesh_programs:
-            defines = {"MODE": numpy_shading.MODE_INDEX[mode]}
+            if mode not in numpy_shading.MODE_INDEX:
+                raise KeyError(f"unknown mode {mode!r}")
+            defines = {"MODE": numpy_shading.glsl_name("MODE", mode)}
             if self.gbuffer:
                 defines["GBUFFER"] = None
             prog = shaders.program(self.ctx, "mesh.vert.glsl", "mesh.frag.glsl", defines)
@@ -258,15 +262,15 @@ class Renderer:
         prog = self._post
         prog["radiance"] = 0
         prog["exposure_scale"] = 2.0 ** settings.exposure
-        prog["tonemap_op"] = TONEMAPS[settings.tonemap]
+        prog["tonemap_op"] = numpy_shading.TONEMAP_INDEX[settings.tonemap]
         prog["raw_mesh"] = settings.mode in numpy_shading.COLOUR_MODES
         self._post_vao.render(vertices=3)
 
     def release(self) -> None:
-        for prog, vao in self._mesh_programs.values():
+        """Release this scene's buffers, textures and vertex arrays (the programs are shared:
+        viewer.shaders keeps them for the context)."""
+        for _, vao in self._mesh_programs.values():
             vao.release()
-            prog.release()
-        for obj in (self._background_vao, self._post_vao, self._background, self._post, self._vbo,
-                    self._ibo, self.vm_texture, self.irradiance_texture, self.environment_texture,
-                    *self.shaded_textures.values()):
+        for obj in (self._background_vao, self._post_vao, self._vbo, self._ibo, self.vm_texture,
+                    self.irradiance_texture, self.environment_texture, *self.shaded_textures.values()):
             obj.release()

@@ -49,13 +49,7 @@ def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = 
     from baker.bundle import read_bundle
 
     bundle = read_bundle(bundle_path)
-    try:
-        mesh = bundle.mesh()
-    except UserError:
-        raise
-    except Exception as exc:  # trimesh raises many types for a corrupt glb
-        raise UserError(f"{bundle.path / 'mesh.glb'}: unreadable mesh ({exc})") from None
-    vertices, normals, uv, faces = mesh_arrays(mesh)
+    vertices, normals, uv, faces = mesh_arrays(bundle.mesh())  # UserError for a corrupt mesh.glb
     vm = np.dstack([bundle.visibility, bundle.bent]).astype(np.float32)
     if env_path is None:
         if irradiance_path is not None:
@@ -86,12 +80,7 @@ def check_irradiance_matches(irradiance_path, env_path, env_sha256: str) -> None
     twice).  A foreign EXR without our header is accepted as it is."""
     from baker.irradiance import irradiance_attributes
 
-    try:
-        attrs = irradiance_attributes(irradiance_path)
-    except UserError:
-        raise
-    except Exception as exc:
-        raise UserError(f"{irradiance_path}: unreadable irradiance map ({exc})") from None
+    attrs = irradiance_attributes(irradiance_path)  # UserError for a missing or unreadable file
     stored_sha = attrs.get("environment_sha256")
     if stored_sha is not None and str(stored_sha) != env_sha256:
         raise UserError(f"{irradiance_path}: filtered from another environment than {env_path} "
@@ -109,7 +98,9 @@ def check_irradiance_matches(irradiance_path, env_path, env_sha256: str) -> None
                             "filtered at rotation 0")
 
 
-# Viewer modes that show a stored texture-space map, and the baker model each one shows.
+# Viewer modes that show a texture-space map stored by `vismap shade`, and the baker model
+# whose map each one shows: "shaded" (the command line's name) is the baker's `vm` model,
+# (ρ/π)·V·E(B) evaluated per texel, which the live `vm` mode evaluates per fragment.
 SHADED_MODELS = {"reference": "reference", "shaded": "vm"}
 
 

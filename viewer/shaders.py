@@ -1,13 +1,16 @@
 """GLSL sources from the `shaders` package: #include resolution, #defines, #line, clear errors.
 
 `resolve(name, defines)` returns one GLSL string with `#version` kept on line 1, the defines
-injected after it, every `#include "file.glsl"` replaced by that file's text framed by `#line`
-directives (so driver messages point at the line of the file that holds it), and include
-cycles refused.  `program(ctx, vertex, fragment, defines)` compiles a moderngl program; on a
-compile or link error it raises `ShaderError`; where the error has a place (a compile error,
-a bad #include or #version) it is a `ShaderSourceError`, also a UserError, whose first line
-is "shaders/FILE:LINE: ..." followed by the driver log and the numbered source around that
-line, which the command line prints as it is (no traceback).
+injected after it (first the table of mode and tone-map numbers, viewer.numpy_shading's
+GLSL_CONSTANTS, so that the GLSL names them and Python alone numbers them; then the caller's),
+every `#include "file.glsl"` replaced by that file's text framed by `#line` directives (so
+driver messages point at the line of the file that holds it), and include cycles refused.
+`program(ctx, vertex, fragment, defines)` compiles a moderngl program, once per context and
+resolved source (later requests return the same Program object: callers never release it;
+it goes with its context); on a compile or link error it raises `ShaderError`; where the
+error has a place (a compile error, a bad #include or #version) it is a `ShaderSourceError`,
+also a UserError, whose first line is "shaders/FILE:LINE: ..." followed by the driver log and
+the numbered source around that line, which the command line prints as it is (no traceback).
 
 GLSL 3.30's `#line N S` takes an integer source-string number S (0 for the top file, then 1,
 2, ... in order of first inclusion).  Mesa prints 0 for S whatever it was, so the file cannot
@@ -21,9 +24,12 @@ from __future__ import annotations
 import functools
 import importlib.resources
 import re
+import weakref
 from dataclasses import dataclass
 
 from baker.errors import UserError
+
+from .numpy_shading import GLSL_CONSTANTS
 
 _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*$')
 _VERSION = re.compile(r"^\s*#\s*version\b")
@@ -58,7 +64,7 @@ def read_shader_file(name: str) -> str:
     """The text of shaders/<name>, read through importlib.resources (package data)."""
     try:
         return importlib.resources.files("shaders").joinpath(name).read_text(encoding="utf-8")
-    except (FileNotFoundError, IsADirectoryError, OSError):
+    except OSError:  # missing, a folder, unreadable
         raise ShaderError(f"shader file not found: shaders/{name}") from None
 
 
@@ -87,8 +93,9 @@ class ResolvedSource:
 def resolve(name: str, defines: dict | None = None, reader=None) -> ResolvedSource:
     """Resolve shaders/`name` into one GLSL string; see the module docstring.
 
-    defines: {NAME: value}, injected as `#define NAME value` after `#version` (value None or
-    True gives a bare `#define NAME`).  reader: function name -> text (default: the package).
+    defines: {NAME: value}, injected as `#define NAME value` after `#version` and after
+    GLSL_CONSTANTS (value None or True gives a bare `#define NAME`).  reader: function
+    name -> text (default: the package).
     """
     reader = reader or read_shader_file
     files: list[str] = []
@@ -122,7 +129,7 @@ def resolve(name: str, defines: dict | None = None, reader=None) -> ResolvedSour
             if not lines or not _VERSION.match(lines[0]):
                 raise shader_error(f"shaders/{fname}:1: the first line must be #version")
             emit(lines[0], (fname, 1))
-            for key, value in (defines or {}).items():
+            for key, value in (GLSL_CONSTANTS | (defines or {})).items():
                 emit(f"#define {key}" + ("" if value is None or value is True else f" {value}"))
             emit(f"#line 2 {idx}", is_line_directive=True)
             start = 1
@@ -155,21 +162,35 @@ def numbered(text: str, around: int | None = None, context: int = 4) -> str:
     return "\n".join(f"{mark(i)}{i + 1:4d}| {lines[i]}" for i in range(lo, hi))
 
 
+# context -> {(vertex text, fragment text, varyings): Program}; an entry goes with its context
+_PROGRAMS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
 def program(ctx, vertex: str, fragment: str | None, defines: dict | None = None,
             varyings=(), reader=None):
-    """A moderngl Program from shader files of the package; raises ShaderError on failure."""
+    """The moderngl Program of shader files of the package, compiled on the first request for
+    these resolved sources in this context and shared after that (never release it); raises
+    ShaderError on failure."""
+    import moderngl
+
     reader = reader or read_shader_file
     vs = resolve(vertex, defines, reader)
     fs = resolve(fragment, defines, reader) if fragment else None
-    try:
-        return ctx.program(vertex_shader=vs.text, fragment_shader=fs.text if fs else None,
-                           varyings=tuple(varyings))
-    except Exception as exc:  # moderngl raises moderngl.Error carrying the driver log
-        raise _explain(ctx, vs, fs, str(exc), reader, varyings) from None
+    key = (vs.text, fs.text if fs else None, tuple(varyings))
+    cache = _PROGRAMS.setdefault(ctx, {})
+    if key not in cache:
+        try:
+            cache[key] = ctx.program(vertex_shader=vs.text, fragment_shader=fs.text if fs else None,
+                                     varyings=tuple(varyings))
+        except moderngl.Error as exc:  # carries the driver log
+            raise _explain(ctx, vs, fs, str(exc), reader, varyings) from None
+    return cache[key]
 
 
 def _explain(ctx, vs, fs, message: str, reader, varyings) -> ShaderError:
     """Turn a driver log into a ShaderError naming file and line, with numbered source."""
+    import moderngl
+
     stage = fs if (fs is not None and "fragment_shader" in message) else vs
     log = message
     try:  # recompile the failing stage without #line to learn the resolved line
@@ -178,7 +199,7 @@ def _explain(ctx, vs, fs, message: str, reader, varyings) -> ShaderError:
                         varyings=tuple(varyings))
         else:
             ctx.program(vertex_shader=vs.text, fragment_shader=fs.plain, varyings=tuple(varyings))
-    except Exception as again:
+    except moderngl.Error as again:
         log = str(again)
     body = log.split("===============", 1)[-1]
     match = _ERROR_LOCATION.search(body)

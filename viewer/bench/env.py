@@ -72,7 +72,8 @@ def run(quick: bool = False) -> list[dict]:
     from baker import reference, shading
     from baker.shading_models import DEFAULT_SAMPLES
     from baker.texels import texel_geometry
-    from baker.irradiance import irradiance_map, sh9_project
+    from baker.irradiance import irradiance_map
+    from baker.sh9 import sh9_project
 
     repeats = 1 if quick else 3
     L, env_name = _environment(quick)

@@ -12,6 +12,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from baker.errors import UserError
+from scenes.library import DEFAULT_ENVIRONMENT, ENVIRONMENT_NAMES
 
 from ..renderer import ViewSettings
 from .view import ViewRequest, camera_for, parse_size
@@ -32,7 +33,7 @@ def register(subparsers) -> None:
     d.add_argument("--size", default="640x480", help="frame size WxH of the headless results")
     d.add_argument("--frames", type=int, default=36, help="turntable frames (1 to 3600)")
     d.add_argument("--environment", default=None,
-                   help="named environment (overcast, clear-sky, interior); default: the library's")
+                   help=f"named environment ({', '.join(ENVIRONMENT_NAMES)}); default: {DEFAULT_ENVIRONMENT}")
     d.add_argument("--quiet", action="store_true", help="no progress")
     d.set_defaults(func=run_demo)
 

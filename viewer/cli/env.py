@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from baker.errors import UserError
+from baker.irradiance import DEFAULT_SIZE
 from baker.shading_models import DEFAULT_ALBEDO
 from baker.progress import Progress, info
 
@@ -47,7 +48,7 @@ def register(subparsers) -> None:
                     "how far SH9 and the exact map are from full-resolution quadrature.")
     p.add_argument("env", help="environment (.hdr/.exr; equirect 2:1, or an angular probe)")
     p.add_argument("-o", "--output", help="output EXR (default: <env stem>-irradiance.exr here)")
-    p.add_argument("--size", type=_size, default=(128, 64), metavar="WxH", help="output size")
+    p.add_argument("--size", type=_size, default=DEFAULT_SIZE, metavar="WxH", help="output size")
     p.add_argument("--method", choices=("exact", "sh9"), default="exact", help="filtering method")
     p.add_argument("--rotation", type=float, default=0.0, metavar="DEG",
                    help="rotate the environment about +Y by this many degrees first")

@@ -13,10 +13,12 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from baker import shading_models
+from baker.display import TONEMAPS
 from baker.errors import UserError
 
-from ..numpy_shading import MODES, TONEMAPS
+from ..numpy_shading import MODES
 from ..renderer import ViewSettings
+
 
 def register(subparsers) -> None:
     fmt = argparse.ArgumentDefaultsHelpFormatter
@@ -42,7 +44,8 @@ def add_view_arguments(p) -> None:
                    help="write the environment turning a full circle")
     p.add_argument("--frames", type=int, default=36, help="turntable frames (1 to 3600)")
     p.add_argument("--fps", type=float, default=15.0, help="turntable frame rate")
-    p.add_argument("--mode", default="vm", help=f"shading: {', '.join(MODES)}")
+    p.add_argument("--mode", default="vm", help=f"shading: {', '.join(MODES)} (reference and shaded show "
+                                                 "maps stored by `vismap shade`: ray traced, and its vm model)")
     p.add_argument("--size", default="960x720", metavar="WxH", help="frame (or window) size")
     p.add_argument("--eye", metavar="X,Y,Z", help="camera position; omitted: framing the mesh")
     p.add_argument("--target", metavar="X,Y,Z", help="point looked at; omitted: the mesh's centre")

@@ -95,10 +95,10 @@ def run(args) -> int:
     with tempfile.TemporaryDirectory(prefix="vismap-figures-") as tmp:
         work = Work(sizes, Path(tmp), args.threads, log)
         try:
-            from . import extras
+            from . import extras, figure4
             from . import seed as make
 
-            steps = {"1": make.figure1, "2": make.figure2, "3": make.figure3, "4": make.figure4,
+            steps = {"1": make.figure1, "2": make.figure2, "3": make.figure3, "4": figure4.figure4,
                      "5": make.figure5, "6": make.figure6, "animation": extras.animation,
                      "adaptive": extras.adaptive, "mipmaps": extras.mipmaps}
             for k, name in enumerate(only, 1):
@@ -111,7 +111,7 @@ def run(args) -> int:
             if args.real:
                 t0 = time.perf_counter()
                 log("real HDR environments (Figure 4 table)")
-                record = make.real_table(work, out, Path(args.data))
+                record = figure4.real_table(work, out, Path(args.data))
                 if record is not None:
                     record["seconds"] = round(time.perf_counter() - t0, 2)
                     manifest["real"] = record

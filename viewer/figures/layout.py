@@ -1,7 +1,9 @@
-"""Pictures for `vismap figures`: display encodings, labelled grids (PIL), GIFs, colour maps.
+"""Pictures for `vismap figures`: the figures' exposure rule, labelled grids (PIL), GIFs,
+colour maps.
 
 Everything here takes numpy arrays or PIL images and knows nothing of bakes or GL: the
 figure pipeline (viewer.figures) renders and measures, this module lays out and writes.
+Tone maps and the sRGB encoding are baker.display's.
 """
 
 from __future__ import annotations
@@ -12,14 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-from baker.images import atomic_path, linear_to_srgb
+from baker.display import exposure_for_key, luminance, luminance_statistic, to_uint8
+from baker.images import atomic_path
 
 BACKGROUND = (255, 255, 255)
 INK = (20, 20, 20)
 MUTED = (90, 90, 90)
 EMPTY = (40, 40, 40)           # texels without surface in texture-space pictures of radiance
 EMPTY_LIGHT = (214, 226, 240)  # … and in pictures of data (grey maps, heat maps)
-LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 
 _FONTS: dict = {}
@@ -52,31 +54,13 @@ def clean(text: str, f=None) -> str:
     return "".join(_ASCII.get(ch, ch) for ch in text)
 
 
-# --- display encodings ----------------------------------------------------------------------
-
-def aces(x: np.ndarray) -> np.ndarray:
-    """Narkowicz's ACES fit (viewer.model's 'aces' tone map), clipped to [0, 1]."""
-    x = np.maximum(np.asarray(x, dtype=np.float64), 0.0)
-    return np.clip(x * (2.51 * x + 0.03) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0)
-
+# --- exposure and data pictures ---------------------------------------------------------------
 
 def key_exposure(rgb: np.ndarray, mask: np.ndarray | None = None, key: float = 0.25) -> float:
-    """EV that maps the median luminance (over mask) to `key` before the tone map."""
-    lum = np.asarray(rgb, dtype=np.float64)[..., :3] @ LUMA
-    sel = lum[mask] if mask is not None else lum.reshape(-1)
-    sel = sel[sel > 0]
-    return float(np.log2(key / np.median(sel))) if sel.size else 0.0
-
-
-def display(rgb: np.ndarray, exposure: float = 0.0, tonemap: bool = True) -> np.ndarray:
-    """(H, W, 3) uint8 sRGB of linear radiance: ×2^EV, ACES (or a clip), sRGB."""
-    x = np.asarray(rgb, dtype=np.float64)[..., :3] * 2.0 ** exposure
-    x = aces(x) if tonemap else np.clip(x, 0.0, 1.0)
-    return to_uint8(linear_to_srgb(x))
-
-
-def to_uint8(encoded: np.ndarray) -> np.ndarray:
-    return np.round(np.clip(np.asarray(encoded, dtype=np.float64), 0.0, 1.0) * 255.0).astype(np.uint8)
+    """The figures' exposure rule (baker.display's key rule): the EV that maps the median of
+    the positive luminance of linear RGB (over mask) to `key` before the tone map."""
+    lum = luminance(np.asarray(rgb, dtype=np.float64)[..., :3])
+    return exposure_for_key(luminance_statistic(lum, "median", mask, positive_only=True), key)
 
 
 def grey(values: np.ndarray, lo: float = 0.0, hi: float = 1.0) -> np.ndarray:

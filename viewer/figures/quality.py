@@ -7,13 +7,13 @@ ray-traced reference (baker.reference.shade_reference, which reports its own noi
 
     relative RMSE  sqrt(Σ (X − R)² / Σ R²)      bias  (Σ X − Σ R) / Σ R
 
-over texels and colour channels at each rotation (`per_rotation`), then averaged over the
-rotations (`pooled`: the mean of the per-rotation values, so that a dim, back-lit rotation
-counts as much as a bright one).  One rotation of a sunny sky can favour either model (a sun
-in front of the mask hardly casts a shadow on it, one behind it does), so the table averages
-several.  The reference's noise adds in quadrature to every model's RMSE (E[measured²] =
-true² + noise²): the table prints it (the largest over the rotations) so a reader can tell a
-difference from noise.
+(baker.metrics.ErrorSums) over texels and colour channels at each rotation (`per_rotation`),
+then averaged over the rotations (`pooled`: the mean of the per-rotation values, so that a
+dim, back-lit rotation counts as much as a bright one).  One rotation of a sunny sky can
+favour either model (a sun in front of the mask hardly casts a shadow on it, one behind it
+does), so the table averages several.  The reference's noise adds in quadrature to every
+model's RMSE (E[measured²] = true² + noise²): the table prints it (the largest over the
+rotations) so a reader can tell a difference from noise.
 """
 
 from __future__ import annotations
@@ -25,32 +25,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from baker import reference, shading
+from baker.metrics import ErrorSums
 from baker.shading_models import DEFAULT_ALBEDO
 from baker.texels import texel_geometry
 
 MODELS = ("no-occlusion", "vm-uniform", "vm-cosine")
 MODEL_LABELS = {"no-occlusion": "no occlusion", "vm-uniform": "uniform VM (seed)",
                 "vm-cosine": "cosine-weighted VM", "reference": "reference"}
-
-
-@dataclass
-class Sums:
-    """Running sums for pooled relative RMSE and bias."""
-
-    sq_err: float = 0.0
-    sq_ref: float = 0.0
-    sum_x: float = 0.0
-    sum_ref: float = 0.0
-
-    def add(self, x: np.ndarray, r: np.ndarray) -> None:
-        self.sq_err += float(((x - r) ** 2).sum())
-        self.sq_ref += float((r ** 2).sum())
-        self.sum_x += float(x.sum())
-        self.sum_ref += float(r.sum())
-
-    def result(self) -> dict:
-        return {"rel_rmse": math.sqrt(self.sq_err / self.sq_ref) if self.sq_ref > 0 else float("nan"),
-                "bias": (self.sum_x - self.sum_ref) / self.sum_ref if self.sum_ref > 0 else float("nan")}
 
 
 @dataclass
@@ -99,9 +80,7 @@ def evaluate(name: str, uniform, cosine, radiance: np.ndarray, E: np.ndarray, ro
         entry = {"rotation_deg": float(rot), "reference_noise": ref.noise, "models": {}}
         for model, rgb in candidates.items():
             x = rgb[mask].astype(np.float64)
-            one = Sums()
-            one.add(x, r)
-            entry["models"][model] = one.result()
+            entry["models"][model] = ErrorSums().add(x, r).result()
         noises.append(ref.noise)
         if log is not None:
             log(f"    {name} at {rot:g}°: reference {ref.seconds:.1f} s, noise {100 * ref.noise:.1f} %; rel. RMSE "

@@ -1,27 +1,19 @@
-"""Figures 1–6 and the real-data table of `vismap figures`, one function each:
-(Work, out folder) → record for the manifest.  The animation, adaptive sampling and
-mip-mapping figures are in viewer.figures.extras."""
+"""Figures 1, 2, 3, 5 and 6 of `vismap figures`, one function each: (Work, out folder) →
+record for the manifest.  Figure 4 and its real-data table are in viewer.figures.figure4, the
+animation, adaptive sampling and mip-mapping figures in viewer.figures.extras."""
 
 from __future__ import annotations
 
-import json
-import math
 from pathlib import Path
 
 import numpy as np
 
-from baker.images import atomic_path
+from baker.display import display, luminance_statistic, scale_for_key, to_uint8
 
 from . import layout as lay
 from . import plots
-from . import quality
 from .layout import Cell
 from ..renderer import ViewSettings
-
-ENV_LABELS = {"overcast": "overcast\n(low frequency,\nlow range)",
-              "clear-sky": "clear sky\n(sun 10⁴ × sky)",
-              "interior": "interior\n(small bright\nlights)"}
-
 
 SHORT_LABELS = {"overcast": "overcast (low frequency, low range)", "clear-sky": "clear sky (sun 10⁴ × sky)",
                 "interior": "interior (small bright lights)"}
@@ -56,9 +48,9 @@ def figure1(work, out: Path) -> dict:
     s = work.sizes
     data = work.scene(work.main_bundle, None)
     rad, _, mask, _, camera = _point_lit(work, data, s.figure1)
-    lum = rad[..., 0][mask > 0.5]
-    scale = 0.9 / float(np.percentile(lum, 99.5)) if lum.size else 1.0
-    lit = np.where((mask > 0.0)[..., None], lay.display(rad * scale, tonemap=False), 0).astype(np.uint8)
+    # the 99.5th percentile on the mask to 0.9, no tone map (rad is grey: R is its luminance)
+    scale = scale_for_key(luminance_statistic(rad[..., 0], 99.5, mask > 0.5), 0.9)
+    lit = np.where((mask > 0.0)[..., None], to_uint8(display(rad * scale, 0.0, "none")), 0).astype(np.uint8)
     flat_settings = ViewSettings(mode="flat", albedo=1.0, background=False, tonemap="none")
     viewer = work.viewer(data, (s.figure1, s.figure1))
     try:
@@ -104,7 +96,7 @@ def figure2(work, out: Path) -> dict:
     cov = b.coverage
     side = min(s.vm_resolution, 320)
     small = max(s.vm_resolution // 2, 64) if s.vm_resolution >= 128 else s.vm_resolution
-    colour = lay.to_uint8((0.5 * b.bent + 0.5) * b.visibility[..., None])
+    colour = to_uint8((0.5 * b.bent + 0.5) * b.visibility[..., None])
     top = lay.fit(lay.masked(colour, cov, lay.EMPTY_LIGHT), side, side)
     chans = [("visibility V", b.visibility, 0.0, 1.0), ("bent normal x", b.bent[..., 0], -1.0, 1.0),
              ("bent normal y", b.bent[..., 1], -1.0, 1.0), ("bent normal z", b.bent[..., 2], -1.0, 1.0)]
@@ -140,11 +132,11 @@ def _stack(images):
     return canvas
 
 
-def _env_thumb(radiance: np.ndarray, width: int, exposure: float) -> np.ndarray:
-    from baker.irradiance import area_downsample
+def env_thumb(radiance: np.ndarray, width: int, exposure: float) -> np.ndarray:
+    from baker.equirect import area_downsample
 
     small = area_downsample(radiance, max(width // 2, 1)).astype(np.float32)
-    return lay.display(small, exposure)
+    return to_uint8(display(small, exposure))
 
 
 def figure3(work, out: Path) -> dict:
@@ -156,8 +148,8 @@ def figure3(work, out: Path) -> dict:
     for name in quality_envs():
         radiance, E = work.environments[name]
         ev_env = lay.key_exposure(radiance)
-        env = _env_thumb(radiance, s.env_width, ev_env)
-        filt = lay.fit(lay.display(E / np.pi, lay.key_exposure(E)), s.env_width, s.env_width // 2)
+        env = env_thumb(radiance, s.env_width, ev_env)
+        filt = lay.fit(to_uint8(display(E / np.pi, lay.key_exposure(E))), s.env_width, s.env_width // 2)
         data = work.scene(b, name)
         viewer = work.viewer(data, (s.cell, s.cell))
         try:
@@ -171,7 +163,7 @@ def figure3(work, out: Path) -> dict:
             viewer.release()
         shaded = shading.shade_vm(b, E)
         side = min(s.cell, s.vm_resolution)
-        smap = lay.fit(lay.masked(lay.display(shaded, ev), b.coverage, lay.EMPTY), side, side)
+        smap = lay.fit(lay.masked(to_uint8(display(shaded, ev)), b.coverage, lay.EMPTY), side, side)
         cols.append([Cell(env), Cell(filt), Cell(smap), Cell(render, f"exposure {ev:+.1f} EV")])
         record[name] = {"exposure_ev": round(ev, 2)}
     rows = [list(r) for r in zip(*cols)]
@@ -192,126 +184,6 @@ def quality_envs():
     from .work import ENVIRONMENTS
 
     return ENVIRONMENTS
-
-
-def figure4(work, out: Path) -> dict:
-    s = work.sizes
-    uniform, cosine = work.quality_bundles
-    results = []
-    for name in quality_envs():
-        radiance, E = work.environments[name]
-        work.log(f"  {name}: reference at {len(s.rotations)} rotations, {s.reference_samples} samples/texel")
-        q = quality.evaluate(name, uniform, cosine, radiance, E, s.rotations, s.reference_samples,
-                             image_rotation=s.image_rotation, threads=work.threads, log=work.log)
-        p = q.pooled
-        work.log(f"  {name}: rel. RMSE no-occlusion {100 * p['no-occlusion']['rel_rmse']:.1f} %, uniform VM "
-                 f"{100 * p['vm-uniform']['rel_rmse']:.1f} %, cosine VM {100 * p['vm-cosine']['rel_rmse']:.1f} % "
-                 f"(reference noise {100 * q.noise:.1f} %, {q.seconds:.0f} s)")
-        results.append(q)
-    setup = _quality_setup(s, uniform, "the three procedural environments (scenes/environments.py)")
-    md = quality.markdown(results, "Figure 4 — quality against the physically accurate reference", setup)
-    record = {"setup": setup, "environments": [q.record() for q in results]}
-    _write_text(out / "figure4-quality.md", md)
-    _write_text(out / "figure4-quality.json", json.dumps(record, indent=2) + "\n")
-    # pictures: each model rendered by the viewer at the image rotation
-    rows, labels = [], []
-    for q in results:
-        from baker.envmap import rotate_environment
-
-        radiance = rotate_environment(work.environments[q.name][0], math.radians(s.image_rotation))
-        env = _env_thumb(radiance, s.env_width * 3 // 4, lay.key_exposure(radiance))
-        frames = _model_frames(work, uniform, cosine, q)
-        rows.append([Cell(env, f"rotated {s.image_rotation:g}°")]
-                    + [Cell(frames[m], quality.caption(q, m, s.image_rotation))
-                       for m in ("no-occlusion", "vm-uniform", "vm-cosine", "reference")])
-        labels.append(ENV_LABELS[q.name])
-    table = [f"{q.name}: " + ", ".join(f"{quality.MODEL_LABELS[m]} {100 * q.pooled[m]['rel_rmse']:.1f} % "
-                                       f"(bias {100 * q.pooled[m]['bias']:+.1f} %)" for m in quality.MODELS)
-             + f"; reference noise {100 * q.noise:.1f} %." for q in results]
-    img = lay.grid(rows, title="Figure 4 — no occlusion, the VM (uniform, as the seed; cosine-weighted), "
-                               "physically accurate",
-                   col_labels=["environment", "2) no occlusion", "3) uniform VM\n(seed)", "cosine-\nweighted VM",
-                               "4) physically\naccurate"],
-                   row_labels=labels,
-                   notes=[f"Pictures at environment rotation {s.image_rotation:g}°, each row at the reference's "
-                          "exposure; under each, its relative RMSE and bias against the reference at that "
-                          f"rotation. Averaged over rotations {', '.join(f'{r:g}°' for r in s.rotations)} "
-                          "(relative RMSE and bias in texture space, texels with surface):"] + table
-                         + ["Reference: ray-traced direct lighting ∫L·Vis·max(0, N·ω)dω, environment and "
-                            "cosine sampling combined by MIS; its noise from two independent halves. "
-                            "See figure4-quality.md for the per-rotation numbers."])
-    lay.save_png(img, out / "figure4-quality.png")
-    return {"environments": {q.name: {"pooled": q.pooled, "reference_noise": q.noise} for q in results}}
-
-
-def _quality_setup(s, bundle, what: str) -> str:
-    return (f"Face mask baked at {bundle.resolution}×{bundle.resolution} with {bundle.meta['rays']} rays per "
-            f"texel (uniform, as the seed, and cosine-weighted), under {what}. Relative RMSE "
-            "sqrt(Σ(X−R)²/ΣR²) and bias (ΣX−ΣR)/ΣR against the ray-traced reference R "
-            f"({s.reference_samples} MIS samples per texel), in texture space over the "
-            f"{int(bundle.coverage.sum()):,} texels with surface and the RGB channels at each environment rotation "
-            f"({', '.join(f'{r:g}°' for r in s.rotations)}), then averaged over the rotations; albedo 0.8. "
-            "The reference's own noise (two independent halves; the largest over the rotations) adds in "
-            "quadrature to every RMSE. Best model per row in bold.")
-
-
-def _model_frames(work, uniform, cosine, q) -> dict:
-    """uint8 frames of the four models at the image rotation, at the reference's exposure."""
-    s = work.sizes
-    frames = {}
-    data = work.scene(uniform, q.name)
-    viewer = work.viewer(data, (s.cell, s.cell))
-    try:
-        camera = work.camera(data)
-        viewer.renderer.set_shaded("reference", q.maps["reference"])
-        base = ViewSettings(env_rotation=s.image_rotation, background=False)
-        ref = viewer.linear(camera, base.but(mode="reference"))
-        ev = lay.key_exposure(ref, ref[..., 3] > 0.5, key=0.3)
-        for mode, key in (("no-occlusion", "no-occlusion"), ("vm", "vm-uniform"), ("reference", "reference")):
-            frames[key] = viewer.image(camera, base.but(mode=mode, exposure=ev))
-    finally:
-        viewer.release()
-    viewer = work.viewer(work.scene(cosine, q.name), (s.cell, s.cell))
-    try:
-        frames["vm-cosine"] = viewer.image(camera, base.but(mode="vm", exposure=ev))
-    finally:
-        viewer.release()
-    return frames
-
-
-def real_table(work, out: Path, data_dir: Path) -> dict | None:
-    from baker.envmap import load_environment
-    from baker.irradiance import irradiance_map
-
-    hdrs = sorted(data_dir.glob("*.hdr")) if data_dir.is_dir() else []
-    if not hdrs:
-        work.log(f"--real: no .hdr environments in {data_dir}; skipping the real-data table")
-        return None
-    s = work.sizes
-    uniform, cosine = work.quality_bundles
-    results = []
-    for path in hdrs:
-        env = load_environment(path)
-        E = irradiance_map(env.radiance).astype(np.float32)
-        work.log(f"  {path.name}: {env.radiance.shape[1]}×{env.radiance.shape[0]}"
-                 + (f", {env.clamped} bad pixels clamped" if env.clamped else ""))
-        q = quality.evaluate(path.stem, uniform, cosine, env.radiance, E, s.rotations, s.reference_samples,
-                             threads=work.threads, log=work.log)
-        work.log("    " + ", ".join(f"{quality.MODEL_LABELS[m]} {100 * q.pooled[m]['rel_rmse']:.1f} %"
-                                    for m in quality.MODELS) + f" (noise {100 * q.noise:.1f} %)")
-        results.append(q)
-    setup = _quality_setup(s, uniform, f"the real HDR environments of {data_dir.parent.name}/{data_dir.name}/ "
-                                       "(see its README for sources and licences)")
-    md = quality.markdown(results, "Figure 4 on real HDR environments", setup)
-    _write_text(out / "figure4-quality-real.md", md)
-    _write_text(out / "figure4-quality-real.json",
-                json.dumps({"setup": setup, "environments": [q.record() for q in results]}, indent=2) + "\n")
-    return {"environments": {q.name: {"pooled": q.pooled, "reference_noise": q.noise} for q in results}}
-
-
-def _write_text(path: Path, text: str) -> None:
-    with atomic_path(path) as tmp:
-        tmp.write_text(text)
 
 
 def figure5(work, out: Path) -> dict:
@@ -335,13 +207,11 @@ def figure6(work, out: Path) -> dict:
     s = work.sizes
     data = work.scene(work.main_bundle, None)
     rad, vis, mask, _, camera = _point_lit(work, data, s.figure1)
-    lum = rad[..., 0][mask > 0.5]
-    peak = float(np.percentile(lum, 99.5)) if lum.size else 1.0
+    peak = luminance_statistic(rad[..., 0], 99.5, mask > 0.5)  # rad is grey: R is its luminance
     # the point light (its brightest pixels at 0.55) plus a uniform ambient term of 0.15
     lit = 0.55 * rad / max(peak, 1e-12) + 0.15 * mask[..., None]
-    scale = 1.0
-    without = lay.display(lit * scale, tonemap=False)
-    with_ao = lay.display(lit * vis[..., None] * scale, tonemap=False)
+    without = to_uint8(display(lit, 0.0, "none"))
+    with_ao = to_uint8(display(lit * vis[..., None], 0.0, "none"))
     viewer = work.viewer(data, (s.figure1, s.figure1))
     try:
         ao = viewer.image(camera, ViewSettings(mode="ao", albedo=1.0, background=False, tonemap="none"))

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-ENVIRONMENTS = ("overcast", "clear-sky", "interior")
+from scenes.library import ENVIRONMENT_NAMES as ENVIRONMENTS
 
 
 @dataclass(frozen=True)

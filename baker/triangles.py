@@ -1,0 +1,88 @@
+"""2-D triangles on a texel grid: edge functions and (triangle, texel) candidate pairs.
+
+Shared by the G-buffer rasteriser (baker.gbuffer) and the UV overlap test (baker.atlas).  The
+triangles P (m, 3, 2) are in texel coordinates (baker.gbuffer.texel_coordinates: x column,
+y row, texel centres at the integers).
+
+Edge k of a triangle runs from A_k = P[k+1] by D_k = P[k+2] − P[k+1]; it is opposite vertex
+k.  Its oriented edge function E_k(x, y) = α x + β y + γ (`TriangleEdges.coefficients`) is
+≥ 0 on the triangle's side whatever the winding (the sign of the doubled signed area flips
+it), E_k / |2·area| is barycentric k, and E_k + (|dx| + |dy|)·h ≥ 0 for all k is the
+separating-axis test of the square of half-size h about (x, y) against the edge lines.
+
+Candidate pairs are the texels whose centre lies within a padding of a triangle's bounding
+box, enumerated in chunks of bounded size, triangles in ascending order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class TriangleEdges:
+    """The edges of m triangles: start points A (m, 3, 2), vectors D (m, 3, 2), doubled signed
+    area area2 (m,) and the winding sign (m,) (−1 for clockwise, else +1)."""
+
+    A: np.ndarray
+    D: np.ndarray
+    area2: np.ndarray
+    sign: np.ndarray
+
+    @classmethod
+    def of(cls, P: np.ndarray) -> "TriangleEdges":
+        """The edges of triangles P (m, 3, 2)."""
+        area2 = ((P[:, 1, 0] - P[:, 0, 0]) * (P[:, 2, 1] - P[:, 0, 1])
+                 - (P[:, 1, 1] - P[:, 0, 1]) * (P[:, 2, 0] - P[:, 0, 0]))
+        A = P[:, [1, 2, 0]]
+        D = P[:, [2, 0, 1]] - A
+        return cls(A=A, D=D, area2=area2, sign=np.where(area2 < 0, -1.0, 1.0))
+
+    def coefficients(self) -> np.ndarray:
+        """(m, 3, 4) per edge: α, β, γ of the oriented edge function, and |dx| + |dy|."""
+        D, A, sign = self.D, self.A, self.sign[:, None]
+        coef = np.empty(D.shape[:2] + (4,))
+        coef[..., 0] = -D[..., 1] * sign
+        coef[..., 1] = D[..., 0] * sign
+        coef[..., 2] = (D[..., 1] * A[..., 0] - D[..., 0] * A[..., 1]) * sign
+        coef[..., 3] = np.abs(D).sum(axis=2)
+        return coef
+
+
+def candidate_pairs(P: np.ndarray, resolution: int, pad: float):
+    """Per triangle of P (m, 3, 2): (lo (m, 2) first column and row, w (m,) columns, n (m,)
+    texels) of the texels whose centre is within `pad` (Chebyshev) of its bounding box on an
+    R × R grid; n = 0 for a box wholly outside the grid or a triangle with non-finite points."""
+    finite = np.nan_to_num(P, nan=-1e9, posinf=1e9, neginf=-1e9)
+    lo = np.ceil(np.clip(finite.min(axis=1) - pad, -1, resolution)).astype(np.int64)
+    hi = np.floor(np.clip(finite.max(axis=1) + pad, -1, resolution)).astype(np.int64)
+    lo = np.clip(lo, 0, resolution - 1)
+    hi = np.clip(hi, -1, resolution - 1)
+    w = np.maximum(hi[:, 0] - lo[:, 0] + 1, 0)
+    h = np.maximum(hi[:, 1] - lo[:, 1] + 1, 0)
+    # a box entirely outside the map clips to an empty range
+    outside = ((P.max(axis=1) + pad < 0).any(axis=1)
+               | (P.min(axis=1) - pad > resolution - 1).any(axis=1)
+               | ~np.isfinite(P).all(axis=(1, 2)))
+    n = np.where(outside, 0, w * h)
+    return lo, w, n
+
+
+def pair_chunks(lo: np.ndarray, w: np.ndarray, n: np.ndarray, limit: int):
+    """Yield (triangle, col, row) arrays of at most `limit` candidate pairs each, in pair order
+    (triangles ascending; one large triangle may span several chunks), via np.repeat-like
+    index arithmetic, so memory is bounded whatever the triangle sizes."""
+    cum = np.cumsum(n)
+    total = int(cum[-1]) if len(cum) else 0
+    starts = cum - n
+    for p0 in range(0, total, limit):
+        p1 = min(p0 + limit, total)
+        t0 = int(np.searchsorted(cum, p0, side="right"))
+        t1 = int(np.searchsorted(cum, p1 - 1, side="right")) + 1
+        counts = np.minimum(cum[t0:t1], p1) - np.maximum(starts[t0:t1], p0)
+        tri = np.repeat(np.arange(t0, t1), counts)
+        k = np.arange(p0, p1) - starts[tri]
+        wt = w[tri]
+        yield tri, lo[tri, 0] + k % wt, lo[tri, 1] + k // wt
