@@ -7,11 +7,16 @@ triangles at a moderate resolution, vectorised (see `uv_problems`).
 
 from __future__ import annotations
 
+import math
+import os
+import subprocess
 import sys
+import tempfile
 from dataclasses import replace
 
 import numpy as np
 
+from . import folders
 from .errors import UserError
 from .gbuffer import texel_coordinates
 from .mesh import Mesh
@@ -86,32 +91,76 @@ def ensure_uvs(mesh: Mesh, mode: str = "auto", resolution: int = 400,
 # planar-chart growth is numerically fragile).  So it runs in a child process; when the child
 # dies, it is retried on positions jittered by a tiny deterministic amount (the UVs are laid
 # out for the jittered surface, which is indistinguishable at texel scale; the mesh keeps its
-# exact positions).
+# exact positions).  xatlas works in float32 with absolute epsilons and never returns on huge
+# coordinates (an icosphere scaled by 1e18): it gets the positions centred and scaled to a
+# unit bounding-box diagonal (an atlas does not depend on the scale), and a time limit.
 _JITTERS = (0.0, 3e-5, 3e-4, 1e-3)     # fractions of the bounding-box diagonal
 WORKER_COMMAND = (sys.executable, "-m", "baker.xatlas_worker")  # + IN.npz OUT.npz
+TIMEOUT_ENV = "VISMAP_CHILD_TIMEOUT"   # seconds; overrides `child_timeout`
+PARENT_ENV = "VISMAP_PARENT_PID"       # the worker exits when its parent is gone
+_TEMP_PREFIX = "vismap-xatlas-"
+
+
+def child_timeout(faces: int) -> float:
+    """Seconds a child process may run for a mesh of `faces` triangles: generous (xatlas
+    takes about 3 s for 37k triangles), or the value of $VISMAP_CHILD_TIMEOUT."""
+    text = os.environ.get(TIMEOUT_ENV)
+    if text:
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not (math.isfinite(value) and value > 0):
+            raise UserError(f"${TIMEOUT_ENV}={text!r} must be a positive number of seconds")
+        return value
+    return max(60.0, 2e-3 * faces)
+
+
+def run_child(command: list[str], timeout: float) -> tuple[int | None, str]:
+    """Run a child process to its end or for at most `timeout` seconds: (exit status or None
+    when it ran out of time, stderr).  It is killed whenever this call does not return
+    normally (Ctrl-C, SIGTERM), and dies with this process (baker.xatlas_worker sets
+    PR_SET_PDEATHSIG from $VISMAP_PARENT_PID)."""
+    env = dict(os.environ, **{PARENT_ENV: str(os.getpid())})
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, env=env)
+    try:
+        _, err = proc.communicate(timeout=timeout)
+        return proc.returncode, err
+    except subprocess.TimeoutExpired:
+        return None, ""
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 def _run_xatlas(positions, indices, normals, resolution, padding):
-    import subprocess
-    import tempfile
-    from pathlib import Path
-
-    diag = float(np.linalg.norm(positions.max(axis=0) - positions.min(axis=0))) or 1.0
+    lo, hi = positions.min(axis=0), positions.max(axis=0)
+    diag = float(np.linalg.norm(hi - lo))
+    if not (math.isfinite(diag) and diag > 0):
+        raise UserError("the mesh's extent is zero or not finite; xatlas cannot lay it out")
+    unit = (positions - 0.5 * (lo + hi)) / diag
     rng = np.random.default_rng(20261213)
     noise = rng.standard_normal(positions.shape)
+    timeout = child_timeout(len(indices))
     errors = []
-    with tempfile.TemporaryDirectory(prefix="vismap-xatlas-") as tmp:
-        src, dst = Path(tmp) / "in.npz", Path(tmp) / "out.npz"
+    folders.remove_stale_in(tempfile.gettempdir(), _TEMP_PREFIX)  # left by a killed parent
+    with folders.locked_temp_dir(_TEMP_PREFIX) as tmp:
+        src, dst = tmp / "in.npz", tmp / "out.npz"
         for jitter in _JITTERS:
-            pos = (positions + jitter * diag * noise).astype(np.float32)
+            pos = (unit + jitter * noise).astype(np.float32)
             np.savez(src, positions=pos, indices=indices, normals=normals,
                      resolution=resolution, padding=padding, max_charts_area_fraction=32)
-            proc = subprocess.run([*WORKER_COMMAND, str(src), str(dst)],
-                                  capture_output=True, text=True)
-            if proc.returncode == 0 and dst.exists():
+            code, _ = run_child([*WORKER_COMMAND, str(src), str(dst)], timeout)
+            if code is None:
+                raise UserError(f"xatlas did not finish within {timeout:g} s for {len(indices)} "
+                                f"triangles; give the mesh its own non-overlapping UVs and use "
+                                f"--uv keep (or allow more time with ${TIMEOUT_ENV})")
+            if code == 0 and dst.exists():
                 with np.load(dst) as out:
                     return {k: out[k] for k in out.files}
-            errors.append(proc.returncode)
+            errors.append(code)
     raise UserError(f"xatlas could not build a UV atlas for this mesh (it crashed, exit "
                     f"{errors}); give the mesh its own non-overlapping UVs and use --uv keep")
 

@@ -15,6 +15,7 @@ import numpy as np
 from . import __version__
 from .atlas import ensure_uvs
 from .bundle import check_output_folder, write_bundle
+from .checks import check_number
 from .errors import UserError
 from .filtering import chart_blur, pull_push_fill
 from .gbuffer import rasterize
@@ -39,25 +40,19 @@ class BakeSettings:
     padding: int = 2
 
     def validate(self) -> None:
+        """UserError (naming the `vismap bake` flag) for any value out of range or not finite."""
         lo, hi = RESOLUTION_RANGE
         if not lo <= self.resolution <= hi:
             raise UserError(f"resolution {self.resolution} out of range [{lo}, {hi}]")
         lo, hi = RAYS_RANGE
         if not lo <= self.rays.rays <= hi:
             raise UserError(f"ray count {self.rays.rays} out of range [{lo}, {hi}]")
+        self.rays.validate()
         r = self.rays
-        if r.adaptive and not 1 <= r.batch <= r.rays:
+        if r.adaptive and not r.batch <= r.rays:
             raise UserError(f"batch {r.batch} must be between 1 and the ray count {r.rays}")
-        if r.patience < 1:
-            raise UserError("patience must be at least 1")
-        if r.tolerance < 0 or r.angle_tolerance < 0:
-            raise UserError("tolerances must be non-negative")
-        if r.max_distance is not None and not r.max_distance > 0:
-            raise UserError(f"max distance {r.max_distance} must be positive")
-        if r.threads is not None and r.threads < 1:
-            raise UserError("threads must be at least 1")
-        if self.blur < 0 or self.blur > 64:
-            raise UserError(f"blur sigma {self.blur} out of range [0, 64] texels")
+        check_number(self.blur, "--blur", 0, 64)
+        check_number(self.crease_angle, "--crease-angle", 0, 180)
         if self.uv not in ("auto", "keep", "atlas"):
             raise UserError(f"unknown --uv mode {self.uv!r}")
 

@@ -14,7 +14,9 @@ convention (trimesh's, after its load-time flip of glTF's v).  Texel (row r, col
 its centre at u = (c + ½)/R, v = 1 − (r + ½)/R.  A GL upload must flip rows.
 
 Writes are atomic: everything goes to a temporary folder beside the target, which then
-replaces the previous bundle in one rename; an interrupted bake leaves the old bundle intact.
+replaces the previous bundle in one exchange (baker.folders); an interrupted bake leaves the
+old bundle intact.  vismap replaces only its own bundles: a folder holding anything else
+(`foreign_entries`) is refused.
 """
 
 from __future__ import annotations
@@ -22,13 +24,12 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from . import folders
 from .errors import UserError
 from .images import current_umask, read_image, write_exr, write_png
 
@@ -89,30 +90,56 @@ def load_bundle_mesh(path: Path):
         raise UserError(f"{path}: unreadable mesh ({exc.__class__.__name__}: {exc})") from None
     if len(meshes) != 1:
         raise UserError(f"{path}: expected one mesh in the bundle, found {len(meshes)}")
+    if not np.isfinite(np.asarray(meshes[0].vertices, dtype=np.float32)).all():
+        raise UserError(f"{path}: vertices are NaN or infinite (a corrupt mesh; bake it again)")
     return meshes[0]
 
 
 def is_bundle(path: Path) -> bool:
-    """True when `path` is a folder that looks like a vismap bundle (it holds bake.json)."""
-    return (Path(path) / "bake.json").is_file()
+    """True when `path` is a folder holding bake.json and nothing vismap did not write."""
+    path = Path(path)
+    return (path / "bake.json").is_file() and not foreign_entries(path)
+
+
+def foreign_entries(path: Path) -> list[str]:
+    """The entries of folder `path` that are not a bundle's (BUNDLE_FILES, shaded/ with the
+    names baker.shaded_store writes), as relative names; [] for a bundle or an empty folder."""
+    from .shaded_store import SHADED_DIR, is_own_entry
+
+    foreign = []
+    for entry in sorted(Path(path).iterdir()):
+        if entry.name in BUNDLE_FILES and entry.is_file():
+            continue
+        if entry.name == SHADED_DIR and entry.is_dir() and not entry.is_symlink():
+            foreign += [f"{SHADED_DIR}/{e.name}" for e in sorted(entry.iterdir())
+                        if not (is_own_entry(e.name) and e.is_file())]
+            continue
+        foreign.append(entry.name + ("/" if entry.is_dir() else ""))
+    return foreign
 
 
 def check_output_folder(path: Path, force: bool) -> None:
-    """Refuse to replace a non-empty folder that is not a bundle, unless forced; refuse a
-    target whose parent cannot hold a folder.  Called before any work, so nothing is wasted."""
+    """Refuse a target that is not a folder vismap may replace: anything but a bundle, an empty
+    folder or (with `force`) bundle files without bake.json.  Tries the write (a folder created
+    and removed beside it), puts back a bundle an interrupted replace left aside and removes
+    dead temporary folders.  Called before any work, so nothing is wasted."""
     path = Path(path)
-    parent = path.resolve().parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise UserError(f"{path}: cannot create it, {parent} is not a folder")
-    if not os.access(parent, os.W_OK):
-        raise UserError(f"{path}: cannot write in {parent}")
-    if path.exists() and not path.is_dir():
-        raise UserError(f"{path}: output exists and is not a folder")
-    if path.is_dir() and any(path.iterdir()) and not is_bundle(path) and not force:
-        raise UserError(f"{path}: folder holds files that are not a vismap bundle "
-                        "(use --force to replace it)")
+    try:
+        folders.recover(path)
+        if path.is_symlink() or (path.exists() and not path.is_dir()):
+            raise UserError(f"{path}: output exists and is not a folder")
+        if path.is_dir():
+            foreign = foreign_entries(path)
+            if foreign:
+                shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+                raise UserError(f"{path}: not a vismap bundle, it holds {shown}; vismap replaces "
+                                "only its own bundles, even with --force (choose another -o)")
+            if any(path.iterdir()) and not (path / "bake.json").is_file() and not force:
+                raise UserError(f"{path}: an incomplete bundle (no bake.json); use --force to replace it")
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read the output folder ({exc.strerror or exc})") from None
+    folders.probe_writable(path)
+    folders.remove_stale(path)
 
 
 def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.ndarray,
@@ -128,28 +155,31 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
     res = visibility.shape[0]
     if visibility.shape != (res, res) or bent.shape != (res, res, 3) or coverage.shape != (res, res):
         raise ValueError("visibility, bent and coverage must be (R, R), (R, R, 3), (R, R)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
-    os.chmod(tmp, 0o777 & ~current_umask())  # mkdtemp makes 0700; a bundle is an ordinary folder
     try:
-        vmap = np.dstack([visibility, bent, coverage.astype(np.float32)]).astype(np.float32)
-        write_exr(tmp / "visibility.exr", vmap, VISIBILITY_CHANNELS, {
-            "vismap:version": BUNDLE_VERSION,
-            "vismap:parameters": json.dumps({k: meta.get(k) for k in (
-                "resolution", "rays", "weighting", "adaptive", "seed", "uv_source")}),
-            "vismap:conventions": "row 0 = top (v=1); B in object space, +Y up; V in [0,1]",
-        })
-        write_png(tmp / "ao.png", visibility, bits=16)
-        write_png(tmp / "bent_normals.png", 0.5 * bent + 0.5, bits=8)
-        _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png")
-        meta = dict(meta, version=BUNDLE_VERSION, bundle_mesh_sha256=sha256_file(tmp / "mesh.glb"))
-        (tmp / "bake.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
-        os.chmod(tmp / "bake.json", 0o666 & ~current_umask())
-        _replace_folder(tmp, out)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        with folders.temp_folder(out) as tmp:
+            _write_files(tmp, mesh, visibility, bent, coverage, meta)
+            folders.swap_in(tmp, out)
+    except OSError as exc:
+        raise UserError(f"{out}: cannot write the bundle ({exc.strerror or exc})") from None
     return out
+
+
+def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict) -> None:
+    """Write the bundle's files into the (temporary) folder `tmp`."""
+    vmap = np.dstack([visibility, bent, coverage.astype(np.float32)]).astype(np.float32)
+    write_exr(tmp / "visibility.exr", vmap, VISIBILITY_CHANNELS, {
+        "vismap:version": BUNDLE_VERSION,
+        "vismap:parameters": json.dumps({k: meta.get(k) for k in (
+            "resolution", "rays", "weighting", "adaptive", "seed", "uv_source")}),
+        "vismap:conventions": "row 0 = top (v=1); B in object space, +Y up; V in [0,1]",
+    })
+    write_png(tmp / "ao.png", visibility, bits=16)
+    write_png(tmp / "bent_normals.png", 0.5 * bent + 0.5, bits=8)
+    _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png")
+    meta = dict(meta, version=BUNDLE_VERSION, bundle_mesh_sha256=sha256_file(tmp / "mesh.glb"))
+    text = json.dumps(meta, indent=2, sort_keys=True, allow_nan=False)  # NaN is not JSON
+    (tmp / "bake.json").write_text(text + "\n")
+    os.chmod(tmp / "bake.json", 0o666 & ~current_umask())
 
 
 def _write_glb(path: Path, mesh, ao_png: Path) -> None:
@@ -170,18 +200,6 @@ def _write_glb(path: Path, mesh, ao_png: Path) -> None:
     path.write_bytes(data)
 
 
-def _replace_folder(new: Path, target: Path) -> None:
-    """Put folder `new` at `target`, moving any previous folder aside first, then removing it."""
-    if target.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
-        os.rmdir(old)
-        os.replace(target, old)
-        os.replace(new, target)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(new, target)
-
-
 def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:
     """Read and validate a bundle: its version, its files, and that map and mesh belong together."""
     path = Path(path)
@@ -191,9 +209,11 @@ def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:
     if not meta_path.is_file():
         raise UserError(f"{path}: not a vismap bundle (no bake.json)")
     try:
-        meta = json.loads(meta_path.read_text())
+        meta = json.loads(meta_path.read_text(), parse_constant=_no_constant)
     except (OSError, ValueError) as exc:
         raise UserError(f"{meta_path}: unreadable bake.json ({exc})") from None
+    except RecursionError:
+        raise UserError(f"{meta_path}: unreadable bake.json (nested too deeply)") from None
     if not isinstance(meta, dict):
         raise UserError(f"{meta_path}: not a bake record (expected a JSON object)")
     if meta.get("version") != BUNDLE_VERSION:
@@ -221,5 +241,27 @@ def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:
     if pixels.shape[:2] != (res, res):
         raise UserError(f"{path / 'visibility.exr'}: size {pixels.shape[1]}×{pixels.shape[0]}, "
                         f"bake.json says {res}")
-    return Bundle(path=path, meta=meta, visibility=pixels[:, :, index[0]],
-                  bent=pixels[:, :, index[1:4]], coverage=pixels[:, :, index[4]] > 0.5)
+    bundle = Bundle(path=path, meta=meta, visibility=pixels[:, :, index[0]],
+                    bent=pixels[:, :, index[1:4]], coverage=pixels[:, :, index[4]] > 0.5)
+    _check_maps(path / "visibility.exr", pixels[:, :, index], bundle)
+    return bundle
+
+
+def _no_constant(name: str):
+    """json.loads hook: NaN and Infinity are not JSON (vismap writes with allow_nan=False)."""
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def _check_maps(where: Path, channels: np.ndarray, bundle: Bundle) -> None:
+    """UserError unless the maps are finite, V in [0, 1] and B unit length where covered."""
+    if not np.isfinite(channels).all():
+        raise UserError(f"{where}: holds NaN or infinite values (a corrupt map; bake it again)")
+    if not bundle.coverage.any():
+        raise UserError(f"{where}: no texel is covered (a corrupt map; bake it again)")
+    v = bundle.visibility
+    if v.min() < -1e-6 or v.max() > 1 + 1e-6:
+        raise UserError(f"{where}: visibility outside [0, 1] (a corrupt map; bake it again)")
+    length = np.linalg.norm(bundle.bent[bundle.coverage], axis=-1)
+    if np.abs(length - 1).max() > 1e-3:
+        raise UserError(f"{where}: bent normals are not unit vectors (zero or scaled: "
+                        "a corrupt map; bake it again)")

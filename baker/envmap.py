@@ -12,12 +12,17 @@ with u to the right and v up (pixel row 0 is v = +1).  The inverse: ρ = √(u²
 d = (u/ρ · sin πρ, v/ρ · sin πρ, −cos πρ).  Pixels outside the unit disc are ignored.
 
 Bad pixels (NaN, ±inf, negative: lossy EXR compression leaves small negatives) are clamped to
-zero and counted in `Environment.clamped`; they are not an error.
+zero and counted in `Environment.clamped`; they are not an error.  Radiance above
+`MAX_RADIANCE` is an error: filtered, shaded or exposed, it would overflow float32.
+
+An integer image (8- or 16-bit PNG, JPG) is display-referred sRGB: it is decoded to linear,
+and a warning on stderr says that it has no dynamic range (the sun clips at 1).
 """
 
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +35,8 @@ from .errors import UserError
 from .images import read_image
 
 MAPPINGS = ("equirect", "angular")
+MAX_RADIANCE = 1e20   # the sun is about 1e9; beyond this E = pi L and exposure overflow float32
+FLOAT_FORMATS = ("half", "float", "double")
 
 
 @dataclass
@@ -61,7 +68,14 @@ def load_environment(path: str | os.PathLike, mapping: str = "equirect") -> Envi
     if mapping not in MAPPINGS:
         raise UserError(f"unknown environment mapping {mapping!r} (choose {' or '.join(MAPPINGS)})")
     path = Path(path)
-    pixels, _ = read_image(path)
+    pixels, attrs = read_image(path)
+    bits = _integer_bits(path)
+    if bits:
+        print(f"{path}: warning: {bits}-bit image without dynamic range (values 0..1, the sun "
+              "clipped); decoded from sRGB to linear; use an HDR or EXR for real lighting",
+              file=sys.stderr)
+        if "lin" not in str(attrs.get("oiio:ColorSpace", "srgb")).lower():
+            pixels = srgb_to_linear(pixels)
     if pixels.ndim != 3 or pixels.shape[0] == 0 or pixels.shape[1] == 0:
         raise UserError(f"{path}: empty image")
     if pixels.shape[2] < 3:
@@ -74,10 +88,34 @@ def load_environment(path: str | os.PathLike, mapping: str = "equirect") -> Envi
     if mapping == "angular" and w != h:
         raise UserError(f"{path}: {w}×{h} is not a square angular light probe")
     pixels, clamped = clamp_bad_pixels(pixels)
+    brightest = float(pixels.max())
+    if brightest > MAX_RADIANCE:
+        raise UserError(f"{path}: radiance up to {brightest:.3g}, beyond {MAX_RADIANCE:g} where "
+                        "filtering and exposure overflow float32; scale the environment down")
     if mapping == "angular":
         pixels = angular_to_equirect(pixels)
     return Environment(radiance=pixels, sha256=sha256_file(path), path=path, clamped=clamped,
                        mapping=mapping)
+
+
+def _integer_bits(path: Path) -> int:
+    """Bits per channel of an integer-valued image file (PNG, JPG, TIFF); 0 for float formats."""
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        return 0
+    try:
+        fmt = inp.spec().format
+    finally:
+        inp.close()
+    return 0 if str(fmt) in FLOAT_FORMATS else 8 * fmt.size()
+
+
+def srgb_to_linear(encoded: np.ndarray) -> np.ndarray:
+    """The sRGB transfer function's inverse, for values in [0, 1] (float32)."""
+    c = np.clip(np.asarray(encoded, dtype=np.float32), 0.0, 1.0)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
 def clamp_bad_pixels(pixels: np.ndarray) -> tuple[np.ndarray, int]:

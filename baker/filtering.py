@@ -11,6 +11,10 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from .checks import check_number
+
+BLUR_MAX = 64.0   # texels
+
 
 def gaussian_kernel(sigma: float) -> np.ndarray:
     """Normalised 1-D Gaussian weights over ±⌈3σ⌉ texels."""
@@ -28,6 +32,7 @@ def chart_blur(values: np.ndarray, chart: np.ndarray, sigma: float) -> np.ndarra
     the chart's bounding box only: O(texels · σ) in all, whatever the number of charts.
     """
     values = np.asarray(values, dtype=np.float64)
+    check_number(sigma, "blur sigma", 0, BLUR_MAX)
     if sigma <= 0:
         return values.copy()
     kernel = gaussian_kernel(sigma)

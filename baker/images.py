@@ -23,7 +23,8 @@ from .errors import UserError
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside `path` (same suffix); rename it over `path` on success.
 
-    A failed or interrupted write leaves the previous file (or none), never a partial one.
+    A failed or interrupted write leaves the previous file (or none), never a partial one; an
+    OSError of the write (a full disk, a read-only folder) becomes a one-line UserError.
     """
     path = Path(path)
     if path.is_dir():
@@ -36,12 +37,45 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     os.close(fd)
     tmp = Path(tmp)
     try:
-        yield tmp
-        os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp makes 0600; outputs are ordinary files
-        os.replace(tmp, path)
+        try:
+            yield tmp
+            os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp makes 0600; outputs are ordinary files
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise write_error(path, exc) from None
     finally:
-        if tmp.exists():
+        with contextlib.suppress(OSError):
             tmp.unlink()
+
+
+def check_writable(path: str | os.PathLike) -> None:
+    """UserError unless a file can be created (and removed) where `path` will be written: call
+    it before long work whose result goes there (os.access means nothing for root or /proc)."""
+    path = Path(path)
+    if path.is_dir():
+        raise UserError(f"{path}: is a folder, expected a file name")
+    folder = nearest_folder(path)
+    if not folder.is_dir():
+        raise UserError(f"{path}: cannot create it, {folder} is not a folder")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=folder)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise UserError(f"{path}: cannot write in {folder} ({exc.strerror or exc})") from None
+
+
+def nearest_folder(path: str | os.PathLike) -> Path:
+    """The folder that holds `path`, or its nearest existing ancestor (a write creates the rest)."""
+    folder = Path(os.path.abspath(path)).parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    return folder
+
+
+def write_error(path: str | os.PathLike, exc: OSError) -> UserError:
+    """The one-line UserError for an OSError while writing `path`."""
+    return UserError(f"{path}: cannot write ({exc.strerror or exc})")
 
 
 def current_umask() -> int:

@@ -28,6 +28,8 @@ import os
 import numpy as np
 
 from . import equirect
+from .checks import check_finite_array
+from .envmap import MAX_RADIANCE
 from .errors import UserError
 from .images import read_image, write_exr
 from .sh9 import (SH9_BAND_FACTORS, SH9_BASIS_DOC, sh9_irradiance, sh9_irradiance_coefficients,
@@ -148,7 +150,7 @@ def irradiance_map(radiance: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
         out = sh9_irradiance(sh9_project(radiance), _output_directions(height, width, rotation))
     else:
         raise UserError(f"unknown filtering method {method!r} (choose {' or '.join(METHODS)})")
-    return out.astype(np.float32)
+    return check_finite_array(out, "the irradiance map").astype(np.float32)
 
 
 def filter_environment(radiance: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
@@ -158,7 +160,8 @@ def filter_environment(radiance: np.ndarray, size: tuple[int, int] = DEFAULT_SIZ
     sh9 = sh9_rotate_y(sh9_project(radiance), rotation)
     if method == "sh9":
         out_dirs = equirect.pixel_directions(int(size[1]), int(size[0]))
-        return sh9_irradiance(sh9, out_dirs).astype(np.float32), sh9
+        E = check_finite_array(sh9_irradiance(sh9, out_dirs), "the irradiance map")
+        return E.astype(np.float32), sh9
     return irradiance_map(radiance, size, source_height, method, rotation), sh9
 
 
@@ -257,11 +260,18 @@ def read_irradiance(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     E = np.ascontiguousarray(pixels[:, :, :3], dtype=np.float32)
     if E.shape[1] != 2 * E.shape[0]:
         raise UserError(f"{path}: {E.shape[1]}×{E.shape[0]} is not a 2:1 irradiance map")
+    if not np.isfinite(E).all() or (E < 0).any():
+        raise UserError(f"{path}: irradiance values are NaN, infinite or negative")
+    if E.max() > np.pi * MAX_RADIANCE:
+        raise UserError(f"{path}: irradiance up to {E.max():.3g}, beyond {np.pi * MAX_RADIANCE:.3g} "
+                        "where shading and exposure overflow float32")
     text = attrs.get("vismap:sh9_radiance")
     if text is None:
         return E, sh9_project(E) / SH9_BAND_FACTORS[:, None]
     try:
         sh9 = np.asarray(json.loads(text), dtype=np.float64).reshape(9, 3)
-    except (ValueError, TypeError):
+    except (ValueError, TypeError, RecursionError):
         raise UserError(f"{path}: unreadable vismap:sh9_radiance header") from None
+    if not np.isfinite(sh9).all():
+        raise UserError(f"{path}: vismap:sh9_radiance holds NaN or infinite values")
     return E, sh9

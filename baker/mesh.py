@@ -7,7 +7,8 @@ What happens to the input, in order:
      its node transform applied (normals by the inverse transpose; winding flipped for a
      mirroring transform).  UVs are kept only when every part has them.
   2. Validation: missing file, unreadable file, unsupported extension, no faces, a point
-     cloud, NaN/inf vertices -> one-line `UserError` naming the file.
+     cloud, vertices NaN/inf in float32 (what the bundle stores), beyond ±1e18 or a mesh
+     under 1e-18 across -> one-line `UserError` naming the file.
   3. Welding: vertices that are exactly equal in every attribute the mesh carries (position,
      UV when present, file normal when present) are merged, so STL triangle soups become
      connected surfaces.  Vertices that differ in UV are never merged.
@@ -25,6 +26,7 @@ needs the previous one's output and its checks); split, the parts would only han
 
 from __future__ import annotations
 
+import io
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,9 +35,11 @@ import numpy as np
 import trimesh
 
 from .bundle import sha256_file
+from .checks import MAX_COORDINATE
 from .errors import UserError
 
 SUPPORTED_EXTENSIONS = (".obj", ".ply", ".stl", ".off", ".gltf", ".glb")
+MIN_EXTENT = 1e-18      # a mesh smaller than this: float32 squared distances underflow
 
 
 @dataclass
@@ -135,6 +139,20 @@ def _parts(loaded, where: str) -> list[tuple[np.ndarray, np.ndarray, np.ndarray 
     raise UserError(f"{where}: holds no triangle mesh (trimesh read a {type(loaded).__name__})")
 
 
+def _trimesh_load(path: Path, ext: str):
+    """trimesh.load without processing; a PLY header in Latin-1 (a comment, usually) is
+    re-encoded as UTF-8, which trimesh's PLY reader insists on."""
+    try:
+        return trimesh.load(str(path), file_type=ext[1:], process=False)
+    except UnicodeDecodeError:
+        data = path.read_bytes()
+        end = data.find(b"end_header")
+        if ext != ".ply" or end < 0:
+            raise
+        header = data[:end].decode("latin-1").encode("utf-8")
+        return trimesh.load(io.BytesIO(header + data[end:]), file_type="ply", process=False)
+
+
 def load_mesh(path, crease_angle: float = 60.0) -> Mesh:
     """Load, validate, weld and give normals to the mesh in `path` (see the module doc)."""
     path = Path(path)
@@ -154,7 +172,7 @@ def load_mesh(path, crease_angle: float = 60.0) -> Mesh:
     if path.stat().st_size == 0:
         raise UserError(f"{where}: is empty (0 bytes)")
     try:
-        loaded = trimesh.load(str(path), file_type=ext[1:], process=False)
+        loaded = _trimesh_load(path, ext)
     except Exception as exc:   # trimesh raises many types for corrupt files
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise UserError(f"{where}: cannot read it as {ext[1:].upper()} ({reason[:120]})") from None
@@ -181,12 +199,8 @@ def load_mesh(path, crease_angle: float = 60.0) -> Mesh:
         raise UserError(f"{where}: faces are not triangles")
     if faces_all.min() < 0 or faces_all.max() >= len(vertices):
         raise UserError(f"{where}: a face refers to a vertex that does not exist")
-    bad = ~np.isfinite(vertices).all(axis=1)
-    if bad.any():
-        first = int(np.flatnonzero(bad)[0])
-        raise UserError(f"{where}: {int(bad.sum())} vertices are NaN or infinite "
-                        f"(the first is vertex {first + 1})")
-    if uv_all is not None and not np.isfinite(uv_all).all():
+    check_coordinates(vertices, where)
+    if uv_all is not None and not _finite32(uv_all).all():
         uv_all = None   # unusable UVs: the atlas stage rebuilds them
     if file_normals is not None:
         length = np.linalg.norm(file_normals, axis=1)
@@ -197,11 +211,12 @@ def load_mesh(path, crease_angle: float = 60.0) -> Mesh:
 
     vertices, faces_all, file_normals, uv_all = weld(vertices, faces_all, file_normals, uv_all)
 
-    keep = ~degenerate_faces(vertices, faces_all)
+    # degenerate in the float32 the bundle stores (a far-off mesh collapses there)
+    keep = ~degenerate_faces(vertices.astype(np.float32).astype(np.float64), faces_all)
     skipped = int((~keep).sum())
     if not keep.any():
         raise UserError(f"{where}: all {len(faces_all)} faces are degenerate "
-                        "(zero area or a repeated vertex)")
+                        "(zero area in float32, or a repeated vertex)")
     faces_all = faces_all[keep]
     vertices, faces_all, file_normals, uv_all = _drop_unused(vertices, faces_all,
                                                               file_normals, uv_all)
@@ -216,6 +231,30 @@ def load_mesh(path, crease_angle: float = 60.0) -> Mesh:
                 normals=np.ascontiguousarray(normals, dtype=np.float64),
                 uvs=None if uv_all is None else np.ascontiguousarray(uv_all, dtype=np.float64),
                 name=path.stem, source_sha256=sha256_file(path), skipped_degenerate=skipped)
+
+
+def _finite32(a: np.ndarray) -> np.ndarray:
+    """Elementwise: finite in float64 and still finite once stored as float32."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return np.isfinite(np.asarray(a, dtype=np.float64).astype(np.float32))
+
+
+def check_coordinates(vertices: np.ndarray, where: str) -> None:
+    """UserError unless every position is finite, within ±MAX_COORDINATE (float32 squares of
+    distances overflow near 1.8e19) and the mesh is at least MIN_EXTENT across."""
+    bad = ~_finite32(vertices).all(axis=1)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        raise UserError(f"{where}: {int(bad.sum())} vertices are NaN, infinite or beyond "
+                        f"float32's range (the first is vertex {first + 1})")
+    largest = float(np.abs(vertices).max()) if len(vertices) else 0.0
+    if largest > MAX_COORDINATE:
+        raise UserError(f"{where}: a coordinate is {largest:.3g}, beyond ±{MAX_COORDINATE:g} where "
+                        "float32 geometry is meaningless; scale the mesh down")
+    extent = float(np.ptp(vertices, axis=0).max()) if len(vertices) else 0.0
+    if 0 < extent < MIN_EXTENT:
+        raise UserError(f"{where}: the mesh is {extent:.3g} across, below {MIN_EXTENT:g} where "
+                        "float32 geometry is meaningless; scale the mesh up")
 
 
 # ----------------------------------------------------------------------------------------

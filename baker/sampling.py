@@ -11,6 +11,7 @@ The hemisphere warps map ξ = (ξ₁, ξ₂) ∈ [0, 1)² to directions about +Z
 compendium), φ = 2πξ₁ and (x, y, z) = (cos φ · √(1 − z²), sin φ · √(1 − z²), z):
     uniform:  z = ξ₂      pdf(ω) = 1 / 2π         (solid angle)
     cosine:   z = √ξ₂     pdf(ω) = cos θ / π
+    cone:     z = 1 − ξ₂(1 − cos θ_max)   pdf(ω) = 1 / 2π(1 − cos θ_max) inside the cone
 Each is a triple (`WARPS`): sample (ξ → ω), pdf (ω → density in solid angle, 0 below the
 horizon) and inverse (ω → ξ), exported as functions and tested together (χ², round trip).
 The bake's hot path (`world_directions`) inlines the same warps, fused with the frame.
@@ -124,6 +125,27 @@ def cosine_hemisphere_inverse(d: np.ndarray) -> np.ndarray:
     """ξ (..., 2) with cosine_hemisphere(ξ) = d for unit directions d (..., 3), z ≥ 0: ξ₂ = z²."""
     d = np.asarray(d, dtype=np.float64)
     return np.stack([_azimuth(d), d[..., 2] ** 2], axis=-1)
+
+
+def uniform_cone(xi: np.ndarray, cos_max) -> np.ndarray:
+    """Uniform in solid angle over the cone θ ≤ θ_max about +Z: z = 1 − ξ₂(1 − cos θ_max),
+    φ = 2πξ₁; (..., 2) → (..., 3).  A light's disc of angular radius θ_max (baker.lights)."""
+    xi = np.asarray(xi, dtype=np.float64)
+    phi = 2 * np.pi * xi[..., 0]
+    return _lift(np.cos(phi), np.sin(phi), 1.0 - xi[..., 1] * (1.0 - np.asarray(cos_max)))
+
+
+def uniform_cone_pdf(d: np.ndarray, cos_max) -> np.ndarray:
+    """Solid-angle pdf of `uniform_cone`: 1 / 2π(1 − cos θ_max) inside the cone, else 0."""
+    z = np.asarray(d, dtype=np.float64)[..., 2]
+    cos_max = np.asarray(cos_max, dtype=np.float64)
+    return np.where(z >= cos_max, 1.0 / (2 * np.pi * (1.0 - cos_max)), 0.0)
+
+
+def uniform_cone_inverse(d: np.ndarray, cos_max) -> np.ndarray:
+    """ξ (..., 2) with uniform_cone(ξ, cos θ_max) = d for unit directions inside the cone."""
+    d = np.asarray(d, dtype=np.float64)
+    return np.stack([_azimuth(d), (1.0 - d[..., 2]) / (1.0 - np.asarray(cos_max))], axis=-1)
 
 
 class Warp(NamedTuple):

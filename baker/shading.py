@@ -11,6 +11,12 @@ exactly the shading models of DESIGN.md (baker.shading_models names them):
 * "no-occlusion":  (ρ/π) · E_α(N), N the shading normal re-rasterised from the bundle's mesh
   (baker.texels), gutters filled by pull-push.
 * "reference":  the ray-traced direct lighting of baker.reference.
+* "vm-lights":  the seed's VM on the environment's residual plus its compact lights with soft
+  shadows (baker.lights splits them off; baker.light_visibility traces them):
+      (ρ/π) · [ V · E_res,α(B)  +  Σ_l P_l · max(0, N · l_α) · vis_l ],   l_α = R_y(α) d_l.
+  For a cosine-weighted bundle E_res(B) is read through the bent cone of aperture sin²θ = V
+  (baker.cone_irradiance).  The lights' term is computed on surface texels and gutter-filled;
+  the VM term everywhere.
 `shade` makes any of them; baker.shaded_store keeps them in the bundle.
 """
 
@@ -25,13 +31,19 @@ import numpy as np
 
 from . import equirect
 from .bundle import Bundle
+from .cone_irradiance import cone_lookup, cone_stack
 from .errors import UserError
 from .images import srgb_preview, write_exr, write_png
 from .irradiance import DEFAULT_SIZE, irradiance_map
+from .light_visibility import DEFAULT_LIGHT_RAYS, light_visibility
+from .lights import DEFAULT_MAX_LIGHTS, Light, split_environment
+from .raytrace import Occluder
 from .reference import shade_reference
 from .shaded_store import normalise_rotation
 from .shading_models import DEFAULT_ALBEDO, DEFAULT_SAMPLES, MODELS, check_albedo
-from .texels import fill_gutters, texel_geometry
+from .texels import bundle_mesh, fill_gutters, texel_geometry
+
+_LIGHT_BLOCK_TEXELS = 2048     # texels per visibility batch (fixed: results do not depend on it)
 
 
 def shade_vm_texels(visibility: np.ndarray, bent: np.ndarray, E: np.ndarray,
@@ -69,10 +81,12 @@ class Shaded:
 
 def shade(bundle: Bundle, radiance: np.ndarray, model: str, rotation_deg: float = 0.0,
           albedo: float = DEFAULT_ALBEDO, samples: int = DEFAULT_SAMPLES, seed: int = 0,
-          threads: int | None = None, E: np.ndarray | None = None, progress=None) -> Shaded:
+          threads: int | None = None, E: np.ndarray | None = None, progress=None,
+          max_lights: int = DEFAULT_MAX_LIGHTS) -> Shaded:
     """Shade `bundle` under the environment `radiance` (equirect, full resolution) by `model`.
 
-    E: the environment's exact irradiance map (irradiance_map defaults) when already computed.
+    E: the environment's exact irradiance map (irradiance_map defaults) when already computed
+    (vm, no-occlusion); max_lights: vm-lights' most lights split off the environment.
     """
     if model not in MODELS:
         raise UserError(f"unknown shading model {model!r} (choose {', '.join(MODELS)})")
@@ -85,6 +99,15 @@ def shade(bundle: Bundle, radiance: np.ndarray, model: str, rotation_deg: float 
         result = shade_reference(bundle, radiance, alpha, albedo, samples, seed, threads, progress)
         info.update(samples=result.samples, seed=int(seed), noise=result.noise, rays=result.rays)
         rgb = result.rgb
+    elif model == "vm-lights":
+        split = split_environment(radiance, max_lights)
+        E_res = irradiance_map(split.residual)
+        cone = cone_stack(split.residual) if uses_cone(bundle) else None
+        rgb = shade_vm_lights(bundle, E_res, split.lights, alpha, albedo, seed=seed, threads=threads,
+                              cone=cone)
+        info.update(irradiance=("bent-cone stack of the residual" if cone is not None else
+                                "exact {}x{} of the residual".format(*DEFAULT_SIZE)),
+                    lights=[light.as_dict() for light in split.lights], light_rays=DEFAULT_LIGHT_RAYS)
     else:
         if E is None:
             E = irradiance_map(radiance)
@@ -94,6 +117,51 @@ def shade(bundle: Bundle, radiance: np.ndarray, model: str, rotation_deg: float 
         rgb = (shade_vm if model == "vm" else shade_no_occlusion)(bundle, E, alpha, albedo)
     info["seconds"] = round(time.perf_counter() - start, 4)
     return Shaded(rgb=rgb, model=model, info=info)
+
+
+def uses_cone(bundle: Bundle) -> bool:
+    """Whether vm-lights reads the residual through the bent cone (baker.cone_irradiance): for
+    cosine-weighted bundles, where it measurably helps."""
+    return bundle.meta.get("weighting") == "cosine"
+
+
+def shade_vm_lights(bundle: Bundle, E_residual: np.ndarray, lights: list[Light],
+                    rotation: float = 0.0, albedo: float = DEFAULT_ALBEDO,
+                    rays: int = DEFAULT_LIGHT_RAYS, seed: int = 0,
+                    threads: int | None = None, cone: np.ndarray | None = None) -> np.ndarray:
+    """The vm-lights map (R, R, 3) float32: see the module docstring; rotation α in radians.
+
+    cone: the residual's baker.cone_irradiance stack; used for a cosine-weighted bundle
+    (`uses_cone`) instead of E_residual.
+    """
+    if cone is not None and uses_cone(bundle):
+        e = cone_lookup(cone, bundle.visibility, bundle.bent, rotation)
+        rgb = ((albedo / np.pi) * bundle.visibility[..., None] * e).astype(np.float32)
+    else:
+        rgb = shade_vm_texels(bundle.visibility, bundle.bent, E_residual, rotation, albedo)
+    if not lights:
+        return rgb
+    geo = texel_geometry(bundle)
+    texels = np.flatnonzero(geo.mask.reshape(-1))
+    position = geo.position.reshape(-1, 3)[texels]
+    normal = geo.normal.reshape(-1, 3)[texels]
+    geo_normal = geo.geometric_normal.reshape(-1, 3)[texels]
+    mesh = bundle_mesh(bundle)
+    occluder = Occluder(mesh.vertices, mesh.faces, threads=threads)
+    direct = np.zeros((len(texels), 3))
+    for k, light in enumerate(lights):
+        l_world = light.world_direction(rotation)
+        facing = np.maximum(normal @ l_world, 0.0)
+        vis = np.zeros(len(texels))
+        lit = np.flatnonzero(facing > 0.0)
+        for s in range(0, len(lit), _LIGHT_BLOCK_TEXELS):
+            block = lit[s:s + _LIGHT_BLOCK_TEXELS]
+            vis[block] = light_visibility(occluder, position[block], geo_normal[block], l_world,
+                                          light.angular_radius, rays, seed=(int(seed), k, s))
+        direct += (facing * vis)[:, None] * np.asarray(light.power)[None, :]
+    term = np.zeros(geo.mask.shape + (3,), dtype=np.float32)
+    term.reshape(-1, 3)[texels] = (albedo / np.pi) * direct
+    return rgb + fill_gutters(term, geo.mask)
 
 
 def write_shaded_outputs(path, rgb: np.ndarray, info: dict, mask: np.ndarray | None = None) -> tuple[Path, Path]:

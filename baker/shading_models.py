@@ -1,7 +1,8 @@
 """The texture-space shading models by name, and the defaults every part shares.
 
 DESIGN.md, "Shading models": "vm" (ρ/π)·V·E(B), "no-occlusion" (ρ/π)·E(N) and "reference"
-(ρ/π)∫L·Vis·max(0, N·ω)dω.  The baker (baker.shading, baker.reference, baker.shaded_store),
+(ρ/π)∫L·Vis·max(0, N·ω)dω; and "vm-lights", the VM on the environment's residual plus its
+compact lights with ray-traced soft shadows (baker.shading).  The baker (baker.shading, baker.reference, baker.shaded_store),
 the command line and the viewer take their albedo default and check from here.
 """
 
@@ -11,7 +12,7 @@ import math
 
 from .errors import UserError
 
-MODELS = ("vm", "no-occlusion", "reference")
+MODELS = ("vm", "no-occlusion", "reference", "vm-lights")
 DEFAULT_ALBEDO = 0.8
 DEFAULT_SAMPLES = 256          # reference: per texel, both strategies and both halves together
 

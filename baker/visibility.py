@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import sampling
+from .checks import SEED_MAX, THREADS_MAX, check_finite_array, check_number
+from .errors import UserError
 from .raytrace import Occluder
 
 # Rays per worker block: bounds memory (≈ 40 bytes per ray in flight) whatever texels × rays.
@@ -44,6 +46,22 @@ class RaySettings:
     ao_only: bool = False
     max_distance: float | None = None
     threads: int | None = None
+
+    def validate(self) -> None:
+        """UserError (naming the `vismap bake` flag) for a value out of range or not finite."""
+        if self.weighting not in sampling.WEIGHTINGS:
+            raise UserError(f"unknown --weighting {self.weighting!r} "
+                            f"(choose {' or '.join(sampling.WEIGHTINGS)})")
+        check_number(self.rays, "--rays", 1)
+        check_number(self.seed, "--seed", 0, SEED_MAX)
+        check_number(self.batch, "--batch", 1)
+        check_number(self.patience, "--patience", 1)
+        check_number(self.tolerance, "--tolerance", 0, 1)
+        check_number(self.angle_tolerance, "--angle-tolerance", 0, 180)
+        if self.max_distance is not None:
+            check_number(self.max_distance, "--max-distance", 0, lo_open=True)
+        if self.threads is not None:
+            check_number(self.threads, "--threads", 1, THREADS_MAX)
 
 
 @dataclass
@@ -102,6 +120,7 @@ def visibility_at_points(occluder: Occluder, position: np.ndarray, normal: np.nd
     point_ids (k,) int: each point's texel index into the per-texel offset table of
     `offset_count` rows, so results do not depend on which points are baked together.
     """
+    settings.validate()
     k = len(position)
     normal = np.asarray(normal, dtype=np.float64)
     geo_normal = np.asarray(geo_normal, dtype=np.float64)
@@ -141,6 +160,8 @@ def visibility_at_points(occluder: Occluder, position: np.ndarray, normal: np.nd
                                        settings, first=(start == count))
     vis = (vis_count / np.maximum(rays, 1)).astype(np.float32)
     bent = normal if settings.ao_only else _normalised(direction_sum, normal)
+    check_finite_array(vis, "the baked visibility V")
+    check_finite_array(bent, "the baked bent normals B")
     return PointVisibility(vis, bent.astype(np.float32), rays)
 
 

@@ -1,9 +1,12 @@
 """Child process of baker.atlas: one xatlas atlas from an .npz of positions, indices, normals.
 
 `python -m baker.xatlas_worker IN.npz OUT.npz`.  It runs apart because xatlas segfaults on
-some inputs (jpcy/xatlas#146); the parent retries on jittered positions when it dies.
+some inputs (jpcy/xatlas#146); the parent retries on jittered positions when it dies, and
+bounds its time.  It dies with its parent ($VISMAP_PARENT_PID, PR_SET_PDEATHSIG on Linux).
 """
 
+import os
+import signal
 import sys
 
 import numpy as np
@@ -51,5 +54,22 @@ def main(src: str, dst: str) -> None:
              size=np.array([atlas.width, atlas.height, atlas.atlas_count, atlas.chart_count]))
 
 
+def die_with_parent() -> None:
+    """Ask Linux to SIGKILL this process when its parent exits; exit now if it already has."""
+    parent = os.environ.get("VISMAP_PARENT_PID")
+    if not parent or not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        pass  # not Linux: the parent's timeout and kill still bound the child
+    if str(os.getppid()) != parent:
+        sys.exit(1)  # the parent died before the request took effect
+
+
 if __name__ == "__main__":
+    die_with_parent()
     main(sys.argv[1], sys.argv[2])

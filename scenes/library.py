@@ -62,9 +62,10 @@ def cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "vismap" / "scenes"
 
 
-def bundle_cache_path(name: str, resolution: int, rays: int) -> Path:
+def bundle_cache_path(name: str, resolution: int, rays: int, weighting: str) -> Path:
     """Where a cached bake of the named mesh lives (the demo's and the viewer benchmark's)."""
-    return cache_dir().parent / "bundles" / f"{Path(file_name(name)).stem}-r{resolution}-n{rays}.vm"
+    stem = Path(file_name(name)).stem
+    return cache_dir().parent / "bundles" / f"{stem}-r{resolution}-n{rays}-{weighting}.vm"
 
 
 def shared_data_dir() -> Path:

@@ -9,7 +9,7 @@
 #endif
 
 uniform sampler2D vm_map;         // RGBA: V, B.xyz (object space); rows flipped to GL's v-up
-uniform sampler2D irradiance_map; // equirect E(n), unflipped (t = v)
+uniform sampler2D irradiance_map; // equirect E(n), unflipped (t = v); vm-lights: the residual's
 uniform sampler2D shaded_map;     // a stored texture-space map: the baker's reference or vm radiance
 uniform float albedo;
 uniform float env_angle;          // alpha, radians
@@ -17,6 +17,11 @@ uniform vec3 flat_light;
 
 in vec3 v_normal;
 in vec2 v_uv;
+
+#if MODE == MODE_VM_LIGHTS
+#include "shadows.glsl"
+in vec3 v_position;
+#endif
 
 layout(location = 0) out vec4 out_radiance;
 #ifdef GBUFFER
@@ -38,6 +43,20 @@ void main() {
 #if MODE == MODE_VM
     vec4 vb = visibility_and_bent(n);
     c = (albedo / PI) * vb.x * equirect_lookup(irradiance_map, env_dir(vb.yzw, env_angle));
+#elif MODE == MODE_VM_LIGHTS
+    // the VM on the residual (irradiance_map is the residual's here) plus the shadowed lights
+    vec4 vb = visibility_and_bent(n);
+    vec3 e = vb.x * equirect_lookup(irradiance_map, env_dir(vb.yzw, env_angle));
+#if !defined(SHADOW_LIGHTS_UNIFORM)
+#if SHADOW_LIGHTS == 0
+#define NO_SHADOWED_LIGHTS
+#endif
+#endif
+#ifdef NO_SHADOWED_LIGHTS
+    c = (albedo / PI) * e;
+#else
+    c = (albedo / PI) * (e + shadowed_lights(n, v_position));
+#endif
 #elif MODE == MODE_AO
     c = vec3(albedo * texture(vm_map, v_uv).x);
 #elif MODE == MODE_NO_OCCLUSION

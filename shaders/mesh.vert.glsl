@@ -9,9 +9,18 @@ in vec2 in_uv;
 
 out vec3 v_normal;
 out vec2 v_uv;
+#ifdef MODE
+#if MODE == MODE_VM_LIGHTS
+#define WITH_POSITION
+out vec3 v_position;              // world (= object) space, for the shadow maps
+#endif
+#endif
 
 void main() {
     v_normal = in_normal;
     v_uv = in_uv;
+#ifdef WITH_POSITION
+    v_position = in_position;
+#endif
     gl_Position = view_projection * vec4(in_position, 1.0);
 }

@@ -288,10 +288,11 @@ def test_refuses_foreign_output_folder(tmp_path, capsys):
     code = main(["bake", str(scene_path("open-plane")), "-o", str(out), "--quiet", "--resolution", "16",
                  "--rays", "4"])
     err = capsys.readouterr().err
-    assert code == 2 and "--force" in err and (out / "precious.txt").exists()
+    assert code == 2 and "precious.txt" in err and (out / "precious.txt").exists()
+    # vismap replaces only its own bundles: --force does not remove foreign files either
     assert main(["bake", str(scene_path("open-plane")), "-o", str(out), "--quiet", "--resolution", "16",
-                 "--rays", "4", "--force"]) == 0
-    assert not (out / "precious.txt").exists() and (out / "bake.json").exists()
+                 "--rays", "4", "--force"]) == 2
+    assert (out / "precious.txt").read_text() == "keep me" and not (out / "bake.json").exists()
 
 
 def test_interrupted_bake_leaves_previous_bundle(tmp_path, monkeypatch):

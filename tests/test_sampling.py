@@ -312,3 +312,18 @@ def test_fused_world_directions_equal_the_two_step_form(weighting, rng):
     clear = np.abs(height) > 1e-5
     np.testing.assert_array_equal(above[clear], height[clear] > 0)
     assert 0.02 < (~above).mean() < 0.5   # the tilted geometric normals do cut the hemisphere
+
+
+def test_cone_warp_chi2_round_trip_and_normalisation():
+    """The lights' cone warp against its exported pdf (the cone edge on a cell edge, z = 0.8)."""
+    cos_max = 0.8
+    pdf = lambda d: sampling.uniform_cone_pdf(d, cos_max)   # noqa: E731
+    probabilities = _cell_probabilities(pdf)
+    assert abs(probabilities.sum() - 1) < 1e-12
+    xi = np.random.default_rng(9).random((100_000, 2))
+    dirs = sampling.uniform_cone(xi, cos_max)
+    assert dirs[..., 2].min() >= cos_max - 1e-12
+    assert _chi2_p(_cells(dirs), probabilities) > 1e-3
+    assert _chi2_p(_cells(sampling.uniform_cone(xi, 0.9)), probabilities) < 1e-6   # power
+    np.testing.assert_allclose(sampling.uniform_cone_inverse(dirs, cos_max), xi, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(dirs, axis=-1), 1.0, atol=1e-12)

@@ -283,7 +283,9 @@ def test_shade_cli_compare(sphere_bundles, tmp_path, capsys):
     assert main(["shade", str(uni), str(env), "--compare", "--compare-bundle", str(cos),
                  "--samples", "64", "--json"]) == 0
     rows = {r["model"]: r for r in json.loads(capsys.readouterr().out)["comparison"]["rows"]}
-    assert set(rows) == {"vm (uniform)", "no-occlusion", "vm (cosine)"}
+    assert set(rows) == {"vm (uniform)", "no-occlusion", "vm-lights (uniform)", "vm (cosine)"}
+    # a white furnace has no compact light: vm-lights is the seed's VM
+    assert rows["vm-lights (uniform)"]["rel_rmse"] == rows["vm (uniform)"]["rel_rmse"]
     # white furnace: no occlusion over-shades, the uniform VM too (cos α > 1 − sin²α cos β)
     assert rows["no-occlusion"]["bias"] > rows["vm (uniform)"]["bias"] > 0
     assert main(["shade", str(uni), str(env), "--compare", "--samples", "16"]) == 0
@@ -336,6 +338,6 @@ def test_bench_env_quick(capsys):
     from viewer.bench import env as bench_env
 
     rows = bench_env.run(quick=True)
-    assert len(rows) == 5 and all(r["seconds"] > 0 for r in rows)
+    assert len(rows) == 8 and all(r["seconds"] > 0 for r in rows)
     assert 0 < rows[-1]["noise"] < 0.2
     assert "diffuse shaded map" in capsys.readouterr().out

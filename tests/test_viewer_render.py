@@ -80,8 +80,12 @@ def model_frame(viewer: HeadlessViewer, settings: ViewSettings, rows, cols):
     shaded = None
     if settings.mode in ("reference", "shaded"):
         shaded = numpy_shading.bilinear_texture(viewer.scene.shaded[settings.mode], uv)
-    return numpy_shading.shade(settings.mode, v, b, normal, viewer.scene.irradiance.astype(np.float64),
-                       math.radians(settings.env_rotation), settings.albedo, shaded)
+    irradiance = viewer.scene.irradiance  # vm-lights without lights: residual = environment
+    if settings.mode in numpy_shading.LIGHT_MODES and viewer.scene.residual_irradiance is not None:
+        irradiance = viewer.scene.residual_irradiance
+    return numpy_shading.shade(settings.mode, v, b, normal, irradiance.astype(np.float64),
+                       math.radians(settings.env_rotation), settings.albedo, shaded,
+                       lights=viewer.scene.lights)
 
 
 def mesh_pixels(alpha: np.ndarray, n: int = 300, seed: int = 7):

@@ -81,7 +81,8 @@ def test_missing_version_and_missing_file():
 
 def test_package_shaders_resolve():
     for name in ("mesh.vert.glsl", "mesh.frag.glsl", "background.frag.glsl", "post.frag.glsl",
-                 "fullscreen.vert.glsl", "overlay.vert.glsl", "overlay.frag.glsl"):
+                 "fullscreen.vert.glsl", "overlay.vert.glsl", "overlay.frag.glsl", "shadow.vert.glsl",
+                 "shadow.frag.glsl"):
         text = shaders.resolve(name, {"MODE": "MODE_VM"}).text
         assert text.startswith("#version 330 core\n")
         assert text.count("#version") == 1
@@ -91,11 +92,13 @@ def test_the_glsl_names_modes_and_tone_maps_and_python_numbers_them():
     """Every mode and tone map has its GLSL name in the injected table, and no shader file
     gives a MODE_* or TONEMAP_* name a number of its own."""
     assert {numpy_shading.glsl_name("MODE", m) for m in numpy_shading.MODE_INDEX} | {
-        numpy_shading.glsl_name("TONEMAP", t) for t in display.TONEMAPS} == set(numpy_shading.GLSL_CONSTANTS)
+        numpy_shading.glsl_name("TONEMAP", t) for t in display.TONEMAPS} | {
+        "MAX_SHADOWED_LIGHTS"} == set(numpy_shading.GLSL_CONSTANTS)
+    assert numpy_shading.GLSL_CONSTANTS["MAX_SHADOWED_LIGHTS"] == numpy_shading.MAX_SHADOWED_LIGHTS
     assert sorted(numpy_shading.TONEMAP_INDEX.values()) == list(range(len(display.TONEMAPS)))
     assert sorted(numpy_shading.MODE_INDEX.values()) == list(range(len(numpy_shading.MODE_INDEX)))
     folder = Path(shaders.__file__).resolve().parents[1] / "shaders"
-    numbered = re.compile(r"^\s*#\s*define\s+(MODE|TONEMAP)_\w+", re.M)
+    numbered = re.compile(r"^\s*#\s*define\s+(MODE_|TONEMAP_|MAX_SHADOWED_LIGHTS)\w*", re.M)
     for path in sorted(folder.glob("*.glsl")):
         assert not numbered.search(path.read_text()), f"{path.name} numbers a mode or tone map itself"
     used = {name for path in folder.glob("*.glsl") for name in re.findall(r"\b(?:MODE|TONEMAP)_\w+", path.read_text())}
@@ -248,3 +251,19 @@ def test_glsl_uv_at_the_poles_is_finite(ctx):
     got = np.frombuffer(out.read(), dtype=np.float32).reshape(2, FLOATS)
     assert np.isfinite(got).all()
     np.testing.assert_allclose(got[:, 1], [0.0, 1.0], atol=1e-6)
+
+
+@pytest.mark.gl
+def test_vm_lights_variants(ctx):
+    """vm-lights compiles per light count (SHADOW_LIGHTS: an unrolled loop; 0: no shadow code
+    at all); without the define it loops to the uniform light_count and keeps the shadows."""
+    def prog(extra):
+        return shaders.program(ctx, "mesh.vert.glsl", "mesh.frag.glsl", {"MODE": "MODE_VM_LIGHTS", **extra})
+
+    assert "light_count" in prog({}) and "shadow_compare" in prog({})
+    none = prog({"SHADOW_LIGHTS": 0})
+    assert "shadow_compare" not in none and "light_dir" not in none
+    for n in range(1, numpy_shading.MAX_SHADOWED_LIGHTS + 1):
+        p = prog({"SHADOW_LIGHTS": n})
+        assert "shadow_compare" in p and "light_count" not in p
+        assert n <= p["light_dir"].array_length <= numpy_shading.MAX_SHADOWED_LIGHTS  # the GL may trim it

@@ -34,13 +34,22 @@ SCRIPT = textwrap.dedent("""
     p = argparse.ArgumentParser(); p.add_argument("bundle"); view_cli.add_view_arguments(p)
     request = view_cli.request_from_args(p.parse_args([bundle, "--env", env, "--size", "160x120"]))
     app = appmod.App(scenes.load_scene(bundle, env), request, screenshot_dir=shots)
-    report = {}
+    report = {"initial_exposure": app.settings.exposure}
+    # no --exposure: the window picks it as --exposure auto does; given, or headless, it is kept
+    from viewer.headless import auto_exposure
+    report["auto_exposure"] = auto_exposure(app, app.camera, app.settings.but(exposure=0.0))
+    given = view_cli.request_from_args(p.parse_args([bundle, "--env", env, "--exposure", "0"]))
+    shot = view_cli.request_from_args(p.parse_args([bundle, "--env", env, "--screenshot", "x.png"]))
+    report["given_auto"] = [request.auto_exposure, given.auto_exposure, shot.auto_exposure]
     app.run(max_frames=5)
     shown = app.frame(capture=True)
     report["shape"] = list(shown.shape)
     report["overlay_bright"] = int((shown[:30, :100] > 240).all(axis=2).sum())   # white text
     report["mesh_std"] = float(shown[40:100, 50:110].std())
     app.on_key(app.window, glfw.KEY_S, glfw.get_key_scancode(glfw.KEY_S), glfw.PRESS, 0)
+    app.on_key(app.window, glfw.KEY_8, 0, glfw.PRESS, 0)   # vm-lights: splits the environment
+    report["lights_mode"], report["lights_status"] = app.settings.mode, app.status
+    app.frame()
     app.on_key(app.window, glfw.KEY_2, 0, glfw.PRESS, 0)
     app.on_key(app.window, glfw.KEY_E, 0, glfw.PRESS, glfw.MOD_SHIFT)
     app.on_key(app.window, glfw.KEY_A, 0, glfw.PRESS, 0)
@@ -108,7 +117,11 @@ def test_window_opens_renders_screenshots_and_closes(xvfb, tmp_path):
     assert report["shape"] == [120, 160, 3]
     assert report["overlay_bright"] > 20          # the text overlay is drawn
     assert report["mesh_std"] > 1.0               # and the shaded mesh behind it
-    assert report["mode"] == "ao" and report["exposure"] == -0.5 and report["auto_rotate"] is True
+    assert report["given_auto"] == [True, False, False]
+    assert report["initial_exposure"] == report["auto_exposure"] != 0.0
+    assert report["lights_mode"] == "vm-lights" and "shadowed light" in report["lights_status"]
+    assert report["mode"] == "ao" and report["auto_rotate"] is True
+    assert report["exposure"] == report["initial_exposure"] - 0.5
     (shot,) = report["screenshots"]
     from PIL import Image
 

@@ -15,7 +15,7 @@ import numpy as np
 from baker.errors import UserError
 
 from . import context as glcontext
-from .numpy_shading import MODES
+from .numpy_shading import LIGHT_MODES, MODES
 
 KEY_MODES = {str(i + 1): m for i, m in enumerate(MODES)}
 HELP = [
@@ -128,8 +128,13 @@ class App:
                 return
             self.renderer.set_shaded(mode, image)
             self.auto_rotate = False  # the map holds one rotation
+        status = ""
+        if mode in LIGHT_MODES:  # split the environment now (once), not in the middle of a frame
+            data = scenes.add_lights(self.scene).data   # the renderer's scene: it uploads them on the next frame
+            status = (f"{len(data.lights)} shadowed light{'s' if len(data.lights) != 1 else ''} "
+                      f"({', '.join(f'{100 * l.fraction:.0f} %' for l in data.lights) or 'none'} of the power)")
         self.settings = self.settings.but(mode=mode)
-        self.status = ""
+        self.status = status
 
     def on_mouse_button(self, window, button, action, mods) -> None:
         glfw = self._glfw

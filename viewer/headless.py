@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from baker.checks import EXPOSURE_LIMIT
 from baker.display import exposure_for_key, luminance, luminance_statistic
 from baker.errors import UserError
 
@@ -33,7 +34,13 @@ class HeadlessViewer:
         check_size(self.ctx, size)
         samples = min(samples, glcontext.limits(self.ctx)["max_samples"])
         self.renderer = Renderer(self.ctx, scene, gbuffer=gbuffer)
-        self.target = FrameTarget(self.ctx, *size, samples=samples, gbuffer=gbuffer)
+        try:
+            self.target = FrameTarget(self.ctx, *size, samples=samples, gbuffer=gbuffer)
+        except Exception as exc:   # moderngl.Error: incomplete frame buffer, out of memory
+            self.renderer.release()
+            reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise UserError(f"--size {size[0]}x{size[1]}: this GL cannot make a frame buffer "
+                            f"that large ({reason[:120]})") from None
         self.scene = scene
 
     def default_camera(self, fov_y: float = 35.0) -> Camera:
@@ -68,11 +75,12 @@ def auto_exposure(viewer, camera: Camera, settings: ViewSettings,
     """An exposure (EV) that maps the median luminance on the mesh to `key` before the tone map,
     at the brightest of a few environment rotations (so a turntable never blows out); 0 when
     nothing is lit (baker.display's key rule).  viewer: anything with `linear(camera,
-    settings)` (HeadlessViewer, App)."""
+    settings)` (HeadlessViewer, App).  Clamped to ±EXPOSURE_LIMIT, like --exposure."""
     medians = []
     for angle in angles:
         frame = viewer.linear(camera, settings.but(env_rotation=settings.env_rotation + angle))
         on = frame[..., 3] > 0.5
         if on.any():
             medians.append(luminance_statistic(luminance(frame[..., :3]), "median", on))
-    return exposure_for_key(max(medians, default=0.0), key)
+    ev = exposure_for_key(max(medians, default=0.0), key)
+    return float(np.clip(ev, -EXPOSURE_LIMIT, EXPOSURE_LIMIT))

@@ -5,7 +5,8 @@ Everything follows DESIGN.md ("Shading models", "Colour") and baker/equirect.py;
 twins live in shaders/mesh.frag.glsl (`shade`) and shaders/tonemap.glsl (baker.display's
 `tonemap`, `linear_to_srgb`).  The shaders name modes and tone maps only (MODE_VM,
 TONEMAP_ACES, ...): `GLSL_CONSTANTS` gives those names their numbers, from MODE_INDEX and
-TONEMAP_INDEX, and viewer.shaders injects them into every shader as #defines.
+TONEMAP_INDEX (and the size of the light arrays, MAX_SHADOWED_LIGHTS), and viewer.shaders
+injects them into every shader as #defines.
 """
 
 from __future__ import annotations
@@ -17,10 +18,15 @@ from baker.display import TONEMAPS
 
 # Viewer modes.  "shaded" shows the texture-space map of the baker's `vm` model that
 # `vismap shade` stored in the bundle (viewer.scene.SHADED_MODELS), "reference" the stored
-# ray-traced one; "flat" (a fixed directional light, no maps) is for the figures only.
-MODES = ("vm", "ao", "no-occlusion", "reference", "shaded", "visibility", "bent")
+# ray-traced one; "vm-lights" is the VM on the residual of the environment plus its compact
+# lights (baker.lights), each shadowed in real time by a shadow map (viewer.shadows);
+# "flat" (a fixed directional light, no maps) is for the figures only.  New modes are appended,
+# so the numbers (and the window's keys 1..N) of the others stay.
+MODES = ("vm", "ao", "no-occlusion", "reference", "shaded", "visibility", "bent", "vm-lights")
 MODE_INDEX = {name: i for i, name in enumerate(MODES)} | {"flat": len(MODES)}
 COLOUR_MODES = ("visibility", "bent")       # shown as values, not as radiance
+LIGHT_MODES = ("vm-lights",)                # modes that use the split environment's lights
+MAX_SHADOWED_LIGHTS = 4                     # lights the viewer draws (the brightest first)
 TONEMAP_INDEX = {name: i for i, name in enumerate(TONEMAPS)}
 
 
@@ -30,15 +36,21 @@ def glsl_name(prefix: str, name: str) -> str:
 
 
 GLSL_CONSTANTS = ({glsl_name("MODE", m): i for m, i in MODE_INDEX.items()}
-                  | {glsl_name("TONEMAP", t): i for t, i in TONEMAP_INDEX.items()})
+                  | {glsl_name("TONEMAP", t): i for t, i in TONEMAP_INDEX.items()}
+                  | {"MAX_SHADOWED_LIGHTS": MAX_SHADOWED_LIGHTS})
 
 
 def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarray,
           irradiance: np.ndarray | None, alpha: float, albedo: float,
-          shaded: np.ndarray | None = None) -> np.ndarray:
+          shaded: np.ndarray | None = None, lights=(), light_visibility=None) -> np.ndarray:
     """Radiance (..., 3) of one mode at points with V (...,), B (..., 3) as filtered (not yet
     re-normalised), interpolated normals N (..., 3); irradiance: (h, w, 3) equirect E; alpha:
     environment rotation in radians; shaded: (..., 3) texture-space radiance for the map modes.
+
+    vm-lights: irradiance is the residual's E_res, lights the baker.lights.Light list and
+    light_visibility (..., len(lights)) each light's visible fraction (default 1: numpy has no
+    shadow maps, the caller gives what it knows):
+    (ρ/π)·[V·E_res(B) + Σ_l P_l·max(0, N·R_y(α) d_l)·vis_l].
     """
     n = normal / np.linalg.norm(normal, axis=-1, keepdims=True)
     length = np.linalg.norm(bent, axis=-1, keepdims=True)
@@ -47,6 +59,9 @@ def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarra
     if mode == "vm":
         e = equirect.sample_bilinear(irradiance, equirect.environment_lookup_direction(b, alpha))
         return albedo / np.pi * v * e
+    if mode == "vm-lights":
+        e = equirect.sample_bilinear(irradiance, equirect.environment_lookup_direction(b, alpha))
+        return albedo / np.pi * (v * e + light_irradiance(n, lights, alpha, light_visibility))
     if mode == "ao":
         return np.repeat(albedo * v, 3, axis=-1)
     if mode == "no-occlusion":
@@ -59,6 +74,18 @@ def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarra
     if mode == "bent":
         return 0.5 * b + 0.5
     raise ValueError(f"unknown mode {mode!r}")
+
+
+def light_irradiance(normal: np.ndarray, lights, alpha: float, visibility=None) -> np.ndarray:
+    """Σ_l P_l·max(0, N·l_world)·vis_l (..., 3) for unit normals (..., 3); visibility
+    (..., len(lights)) or None (all 1)."""
+    out = np.zeros(np.shape(normal)[:-1] + (3,))
+    for k, light in enumerate(lights):
+        cos = np.maximum(normal @ light.world_direction(alpha), 0.0)
+        if visibility is not None:
+            cos = cos * np.asarray(visibility, dtype=np.float64)[..., k]
+        out += cos[..., None] * np.asarray(light.power, dtype=np.float64)
+    return out
 
 
 def bilinear_texture(image_top_first: np.ndarray, uv: np.ndarray) -> np.ndarray:

@@ -3,7 +3,9 @@
 Two passes per frame: the scene into a float framebuffer (`FrameTarget`: linear radiance,
 alpha 1 on the mesh, 0 on the background), then `display` into any 8-bit target (exposure,
 tone map, sRGB).  Nothing is re-baked when the camera, the environment or its rotation
-changes: the fragment shader does one VM fetch and one irradiance lookup.
+changes: the fragment shader does one VM fetch and one irradiance lookup (vm-lights: of the
+residual's irradiance, plus the lights' shadow-map lookups; the maps, viewer.shadows, are
+re-rendered only when the environment's rotation changes).
 
 Texture orientation: maps from the bundle have row 0 at the top (v = 1) and are uploaded
 flipped so that GL's t = v; equirect maps have row 0 at +Y (v = 0) and are uploaded as they
@@ -21,6 +23,9 @@ from baker.shading_models import DEFAULT_ALBEDO
 
 from . import numpy_shading, shaders
 from .camera import Camera, gl_bytes
+
+
+VM_DTYPE = "f4"   # the VM texture: "f4" RGBA32F or "f2" RGBA16F (on llvmpipe 16F passes the tests but draws ~4 % slower)
 
 
 @dataclass(frozen=True)
@@ -51,6 +56,11 @@ class SceneData:
     float32 radiance, row 0 at +Y; irradiance: (h, 2h, 3) float32 E(n), same layout;
     shaded: {mode: (R, R, 3) float32 radiance, row 0 at the top} for the modes that show a
     stored texture-space map: 'reference' (ray traced) and 'shaded' (the baker's vm model).
+    lights: the environment's compact lights (baker.lights.Light, at most
+    numpy_shading.MAX_SHADOWED_LIGHTS) and residual_irradiance the residual's E (layout of
+    `irradiance`), for the vm-lights mode; None: no split (residual = environment, no lights).
+    split: set by viewer.scene.load_scene so that the split is made only when a light mode is
+    first drawn (the window's keys switch modes); other modes never pay for it.
     """
 
     vertices: np.ndarray
@@ -61,6 +71,9 @@ class SceneData:
     environment: np.ndarray
     irradiance: np.ndarray
     shaded: dict = field(default_factory=dict)
+    lights: list = field(default_factory=list)
+    residual_irradiance: np.ndarray | None = None
+    split: object = None   # None, or a function () -> (lights, residual_irradiance) run on first need
 
 
 class FrameTarget:
@@ -132,16 +145,22 @@ class FrameTarget:
 class Renderer:
     """GL resources for one scene; draw frames with `render` then `display`."""
 
-    def __init__(self, ctx, scene: SceneData, gbuffer: bool = False):
-        self.ctx, self.scene, self.gbuffer = ctx, scene, gbuffer
+    def __init__(self, ctx, scene: SceneData, gbuffer: bool = False, shadow_tile: int | None = None,
+                 vm_dtype: str = VM_DTYPE):
+        from .shadows import DEFAULT_TILE
+
+        self.ctx, self.scene, self.gbuffer, self.vm_dtype = ctx, scene, gbuffer, vm_dtype
+        self.shadow_tile = DEFAULT_TILE if shadow_tile is None else int(shadow_tile)
         vertex_data = np.hstack([scene.vertices, scene.normals, scene.uv]).astype("f4")
         self._vbo = ctx.buffer(np.ascontiguousarray(vertex_data).tobytes())
         self._ibo = ctx.buffer(np.ascontiguousarray(scene.faces, dtype="u4").tobytes())
-        self.vm_texture = self._map_texture(scene.vm, 4)
+        self.vm_texture = self._map_texture(scene.vm, 4, self.vm_dtype)
         self.irradiance_texture = self._equirect_texture(scene.irradiance)
         self.environment_texture = self._equirect_texture(scene.environment)
         self.shaded_textures = {m: self._map_texture(a, 3) for m, a in scene.shaded.items()}
-        self._mesh_programs: dict = {}   # mode -> (program, vertex array); programs are shared
+        self.residual_texture = None     # vm-lights: made on first use (viewer.shadows too)
+        self.shadows = None
+        self._mesh_programs: dict = {}   # mode or (mode, lights) -> (program, vertex array); programs are shared
         self._background = shaders.program(ctx, "fullscreen.vert.glsl", "background.frag.glsl")
         self._post = shaders.program(ctx, "fullscreen.vert.glsl", "post.frag.glsl")
         self._background_vao = ctx.vertex_array(self._background, [])
@@ -149,10 +168,11 @@ class Renderer:
         self._mipmaps = None
 
     # -- resources -------------------------------------------------------------------------
-    def _map_texture(self, image: np.ndarray, components: int):
-        img = np.ascontiguousarray(np.asarray(image, dtype=np.float32)[::-1, :, :components])
+    def _map_texture(self, image: np.ndarray, components: int, dtype: str = "f4"):
+        img = np.asarray(image, dtype=np.float32)[::-1, :, :components]
+        img = np.ascontiguousarray(img.astype(np.float16) if dtype == "f2" else img)
         h, w = img.shape[:2]
-        tex = self.ctx.texture((w, h), components, img.tobytes(), dtype="f4")
+        tex = self.ctx.texture((w, h), components, img.tobytes(), dtype=dtype)
         tex.repeat_x = tex.repeat_y = False  # atlas charts end at the border: never wrap
         tex.build_mipmaps()
         return tex
@@ -179,19 +199,56 @@ class Renderer:
         self.shaded_textures[mode] = self._map_texture(image, 3)
         self._mipmaps = None  # filtering of the new texture is set on the next draw
 
+    def set_lights(self, lights, residual_irradiance) -> None:
+        """Provide (or replace) the vm-lights mode's lights and residual irradiance map."""
+        self._release_lights()
+        self.scene.lights, self.scene.residual_irradiance = list(lights), residual_irradiance
+        self.scene.split = None
+
+    def _light_resources(self, alpha: float):
+        """(residual irradiance texture, ShadowMaps or None) of vm-lights, the maps up to date."""
+        scene = self.scene
+        if scene.split is not None:
+            lights, residual = scene.split()
+            self.set_lights(lights, residual)  # clears scene.split
+        if self.residual_texture is None:
+            self.residual_texture = (self.irradiance_texture if scene.residual_irradiance is None
+                                     else self._equirect_texture(scene.residual_irradiance))
+        if scene.lights and self.shadows is None:
+            from .shadows import ShadowMaps
+
+            self.shadows = ShadowMaps(self.ctx, self._vbo, self._ibo, scene.vertices, scene.lights,
+                                      tile=self.shadow_tile)
+        if self.shadows is not None:
+            self.shadows.update(alpha)
+        return self.residual_texture, self.shadows
+
+    def _release_lights(self) -> None:
+        if self.residual_texture is not None and self.residual_texture is not self.irradiance_texture:
+            self.residual_texture.release()
+        if self.shadows is not None:
+            self.shadows.release()
+        self.residual_texture = self.shadows = None
+
     def mesh_program(self, mode: str):
-        """The program (viewer.shaders' cache) and this scene's vertex array of one mode."""
-        if mode not in self._mesh_programs:
+        """The program (viewer.shaders' cache) and this scene's vertex array of one mode; the
+        light modes have one variant per number of lights (SHADOW_LIGHTS, an unrolled loop)."""
+        key = mode
+        if mode in numpy_shading.LIGHT_MODES:
+            key = (mode, len(self.scene.lights))
+        if key not in self._mesh_programs:
             if mode not in numpy_shading.MODE_INDEX:
                 raise KeyError(f"unknown mode {mode!r}")
             defines = {"MODE": numpy_shading.glsl_name("MODE", mode)}
+            if mode in numpy_shading.LIGHT_MODES:
+                defines["SHADOW_LIGHTS"] = len(self.scene.lights)
             if self.gbuffer:
                 defines["GBUFFER"] = None
             prog = shaders.program(self.ctx, "mesh.vert.glsl", "mesh.frag.glsl", defines)
             vao = self.ctx.vertex_array(prog, [(self._vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")],
                                         self._ibo, skip_errors=True)
-            self._mesh_programs[mode] = (prog, vao)
-        return self._mesh_programs[mode]
+            self._mesh_programs[key] = (prog, vao)
+        return self._mesh_programs[key]
 
     def _set_filtering(self, mipmaps: bool, anisotropy: float) -> None:
         """Trilinear (+ anisotropic) or plain bilinear filtering of the texture-space maps."""
@@ -212,13 +269,14 @@ class Renderer:
         w, h = target.size
         view, proj = camera.view(), camera.projection(w / h)
         alpha = math.radians(settings.env_rotation)
+        lights = self._light_resources(alpha) if settings.mode in numpy_shading.LIGHT_MODES else None
         target.scene.use()
         ctx.viewport = (0, 0, w, h)
         target.scene.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.disable(ctx.BLEND | ctx.CULL_FACE)
         ctx.enable(ctx.DEPTH_TEST)
         ctx.depth_func = "<"
-        self._draw_mesh(camera, proj @ view, settings, alpha)
+        self._draw_mesh(camera, proj @ view, settings, alpha, lights)
         if settings.background:
             # after the mesh, at depth 1 with <=: only pixels the mesh left empty are shaded
             ctx.depth_func = "<="
@@ -232,16 +290,23 @@ class Renderer:
             ctx.depth_func = "<"
         target.resolve()
 
-    def _draw_mesh(self, camera, view_projection, settings, alpha) -> None:
+    def _draw_mesh(self, camera, view_projection, settings, alpha, lights=None) -> None:
         mode = settings.mode
         if mode in ("reference", "shaded") and mode not in self.shaded_textures:
             raise KeyError(f"no {mode} map loaded")
         self._set_filtering(settings.mipmaps, settings.anisotropy)
         prog, vao = self.mesh_program(mode)
         self.vm_texture.use(0)
-        self.irradiance_texture.use(1)
+        (self.irradiance_texture if lights is None else lights[0]).use(1)
         if mode in self.shaded_textures:
             self.shaded_textures[mode].use(2)
+        if lights is not None:
+            if lights[1] is not None:
+                lights[1].bind(prog, 3, 4)
+            else:  # no lights: the loop is empty; the samplers still need units of their own
+                for name, value in (("light_count", 0), ("shadow_compare", 3), ("shadow_depth", 4)):
+                    if name in prog:
+                        prog[name] = value
         values = {"vm_map": 0, "irradiance_map": 1, "shaded_map": 2, "albedo": settings.albedo,
                   "env_angle": alpha,
                   "flat_light": tuple(np.array([0.3, 0.8, 0.5]) / np.linalg.norm([0.3, 0.8, 0.5]))}
@@ -250,6 +315,8 @@ class Renderer:
                 prog[name] = value
         prog["view_projection"].write(gl_bytes(view_projection))
         vao.render()
+        if lights is not None and lights[1] is not None:
+            self.ctx.clear_samplers(3, 5)  # units 3, 4 back to their textures' own state
 
     def display(self, target: FrameTarget, settings: ViewSettings, framebuffer=None) -> None:
         """Tone-map target's linear frame into `framebuffer` (default: target.display)."""
@@ -269,6 +336,7 @@ class Renderer:
     def release(self) -> None:
         """Release this scene's buffers, textures and vertex arrays (the programs are shared:
         viewer.shaders keeps them for the context)."""
+        self._release_lights()
         for _, vao in self._mesh_programs.values():
             vao.release()
         for obj in (self._background_vao, self._post_vao, self._vbo, self._ibo, self.vm_texture,

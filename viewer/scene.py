@@ -2,7 +2,10 @@
 
 `load_scene` reads the files and checks that they belong together (an irradiance map filtered
 from this environment, at rotation 0); `shaded_map` finds a texture-space map that
-`vismap shade` stored in the bundle for the modes that show one.
+`vismap shade` stored in the bundle for the modes that show one; `add_lights` splits the
+environment into its compact lights and a residual (baker.lights) for the vm-lights mode:
+load_scene does it when asked for that mode, and otherwise leaves the SceneData a `split` to
+run when that mode is first drawn (the window's keys).
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import numpy as np
 
 from baker.errors import UserError
 
+from .numpy_shading import LIGHT_MODES, MAX_SHADOWED_LIGHTS
 from .renderer import SceneData
 
 WHITE_HEIGHT = 16
@@ -44,8 +48,11 @@ def mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
             np.asarray(uv, np.float32), np.asarray(mesh.faces, np.uint32))
 
 
-def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = "equirect") -> LoadedScene:
-    """Read a bundle and an environment (None: white) into a LoadedScene; UserError on bad input."""
+def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = "equirect",
+               mode: str | None = None) -> LoadedScene:
+    """Read a bundle and an environment (None: white) into a LoadedScene; UserError on bad input.
+    mode: the view mode, so that what it needs beyond the rest is prepared (vm-lights: the
+    split, `add_lights`); other modes cost nothing more."""
     from baker.bundle import read_bundle
 
     bundle = read_bundle(bundle_path)
@@ -70,7 +77,35 @@ def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = 
             irradiance = irradiance_map(environment)
     data = SceneData(vertices=vertices, normals=normals, uv=uv, faces=faces, vm=vm,
                      environment=environment, irradiance=irradiance)
-    return LoadedScene(data=data, bundle_path=Path(bundle_path), env_sha256=sha, env_label=label)
+    scene = LoadedScene(data=data, bundle_path=Path(bundle_path), env_sha256=sha, env_label=label)
+    white = sha is None
+    data.split = lambda: split_lights(environment, white)   # made when a light mode is first drawn
+    if mode in LIGHT_MODES:
+        add_lights(scene)
+    return scene
+
+
+def split_lights(environment: np.ndarray, white: bool = False):
+    """(lights, residual irradiance) of an environment for vm-lights: baker.lights'
+    split_environment (at most MAX_SHADOWED_LIGHTS lights), then the residual's exact
+    irradiance.  white: the L = 1 environment, no lights and E_res = π exactly."""
+    if white:
+        return [], white_environment()[1]
+    from baker.irradiance import irradiance_map
+    from baker.lights import split_environment
+
+    split = split_environment(environment, max_lights=MAX_SHADOWED_LIGHTS)
+    lights = list(split.lights)[:MAX_SHADOWED_LIGHTS]
+    return lights, irradiance_map(np.asarray(split.residual, dtype=np.float32))
+
+
+def add_lights(scene: LoadedScene) -> LoadedScene:
+    """Fill scene.data.lights and residual_irradiance now (once; see `split_lights`)."""
+    data = scene.data
+    if data.split is not None or data.residual_irradiance is None:
+        data.lights, data.residual_irradiance = split_lights(data.environment, scene.env_sha256 is None)
+        data.split = None
+    return scene
 
 
 def check_irradiance_matches(irradiance_path, env_path, env_sha256: str) -> None:

@@ -2,7 +2,9 @@
 
 `wavy_sheet` is a height field facing +Z with UVs from its (x, y) parameters; `smooth_vm`
 a visibility map with slowly varying V and B; `sky` a low-frequency coloured environment that
-changes with azimuth (so rotation shows).  `write_synthetic_bundle` writes them as a bundle.
+changes with azimuth (so rotation shows); `sun_sky` a dim constant sky with small bright
+discs and their lights, already split (baker.lights.Light, residual = the sky).
+`write_synthetic_bundle` writes them as a bundle.
 """
 
 from __future__ import annotations
@@ -56,6 +58,31 @@ def sky(height: int = 32) -> np.ndarray:
     blob = np.exp(8.0 * ((d @ blob_dir)[..., None] - 1.0)) * np.array([4.0, 2.5, 1.2])
     hue = 0.15 * (1 + np.sin(np.arctan2(d[..., 0], -d[..., 2])))[..., None] * np.array([1.0, 0.2, -0.3])
     return np.maximum(base + blob + hue, 0.0).astype(np.float32)
+
+
+def sun_sky(directions, powers, radius_deg: float = 0.5, sky: float = 0.2, height: int = 64):
+    """(environment, residual, lights): a constant sky L = `sky` plus, for each unit direction
+    (frame of the unrotated map) and RGB power, a disc of the pixels within max(radius, 1.5
+    pixels) of it holding that power exactly; residual = the sky; each Light has the given
+    direction, power and angular radius (radians of `radius_deg`)."""
+    from baker.lights import Light
+
+    d = equirect.pixel_directions(height)
+    omega = equirect.exact_pixel_solid_angles(height)
+    env = np.full(d.shape, sky, np.float64)
+    total = 4.0 * np.pi * sky + sum(float(np.mean(p)) for p in powers)
+    pixel = np.pi / height
+    lights = []
+    for direction, power in zip(directions, powers):
+        u = np.asarray(direction, dtype=np.float64)
+        u = u / np.linalg.norm(u)
+        disc = (d @ u) >= np.cos(max(np.radians(radius_deg), 1.5 * pixel))
+        env[disc] += np.asarray(power, dtype=np.float64) / omega[disc].sum()
+        lights.append(Light(direction=tuple(u), power=tuple(float(v) for v in power),
+                            angular_radius=float(np.radians(radius_deg)),
+                            fraction=float(np.mean(power)) / total, solid_angle=float(omega[disc].sum())))
+    residual = np.full(d.shape, sky, np.float32)
+    return env.astype(np.float32), residual, lights
 
 
 def synthetic_meta(resolution: int) -> dict:

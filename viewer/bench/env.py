@@ -70,6 +70,9 @@ def _bundle(folder: Path, resolution: int):
 
 def run(quick: bool = False) -> list[dict]:
     from baker import reference, shading
+    from baker.cone_irradiance import cone_stack
+    from baker.light_visibility import DEFAULT_LIGHT_RAYS
+    from baker.lights import split_environment
     from baker.shading_models import DEFAULT_SAMPLES
     from baker.texels import texel_geometry
     from baker.irradiance import irradiance_map
@@ -86,6 +89,14 @@ def run(quick: bool = False) -> list[dict]:
     t, E = _best_of(lambda: irradiance_map(L, (128, 64), 128), repeats)
     rows.append({"task": "exact irradiance 128x64 (from 256x128)", "seconds": t, "seed_seconds": None,
                  "notes": "FFT circular convolution, = matrix product"})
+    t, split = _best_of(lambda: split_environment(L), repeats)
+    rows.append({"task": f"split the lights off ({len(split.lights)} found)", "seconds": t,
+                 "seed_seconds": None,
+                 "notes": f"{100 * sum(x.fraction for x in split.lights):.0f} % of the power in lights"})
+    t, cone = _best_of(lambda: cone_stack(split.residual), repeats)
+    rows.append({"task": f"bent-cone stack {cone.shape[0]}x{cone.shape[2]}x{cone.shape[1]} of the residual",
+                 "seconds": t, "seed_seconds": None, "notes": "exact quadrature per aperture"})
+    E_res = irradiance_map(split.residual, (128, 64), 128)
 
     resolution = 100 if quick else 400
     with tempfile.TemporaryDirectory(prefix="vismap-bench-") as tmp:
@@ -98,6 +109,11 @@ def run(quick: bool = False) -> list[dict]:
         t, _ = _best_of(lambda: shading.shade_no_occlusion(bundle, E, 0.5), repeats)
         rows.append({"task": f"no-occlusion map {resolution}x{resolution}", "seconds": t,
                      "seed_seconds": None, "notes": ""})
+        t, _ = _best_of(lambda: shading.shade_vm_lights(bundle, E_res, split.lights, 0.5), repeats)
+        rays = DEFAULT_LIGHT_RAYS * len(split.lights)
+        rows.append({"task": f"vm-lights map {resolution}x{resolution} ({len(split.lights)} lights)",
+                     "seconds": t, "seed_seconds": None,
+                     "notes": f"{rays} shadow rays per texel, ray traced"})
         samples = 64 if quick else DEFAULT_SAMPLES
         start = time.perf_counter()
         ref = reference.shade_reference(bundle, L, 0.5, samples=samples)

@@ -1,5 +1,8 @@
 """Viewer benchmark: frame time of `vm` shading at 1280×720 on the face mask against a
-flat-shaded draw of the same mesh in the same run (DESIGN.md, "How we know it works").
+flat-shaded draw of the same mesh in the same run (DESIGN.md, "How we know it works"), and of
+`vm-lights` with 1, 2 and 4 shadowed lights against `vm` (issue 9: goal ≤ 2× with 4 lights):
+with the camera moving (the shadow maps are kept) and with the environment turning every frame
+(all maps rebuilt each frame).
 
 `run(quick)` returns one dict per row and prints a table; `vismap bench` calls it.  A frame is
 what the window draws: the environment background, the mesh, and the tone-map pass, timed
@@ -18,7 +21,24 @@ SIZE = (1280, 720)
 #: (label, ViewSettings changes); "flat" is the baseline: N·L of a fixed light, no textures
 CASES = (("flat", {"mode": "flat"}), ("vm", {"mode": "vm"}), ("vm, aniso off", {"mode": "vm", "anisotropy": 1.0}),
          ("vm, no mipmaps", {"mode": "vm", "mipmaps": False}), ("ao", {"mode": "ao"}),
-         ("no-occlusion", {"mode": "no-occlusion"}))
+         ("no-occlusion", {"mode": "no-occlusion"}),
+         ("vm-lights, 1 light", {"mode": "vm-lights"}, 1), ("vm-lights, 2 lights", {"mode": "vm-lights"}, 2),
+         ("vm-lights, 4 lights", {"mode": "vm-lights"}, 4),
+         ("vm-lights, 4, turning", {"mode": "vm-lights"}, 4, 1.0))
+#: the benchmark's lights (world direction, RGB power, angular radius in degrees): a sun, lamps
+BENCH_LIGHTS = (((0.8, 0.5, 0.6), (8.0, 7.5, 7.0), 0.5), ((-0.6, 0.6, 0.5), (2.0, 2.0, 2.5), 3.0),
+                ((0.2, 0.9, 0.3), (1.5, 1.5, 1.5), 6.0), ((-0.3, 0.2, 0.9), (1.0, 1.2, 1.0), 10.0))
+
+
+def bench_lights(count: int) -> list:
+    """The first `count` of BENCH_LIGHTS as baker.lights.Light."""
+    from baker.lights import Light
+
+    out = []
+    for direction, power, radius in BENCH_LIGHTS[:count]:
+        d = np.asarray(direction) / np.linalg.norm(direction)
+        out.append(Light(direction=tuple(d), power=power, angular_radius=float(np.radians(radius)), fraction=0.2))
+    return out
 
 
 def face_mask_scene():
@@ -28,11 +48,12 @@ def face_mask_scene():
 
     from .. import scene as scenes
     from .. import synthetic
+    from ..cli.bake import DEFAULT_WEIGHTING
     from ..cli.demo import DEMO_RAYS, DEMO_RESOLUTION
     from ..renderer import SceneData
 
     env = library.scene_path(library.DEFAULT_ENVIRONMENT)
-    bundle = library.bundle_cache_path(library.DEFAULT_MESH, DEMO_RESOLUTION, DEMO_RAYS)
+    bundle = library.bundle_cache_path(library.DEFAULT_MESH, DEMO_RESOLUTION, DEMO_RAYS, DEFAULT_WEIGHTING)
     if bundle.is_dir():
         try:
             return scenes.load_scene(bundle, env).data, f"bundle {bundle.name}"
@@ -53,21 +74,22 @@ def face_mask_scene():
     return data, "face-mask mesh, synthetic 400² VM"
 
 
-def time_frames(viewer, camera, settings, frames: int, warmup: int = 3) -> float:
-    """Mean seconds per frame (scene pass + tone-map pass), measured after `warmup` frames."""
+def time_frames(viewer, camera, settings, frames: int, warmup: int = 3, turn: float = 0.0) -> float:
+    """Mean seconds per frame (scene pass + tone-map pass), measured after `warmup` frames;
+    turn: degrees the environment turns each frame."""
     for _ in range(warmup):
         viewer.render(camera, settings)
     viewer.ctx.finish()
     start = time.perf_counter()
-    for _ in range(frames):
-        viewer.render(camera, settings)
+    for k in range(frames):
+        viewer.render(camera, settings.but(env_rotation=settings.env_rotation + turn * (k + 1)) if turn else settings)
     viewer.ctx.finish()
     return (time.perf_counter() - start) / frames
 
 
 def run(quick: bool = False) -> list[dict]:
     """Time each case at 1280×720; rows: mode, msaa, ms (best round), ms_median, fps, vs_flat
-    (ratio of best rounds to flat's, same msaa).
+    and vs_vm (ratios of best rounds to flat's and vm's, same msaa); lights (vm-lights cases).
 
     The cases are interleaved round by round and each keeps its fastest round, so load from
     other processes on a shared machine (llvmpipe runs on the CPU) biases no case.
@@ -83,17 +105,22 @@ def run(quick: bool = False) -> list[dict]:
         try:
             camera = viewer.default_camera()
             renderer = viewer.ctx.info["GL_RENDERER"]
-            times = {label: [] for label, _ in CASES}
+            times = {case[0]: [] for case in CASES}
             for _ in range(rounds):
-                for label, changes in CASES:
-                    times[label].append(time_frames(viewer, camera, ViewSettings(**changes), frames, warmup=1))
-            flat = min(times["flat"])
-            for label, _ in CASES:
+                for label, changes, *lights in CASES:
+                    count, turn = (lights + [0, 0.0])[:2] if lights else (0, 0.0)
+                    if count and len(viewer.renderer.scene.lights) != count:
+                        viewer.renderer.set_lights(bench_lights(count), None)  # residual: the environment
+                    times[label].append(time_frames(viewer, camera, ViewSettings(**changes), frames,
+                                                    warmup=1, turn=turn))
+            flat, vm = min(times["flat"]), min(times["vm"])
+            for label, changes, *lights in CASES:
                 best = min(times[label])
                 rows.append({"benchmark": "viewer frame", "mode": label, "size": f"{SIZE[0]}x{SIZE[1]}",
                              "msaa": viewer.target.samples, "ms": 1000.0 * best,
                              "ms_median": 1000.0 * float(np.median(times[label])), "fps": 1.0 / best,
-                             "vs_flat": best / flat, "frames": rounds * frames,
+                             "vs_flat": best / flat, "vs_vm": best / vm, "lights": lights[0] if lights else 0,
+                             "frames": rounds * frames,
                              "triangles": int(len(data.faces)), "renderer": renderer, "scene": source})
         finally:
             viewer.release()
@@ -106,10 +133,10 @@ def print_table(rows: list[dict]) -> None:
         return
     print(f"viewer frame time at {rows[0]['size']}, {rows[0]['triangles']} triangles "
           f"({rows[0]['scene']}; {rows[0]['renderer']})")
-    print(f"{'mode':<18}{'msaa':>5}{'ms/frame':>10}{'median':>8}{'fps':>8}{'vs flat':>9}")
+    print(f"{'mode':<24}{'msaa':>5}{'ms/frame':>10}{'median':>8}{'fps':>8}{'vs flat':>9}{'vs vm':>7}")
     for r in rows:
-        print(f"{r['mode']:<18}{r['msaa']:>5}{r['ms']:>10.2f}{r['ms_median']:>8.1f}{r['fps']:>8.1f}"
-              f"{r['vs_flat']:>9.2f}")
+        print(f"{r['mode']:<24}{r['msaa']:>5}{r['ms']:>10.2f}{r['ms_median']:>8.1f}{r['fps']:>8.1f}"
+              f"{r['vs_flat']:>9.2f}{r['vs_vm']:>7.2f}")
 
 
 if __name__ == "__main__":

@@ -1,14 +1,17 @@
 """The `vismap` program: one parser, one verb per stage (DESIGN.md, "Command line").
 
 Each verb lives in its own module exposing `register(subparsers)`; that function adds a
-sub-parser whose `func` default is `run(args) -> int`. A UserError prints one line and exits 2
-(`--debug` shows the traceback).
+sub-parser whose `func` default is `run(args) -> int`. A UserError (or an OSError nothing turned
+into one) prints one line and exits 2 (`--debug` shows the traceback); Ctrl-C exits 130 and
+SIGTERM 143, both after the usual clean-up of temporary files.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import signal
 import sys
 
 from baker.errors import UserError
@@ -40,6 +43,29 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that every `finally` removes its temporary files."""
+
+
+def _raise_terminated(signum, frame):
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not cut the clean-up short
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def _sigterm_raises():
+    """SIGTERM raises Terminated while the verb runs (main thread only), then as before."""
+    try:
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -47,12 +73,22 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        with _sigterm_raises():
+            return int(args.func(args) or 0)
     except UserError as exc:
         if args.debug:
             raise
         print(f"vismap {args.verb}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a write or read the verb did not turn into a UserError itself
+        if args.debug:
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"vismap {args.verb}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except Terminated:
+        print(f"vismap {args.verb}: terminated; previous output left intact", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print(f"vismap {args.verb}: interrupted; previous output left intact", file=sys.stderr)
         return 130

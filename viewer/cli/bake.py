@@ -7,8 +7,15 @@ import json
 from pathlib import Path
 
 from baker.bake import BakeSettings, bake_file, default_output  # noqa: F401  (bake_file is re-exported)
+from baker.checks import check_number
+from baker.filtering import BLUR_MAX
 from baker.progress import info
 from baker.visibility import RaySettings
+
+# The command line's weighting: cosine, chosen from the Figure 4 tables (lower error than the
+# seed's uniform weighting on every environment but one, with or without lights; README,
+# "Quality").  The library (RaySettings) keeps the seed's uniform; `--weighting uniform` is the seed.
+DEFAULT_WEIGHTING = "cosine"
 
 
 def register(subparsers) -> None:
@@ -20,9 +27,9 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", help="bundle folder (default: <mesh stem>.vm/ beside the mesh)")
     p.add_argument("--resolution", type=int, default=400, help="square map size in texels")
     p.add_argument("--rays", type=int, default=100, help="rays per texel (the cap when --adaptive)")
-    p.add_argument("--weighting", choices=("uniform", "cosine"), default="uniform",
-                   help="ray distribution over the hemisphere: uniform (seed) or cosine (z = √ξ₂)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the per-texel Halton offsets")
+    p.add_argument("--weighting", choices=("uniform", "cosine"), default=DEFAULT_WEIGHTING,
+                   help="ray distribution over the hemisphere: cosine (z = √ξ₂; measured better) or uniform (the seed)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the per-texel Halton offsets (0 to 2^32 - 1)")
     p.add_argument("--adaptive", action="store_true", help="adaptive iterations (seed §4)")
     p.add_argument("--batch", type=int, default=16, help="rays per adaptive iteration")
     p.add_argument("--patience", type=int, default=2,
@@ -34,7 +41,7 @@ def register(subparsers) -> None:
     p.add_argument("--ao-only", action="store_true",
                    help="ambient occlusion only (seed §5): no direction work; B is stored as N")
     p.add_argument("--blur", type=float, default=0.0, metavar="SIGMA",
-                   help="chart-aware Gaussian blur in texels (0: off)")
+                   help="chart-aware Gaussian blur in texels (0: off; at most 64)")
     p.add_argument("--max-distance", type=float, default=None,
                    help="occluders farther than this (object units) are ignored (default: unlimited)")
     p.add_argument("--threads", type=int, default=None, help="worker threads (default: all cores)")
@@ -44,12 +51,17 @@ def register(subparsers) -> None:
                    help="normals are split where faces meet at more than this (degrees), "
                         "when the file has none")
     p.add_argument("--force", action="store_true",
-                   help="replace an output folder that is not a vismap bundle")
+                   help="replace an incomplete bundle (its files without bake.json); a folder "
+                        "holding anything vismap did not write is never replaced")
     p.add_argument("--quiet", action="store_true", help="no progress or summary")
     p.set_defaults(func=run)
 
 
 def settings_from_args(args) -> BakeSettings:
+    """The flags as BakeSettings; UserError naming the flag for a value out of range
+    (resolution and ray count: BakeSettings.validate)."""
+    check_number(args.blur, "--blur", 0, BLUR_MAX)
+    check_number(args.crease_angle, "--crease-angle", 0, 180)
     rays = RaySettings(rays=args.rays, weighting=args.weighting, seed=args.seed,
                        adaptive=args.adaptive, batch=args.batch, patience=args.patience,
                        tolerance=args.tolerance, angle_tolerance=args.angle_tolerance,
@@ -61,6 +73,7 @@ def settings_from_args(args) -> BakeSettings:
 def run(args) -> int:
     settings = settings_from_args(args)
     settings.validate()
+    settings.rays.validate()   # NaN and the flags BakeSettings does not range-check
     out = Path(args.output) if args.output else default_output(args.mesh)
     bundle = bake_file(args.mesh, out, settings, force=args.force, quiet=args.quiet)
     meta = json.loads((bundle / "bake.json").read_text())

@@ -15,6 +15,7 @@ from baker.errors import UserError
 from scenes.library import DEFAULT_ENVIRONMENT, ENVIRONMENT_NAMES
 
 from ..renderer import ViewSettings
+from .bake import DEFAULT_WEIGHTING
 from .view import ViewRequest, camera_for, parse_size
 
 DEMO_MODES = ("vm", "ao", "no-occlusion", "visibility", "bent")
@@ -39,13 +40,14 @@ def register(subparsers) -> None:
 
 
 def demo_bundle(quiet: bool = False) -> Path:
-    """The face mask's bundle, baked once (resolution 400, 100 rays) into the bundle cache."""
+    """The face mask's bundle, baked once (resolution 400, 100 rays, the CLI's weighting) into
+    the bundle cache."""
     from baker.bake import bake_file
     from baker.bundle import read_bundle
     from scenes import library
 
     mesh = library.scene_path(library.DEFAULT_MESH)
-    out = library.bundle_cache_path(library.DEFAULT_MESH, DEMO_RESOLUTION, DEMO_RAYS)
+    out = library.bundle_cache_path(library.DEFAULT_MESH, DEMO_RESOLUTION, DEMO_RAYS, DEFAULT_WEIGHTING)
     if out.is_dir():
         try:
             read_bundle(out)
@@ -53,9 +55,10 @@ def demo_bundle(quiet: bool = False) -> Path:
         except UserError:
             pass  # stale or broken: bake again
     if not quiet:
-        print(f"baking {mesh.name} ({DEMO_RESOLUTION}² texels, {DEMO_RAYS} rays each) into {out} "
-              "(once; cached)", file=sys.stderr)
-    return bake_file(mesh, out, resolution=DEMO_RESOLUTION, rays=DEMO_RAYS, force=True, quiet=quiet)
+        print(f"baking {mesh.name} ({DEMO_RESOLUTION}² texels, {DEMO_RAYS} rays each, "
+              f"{DEFAULT_WEIGHTING}) into {out} (once; cached)", file=sys.stderr)
+    return bake_file(mesh, out, resolution=DEMO_RESOLUTION, rays=DEMO_RAYS, weighting=DEFAULT_WEIGHTING,
+                     force=True, quiet=quiet)
 
 
 def run_demo(args) -> int:

@@ -1,5 +1,6 @@
-"""CLI verbs `vismap filter-env` (cosine-filter an environment) and `vismap shade` (texture-space
-diffuse shading of a bundle: vm, no-occlusion, reference; `--compare` against the reference).
+"""CLI verbs `vismap filter-env` (cosine-filter an environment, split off its compact lights) and
+`vismap shade` (texture-space diffuse shading of a bundle: vm, no-occlusion, reference,
+vm-lights; `--compare` against the reference).
 
 A thin layer over baker.envmap, baker.irradiance and baker.shading; bad input raises
 UserError (one line, exit 2).
@@ -14,12 +15,18 @@ from pathlib import Path
 
 import numpy as np
 
+from baker.checks import SEED_MAX, THREADS_MAX, check_number, check_rotation
 from baker.errors import UserError
+from baker.images import check_writable
 from baker.irradiance import DEFAULT_SIZE
-from baker.shading_models import DEFAULT_ALBEDO
+from baker.lights import DEFAULT_MAX_LIGHTS
+from baker.shading_models import DEFAULT_ALBEDO, MODELS
 from baker.progress import Progress, info
 
 SIZE_LIMIT = 4096
+SOURCE_HEIGHT_LIMIT = 8192
+SAMPLES_LIMIT = 4096       # per texel: a block of 1024 texels then holds ~4 M samples
+LIGHTS_LIMIT = 16
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -30,12 +37,6 @@ def _size(text: str) -> tuple[int, int]:
     if h < 1 or w != 2 * h or w > SIZE_LIMIT:
         raise argparse.ArgumentTypeError(f"size {text!r} must be 2:1 (e.g. 128x64), at most {SIZE_LIMIT} wide")
     return w, h
-
-
-def _finite(value: float, what: str) -> float:
-    if not math.isfinite(value):
-        raise UserError(f"{what} must be a finite number, not {value}")
-    return value
 
 
 def register(subparsers) -> None:
@@ -56,6 +57,9 @@ def register(subparsers) -> None:
                    help="the input's mapping (angular: Debevec light probe)")
     p.add_argument("--source-height", type=int, default=128, metavar="ROWS",
                    help="exact method: area-average the environment to this many rows first")
+    p.add_argument("--lights", type=int, default=DEFAULT_MAX_LIGHTS, metavar="K",
+                   help="split off at most K compact lights (sun, lamps): OUT.lights.json and the "
+                        f"residual's map OUT.residual.exr (0: off; at most {LIGHTS_LIMIT})")
     p.add_argument("--no-report", action="store_true", help="skip the SH9/exact error report")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
@@ -63,26 +67,30 @@ def register(subparsers) -> None:
 
     s = subparsers.add_parser(
         "shade", formatter_class=fmt,
-        help="diffuse-shade a bundle in texture space (vm, no-occlusion, reference)",
+        help="diffuse-shade a bundle in texture space (vm, no-occlusion, reference, vm-lights)",
         description="Shade a bake bundle under an environment in texture space: the seed's "
-                    "diffuse shaded map (vm), shading that ignores occlusion (no-occlusion), or "
-                    "the ray-traced physically accurate direct lighting (reference). Writes a "
+                    "diffuse shaded map (vm), shading that ignores occlusion (no-occlusion), the "
+                    "ray-traced physically accurate direct lighting (reference), or the VM with the "
+                    "environment's compact lights casting soft shadows (vm-lights). Writes a "
                     "linear EXR and a PNG, and stores the map in <bundle>/shaded/ for the viewer.")
     s.add_argument("bundle", help="bake bundle folder")
     s.add_argument("env", help="environment (.hdr/.exr)")
-    s.add_argument("--model", choices=("vm", "no-occlusion", "reference"), default="vm",
-                   help="vm: (ρ/π)·V·E(B); no-occlusion: (ρ/π)·E(N); reference: ray-traced (ρ/π)∫L·Vis·cos")
+    s.add_argument("--model", choices=MODELS, default="vm",
+                   help="vm: (ρ/π)·V·E(B); no-occlusion: (ρ/π)·E(N); reference: ray-traced (ρ/π)∫L·Vis·cos; "
+                        "vm-lights: the VM on the residual plus the compact lights with ray-traced soft shadows")
+    s.add_argument("--lights", type=int, default=DEFAULT_MAX_LIGHTS, metavar="K",
+                   help=f"vm-lights: at most K lights split off the environment (0 to {LIGHTS_LIMIT})")
     s.add_argument("--rotation", type=float, default=0.0, metavar="DEG",
                    help="environment rotation about +Y, degrees")
     s.add_argument("--albedo", type=float, default=DEFAULT_ALBEDO, help="diffuse albedo ρ (radiance = ρ/π · ...)")
     s.add_argument("-o", "--output", help="also write the map here (EXR, plus a PNG beside it)")
-    s.add_argument("--samples", type=int, default=256, help="reference: samples per texel")
-    s.add_argument("--seed", type=int, default=0, help="reference: random seed")
+    s.add_argument("--samples", type=int, default=256, help="reference: samples per texel (4 to 4096)")
+    s.add_argument("--seed", type=int, default=0, help="reference: random seed (0 to 2^32 - 1)")
     s.add_argument("--threads", type=int, default=None, help="reference: threads (None: all cores)")
     s.add_argument("--mapping", choices=("equirect", "angular"), default="equirect",
                    help="the environment's mapping")
     s.add_argument("--compare", action="store_true",
-                   help="compare vm and no-occlusion (and --compare-bundle VMs) against the reference")
+                   help="compare vm, no-occlusion and vm-lights (and --compare-bundle VMs) against the reference")
     s.add_argument("--compare-bundle", action="append", default=[], metavar="OTHER",
                    help="another bundle of the same mesh (e.g. --weighting cosine) to compare")
     s.add_argument("--no-store", action="store_true", help="do not store results in the bundle")
@@ -99,16 +107,17 @@ def run_filter_env(args) -> int:
     from baker.images import srgb_preview, write_png
 
     quiet = args.quiet or args.json
-    rotation = _finite(args.rotation, "--rotation")
-    if args.source_height < 1:
-        raise UserError(f"--source-height {args.source_height} must be at least 1")
+    rotation = check_rotation(args.rotation, "--rotation")
+    check_number(args.source_height, "--source-height", 1, SOURCE_HEIGHT_LIMIT)
+    check_number(args.lights, "--lights", 0, LIGHTS_LIMIT)
+    out = Path(args.output) if args.output else Path(Path(args.env).stem + "-irradiance.exr")
+    if out.suffix.lower() != ".exr":
+        raise UserError(f"{out}: output must be an .exr file")
+    check_writable(out)
     env = load_environment(args.env, args.mapping)
     h, w = env.radiance.shape[:2]
     if env.clamped:
         info(f"{args.env}: {env.clamped} pixels were NaN, inf or negative; clamped to 0", quiet)
-    out = Path(args.output) if args.output else Path(Path(args.env).stem + "-irradiance.exr")
-    if out.suffix.lower() != ".exr":
-        raise UserError(f"{out}: output must be an .exr file")
     E, sh9 = filter_environment(env.radiance, args.size, args.method, math.radians(rotation),
                                 args.source_height)
     write_irradiance(out, E, sh9, {
@@ -122,6 +131,8 @@ def run_filter_env(args) -> int:
               "clamped_pixels": env.clamped, "sh9": np.asarray(sh9).tolist()}
     info(f"wrote {out} ({args.size[0]}x{args.size[1]}, {args.method}, rotation {rotation:g}°) "
          f"and {png}", quiet)
+    if args.lights:
+        result["lights"] = _split_lights(env, out, args, rotation, quiet)
     if not args.no_report:
         report = filtering_errors(env.radiance, args.size, args.source_height)
         result["errors"] = report
@@ -132,6 +143,41 @@ def run_filter_env(args) -> int:
     if args.json:
         print(json.dumps(result, indent=2))
     return 0
+
+
+def lights_paths(irradiance_path) -> tuple[Path, Path]:
+    """(OUT.lights.json, OUT.residual.exr) beside an irradiance map OUT.exr."""
+    out = Path(irradiance_path)
+    return out.with_suffix(".lights.json"), out.with_suffix(".residual.exr")
+
+
+def _split_lights(env, out: Path, args, rotation: float, quiet: bool) -> dict:
+    """filter-env --lights: split, filter the residual, write both files and report."""
+    from baker.irradiance import filter_environment, write_irradiance
+    from baker.lights import Light, lights_document, split_environment, write_lights
+
+    alpha = math.radians(rotation)
+    split = split_environment(env.radiance, args.lights)
+    # the files describe the map as written: lights turn with the environment's rotation
+    split.lights = [Light(direction=tuple(float(v) for v in light.world_direction(alpha)), power=light.power,
+                          angular_radius=light.angular_radius, fraction=light.fraction,
+                          solid_angle=light.solid_angle) for light in split.lights]
+    json_path, residual_path = lights_paths(out)
+    doc = lights_document(split, env.sha256, args.lights)
+    doc["rotation_deg"] = float(rotation)
+    E_res, sh9_res = filter_environment(split.residual, args.size, args.method, alpha, args.source_height)
+    write_irradiance(residual_path, E_res, sh9_res, {
+        "method": args.method, "rotation_deg": float(rotation), "environment_sha256": env.sha256,
+        "environment": Path(args.env).name, "mapping": args.mapping, "residual_of_lights": len(split.lights),
+        "source_height": int(min(args.source_height, env.radiance.shape[0]))})
+    write_lights(json_path, doc)
+    for line in split.report():
+        info(line, quiet)
+    held = sum(light.fraction for light in split.lights)
+    info(f"wrote {json_path} ({len(split.lights)} lights, {100 * held:.1f} % of the power) and "
+         f"{residual_path} (the residual's irradiance)", quiet)
+    return {"file": str(json_path), "residual": str(residual_path), "lights": doc["lights"],
+            "fraction": held}
 
 
 # --- shade ------------------------------------------------------------------------------------
@@ -151,17 +197,22 @@ def run_shade(args) -> int:
     from baker.texels import texel_geometry
 
     quiet = args.quiet or args.json
-    rotation = _finite(args.rotation, "--rotation")
+    rotation = check_rotation(args.rotation, "--rotation")
     shading_models.check_albedo(args.albedo)
-    if args.samples < 4:
-        raise UserError(f"--samples {args.samples} must be at least 4")
-    if args.threads is not None and args.threads < 1:
-        raise UserError("--threads must be at least 1")
+    check_number(args.samples, "--samples", 4, SAMPLES_LIMIT)
+    check_number(args.seed, "--seed", 0, SEED_MAX)
+    if args.threads is not None:
+        check_number(args.threads, "--threads", 1, THREADS_MAX)
     if args.compare_bundle and not args.compare:
         args.compare = True
+    check_number(args.lights, "--lights", 0, LIGHTS_LIMIT)
     if args.output and Path(args.output).suffix.lower() != ".exr":
         raise UserError(f"{args.output}: output must be an .exr file")
+    if args.output:
+        check_writable(args.output)
     bundle = read_bundle(args.bundle)
+    if not args.no_store:
+        shaded_store.check_store(bundle.path)
     others = [read_bundle(p) for p in args.compare_bundle]
     for other in others:
         _check_comparable(bundle, other)
@@ -176,16 +227,18 @@ def run_shade(args) -> int:
         if model == "reference":
             progress = Progress("reference", int(bundle.coverage.sum()), enabled=False if quiet else None)
         results[model] = shading.shade(bundle, env.radiance, model, rotation, args.albedo,
-                                       args.samples, args.seed, args.threads, E=E, progress=progress)
+                                       args.samples, args.seed, args.threads, E=E, progress=progress,
+                                       max_lights=args.lights)
         if progress is not None:
             progress.close()
         r = results[model]
         extra = (f", {r.info['samples']} samples, noise {100 * r.info['noise']:.2f} %"
-                 if model == "reference" else "")
+                 if model == "reference" else
+                 f", {len(r.info['lights'])} lights" if model == "vm-lights" else "")
         info(f"{model}: {r.info['seconds']:.3f} s{extra}", quiet)
         if not args.no_store:
             shaded_store.store_shaded(bundle.path, env.sha256, rotation, model, r.rgb, r.info)
-    mask = texel_geometry(bundle).mask if "reference" in results or args.model == "no-occlusion" \
+    mask = texel_geometry(bundle).mask if set(results) & {"reference", "no-occlusion", "vm-lights"} \
         else bundle.coverage
     chosen = results[args.model]
     output = {"bundle": str(bundle.path), "environment": str(args.env), "env_sha256": env.sha256,
@@ -200,8 +253,9 @@ def run_shade(args) -> int:
     if args.compare:
         ref = results["reference"].rgb
         rows = []
-        for model in ("vm", "no-occlusion"):
-            label = f"vm ({bundle.meta.get('weighting', '?')})" if model == "vm" else model
+        for model in ("vm", "no-occlusion", "vm-lights"):
+            weighting = bundle.meta.get("weighting", "?")
+            label = {"vm": f"vm ({weighting})", "vm-lights": f"vm-lights ({weighting})"}.get(model, model)
             rows.append({"model": label, "bundle": str(bundle.path),
                          **metrics.compare_maps(results[model].rgb, ref, mask)})
         for other in others:

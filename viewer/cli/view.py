@@ -13,11 +13,19 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from baker import shading_models
+from baker.checks import EXPOSURE_LIMIT, MAX_COORDINATE, check_number, check_rotation
 from baker.display import TONEMAPS
 from baker.errors import UserError
 
 from ..numpy_shading import MODES
 from ..renderer import ViewSettings
+
+
+FOV_RANGE = (1.0, 179.0)       # degrees
+SIZE_LIMIT = 8192              # pixels per side of a frame
+PIXELS_LIMIT = 8192 * 4096     # pixels per frame (float32 frame buffers, multisampled)
+MSAA_LIMIT = 64
+FPS_LIMIT = 1000.0
 
 
 def register(subparsers) -> None:
@@ -46,15 +54,17 @@ def add_view_arguments(p) -> None:
     p.add_argument("--fps", type=float, default=15.0, help="turntable frame rate")
     p.add_argument("--mode", default="vm", help=f"shading: {', '.join(MODES)} (reference and shaded show "
                                                  "maps stored by `vismap shade`: ray traced, and its vm model)")
-    p.add_argument("--size", default="960x720", metavar="WxH", help="frame (or window) size")
+    p.add_argument("--size", default="960x720", metavar="WxH",
+                   help=f"frame (or window) size, at most {SIZE_LIMIT} per side")
     p.add_argument("--eye", metavar="X,Y,Z", help="camera position; omitted: framing the mesh")
     p.add_argument("--target", metavar="X,Y,Z", help="point looked at; omitted: the mesh's centre")
     p.add_argument("--up", metavar="X,Y,Z", help="camera up; omitted: +Y")
-    p.add_argument("--fov", type=float, default=35.0, help="vertical field of view, degrees")
+    p.add_argument("--fov", type=float, default=35.0, help="vertical field of view, degrees (1 to 179)")
     p.add_argument("--env-rotation", type=float, default=0.0, help="environment rotation about +Y, degrees")
     p.add_argument("--albedo", type=float, default=shading_models.DEFAULT_ALBEDO, help="diffuse albedo rho")
-    p.add_argument("--exposure", default="0", help="exposure in EV (radiance x 2^EV), or 'auto' "
-                                                   "(the mesh's median radiance to 0.3)")
+    p.add_argument("--exposure", default=None, help="exposure in EV (radiance x 2^EV, -32 to 32), or 'auto' "
+                                                    "(the mesh's median radiance to 0.3); omitted: 0, "
+                                                    "and 'auto' in the window")
     p.add_argument("--tonemap", default="aces", help=f"tone map: {', '.join(TONEMAPS)}")
     p.add_argument("--no-mipmaps", action="store_true", help="sample the VM without mipmaps")
     p.add_argument("--anisotropy", type=float, default=16.0,
@@ -95,6 +105,9 @@ def parse_vec3(text: str | None, flag: str):
         values = ()
     if len(values) != 3 or not all(math.isfinite(v) for v in values):
         raise UserError(f"{flag} {text!r}: expected three numbers X,Y,Z")
+    if max(abs(v) for v in values) > MAX_COORDINATE:
+        raise UserError(f"{flag} {text!r}: coordinates must be within ±{MAX_COORDINATE:g} "
+                        "(float32 geometry)")
     return values
 
 
@@ -111,24 +124,22 @@ def request_from_args(args) -> ViewRequest:
         raise UserError(f"unknown mode {args.mode!r} (choose {', '.join(MODES)})")
     if args.tonemap not in TONEMAPS:
         raise UserError(f"unknown tone map {args.tonemap!r} (choose {', '.join(TONEMAPS)})")
-    if not 0.0 < args.fov < 180.0:
-        raise UserError(f"--fov {args.fov}: must be between 0 and 180 degrees")
-    if not (math.isfinite(args.anisotropy) and args.anisotropy >= 1.0):
-        raise UserError(f"--anisotropy {args.anisotropy}: must be 1 (off) or more")
-    if args.msaa < 0:
-        raise UserError(f"--msaa {args.msaa}: must be 0 or more")
-    if not math.isfinite(args.env_rotation):
-        raise UserError(f"--env-rotation {args.env_rotation}: must be a finite number of degrees")
+    check_number(args.fov, "--fov", *FOV_RANGE)
+    check_number(args.anisotropy, "--anisotropy", 1, 1024)
+    check_number(args.msaa, "--msaa", 0, MSAA_LIMIT)
+    check_rotation(args.env_rotation, "--env-rotation")
     check_albedo(args.albedo)
     if args.irradiance is not None and args.env is None:
         raise UserError("--irradiance needs --env (the environment it was filtered from)")
-    auto = str(args.exposure).strip().lower() == "auto"
+    window = not (args.headless or args.screenshot or args.turntable)
+    auto = str(args.exposure).strip().lower() == "auto" or (args.exposure is None and window)
     try:
-        exposure = 0.0 if auto else float(args.exposure)
+        exposure = 0.0 if auto or args.exposure is None else float(args.exposure)
     except ValueError:
         raise UserError(f"--exposure {args.exposure!r}: expected a number of EV or 'auto'") from None
-    if not math.isfinite(exposure):
-        raise UserError(f"--exposure {args.exposure!r}: must be a finite number of EV or 'auto'")
+    if not (math.isfinite(exposure) and abs(exposure) <= EXPOSURE_LIMIT):
+        raise UserError(f"--exposure {args.exposure!r}: must be a number of EV between "
+                        f"{-EXPOSURE_LIMIT:g} and {EXPOSURE_LIMIT:g}, or 'auto'")
     settings = ViewSettings(mode=args.mode, env_rotation=args.env_rotation, albedo=args.albedo,
                             exposure=exposure, tonemap=args.tonemap,
                             mipmaps=not args.no_mipmaps, background=not args.no_background,
@@ -149,6 +160,9 @@ def parse_size(text: str) -> tuple[int, int]:
         raise UserError(f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 1280x720") from None
     if w <= 0 or h <= 0:
         raise UserError(f"--size {text!r}: width and height must be positive")
+    if max(w, h) > SIZE_LIMIT or w * h > PIXELS_LIMIT:
+        raise UserError(f"--size {text!r}: beyond the limit of {SIZE_LIMIT} pixels per side "
+                        f"and {PIXELS_LIMIT} pixels in all")
     return w, h
 
 
@@ -168,8 +182,7 @@ def check_outputs(request: ViewRequest) -> None:
     if request.turntable:
         check_turntable_path(request.turntable)
         check_frames(request.frames)
-        if not (math.isfinite(request.fps) and request.fps > 0):
-            raise UserError(f"--fps {request.fps}: must be positive")
+        check_number(request.fps, "--fps", 0, FPS_LIMIT, lo_open=True)
     if request.headless and not (request.screenshot or request.turntable):
         raise UserError("--headless needs --screenshot OUT.png|OUT.exr or --turntable OUT.gif|OUT.mp4")
 

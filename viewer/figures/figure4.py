@@ -32,10 +32,9 @@ def figure4(work, out: Path) -> dict:
         work.log(f"  {name}: reference at {len(s.rotations)} rotations, {s.reference_samples} samples/texel")
         q = quality.evaluate(name, uniform, cosine, radiance, E, s.rotations, s.reference_samples,
                              image_rotation=s.image_rotation, threads=work.threads, log=work.log)
-        p = q.pooled
-        work.log(f"  {name}: rel. RMSE no-occlusion {100 * p['no-occlusion']['rel_rmse']:.1f} %, uniform VM "
-                 f"{100 * p['vm-uniform']['rel_rmse']:.1f} %, cosine VM {100 * p['vm-cosine']['rel_rmse']:.1f} % "
-                 f"(reference noise {100 * q.noise:.1f} %, {q.seconds:.0f} s)")
+        work.log(f"  {name}: rel. RMSE " + ", ".join(f"{quality.MODEL_LABELS[m]} {100 * q.pooled[m]['rel_rmse']:.1f} %"
+                                                    for m in quality.MODELS)
+                 + f" (reference noise {100 * q.noise:.1f} %, {q.seconds:.0f} s)")
         results.append(q)
     setup = _quality_setup(s, uniform, "the three procedural environments (scenes/environments.py)")
     md = quality.markdown(results, "Figure 4 — quality against the physically accurate reference", setup)
@@ -52,25 +51,28 @@ def figure4(work, out: Path) -> dict:
         frames = _model_frames(work, uniform, cosine, q)
         rows.append([Cell(env, f"rotated {s.image_rotation:g}°")]
                     + [Cell(frames[m], quality.caption(q, m, s.image_rotation))
-                       for m in ("no-occlusion", "vm-uniform", "vm-cosine", "reference")])
+                       for m in ("no-occlusion", "vm-uniform", "vm-cosine", "vm-lights-cosine", "reference")])
         labels.append(ENV_LABELS[q.name])
     table = [f"{q.name}: " + ", ".join(f"{quality.MODEL_LABELS[m]} {100 * q.pooled[m]['rel_rmse']:.1f} % "
                                        f"(bias {100 * q.pooled[m]['bias']:+.1f} %)" for m in quality.MODELS)
              + f"; reference noise {100 * q.noise:.1f} %." for q in results]
     img = lay.grid(rows, title="Figure 4 — no occlusion, the VM (uniform, as the seed; cosine-weighted), "
-                               "physically accurate",
+                               "the VM with shadowed lights, physically accurate",
                    col_labels=["environment", "2) no occlusion", "3) uniform VM\n(seed)", "cosine-\nweighted VM",
-                               "4) physically\naccurate"],
+                               "cosine VM\n+ shadowed\nlights", "4) physically\naccurate"],
                    row_labels=labels,
                    notes=[f"Pictures at environment rotation {s.image_rotation:g}°, each row at the reference's "
                           "exposure; under each, its relative RMSE and bias against the reference at that "
                           f"rotation. Averaged over rotations {', '.join(f'{r:g}°' for r in s.rotations)} "
                           "(relative RMSE and bias in texture space, texels with surface):"] + table
-                         + ["Reference: ray-traced direct lighting ∫L·Vis·max(0, N·ω)dω, environment and "
-                            "cosine sampling combined by MIS; its noise from two independent halves. "
-                            "See figure4-quality.md for the per-rotation numbers."])
+                         + ["VM + lights: the environment's compact lights (baker.lights) split off with ray-"
+                            "traced soft shadows, the VM on the residual. Reference: ray-traced direct "
+                            "lighting ∫L·Vis·max(0, N·ω)dω, environment and cosine sampling combined by MIS; "
+                            "its noise from two independent halves. See figure4-quality.md for the "
+                            "per-rotation numbers."])
     lay.save_png(img, out / "figure4-quality.png")
-    return {"environments": {q.name: {"pooled": q.pooled, "reference_noise": q.noise} for q in results}}
+    return {"environments": {q.name: {"pooled": q.pooled, "reference_noise": q.noise,
+                                      "light_fraction": q.light_fraction} for q in results}}
 
 
 def _quality_setup(s, bundle, what: str) -> str:
@@ -85,7 +87,7 @@ def _quality_setup(s, bundle, what: str) -> str:
 
 
 def _model_frames(work, uniform, cosine, q) -> dict:
-    """uint8 frames of the four models at the image rotation, at the reference's exposure."""
+    """uint8 frames of the five models at the image rotation, at the reference's exposure."""
     s = work.sizes
     frames = {}
     data = work.scene(uniform, q.name)
@@ -103,6 +105,9 @@ def _model_frames(work, uniform, cosine, q) -> dict:
     viewer = work.viewer(work.scene(cosine, q.name), (s.cell, s.cell))
     try:
         frames["vm-cosine"] = viewer.image(camera, base.but(mode="vm", exposure=ev))
+        # the texture-space vm-lights map (ray-traced shadows) shown through the map mode
+        viewer.renderer.set_shaded("shaded", q.maps["vm-lights-cosine"])
+        frames["vm-lights-cosine"] = viewer.image(camera, base.but(mode="shaded", exposure=ev))
     finally:
         viewer.release()
     return frames

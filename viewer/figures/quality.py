@@ -25,13 +25,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from baker import reference, shading
+from baker.cone_irradiance import cone_stack
+from baker.irradiance import irradiance_map
+from baker.lights import split_environment
 from baker.metrics import ErrorSums
 from baker.shading_models import DEFAULT_ALBEDO
 from baker.texels import texel_geometry
 
-MODELS = ("no-occlusion", "vm-uniform", "vm-cosine")
+MODELS = ("no-occlusion", "vm-uniform", "vm-cosine", "vm-lights-uniform", "vm-lights-cosine")
 MODEL_LABELS = {"no-occlusion": "no occlusion", "vm-uniform": "uniform VM (seed)",
-                "vm-cosine": "cosine-weighted VM", "reference": "reference"}
+                "vm-cosine": "cosine-weighted VM", "vm-lights-uniform": "uniform VM + lights",
+                "vm-lights-cosine": "cosine VM + lights", "reference": "reference"}
 
 
 @dataclass
@@ -46,12 +50,20 @@ class EnvironmentQuality:
     samples: int
     texels: int
     seconds: float
+    lights: list = field(default_factory=list)    # baker.lights.Light split off the environment
     maps: dict = field(default_factory=dict)
     mask: np.ndarray | None = None
+
+    @property
+    def light_fraction(self) -> float:
+        """The share of the environment's power that its compact lights hold."""
+        return float(sum(light.fraction for light in self.lights))
 
     def record(self) -> dict:
         return {"environment": self.name, "models": self.pooled, "reference_noise": self.noise,
                 "reference_samples": self.samples, "texels": self.texels,
+                "lights": [light.as_dict() for light in self.lights],
+                "light_fraction": self.light_fraction,
                 "seconds": round(self.seconds, 2), "per_rotation": self.per_rotation}
 
 
@@ -69,12 +81,19 @@ def evaluate(name: str, uniform, cosine, radiance: np.ndarray, E: np.ndarray, ro
     mask = mask & cos_mask
     noises = []
     per_rotation, maps, used = [], {}, samples
+    split = split_environment(radiance)
+    E_res = irradiance_map(split.residual).astype(np.float32)
+    cone = cone_stack(split.residual)
     for rot in rotations:
         alpha = math.radians(rot)
         ref = reference.shade_reference(uniform, radiance, alpha, albedo, samples, seed=0, threads=threads)
         candidates = {"no-occlusion": shading.shade_no_occlusion(uniform, E, alpha, albedo),
                       "vm-uniform": shading.shade_vm(uniform, E, alpha, albedo),
-                      "vm-cosine": shading.shade_vm(cosine, E, alpha, albedo)}
+                      "vm-cosine": shading.shade_vm(cosine, E, alpha, albedo),
+                      "vm-lights-uniform": shading.shade_vm_lights(uniform, E_res, split.lights, alpha,
+                                                                   albedo, threads=threads),
+                      "vm-lights-cosine": shading.shade_vm_lights(cosine, E_res, split.lights, alpha,
+                                                                  albedo, threads=threads, cone=cone)}
         used = ref.samples
         r = ref.rgb[mask].astype(np.float64)
         entry = {"rotation_deg": float(rot), "reference_noise": ref.noise, "models": {}}
@@ -91,8 +110,8 @@ def evaluate(name: str, uniform, cosine, radiance: np.ndarray, E: np.ndarray, ro
     return EnvironmentQuality(
         name=name, pooled=_mean_over_rotations(per_rotation), per_rotation=per_rotation,
         noise=max(noises, default=0.0),
-        samples=used,
-        texels=int(mask.sum()), seconds=time.perf_counter() - start, maps=maps, mask=mask)
+        samples=used, texels=int(mask.sum()), seconds=time.perf_counter() - start,
+        lights=split.lights, maps=maps, mask=mask)
 
 
 def _mean_over_rotations(per_rotation: list) -> dict:
@@ -107,14 +126,18 @@ def _pct(x: float, signed: bool = False) -> str:
 def markdown(results: list[EnvironmentQuality], heading: str, setup: str) -> str:
     """The Figure 4 table (pooled) and the per-rotation relative RMSE, as Markdown."""
     lines = [f"### {heading}", "", setup, "",
-             "| environment | " + " | ".join(f"{MODEL_LABELS[m]} rel. RMSE | bias" for m in MODELS)
+             "| environment | lights' share | " + " | ".join(f"{MODEL_LABELS[m]} rel. RMSE | bias" for m in MODELS)
              + " | reference noise |",
-             "|---|" + "---:|---:|" * len(MODELS) + "---:|"]
+             "|---|---:|" + "---:|---:|" * len(MODELS) + "---:|"]
     for q in results:
         best = min(MODELS, key=lambda m: q.pooled[m]["rel_rmse"])
         cells = [(f"**{_pct(q.pooled[m]['rel_rmse'])}**" if m == best else _pct(q.pooled[m]["rel_rmse"]))
                  + f" | {_pct(q.pooled[m]['bias'], True)}" for m in MODELS]
-        lines.append(f"| {q.name} | " + " | ".join(cells) + f" | {_pct(q.noise)} |")
+        lines.append(f"| {q.name} | {_pct(q.light_fraction)} ({len(q.lights)}) | " + " | ".join(cells)
+                     + f" | {_pct(q.noise)} |")
+    if len(results) > 1:
+        mean = {m: float(np.mean([q.pooled[m]["rel_rmse"] for q in results])) for m in MODELS}
+        lines.append("| mean | | " + " | ".join(f"{_pct(mean[m])} | " for m in MODELS) + " |")
     lines += ["", "Relative RMSE per environment rotation:", "",
               "| environment | rotation | " + " | ".join(MODEL_LABELS[m] for m in MODELS)
               + " | reference noise |",

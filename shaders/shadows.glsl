@@ -1,0 +1,94 @@
+// Soft shadows of the split environment's compact lights (viewer/shadows.py has the numbers
+// and the reasons): one orthographic depth tile per light in one atlas, a PCSS-like filter
+// whose radius comes from the light's angular radius and the occluder distance, compared
+// against the receiver's plane plus a slope-scaled bias.  MAX_SHADOWED_LIGHTS: injected by
+// viewer/shaders.py from viewer/numpy_shading.py.
+
+uniform sampler2DShadow shadow_compare;  // the atlas, GL_LEQUAL comparison, bilinear (2x2 PCF)
+uniform sampler2D shadow_depth;          // the same texture, raw depths, nearest
+uniform int light_count;
+uniform vec3 light_dir[MAX_SHADOWED_LIGHTS];      // world, toward the light: R_y(alpha) d
+uniform vec3 light_power[MAX_SHADOWED_LIGHTS];    // RGB, irradiance on a surface facing it
+uniform mat4 shadow_matrix[MAX_SHADOWED_LIGHTS];  // world -> (s, t, depth) of the atlas, in [0, 1]
+uniform vec4 shadow_rect[MAX_SHADOWED_LIGHTS];    // the tile's texel centres (s0, t0, s1, t1)
+// (texels of penumbra radius per unit of depth, largest and smallest radius in texels, 0)
+uniform vec4 shadow_params[MAX_SHADOWED_LIGHTS];
+uniform vec2 shadow_texel;                        // 1 / atlas size
+uniform vec2 shadow_bias;                         // (constant, of the depth range; slope, texels)
+
+// Taps uniform over the unit disc (Vogel's spiral: radius sqrt((i + 1/2) / n), angle i times the
+// golden angle), turned per pixel.
+const int BLOCKER_TAPS = 5;   // the centre (an umbra is never missed) and four around it
+const vec2 BLOCKER_DISC[5] = vec2[5](vec2(0.0, 0.0), vec2(0.353553, 0.000000), vec2(-0.451544, 0.413652),
+    vec2(0.069116, -0.787542), vec2(0.569142, 0.742346));
+const int PCF_TAPS = 8;
+const vec2 PCF_DISC[8] = vec2[8](vec2(0.250000, 0.000000), vec2(-0.319290, 0.292496), vec2(0.048872, -0.556877),
+    vec2(0.402444, 0.524918), vec2(-0.738535, -0.130636), vec2(0.699605, -0.445031),
+    vec2(-0.234004, 0.870484), vec2(-0.446271, -0.859268));
+
+// Control flow: llvmpipe runs both sides of an `if` under a lane mask and a loop's body at least
+// once, so early-outs save nothing there: the cost is the taps, BLOCKER_TAPS + PCF_TAPS per light
+// (the PCF result is used only where the search found a blocker).  The light loop runs to a
+// constant SHADOW_LIGHTS (viewer/renderer.py compiles one variant per light count: unrolled, and
+// no cost at all without lights); without it, to the uniform light_count.
+#ifndef SHADOW_LIGHTS
+#define SHADOW_LIGHTS light_count
+#define SHADOW_LIGHTS_UNIFORM
+#endif
+
+// Visible fraction of light k from the world point p, geometric normal g_n (any sign).
+float light_visibility(int k, vec3 p, vec3 g_n, mat2 spin) {
+    mat4 m = shadow_matrix[k];
+    vec3 q = (m * vec4(p, 1.0)).xyz;
+    vec4 prm = shadow_params[k];
+    vec4 rect = shadow_rect[k];
+    // receiver plane in (s, t, depth): normal A^-T n, A's rows orthogonal: m_i = n.a_i / |a_i|^2
+    vec3 a_s = vec3(m[0][0], m[1][0], m[2][0]);
+    vec3 a_t = vec3(m[0][1], m[1][1], m[2][1]);
+    vec3 a_d = vec3(m[0][2], m[1][2], m[2][2]);
+    float md = dot(g_n, a_d) / dot(a_d, a_d);
+    float floor_md = 0.1 * length(g_n) / length(a_d);  // the plane at most ~84 deg from facing the light
+    md = md < 0.0 ? min(md, -floor_md) : max(md, floor_md);
+    vec2 slope = -vec2(dot(g_n, a_s) / dot(a_s, a_s), dot(g_n, a_t) / dot(a_t, a_t)) / md;  // d depth / d(s, t)
+    vec2 slope_texel = slope * shadow_texel;             // depth per texel step
+    float bias = shadow_bias.x + shadow_bias.y * (abs(slope_texel.x) + abs(slope_texel.y));
+    // blocker search over the widest penumbra the cone can cast here (raw depths, nearest texel)
+    float search = clamp(prm.x * q.z, prm.z, prm.y);
+    vec2 size = 1.0 / shadow_texel;
+    float blockers = 0.0, blocker_depth = 0.0;
+    for (int i = 0; i < BLOCKER_TAPS; ++i) {
+        vec2 o = spin * BLOCKER_DISC[i] * search;
+        vec2 uv = clamp(q.xy + o * shadow_texel, rect.xy, rect.zw);
+        float z = texelFetch(shadow_depth, ivec2(uv * size), 0).r;
+        bool blocks = z < q.z + dot(slope_texel, o) - bias;
+        blockers += blocks ? 1.0 : 0.0;
+        blocker_depth += blocks ? z : 0.0;
+    }
+    // PCF over the penumbra of the mean blocker's distance (hardware comparison, 2 x 2 each)
+    float radius = clamp(prm.x * (q.z - blocker_depth / max(blockers, 1.0)), prm.z, prm.y);
+    float lit = 0.0;
+    for (int i = 0; i < PCF_TAPS; ++i) {
+        vec2 o = spin * PCF_DISC[i] * radius;
+        vec2 uv = clamp(q.xy + o * shadow_texel, rect.xy, rect.zw);
+        lit += textureLod(shadow_compare, vec3(uv, q.z + dot(slope_texel, o) - bias), 0.0);
+    }
+    return blockers > 0.0 ? lit / float(PCF_TAPS) : 1.0;
+}
+
+// Sum over the lights of P_l max(0, n.l) vis_l at the world point p (shading normal n).
+vec3 shadowed_lights(vec3 n, vec3 p) {
+    vec3 g_n = cross(dFdx(p), dFdy(p));  // the triangle's own plane: exact within a triangle
+    if (dot(g_n, g_n) < 1e-30) g_n = n;
+    // per-pixel turn of the tap pattern (a direction from two hashes of the pixel, interleaved
+    // gradient noise; no trigonometry): noise rather than banding
+    vec2 h = fract(52.9829189 * fract(vec2(dot(gl_FragCoord.xy, vec2(0.06711056, 0.00583715)),
+                                           dot(gl_FragCoord.xy, vec2(0.00583715, 0.06711056))))) - 0.5;
+    vec2 r = dot(h, h) > 1e-8 ? normalize(h) : vec2(1.0, 0.0);
+    mat2 spin = mat2(r.x, r.y, -r.y, r.x);
+    vec3 sum = vec3(0.0);
+    for (int k = 0; k < SHADOW_LIGHTS; ++k) {
+        float cosine = max(dot(n, light_dir[k]), 0.0);
+        sum += light_power[k] * (cosine * light_visibility(k, p, g_n, spin));
+    }
+    return sum;
+}
