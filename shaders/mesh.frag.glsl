@@ -21,6 +21,15 @@ in vec2 v_uv;
 #if MODE == MODE_VM_LIGHTS
 #include "shadows.glsl"
 in vec3 v_position;
+#ifdef CONE_LAYERS
+// The residual's bent-cone stack (baker/cone_irradiance.py): layer k holds the aperture
+// sin^2 theta = (k + 1) / CONE_LAYERS at r = (k + 0.5) / CONE_LAYERS, so V reads at r = V - 0.5 / K;
+// clamping in r reads the narrowest layer below V = 1/K, as cone_lookup does.
+uniform sampler3D cone_map;
+vec3 cone_lookup(vec3 d, float v) {
+    return textureLod(cone_map, vec3(equirect_uv(d), v - 0.5 / float(CONE_LAYERS)), 0.0).rgb;
+}
+#endif
 #endif
 
 layout(location = 0) out vec4 out_radiance;
@@ -46,7 +55,11 @@ void main() {
 #elif MODE == MODE_VM_LIGHTS
     // the VM on the residual (irradiance_map is the residual's here) plus the shadowed lights
     vec4 vb = visibility_and_bent(n);
+#ifdef CONE_LAYERS
+    vec3 e = vb.x * cone_lookup(env_dir(vb.yzw, env_angle), vb.x);
+#else
     vec3 e = vb.x * equirect_lookup(irradiance_map, env_dir(vb.yzw, env_angle));
+#endif
 #if !defined(SHADOW_LIGHTS_UNIFORM)
 #if SHADOW_LIGHTS == 0
 #define NO_SHADOWED_LIGHTS

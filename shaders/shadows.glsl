@@ -9,12 +9,14 @@ uniform sampler2D shadow_depth;          // the same texture, raw depths, neares
 uniform int light_count;
 uniform vec3 light_dir[MAX_SHADOWED_LIGHTS];      // world, toward the light: R_y(alpha) d
 uniform vec3 light_power[MAX_SHADOWED_LIGHTS];    // RGB, irradiance on a surface facing it
+uniform float light_sin_radius[MAX_SHADOWED_LIGHTS];  // sin of the angular radius
 uniform mat4 shadow_matrix[MAX_SHADOWED_LIGHTS];  // world -> (s, t, depth) of the atlas, in [0, 1]
 uniform vec4 shadow_rect[MAX_SHADOWED_LIGHTS];    // the tile's texel centres (s0, t0, s1, t1)
 // (texels of penumbra radius per unit of depth, largest and smallest radius in texels, 0)
 uniform vec4 shadow_params[MAX_SHADOWED_LIGHTS];
 uniform vec2 shadow_texel;                        // 1 / atlas size
 uniform vec2 shadow_bias;                         // (constant, of the depth range; slope, texels)
+uniform float shadow_normal_offset;               // texels along the geometric normal, × sin(n, l)
 
 // Taps uniform over the unit disc (Vogel's spiral: radius sqrt((i + 1/2) / n), angle i times the
 // golden angle), turned per pixel.
@@ -39,6 +41,14 @@ const vec2 PCF_DISC[8] = vec2[8](vec2(0.250000, 0.000000), vec2(-0.319290, 0.292
 // Visible fraction of light k from the world point p, geometric normal g_n (any sign).
 float light_visibility(int k, vec3 p, vec3 g_n, mat2 spin) {
     mat4 m = shadow_matrix[k];
+    // normal offset at grazing light only: the receiver moved off its surface by up to
+    // shadow_normal_offset texels as the light comes within ~35 deg of its plane, where the
+    // slope-scaled bias is clamped (floor_md) and thin rims would leak light
+    vec3 g_unit = normalize(g_n);
+    float texel_world = shadow_texel.x / length(vec3(m[0][0], m[1][0], m[2][0]));
+    float sine = sqrt(max(1.0 - dot(g_unit, light_dir[k]) * dot(g_unit, light_dir[k]), 0.0));
+    vec3 side = dot(g_unit, light_dir[k]) < 0.0 ? -g_unit : g_unit;
+    p += side * (shadow_normal_offset * texel_world * smoothstep(0.8, 1.0, sine));
     vec3 q = (m * vec4(p, 1.0)).xyz;
     vec4 prm = shadow_params[k];
     vec4 rect = shadow_rect[k];
@@ -75,6 +85,15 @@ float light_visibility(int k, vec3 p, vec3 g_n, mat2 spin) {
     return blockers > 0.0 ? lit / float(PCF_TAPS) : 1.0;
 }
 
+// The share of a light's disc (angular radius r, sin r given) above the surface's own plane,
+// whose sine of elevation toward the light's centre is e: the baker counts directions below the
+// geometric surface as occluded (baker/light_visibility.py), and a depth bias cannot see them.
+// The disc cut by a line at t = e / sin r of its radius: (acos(-t) + t sqrt(1 - t^2)) / pi.
+float above_surface(float e, float sin_r) {
+    float t = clamp(e / max(sin_r, 1e-4), -1.0, 1.0);
+    return (acos(-t) + t * sqrt(1.0 - t * t)) / PI;
+}
+
 // Sum over the lights of P_l max(0, n.l) vis_l at the world point p (shading normal n).
 vec3 shadowed_lights(vec3 n, vec3 p) {
     vec3 g_n = cross(dFdx(p), dFdy(p));  // the triangle's own plane: exact within a triangle
@@ -85,10 +104,12 @@ vec3 shadowed_lights(vec3 n, vec3 p) {
                                            dot(gl_FragCoord.xy, vec2(0.00583715, 0.06711056))))) - 0.5;
     vec2 r = dot(h, h) > 1e-8 ? normalize(h) : vec2(1.0, 0.0);
     mat2 spin = mat2(r.x, r.y, -r.y, r.x);
+    vec3 g = normalize(dot(g_n, n) < 0.0 ? -g_n : g_n);   // the geometric normal, on n's side
     vec3 sum = vec3(0.0);
     for (int k = 0; k < SHADOW_LIGHTS; ++k) {
         float cosine = max(dot(n, light_dir[k]), 0.0);
-        sum += light_power[k] * (cosine * light_visibility(k, p, g_n, spin));
+        sum += light_power[k] * (cosine * light_visibility(k, p, g_n, spin)
+                                 * above_surface(dot(g, light_dir[k]), light_sin_radius[k]));
     }
     return sum;
 }

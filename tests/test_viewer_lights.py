@@ -357,3 +357,50 @@ def test_light_frames_hold_the_mesh_inside_their_tiles():
             toward = points @ frame.direction
             assert np.corrcoef(toward, q[:, 2])[0, 1] < -0.999   # nearer the light: smaller depth
             np.testing.assert_allclose(frame.penumbra_scale, 0.05 * frame.depth_world / frame.texel_world, rtol=1e-3)
+
+
+# --- the frame against the baker's texture-space map -------------------------------------------
+
+@pytest.fixture(scope="module")
+def mask_under_sun(ctx, tmp_path_factory):
+    """The face mask baked cosine-weighted, under the procedural clear sky (one sun: 78 % of the
+    power), its vm-lights map made in texture space by the baker (ray-traced shadows, bent cone)."""
+    from baker import shading
+    from baker.bake import bake_file
+    from baker.bundle import read_bundle
+    from scenes.library import scene_path
+    from viewer import scene as scenes
+
+    path = bake_file(scene_path("face-mask"), tmp_path_factory.mktemp("mask") / "m.vm", resolution=400,
+                     rays=64, weighting="cosine", force=True, quiet=True)
+    env = scene_path("clear-sky")
+    loaded = scenes.load_scene(path, env, mode="vm-lights")
+    assert loaded.cone and len(loaded.data.lights) == 1 and loaded.data.residual_cone is not None
+    bundle = read_bundle(path)
+    maps = {rot: shading.shade(bundle, loaded.data.environment, "vm-lights", rot).rgb for rot in (40.0, 200.0)}
+    viewer = HeadlessViewer(loaded.data, size=(240, 240), samples=0, ctx=ctx)
+    yield viewer, maps
+    viewer.release()
+
+
+@pytest.mark.parametrize("rotation", [40.0, 200.0])
+def test_frame_matches_the_texture_space_map(mask_under_sun, rotation, frame_artifacts):
+    """Within 3 % relative RMSE on the mesh (shadow-map resolution and PCSS against 64 traced rays
+    per texel are what differ); the seed's `vm` frame is much further from it (the test has teeth)."""
+    viewer, maps = mask_under_sun
+    camera = viewer.clip(viewer.default_camera())
+    base = ViewSettings(env_rotation=rotation, background=False)
+    realtime = viewer.linear(camera, base.but(mode="vm-lights"))
+    viewer.renderer.set_shaded("shaded", maps[rotation])
+    baked = viewer.linear(camera, base.but(mode="shaded"))
+    seed = viewer.linear(camera, base.but(mode="vm"))
+    on = (realtime[..., 3] > 0.5) & (baked[..., 3] > 0.5)
+    assert on.sum() > 10_000
+
+    def rel_rmse(a):
+        return float(np.sqrt(((a[on, :3] - baked[on, :3]) ** 2).sum() / (baked[on, :3] ** 2).sum()))
+
+    with frame_artifacts(f"mask-vm-lights-{rotation:g}", baked[..., :3], realtime[..., :3]):
+        print(f"vm-lights frame vs map at {rotation:g}: {100 * rel_rmse(realtime):.2f} %, vm {100 * rel_rmse(seed):.2f} %")
+        assert rel_rmse(realtime) < 0.03
+    assert rel_rmse(seed) > 2 * rel_rmse(realtime)

@@ -36,7 +36,8 @@ class App:
 
         from .camera import bounding_sphere, framing_camera
         from .overlay import Overlay
-        from .renderer import FrameTarget, Renderer
+        from .framebuffers import FrameTarget
+        from .renderer import Renderer
 
         if not glcontext.display_available():
             raise UserError("no display to open a window on (DISPLAY is not set); "

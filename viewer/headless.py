@@ -15,7 +15,8 @@ from baker.errors import UserError
 
 from . import context as glcontext
 from .camera import Camera, bounding_sphere, default_camera
-from .renderer import FrameTarget, Renderer, SceneData, ViewSettings
+from .framebuffers import FrameTarget
+from .renderer import Renderer, SceneData, ViewSettings
 
 
 def check_size(ctx, size: tuple[int, int]) -> None:

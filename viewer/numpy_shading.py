@@ -42,7 +42,8 @@ GLSL_CONSTANTS = ({glsl_name("MODE", m): i for m, i in MODE_INDEX.items()}
 
 def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarray,
           irradiance: np.ndarray | None, alpha: float, albedo: float,
-          shaded: np.ndarray | None = None, lights=(), light_visibility=None) -> np.ndarray:
+          shaded: np.ndarray | None = None, lights=(), light_visibility=None,
+          cone: np.ndarray | None = None) -> np.ndarray:
     """Radiance (..., 3) of one mode at points with V (...,), B (..., 3) as filtered (not yet
     re-normalised), interpolated normals N (..., 3); irradiance: (h, w, 3) equirect E; alpha:
     environment rotation in radians; shaded: (..., 3) texture-space radiance for the map modes.
@@ -50,7 +51,8 @@ def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarra
     vm-lights: irradiance is the residual's E_res, lights the baker.lights.Light list and
     light_visibility (..., len(lights)) each light's visible fraction (default 1: numpy has no
     shadow maps, the caller gives what it knows):
-    (ρ/π)·[V·E_res(B) + Σ_l P_l·max(0, N·R_y(α) d_l)·vis_l].
+    (ρ/π)·[V·E_res(B) + Σ_l P_l·max(0, N·R_y(α) d_l)·vis_l]; with `cone` (the residual's
+    bent-cone stack, for a cosine-weighted VM) V·Ē_θ(B), sin²θ = V, replaces V·E_res(B).
     """
     n = normal / np.linalg.norm(normal, axis=-1, keepdims=True)
     length = np.linalg.norm(bent, axis=-1, keepdims=True)
@@ -60,7 +62,12 @@ def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarra
         e = equirect.sample_bilinear(irradiance, equirect.environment_lookup_direction(b, alpha))
         return albedo / np.pi * v * e
     if mode == "vm-lights":
-        e = equirect.sample_bilinear(irradiance, equirect.environment_lookup_direction(b, alpha))
+        if cone is not None:   # the bent cone (baker.cone_irradiance) for a cosine-weighted VM
+            from baker.cone_irradiance import cone_lookup
+
+            e = cone_lookup(cone, v[..., 0], b, alpha)
+        else:
+            e = equirect.sample_bilinear(irradiance, equirect.environment_lookup_direction(b, alpha))
         return albedo / np.pi * (v * e + light_irradiance(n, lights, alpha, light_visibility))
     if mode == "ao":
         return np.repeat(albedo * v, 3, axis=-1)

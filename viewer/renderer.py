@@ -23,6 +23,7 @@ from baker.shading_models import DEFAULT_ALBEDO
 
 from . import numpy_shading, shaders
 from .camera import Camera, gl_bytes
+from .framebuffers import FrameTarget
 
 
 VM_DTYPE = "f4"   # the VM texture: "f4" RGBA32F or "f2" RGBA16F (on llvmpipe 16F passes the tests but draws ~4 % slower)
@@ -59,6 +60,8 @@ class SceneData:
     lights: the environment's compact lights (baker.lights.Light, at most
     numpy_shading.MAX_SHADOWED_LIGHTS) and residual_irradiance the residual's E (layout of
     `irradiance`), for the vm-lights mode; None: no split (residual = environment, no lights).
+    residual_cone: the residual's bent-cone stack (baker.cone_irradiance, (K, h, 2h, 3)), which
+    vm-lights reads instead of residual_irradiance for a cosine-weighted VM; None: not used.
     split: set by viewer.scene.load_scene so that the split is made only when a light mode is
     first drawn (the window's keys switch modes); other modes never pay for it.
     """
@@ -73,73 +76,8 @@ class SceneData:
     shaded: dict = field(default_factory=dict)
     lights: list = field(default_factory=list)
     residual_irradiance: np.ndarray | None = None
-    split: object = None   # None, or a function () -> (lights, residual_irradiance) run on first need
-
-
-class FrameTarget:
-    """An offscreen float framebuffer (RGBA32F + depth), optionally multisampled, plus an
-    RGBA8 display framebuffer of the same size.  gbuffer=True adds two RGBA32F attachments
-    (interpolated uv, normal) written by the mesh shader's GBUFFER variant (tests)."""
-
-    def __init__(self, ctx, width: int, height: int, samples: int = 0, gbuffer: bool = False):
-        self.ctx, self.size, self.samples, self.gbuffer = ctx, (int(width), int(height)), int(samples), gbuffer
-        if gbuffer and samples:
-            raise ValueError("the G-buffer variant renders without multisampling")
-        w, h = self.size
-        self.color = ctx.texture((w, h), 4, dtype="f4")
-        self.color.filter = (ctx.NEAREST, ctx.NEAREST)
-        self.depth = ctx.depth_texture((w, h))
-        extra = [ctx.texture((w, h), 4, dtype="f4") for _ in range(2 if gbuffer else 0)]
-        self.extra = extra
-        self.resolved = ctx.framebuffer(color_attachments=[self.color] + extra, depth_attachment=self.depth)
-        if samples:
-            self._ms_color = ctx.renderbuffer((w, h), 4, samples=samples, dtype="f4")
-            self._ms_depth = ctx.depth_renderbuffer((w, h), samples=samples)
-            self.scene = ctx.framebuffer(color_attachments=[self._ms_color], depth_attachment=self._ms_depth)
-        else:
-            self._ms_color = self._ms_depth = None
-            self.scene = self.resolved
-        self.display_texture = ctx.texture((w, h), 4)
-        self.display = ctx.framebuffer(color_attachments=[self.display_texture])
-
-    def resolve(self) -> None:
-        if self.samples:
-            self.ctx.copy_framebuffer(self.resolved, self.scene)
-
-    def read_linear(self) -> np.ndarray:
-        """(H, W, 4) float32 linear radiance + alpha, row 0 at the top of the frame."""
-        return self._read(self.resolved, 0)
-
-    def read_gbuffer(self) -> tuple[np.ndarray, np.ndarray]:
-        """(H, W, 2) interpolated uv and (H, W, 3) normal (zero off the mesh), row 0 at the top."""
-        return self._read(self.resolved, 1)[..., :2], self._read(self.resolved, 2)[..., :3]
-
-    def read_depth(self) -> np.ndarray:
-        """(H, W) float32 window-space depth in [0, 1] (1 = nothing drawn), row 0 at the top."""
-        w, h = self.size
-        data = np.frombuffer(self.depth.read(), dtype=np.float32).reshape(h, w)
-        return data[::-1].copy()
-
-    def read_display(self) -> np.ndarray:
-        """(H, W, 3) uint8 sRGB display image, row 0 at the top."""
-        w, h = self.size
-        data = np.frombuffer(self.display.read(components=3, alignment=1), dtype=np.uint8)
-        return data.reshape(h, w, 3)[::-1].copy()
-
-    def _read(self, fbo, attachment: int) -> np.ndarray:
-        w, h = self.size
-        data = np.frombuffer(fbo.read(components=4, dtype="f4", attachment=attachment), dtype=np.float32)
-        return data.reshape(h, w, 4)[::-1].copy()
-
-    def release(self) -> None:
-        ctx = self.ctx
-        if ctx.fbo in (self.scene, self.resolved, self.display):
-            ctx.detect_framebuffer(0).use()  # never leave a deleted framebuffer bound
-        objects = [self.scene, self.resolved, self.display, self.color, self.depth, self.display_texture,
-                   *self.extra, self._ms_color, self._ms_depth]
-        unique = {id(obj): obj for obj in objects if obj is not None}  # scene is resolved without MSAA
-        for obj in unique.values():
-            obj.release()
+    residual_cone: np.ndarray | None = None
+    split: object = None   # None, or a function () -> (lights, residual_irradiance, cone) run on first need
 
 
 class Renderer:
@@ -159,6 +97,7 @@ class Renderer:
         self.environment_texture = self._equirect_texture(scene.environment)
         self.shaded_textures = {m: self._map_texture(a, 3) for m, a in scene.shaded.items()}
         self.residual_texture = None     # vm-lights: made on first use (viewer.shadows too)
+        self.cone_texture = None
         self.shadows = None
         self._mesh_programs: dict = {}   # mode or (mode, lights) -> (program, vertex array); programs are shared
         self._background = shaders.program(ctx, "fullscreen.vert.glsl", "background.frag.glsl")
@@ -191,6 +130,16 @@ class Renderer:
         tex.filter = (self.ctx.LINEAR, self.ctx.LINEAR)
         return tex
 
+    def _cone_texture(self, stack: np.ndarray):
+        """The bent-cone stack as one 3-D texture: trilinear filtering reads a layer bilinearly
+        and interpolates between layers (sin²θ_k = (k + 1)/K sits at r = (k + ½)/K, so r = V − ½/K)."""
+        stack = np.ascontiguousarray(np.asarray(stack, dtype=np.float32)[..., :3])
+        k, h, w = stack.shape[:3]
+        tex = self.ctx.texture3d((w, h, k), 3, stack.tobytes(), dtype="f4")
+        tex.repeat_x, tex.repeat_y, tex.repeat_z = True, False, False
+        tex.filter = (self.ctx.LINEAR, self.ctx.LINEAR)
+        return tex
+
     def set_shaded(self, mode: str, image: np.ndarray) -> None:
         """Provide (or replace) the texture-space radiance map for 'reference' or 'shaded'."""
         if mode in self.shaded_textures:
@@ -199,21 +148,26 @@ class Renderer:
         self.shaded_textures[mode] = self._map_texture(image, 3)
         self._mipmaps = None  # filtering of the new texture is set on the next draw
 
-    def set_lights(self, lights, residual_irradiance) -> None:
-        """Provide (or replace) the vm-lights mode's lights and residual irradiance map."""
+    def set_lights(self, lights, residual_irradiance, residual_cone=None) -> None:
+        """Provide (or replace) the vm-lights mode's lights, residual irradiance map and (for a
+        cosine-weighted VM) the residual's bent-cone stack."""
         self._release_lights()
         self.scene.lights, self.scene.residual_irradiance = list(lights), residual_irradiance
+        self.scene.residual_cone = residual_cone
         self.scene.split = None
+        self._mesh_programs = {k: v for k, v in self._mesh_programs.items()
+                               if not (isinstance(k, tuple) and k[0] in numpy_shading.LIGHT_MODES)}
 
     def _light_resources(self, alpha: float):
         """(residual irradiance texture, ShadowMaps or None) of vm-lights, the maps up to date."""
         scene = self.scene
         if scene.split is not None:
-            lights, residual = scene.split()
-            self.set_lights(lights, residual)  # clears scene.split
+            self.set_lights(*scene.split())  # clears scene.split
         if self.residual_texture is None:
             self.residual_texture = (self.irradiance_texture if scene.residual_irradiance is None
                                      else self._equirect_texture(scene.residual_irradiance))
+        if scene.residual_cone is not None and self.cone_texture is None:
+            self.cone_texture = self._cone_texture(scene.residual_cone)
         if scene.lights and self.shadows is None:
             from .shadows import ShadowMaps
 
@@ -228,20 +182,25 @@ class Renderer:
             self.residual_texture.release()
         if self.shadows is not None:
             self.shadows.release()
-        self.residual_texture = self.shadows = None
+        if self.cone_texture is not None:
+            self.cone_texture.release()
+        self.residual_texture = self.shadows = self.cone_texture = None
 
     def mesh_program(self, mode: str):
         """The program (viewer.shaders' cache) and this scene's vertex array of one mode; the
         light modes have one variant per number of lights (SHADOW_LIGHTS, an unrolled loop)."""
         key = mode
+        cone = self.scene.residual_cone is not None
         if mode in numpy_shading.LIGHT_MODES:
-            key = (mode, len(self.scene.lights))
+            key = (mode, len(self.scene.lights), cone)
         if key not in self._mesh_programs:
             if mode not in numpy_shading.MODE_INDEX:
                 raise KeyError(f"unknown mode {mode!r}")
             defines = {"MODE": numpy_shading.glsl_name("MODE", mode)}
             if mode in numpy_shading.LIGHT_MODES:
                 defines["SHADOW_LIGHTS"] = len(self.scene.lights)
+                if cone:
+                    defines["CONE_LAYERS"] = len(self.scene.residual_cone)
             if self.gbuffer:
                 defines["GBUFFER"] = None
             prog = shaders.program(self.ctx, "mesh.vert.glsl", "mesh.frag.glsl", defines)
@@ -300,6 +259,9 @@ class Renderer:
         (self.irradiance_texture if lights is None else lights[0]).use(1)
         if mode in self.shaded_textures:
             self.shaded_textures[mode].use(2)
+        if lights is not None and self.cone_texture is not None:
+            self.cone_texture.use(5)
+            prog["cone_map"] = 5
         if lights is not None:
             if lights[1] is not None:
                 lights[1].bind(prog, 3, 4)

@@ -31,6 +31,7 @@ class LoadedScene:
     bundle_path: Path
     env_sha256: str | None      # None: the white environment (L = 1)
     env_label: str
+    cone: bool = False          # vm-lights reads the residual through the bent cone (cosine VM)
 
 
 def white_environment() -> tuple[np.ndarray, np.ndarray]:
@@ -78,32 +79,43 @@ def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = 
     data = SceneData(vertices=vertices, normals=normals, uv=uv, faces=faces, vm=vm,
                      environment=environment, irradiance=irradiance)
     scene = LoadedScene(data=data, bundle_path=Path(bundle_path), env_sha256=sha, env_label=label)
+    from baker.shading import uses_cone
+
     white = sha is None
-    data.split = lambda: split_lights(environment, white)   # made when a light mode is first drawn
+    cone = uses_cone(bundle)
+    scene.cone = cone
+    data.split = lambda: split_lights(environment, white, cone)   # made when a light mode is first drawn
     if mode in LIGHT_MODES:
         add_lights(scene)
     return scene
 
 
-def split_lights(environment: np.ndarray, white: bool = False):
-    """(lights, residual irradiance) of an environment for vm-lights: baker.lights'
-    split_environment (at most MAX_SHADOWED_LIGHTS lights), then the residual's exact
-    irradiance.  white: the L = 1 environment, no lights and E_res = π exactly."""
+def split_lights(environment: np.ndarray, white: bool = False, cone: bool = False):
+    """(lights, residual irradiance, residual cone stack or None) of an environment for
+    vm-lights: baker.lights' split_environment (at most MAX_SHADOWED_LIGHTS lights), then the
+    residual's exact irradiance and, when `cone` (a cosine-weighted VM, baker.shading.uses_cone),
+    its bent-cone stack: what `vismap shade --model vm-lights` computes.  white: the L = 1
+    environment, no lights and E_res = π exactly (every cone layer too)."""
+    from baker.cone_irradiance import cone_stack
+
     if white:
-        return [], white_environment()[1]
+        E = white_environment()[1]
+        return [], E, (cone_stack(white_environment()[0]) if cone else None)
     from baker.irradiance import irradiance_map
     from baker.lights import split_environment
 
     split = split_environment(environment, max_lights=MAX_SHADOWED_LIGHTS)
     lights = list(split.lights)[:MAX_SHADOWED_LIGHTS]
-    return lights, irradiance_map(np.asarray(split.residual, dtype=np.float32))
+    residual = np.asarray(split.residual, dtype=np.float32)
+    return lights, irradiance_map(residual), (cone_stack(residual) if cone else None)
 
 
 def add_lights(scene: LoadedScene) -> LoadedScene:
     """Fill scene.data.lights and residual_irradiance now (once; see `split_lights`)."""
     data = scene.data
     if data.split is not None or data.residual_irradiance is None:
-        data.lights, data.residual_irradiance = split_lights(data.environment, scene.env_sha256 is None)
+        data.lights, data.residual_irradiance, data.residual_cone = split_lights(
+            data.environment, scene.env_sha256 is None, scene.cone)
         data.split = None
     return scene
 

@@ -48,6 +48,7 @@ MAX_KERNEL_TEXELS = 48.0       # largest blocker-search / PCF radius, texels
 MIN_KERNEL_TEXELS = 1.0        # smallest PCF radius (anti-aliased edge of a point-like light)
 SLOPE_BIAS_TEXELS = 1.5        # slope-scaled bias: texels of the receiver plane's depth slope
 CONSTANT_BIAS = 2e-5           # of the depth range
+NORMAL_OFFSET_TEXELS = 2.0     # the receiver moved off its surface, texels × sin(g, l)
 POLYGON_OFFSET = (0.5, 1.0)    # glPolygonOffset(factor, units) of the shadow pass: a margin
 MARGIN_TEXELS = MAX_KERNEL_TEXELS + 2.0  # empty border of each tile: the kernel never leaves it
 
@@ -184,14 +185,17 @@ class ShadowMaps:
         self.raw.use(raw_unit)
         n = MAX_SHADOWED_LIGHTS
         dirs, powers, rects, params = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 4)), np.zeros((n, 4))
+        sin_radius = np.zeros(n)
         mats = np.tile(np.eye(4), (n, 1, 1))
         for k, (light, frame) in enumerate(zip(self.lights, self.frames)):
             dirs[k], powers[k], rects[k], mats[k] = frame.direction, light.power, frame.tile_rect, frame.lookup
+            sin_radius[k] = np.sin(light.angular_radius)
             params[k] = (frame.penumbra_scale, MAX_KERNEL_TEXELS, MIN_KERNEL_TEXELS, 0.0)
         values = {"shadow_compare": compare_unit, "shadow_depth": raw_unit, "light_count": len(self.frames),
                   "shadow_texel": (1.0 / self.size[0], 1.0 / self.size[1]),
-                  "shadow_bias": (CONSTANT_BIAS, SLOPE_BIAS_TEXELS)}
+                  "shadow_bias": (CONSTANT_BIAS, SLOPE_BIAS_TEXELS), "shadow_normal_offset": NORMAL_OFFSET_TEXELS}
         arrays = {"light_dir": dirs.astype("f4"), "light_power": powers.astype("f4"),
+                  "light_sin_radius": sin_radius.astype("f4"),
                   "shadow_rect": rects.astype("f4"), "shadow_params": params.astype("f4"),
                   "shadow_matrix": np.ascontiguousarray(mats.transpose(0, 2, 1), dtype="f4")}  # column-major
         for name, value in values.items():
