@@ -16,11 +16,13 @@ from . import __version__
 from .atlas import ensure_uvs
 from .bundle import check_output_folder, write_bundle
 from .checks import check_number
+from .costs import (ATLAS_SECONDS_PER_TRIANGLE, FILTER_SECONDS_PER_TEXEL, LOAD_SECONDS_PER_TRIANGLE,
+                    RASTER_SECONDS_PER_TEXEL, WRITE_SECONDS_PER_TEXEL, estimate_bake, guess_triangles)
 from .errors import UserError
 from .filtering import chart_blur, pull_push_fill
 from .gbuffer import rasterize
 from .mesh import Mesh, load_mesh, to_trimesh
-from .progress import Progress, info
+from .progress import Progress, Stage, enabled, info
 from .raytrace import Occluder
 from .visibility import RaySettings, visibility_at_points
 
@@ -70,10 +72,16 @@ class BakeResult:
     baked: tuple[Mesh, str]     # (baker.mesh.Mesh as baked, uv_source): `prepared` for re-bakes
 
 
-def prepare_mesh(mesh_path: str | Path, settings: BakeSettings) -> tuple[Mesh, str]:
+def prepare_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True) -> tuple[Mesh, str]:
     """The mesh as it will be baked, and where its UVs came from ("mesh" or "xatlas")."""
-    mesh = load_mesh(mesh_path, crease_angle=settings.crease_angle)
-    mesh, uv_source = ensure_uvs(mesh, settings.uv, settings.resolution, settings.padding)
+    guess = guess_triangles(mesh_path)
+    with Stage("loading", guess * LOAD_SECONDS_PER_TRIANGLE, enabled(quiet)):
+        mesh = load_mesh(mesh_path, crease_angle=settings.crease_angle)
+    estimate_bake(len(mesh.faces), settings).check(str(mesh_path))
+    with Stage("atlas", len(mesh.faces) * ATLAS_SECONDS_PER_TRIANGLE
+               if settings.uv == "atlas" or (settings.uv == "auto" and mesh.uvs is None) else None,
+               enabled(quiet)):
+        mesh, uv_source = ensure_uvs(mesh, settings.uv, settings.resolution, settings.padding)
     # mesh.glb stores float32: bake exactly what the bundle will hold, so that re-rasterising
     # the bundle's mesh (baker.shading, the viewer's tests) finds the very same texels
     mesh = replace(mesh, vertices=_f32(mesh.vertices), normals=_f32(mesh.normals), uvs=_f32(mesh.uvs))
@@ -89,17 +97,26 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     """
     settings.validate()
     t_start = time.perf_counter()
-    mesh, uv_source = prepared if prepared is not None else prepare_mesh(mesh_path, settings)
+    if prepared is None:
+        # before any work: the triangle count from the file's size, the texels from a guess
+        first = estimate_bake(guess_triangles(mesh_path), settings, triangles_exact=False)
+        info(first.line(), quiet)
+        first.check(str(mesh_path))
+    mesh, uv_source = prepared if prepared is not None else prepare_mesh(mesh_path, settings, quiet)
     info(f"{mesh.name}: {len(mesh.faces)} triangles, UVs from {uv_source}"
          + (f", {mesh.skipped_degenerate} degenerate faces skipped" if mesh.skipped_degenerate else ""),
          quiet)
     res = settings.resolution
-    gbuf = rasterize(mesh, res)
+    with Stage("rasterising", res * res * RASTER_SECONDS_PER_TEXEL, enabled(quiet)):
+        gbuf = rasterize(mesh, res)
     texels = np.flatnonzero(gbuf.valid.reshape(-1))
     if texels.size == 0:
         raise UserError(f"{mesh_path}: the mesh covers no texel at resolution {res}")
+    exact = estimate_bake(len(mesh.faces), settings, texels=texels.size)
+    info(exact.line(), quiet)
+    exact.check(str(mesh_path))
     occluder = Occluder(mesh.vertices, mesh.faces, threads=settings.rays.threads)
-    progress = Progress("tracing", texels.size * settings.rays.rays, enabled=None if not quiet else False)
+    progress = Progress("tracing", texels.size * settings.rays.rays, enabled=enabled(quiet))
     t_rays = time.perf_counter()
     point = visibility_at_points(
         occluder, gbuf.position.reshape(-1, 3)[texels], gbuf.normal.reshape(-1, 3)[texels],
@@ -111,9 +128,10 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     values[texels, 0] = point.visibility
     values[texels, 1:] = point.bent
     values = values.reshape(res, res, 4)
-    if settings.blur > 0:
-        values = chart_blur(values, np.where(gbuf.valid, gbuf.chart, -1), settings.blur)
-    values = pull_push_fill(values, gbuf.valid)
+    with Stage("filtering", res * res * FILTER_SECONDS_PER_TEXEL, enabled(quiet)):
+        if settings.blur > 0:
+            values = chart_blur(values, np.where(gbuf.valid, gbuf.chart, -1), settings.blur)
+        values = pull_push_fill(values, gbuf.valid)
     bent = values[..., 1:]
     length = np.linalg.norm(bent, axis=-1, keepdims=True)
     # a zero mean (opposite directions cancelled by blur or fill) falls back to the texel's
@@ -190,6 +208,7 @@ def bake_file(mesh_path: str | Path, out: str | Path | None = None, settings: Ba
     out = Path(out) if out is not None else default_output(mesh_path)
     check_output_folder(out, force)
     result = bake_mesh(mesh_path, settings, quiet=quiet)
-    write_bundle(out, result.mesh, result.visibility, result.bent, result.coverage, result.meta,
-                 force=force)
+    with Stage("writing", settings.resolution ** 2 * WRITE_SECONDS_PER_TEXEL, enabled(quiet)):
+        write_bundle(out, result.mesh, result.visibility, result.bent, result.coverage, result.meta,
+                     force=force)
     return out

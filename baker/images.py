@@ -85,6 +85,39 @@ def current_umask() -> int:
     return mask
 
 
+def _error(geterror) -> str:
+    """OIIO's error text; it quotes the file's bytes, which may not be UTF-8 (then the Python
+    binding raises UnicodeDecodeError: the error itself is then unreadable)."""
+    try:
+        return geterror()
+    except UnicodeDecodeError:
+        return "a corrupt header"
+
+
+def _first_line(text: str) -> str:
+    """An OIIO error (often several lines: the plugin's, then the library's) as one line."""
+    lines = [line.strip() for line in str(text).splitlines() if line.strip()]
+    return lines[0][:200] if lines else ""
+
+
+@contextlib.contextmanager
+def _c_stderr_silenced():
+    """Discard what C code writes to file descriptor 2 meanwhile (Python's sys.stderr is
+    untouched when it is not fd 2, e.g. under pytest's capture)."""
+    try:
+        saved = os.dup(2)
+    except OSError:
+        yield
+        return
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 def read_image(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
     """Read any image OIIO knows as float32 (H, W, C); returns (pixels, header attributes).
 
@@ -94,18 +127,22 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: no such file")
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        raise UserError(f"{path}: cannot read image ({oiio.geterror().strip() or 'unknown format'})")
-    try:
-        spec = inp.spec()
-        pixels = inp.read_image(0, 0, 0, spec.nchannels, "float")
-        if pixels is None:
-            raise UserError(f"{path}: corrupt image ({inp.geterror().strip()})")
-        attrs = {a.name: a.value for a in spec.extra_attribs}
-        attrs["channelnames"] = tuple(spec.channelnames)
-    finally:
-        inp.close()
+    with _c_stderr_silenced():      # libpng and friends print their own "libpng error: ..." lines
+        inp = oiio.ImageInput.open(str(path))
+        if inp is None:
+            raise UserError(f"{path}: cannot read image ({_first_line(_error(oiio.geterror)) or 'unknown format'})")
+        try:
+            spec = inp.spec()
+            pixels = inp.read_image(0, 0, 0, spec.nchannels, "float")
+            if pixels is None:
+                raise UserError(f"{path}: corrupt image ({_first_line(_error(inp.geterror)) or 'unreadable'})")
+            try:
+                attrs = {a.name: a.value for a in spec.extra_attribs}
+                attrs["channelnames"] = tuple(spec.channelnames)
+            except UnicodeDecodeError:     # names or values that are not UTF-8: a corrupt header
+                raise UserError(f"{path}: corrupt image (its header is not UTF-8 text)") from None
+        finally:
+            inp.close()
     pixels = np.asarray(pixels, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels)
     return pixels, attrs
 

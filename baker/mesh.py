@@ -153,6 +153,27 @@ def _trimesh_load(path: Path, ext: str):
         return trimesh.load(io.BytesIO(header + data[end:]), file_type="ply", process=False)
 
 
+def _check_glb_chunks(path: Path) -> None:
+    """UserError unless every chunk of a GLB fits in the file: trimesh reads a chunk by the
+    length its header claims, so a corrupt length makes it allocate up to 4 GB at once."""
+    size = path.stat().st_size
+    with open(path, "rb") as fh:
+        head = fh.read(12)
+        if len(head) < 12 or head[:4] != b"glTF":
+            return                      # not a GLB header: trimesh says what it is
+        offset = 12
+        while offset < size:
+            chunk = fh.read(8)
+            if len(chunk) < 8:
+                return                  # trailing bytes: trimesh decides
+            length = int.from_bytes(chunk[:4], "little")
+            if offset + 8 + length > size:
+                raise UserError(f"{path}: corrupt GLB (a chunk claims {length:,} bytes, the file "
+                                f"has {size - offset - 8:,} left)")
+            fh.seek(length, os.SEEK_CUR)
+            offset += 8 + length
+
+
 def load_mesh(path, crease_angle: float = 60.0) -> Mesh:
     """Load, validate, weld and give normals to the mesh in `path` (see the module doc)."""
     path = Path(path)
@@ -171,6 +192,8 @@ def load_mesh(path, crease_angle: float = 60.0) -> Mesh:
         raise UserError(f"{where}: cannot be read (permission denied)")
     if path.stat().st_size == 0:
         raise UserError(f"{where}: is empty (0 bytes)")
+    if ext == ".glb":
+        _check_glb_chunks(path)
     try:
         loaded = _trimesh_load(path, ext)
     except Exception as exc:   # trimesh raises many types for corrupt files
@@ -197,6 +220,12 @@ def load_mesh(path, crease_angle: float = 60.0) -> Mesh:
 
     if faces_all.ndim != 2 or faces_all.shape[1] != 3:
         raise UserError(f"{where}: faces are not triangles")
+    if vertices.ndim != 2 or vertices.shape[1] != 3 or len(vertices) == 0:
+        raise UserError(f"{where}: vertices are not 3D points (a line with too few coordinates?)")
+    if file_normals is not None and file_normals.shape != vertices.shape:
+        file_normals = None   # normals that do not match the vertices: compute our own
+    if uv_all is not None and uv_all.shape != (len(vertices), 2):
+        uv_all = None         # UVs that do not match the vertices: the atlas stage rebuilds them
     if faces_all.min() < 0 or faces_all.max() >= len(vertices):
         raise UserError(f"{where}: a face refers to a vertex that does not exist")
     check_coordinates(vertices, where)

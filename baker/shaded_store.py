@@ -80,7 +80,7 @@ def _index_lock(folder: Path):
 def _read_index(folder: Path) -> list[dict]:
     try:
         data = json.loads((folder / INDEX_NAME).read_text())
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):   # RecursionError: nested too deeply
         return []
     if not isinstance(data, dict) or data.get("version") != INDEX_VERSION \
             or not isinstance(data.get("entries"), list):
@@ -101,9 +101,10 @@ def _finite(x) -> bool:
 
 def _bundle_meta(bundle_path) -> dict:
     try:
-        return json.loads((Path(bundle_path) / "bake.json").read_text())
-    except (OSError, ValueError):
+        meta = json.loads((Path(bundle_path) / "bake.json").read_text())
+    except (OSError, ValueError, RecursionError):   # RecursionError: nested too deeply
         return {}
+    return meta if isinstance(meta, dict) else {}
 
 
 def store_shaded(bundle_path, env_sha256: str, rotation_deg: float, model: str, rgb: np.ndarray,

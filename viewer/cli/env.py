@@ -103,7 +103,8 @@ def register(subparsers) -> None:
 
 def run_filter_env(args) -> int:
     from baker.envmap import load_environment
-    from baker.irradiance import filter_environment, filtering_errors, write_irradiance
+    from baker.irradiance import (REPORT_MAX_REFERENCE_HEIGHT, filter_environment, filtering_errors,
+                                  write_irradiance)
     from baker.images import srgb_preview, write_png
 
     quiet = args.quiet or args.json
@@ -118,8 +119,9 @@ def run_filter_env(args) -> int:
     h, w = env.radiance.shape[:2]
     if env.clamped:
         info(f"{args.env}: {env.clamped} pixels were NaN, inf or negative; clamped to 0", quiet)
-    E, sh9 = filter_environment(env.radiance, args.size, args.method, math.radians(rotation),
-                                args.source_height)
+    with Progress("filtering", args.size[1], enabled=False if quiet else None) as progress:
+        E, sh9 = filter_environment(env.radiance, args.size, args.method, math.radians(rotation),
+                                    args.source_height, progress)
     write_irradiance(out, E, sh9, {
         "method": args.method, "rotation_deg": float(rotation), "environment_sha256": env.sha256,
         "environment": Path(args.env).name, "mapping": args.mapping,
@@ -134,7 +136,10 @@ def run_filter_env(args) -> int:
     if args.lights:
         result["lights"] = _split_lights(env, out, args, rotation, quiet)
     if not args.no_report:
-        report = filtering_errors(env.radiance, args.size, args.source_height)
+        with Progress("error report", 1, enabled=False if quiet else None) as progress:
+            progress.total = min(2 * args.size[1], REPORT_MAX_REFERENCE_HEIGHT)   # reference rows
+            report = filtering_errors(env.radiance, args.size, args.source_height,
+                                      E if args.method == "exact" and not rotation else None, progress)
         result["errors"] = report
         for name, label in (("sh9", "SH9"), ("exact", f"exact {args.size[0]}x{args.size[1]}")):
             r = report[name]
@@ -165,7 +170,9 @@ def _split_lights(env, out: Path, args, rotation: float, quiet: bool) -> dict:
     json_path, residual_path = lights_paths(out)
     doc = lights_document(split, env.sha256, args.lights)
     doc["rotation_deg"] = float(rotation)
-    E_res, sh9_res = filter_environment(split.residual, args.size, args.method, alpha, args.source_height)
+    with Progress("filtering the residual", args.size[1], enabled=False if quiet else None) as progress:
+        E_res, sh9_res = filter_environment(split.residual, args.size, args.method, alpha,
+                                            args.source_height, progress)
     write_irradiance(residual_path, E_res, sh9_res, {
         "method": args.method, "rotation_deg": float(rotation), "environment_sha256": env.sha256,
         "environment": Path(args.env).name, "mapping": args.mapping, "residual_of_lights": len(split.lights),
