@@ -135,3 +135,20 @@ def _scatter(at, values) -> np.ndarray:
     image = np.zeros((h, w) + values.shape[1:])
     image[rows, cols] = values
     return image
+
+
+@pytest.fixture(scope="module")
+def plane_bake(tmp_path_factory) -> dict:
+    """A small real bake of the open plane (16², 8 rays) and a constant environment beside it:
+    the hostile-input tests mutate copies of these."""
+    from baker.images import write_exr
+    from scenes import library
+    from viewer.cli import main
+
+    tmp = tmp_path_factory.mktemp("plane-bake")
+    bundle = tmp / "plane.vm"
+    assert main(["bake", str(library.scene_path("open-plane")), "-o", str(bundle),
+                 "--resolution", "16", "--rays", "8", "--quiet"]) == 0
+    env = tmp / "env.exr"
+    write_exr(env, np.ones((8, 16, 3), np.float32))
+    return {"bundle": bundle, "env": env, "mesh": library.scene_path("open-plane"), "tmp": tmp}

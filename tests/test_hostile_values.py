@@ -11,7 +11,6 @@ import pytest
 
 from baker.errors import UserError
 from baker.images import read_image, write_exr
-from scenes import library
 from viewer.cli import main
 
 
@@ -31,15 +30,8 @@ def assert_one_line(code, err, needle):
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory):
-    """A small real bake of the open plane, and a constant environment."""
-    tmp = tmp_path_factory.mktemp("hostile")
-    bundle = tmp / "plane.vm"
-    assert main(["bake", str(library.scene_path("open-plane")), "-o", str(bundle),
-                 "--resolution", "16", "--rays", "8", "--quiet"]) == 0
-    env = tmp / "env.exr"
-    write_exr(env, np.ones((8, 16, 3), np.float32))
-    return {"bundle": bundle, "env": env, "mesh": library.scene_path("open-plane"), "tmp": tmp}
+def files(plane_bake):
+    return plane_bake
 
 
 # --- item 8: every number is validated where it enters ---------------------------------------

@@ -315,14 +315,9 @@ def test_environment_reader():
 # --- bake.json and shaded/index.json of a real bundle ---------------------------------------
 
 @pytest.fixture(scope="module")
-def real_bundle(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("fuzzbundle")
-    bundle = tmp / "plane.vm"
-    assert main(["bake", str(library.scene_path("open-plane")), "-o", str(bundle),
-                 "--resolution", "16", "--rays", "8", "--quiet"]) == 0
-    env = tmp / "env.exr"
-    write_exr(env, np.ones((8, 16, 3), np.float32))
-    assert main(["shade", str(bundle), str(env), "--quiet"]) == 0
+def real_bundle(plane_bake):
+    bundle = plane_bake["bundle"]
+    assert main(["shade", str(bundle), str(plane_bake["env"]), "--quiet"]) == 0
     assert (bundle / "shaded" / "index.json").is_file()
     return bundle
 
