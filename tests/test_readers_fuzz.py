@@ -26,7 +26,6 @@ from baker.envmap import MAX_RADIANCE, load_environment  # noqa: E402
 from baker.errors import UserError  # noqa: E402
 from baker.images import write_exr, write_png  # noqa: E402
 from baker.mesh import load_mesh  # noqa: E402
-from scenes import library  # noqa: E402
 from viewer.cli import main  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning")   # trimesh on NaN input
