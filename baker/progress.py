@@ -23,8 +23,10 @@ def enabled(quiet: bool) -> bool | None:
 
 
 def duration(seconds: float) -> str:
-    """A short human duration: 42 s, 3.5 min, 2.1 h, 4.6 days."""
+    """A short human duration: 0.3 s, 42 s, 3.5 min, 2.1 h, 4.6 days."""
     seconds = max(float(seconds), 0.0)
+    if seconds < 10:
+        return f"{seconds:.1f} s"
     if seconds < 90:
         return f"{seconds:.0f} s"
     if seconds < 5400:

@@ -155,7 +155,8 @@ def test_stage_ticks_only_when_slow(monkeypatch):
 
 
 def test_duration():
-    assert duration(5) == "5 s" and duration(600) == "10.0 min" and duration(7200) == "2.0 h"
+    assert duration(0.3) == "0.3 s" and duration(5) == "5.0 s" and duration(42) == "42 s"
+    assert duration(600) == "10.0 min" and duration(7200) == "2.0 h"
     assert duration(2.2e5) == "2.5 days"
 
 
