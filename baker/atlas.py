@@ -16,7 +16,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from . import folders
+from . import atlas_cache, folders
 from .errors import UserError
 from .gbuffer import texel_coordinates
 from .mesh import Mesh
@@ -68,11 +68,12 @@ def _overlap_count(uv: np.ndarray, faces: np.ndarray, R: int) -> int:
 
 
 def ensure_uvs(mesh: Mesh, mode: str = "auto", resolution: int = 400,
-               padding: int = 2) -> tuple[Mesh, str]:
+               padding: int = 2, report=None) -> tuple[Mesh, str]:
     """(mesh with UVs, uv_source): "mesh" when its own UVs were kept, "xatlas" when built.
 
     mode "keep": the mesh's UVs or a UserError saying why they cannot be used; "atlas": always
-    build; "auto": keep them when usable, else build.
+    build; "auto": keep them when usable, else build.  `report(line)`, when given, is told
+    whether the atlas came from the cache (baker.atlas_cache).
     """
     if mode not in UV_MODES:
         raise UserError(f"--uv must be one of {', '.join(UV_MODES)}, not {mode!r}")
@@ -84,7 +85,7 @@ def ensure_uvs(mesh: Mesh, mode: str = "auto", resolution: int = 400,
             what = "has no UVs" if problem == "none" else f"has UVs {problem}"
             raise UserError(f"{mesh.name}: --uv keep, but the mesh {what}; "
                             "use --uv auto or --uv atlas to build an atlas")
-    return build_atlas(mesh, resolution, padding), "xatlas"
+    return build_atlas(mesh, resolution, padding, report), "xatlas"
 
 
 # xatlas crashes (SIGSEGV) on some inputs, e.g. trimesh's icosphere(6) (jpcy/xatlas#146: its
@@ -135,14 +136,39 @@ def run_child(command: list[str], timeout: float) -> tuple[int | None, str]:
             proc.wait()
 
 
-def _run_xatlas(positions, indices, normals, resolution, padding):
+# what the worker is told besides the mesh, and what decides its result: part of the cache key
+_WORKER_OPTIONS = {"max_charts_area_fraction": 32, "jitters": _JITTERS}
+
+
+def _run_xatlas(positions, indices, normals, resolution, padding, report=None):
+    """The worker's result (vmapping, indices, uv, size): from the atlas cache when it holds
+    this very input (baker.atlas_cache), else from the xatlas child, then cached."""
     lo, hi = positions.min(axis=0), positions.max(axis=0)
     diag = float(np.linalg.norm(hi - lo))
     if not (math.isfinite(diag) and diag > 0):
         raise UserError("the mesh's extent is zero or not finite; xatlas cannot lay it out")
     unit = (positions - 0.5 * (lo + hi)) / diag
+    key = None
+    if atlas_cache.enabled():
+        key = atlas_cache.atlas_key(unit.astype(np.float32), indices, normals, resolution, padding,
+                                    _WORKER_OPTIONS)
+        out = atlas_cache.load(key, len(positions), len(indices))
+        if out is not None:
+            if report:
+                report(f"atlas: from the cache ({atlas_cache.entry_path(key)})")
+            return out
+    out = _run_worker(unit, indices, normals, resolution, padding)
+    if key is not None and atlas_cache.valid(out, len(positions), len(indices)):
+        stored = atlas_cache.store(key, out)
+        if report:
+            report("atlas: built by xatlas" + (", cached for the next bake" if stored else
+                                               " (the atlas cache could not be written)"))
+    return out
+
+
+def _run_worker(unit, indices, normals, resolution, padding):
     rng = np.random.default_rng(20261213)
-    noise = rng.standard_normal(positions.shape)
+    noise = rng.standard_normal(unit.shape)
     timeout = child_timeout(len(indices))
     errors = []
     folders.remove_stale_in(tempfile.gettempdir(), _TEMP_PREFIX)  # left by a killed parent
@@ -150,8 +176,9 @@ def _run_xatlas(positions, indices, normals, resolution, padding):
         src, dst = tmp / "in.npz", tmp / "out.npz"
         for jitter in _JITTERS:
             pos = (unit + jitter * noise).astype(np.float32)
-            np.savez(src, positions=pos, indices=indices, normals=normals,
-                     resolution=resolution, padding=padding, max_charts_area_fraction=32)
+            np.savez(src, positions=pos, indices=indices, normals=normals, resolution=resolution,
+                     padding=padding,
+                     max_charts_area_fraction=_WORKER_OPTIONS["max_charts_area_fraction"])
             code, _ = run_child([*WORKER_COMMAND, str(src), str(dst)], timeout)
             if code is None:
                 raise UserError(f"xatlas did not finish within {timeout:g} s for {len(indices)} "
@@ -165,14 +192,15 @@ def _run_xatlas(positions, indices, normals, resolution, padding):
                     f"{errors}); give the mesh its own non-overlapping UVs and use --uv keep")
 
 
-def build_atlas(mesh: Mesh, resolution: int = 400, padding: int = 2) -> Mesh:
+def build_atlas(mesh: Mesh, resolution: int = 400, padding: int = 2, report=None) -> Mesh:
     """A new mesh with an xatlas UV atlas packed for `resolution` texels with `padding`
     texels between charts (bilinear-safe).  Vertices are split along chart seams
-    (positions and normals remapped through xatlas' vertex mapping); faces keep their order."""
+    (positions and normals remapped through xatlas' vertex mapping); faces keep their order.
+    The same input gives the same atlas whether from xatlas or from the cache."""
     R = int(resolution)
     out = _run_xatlas(np.asarray(mesh.vertices, dtype=np.float64),
                       np.ascontiguousarray(mesh.faces, dtype=np.uint32),
-                      np.ascontiguousarray(mesh.normals, dtype=np.float32), R, int(padding))
+                      np.ascontiguousarray(mesh.normals, dtype=np.float32), R, int(padding), report)
     width, height, atlas_count, _ = (int(x) for x in out["size"])
     new_faces = np.asarray(out["indices"], dtype=np.int64)
     if atlas_count != 1 or new_faces.shape != mesh.faces.shape:

@@ -81,7 +81,8 @@ def prepare_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = Tr
     with Stage("atlas", len(mesh.faces) * ATLAS_SECONDS_PER_TRIANGLE
                if settings.uv == "atlas" or (settings.uv == "auto" and mesh.uvs is None) else None,
                enabled(quiet)):
-        mesh, uv_source = ensure_uvs(mesh, settings.uv, settings.resolution, settings.padding)
+        mesh, uv_source = ensure_uvs(mesh, settings.uv, settings.resolution, settings.padding,
+                                     report=lambda line: info(line, quiet))
     # mesh.glb stores float32: bake exactly what the bundle will hold, so that re-rasterising
     # the bundle's mesh (baker.shading, the viewer's tests) finds the very same texels
     mesh = replace(mesh, vertices=_f32(mesh.vertices), normals=_f32(mesh.normals), uvs=_f32(mesh.uvs))

@@ -9,7 +9,6 @@ level of the map read surface values, never background.
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 from .checks import check_number
 
@@ -38,6 +37,8 @@ def chart_blur(values: np.ndarray, chart: np.ndarray, sigma: float) -> np.ndarra
     kernel = gaussian_kernel(sigma)
     radius = len(kernel) // 2
     out = values.copy()
+    from scipy import ndimage    # on use: a fast start (issue 12)
+
     labels = chart + 1  # scipy's labels: 0 is background
     for index, box in enumerate(ndimage.find_objects(labels)):
         if box is None:

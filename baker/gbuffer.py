@@ -22,8 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from .mesh import Mesh, face_normals
 from .triangles import TriangleEdges, candidate_pairs, pair_chunks
@@ -250,6 +248,9 @@ def chart_ids(mesh: Mesh) -> np.ndarray:
     group_start = np.maximum.accumulate(np.where(first_of_group, np.arange(len(eid)), 0))
     a = edge_face[order]
     b = edge_face[order[group_start]]
+    from scipy.sparse import coo_matrix           # scipy on use: a fast start (issue 12)
+    from scipy.sparse.csgraph import connected_components
+
     graph = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(m, m))
     _, labels = connected_components(graph, directed=False)
     # renumber by first face, so ids are stable and ordered

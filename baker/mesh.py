@@ -31,12 +31,16 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import trimesh
 
 from .bundle import sha256_file
 from .checks import MAX_COORDINATE
 from .errors import UserError
+
+if TYPE_CHECKING:   # trimesh (with scipy, ~0.4 s) is imported by the functions that load
+    import trimesh  # or build meshes: the bake's first line comes before it
 
 SUPPORTED_EXTENSIONS = (".obj", ".ply", ".stl", ".off", ".gltf", ".glb")
 MIN_EXTENT = 1e-18      # a mesh smaller than this: float32 squared distances underflow
@@ -67,6 +71,8 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 def to_trimesh(mesh: Mesh) -> trimesh.Trimesh:
     """The mesh as a trimesh.Trimesh (no processing), with its vertex normals and UVs."""
+    import trimesh
+
     visual = None
     if mesh.uvs is not None:
         visual = trimesh.visual.TextureVisuals(uv=np.asarray(mesh.uvs, dtype=np.float64))
@@ -102,6 +108,8 @@ def _uvs_of(tm: trimesh.Trimesh) -> np.ndarray | None:
 def _parts(loaded, where: str) -> list[tuple[np.ndarray, np.ndarray, np.ndarray | None,
                                            np.ndarray | None]]:
     """(vertices, faces, file normals or None, uvs or None) for each mesh part, transformed."""
+    import trimesh
+
     if isinstance(loaded, trimesh.Trimesh):
         return [(np.asarray(loaded.vertices, dtype=np.float64),
                  np.asarray(loaded.faces, dtype=np.int64),
@@ -142,6 +150,8 @@ def _parts(loaded, where: str) -> list[tuple[np.ndarray, np.ndarray, np.ndarray 
 def _trimesh_load(path: Path, ext: str):
     """trimesh.load without processing; a PLY header in Latin-1 (a comment, usually) is
     re-encoded as UTF-8, which trimesh's PLY reader insists on."""
+    import trimesh
+
     try:
         return trimesh.load(str(path), file_type=ext[1:], process=False)
     except UnicodeDecodeError:

@@ -20,13 +20,13 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING
 
-import trimesh
+if TYPE_CHECKING:
+    import trimesh
 
-from baker.images import atomic_path
-
-from . import analytic, environments, facemask
+# trimesh, the generators and baker.images (OpenImageIO) are imported where they are used, so
+# that `vismap --help` and the parsers that read this module's names start fast
 
 MESH_NAMES = ("face-mask", "open-plane", "floor-wall", "sphere-over-plane")
 ENVIRONMENT_NAMES = ("overcast", "clear-sky", "interior")
@@ -48,11 +48,12 @@ VERSIONS = {
     "interior": 1,
 }
 
-_MESH_MAKERS: dict[str, Callable[[], trimesh.Trimesh]] = {
-    "face-mask": facemask.make_face_mask,
-    "open-plane": analytic.open_plane,
-    "floor-wall": analytic.floor_and_wall,
-    "sphere-over-plane": analytic.sphere_over_plane,
+#: mesh name → (generator module in `scenes`, function)
+_MESH_MAKERS: dict[str, tuple[str, str]] = {
+    "face-mask": ("facemask", "make_face_mask"),
+    "open-plane": ("analytic", "open_plane"),
+    "floor-wall": ("analytic", "floor_and_wall"),
+    "sphere-over-plane": ("analytic", "sphere_over_plane"),
 }
 
 
@@ -78,7 +79,10 @@ def make_mesh(name: str) -> trimesh.Trimesh:
     """The named mesh, generated in memory (no file)."""
     if name not in _MESH_MAKERS:
         raise KeyError(f"unknown mesh {name!r}; known: {', '.join(MESH_NAMES)}")
-    return _MESH_MAKERS[name]()
+    from . import analytic, facemask
+
+    module, function = _MESH_MAKERS[name]
+    return getattr({"analytic": analytic, "facemask": facemask}[module], function)()
 
 
 def file_name(name: str) -> str:
@@ -99,6 +103,10 @@ def scene_path(name: str) -> Path:
     path = cache_dir() / file_name(name)
     if path.is_file():
         return path
+    from baker.images import atomic_path
+
+    from . import environments
+
     if name in MESH_NAMES:
         data = mesh_bytes(name)
         with atomic_path(path) as tmp:

@@ -152,3 +152,10 @@ def plane_bake(tmp_path_factory) -> dict:
     env = tmp / "env.exr"
     write_exr(env, np.ones((8, 16, 3), np.float32))
     return {"bundle": bundle, "env": env, "mesh": library.scene_path("open-plane"), "tmp": tmp}
+
+
+@pytest.fixture(autouse=True)
+def _no_atlas_cache(monkeypatch):
+    """xatlas runs in every test (the tests of its child process count on it); the atlas
+    cache's own tests (tests/test_atlas_cache.py) turn it back on in a folder of their own."""
+    monkeypatch.setenv("VISMAP_ATLAS_CACHE", "0")

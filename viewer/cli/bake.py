@@ -6,11 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
-from baker.bake import BakeSettings, bake_file, default_output  # noqa: F401  (bake_file is re-exported)
-from baker.checks import check_number
-from baker.filtering import BLUR_MAX
-from baker.progress import info
-from baker.visibility import RaySettings
+# the baker (trimesh, scipy, Embree, OpenImageIO) is imported by `run`, not by the parser: see
+# tests/test_startup.py
 
 # The command line's weighting: cosine, chosen from the Figure 4 tables (lower error than the
 # seed's uniform weighting on every environment but one, with or without lights; README,
@@ -57,9 +54,22 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def settings_from_args(args) -> BakeSettings:
+def __getattr__(name: str):
+    if name == "bake_file":       # re-exported, imported on first use
+        from baker.bake import bake_file
+
+        return bake_file
+    raise AttributeError(name)
+
+
+def settings_from_args(args):
     """The flags as BakeSettings; UserError naming the flag for a value out of range
     (resolution and ray count: BakeSettings.validate)."""
+    from baker.bake import BakeSettings
+    from baker.checks import check_number
+    from baker.filtering import BLUR_MAX
+    from baker.visibility import RaySettings
+
     check_number(args.blur, "--blur", 0, BLUR_MAX)
     check_number(args.crease_angle, "--crease-angle", 0, 180)
     rays = RaySettings(rays=args.rays, weighting=args.weighting, seed=args.seed,
@@ -71,6 +81,9 @@ def settings_from_args(args) -> BakeSettings:
 
 
 def run(args) -> int:
+    from baker.bake import bake_file, default_output
+    from baker.progress import info
+
     settings = settings_from_args(args)
     settings.validate()
     settings.rays.validate()   # NaN and the flags BakeSettings does not range-check

@@ -14,7 +14,6 @@ from pathlib import Path
 from baker.errors import UserError
 from scenes.library import DEFAULT_ENVIRONMENT, ENVIRONMENT_NAMES
 
-from ..renderer import ViewSettings
 from .bake import DEFAULT_WEIGHTING
 from .view import ViewRequest, camera_for, parse_size
 
@@ -66,6 +65,7 @@ def run_demo(args) -> int:
 
     from .. import capture, headless
     from .. import context as glcontext
+    from ..renderer import ViewSettings
     from ..scene import load_scene
 
     size = parse_size(args.size)

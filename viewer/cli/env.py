@@ -13,15 +13,14 @@ import json
 import math
 from pathlib import Path
 
-import numpy as np
-
-from baker.checks import SEED_MAX, THREADS_MAX, check_number, check_rotation
 from baker.errors import UserError
-from baker.images import check_writable
-from baker.irradiance import DEFAULT_SIZE
-from baker.lights import DEFAULT_MAX_LIGHTS
 from baker.shading_models import DEFAULT_ALBEDO, MODELS
-from baker.progress import Progress, info
+
+# numpy and the baker's numerical modules are imported by the verbs, not by the parser (a fast
+# `vismap --help`, tests/test_startup.py); these two defaults are theirs, restated (and checked
+# equal there)
+DEFAULT_SIZE = (128, 64)      # baker.irradiance.DEFAULT_SIZE
+DEFAULT_MAX_LIGHTS = 4        # baker.lights.DEFAULT_MAX_LIGHTS
 
 SIZE_LIMIT = 4096
 SOURCE_HEIGHT_LIMIT = 8192
@@ -102,7 +101,12 @@ def register(subparsers) -> None:
 # --- filter-env -------------------------------------------------------------------------------
 
 def run_filter_env(args) -> int:
+    import numpy as np
+
+    from baker.checks import check_number, check_rotation
     from baker.envmap import load_environment
+    from baker.images import check_writable
+    from baker.progress import Progress, info
     from baker.irradiance import (REPORT_MAX_REFERENCE_HEIGHT, filter_environment, filtering_errors,
                                   write_irradiance)
     from baker.images import srgb_preview, write_png
@@ -160,6 +164,7 @@ def _split_lights(env, out: Path, args, rotation: float, quiet: bool) -> dict:
     """filter-env --lights: split, filter the residual, write both files and report."""
     from baker.irradiance import filter_environment, write_irradiance
     from baker.lights import Light, lights_document, split_environment, write_lights
+    from baker.progress import Progress, info
 
     alpha = math.radians(rotation)
     split = split_environment(env.radiance, args.lights)
@@ -190,6 +195,8 @@ def _split_lights(env, out: Path, args, rotation: float, quiet: bool) -> dict:
 # --- shade ------------------------------------------------------------------------------------
 
 def _check_comparable(bundle, other) -> None:
+    import numpy as np
+
     if other.resolution != bundle.resolution or other.meta.get("mesh_sha256") != bundle.meta.get("mesh_sha256"):
         raise UserError(f"{other.path}: not a bake of the same mesh at the same resolution as {bundle.path}")
     if not np.array_equal(other.coverage, bundle.coverage):
@@ -197,7 +204,12 @@ def _check_comparable(bundle, other) -> None:
 
 
 def run_shade(args) -> int:
+    import numpy as np
+
     from baker.bundle import read_bundle
+    from baker.checks import SEED_MAX, THREADS_MAX, check_number, check_rotation
+    from baker.images import check_writable
+    from baker.progress import Progress, info
     from baker.envmap import load_environment
     from baker.irradiance import irradiance_map
     from baker import metrics, shaded_store, shading, shading_models

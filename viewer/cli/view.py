@@ -12,14 +12,18 @@ import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 from baker import shading_models
-from baker.checks import EXPOSURE_LIMIT, MAX_COORDINATE, check_number, check_rotation
-from baker.display import TONEMAPS
 from baker.errors import UserError
 
-from ..numpy_shading import MODES
-from ..renderer import ViewSettings
+if TYPE_CHECKING:
+    from ..renderer import ViewSettings
 
+# numpy and the viewer are imported by the verb, not by the parser (a fast `vismap --help`,
+# tests/test_startup.py); the names its help lists are restated here, checked equal there
+MODES = ("vm", "ao", "no-occlusion", "reference", "shaded", "visibility", "bent", "vm-lights")  # numpy_shading's
+TONEMAPS = ("none", "aces", "reinhard")   # baker.display.TONEMAPS
 
 FOV_RANGE = (1.0, 179.0)       # degrees
 SIZE_LIMIT = 8192              # pixels per side of a frame
@@ -97,6 +101,8 @@ class ViewRequest:
 
 
 def parse_vec3(text: str | None, flag: str):
+    from baker.checks import MAX_COORDINATE
+
     if text is None:
         return None
     try:
@@ -120,6 +126,10 @@ def check_albedo(albedo: float) -> None:
 
 
 def request_from_args(args) -> ViewRequest:
+    from baker.checks import EXPOSURE_LIMIT, check_number, check_rotation
+
+    from ..renderer import ViewSettings
+
     if args.mode not in MODES:
         raise UserError(f"unknown mode {args.mode!r} (choose {', '.join(MODES)})")
     if args.tonemap not in TONEMAPS:
@@ -174,6 +184,8 @@ def camera_for(request: ViewRequest, vertices):
 
 
 def check_outputs(request: ViewRequest) -> None:
+    from baker.checks import check_number
+
     from ..capture import SCREENSHOT_FORMATS, check_frames, check_turntable_path
 
     if request.screenshot and Path(request.screenshot).suffix.lower() not in SCREENSHOT_FORMATS:

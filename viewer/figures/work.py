@@ -10,8 +10,6 @@ from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
-import numpy as np
-
 from scenes.library import ENVIRONMENT_NAMES as ENVIRONMENTS
 
 
@@ -90,6 +88,8 @@ class Work:
     @cached_property
     def environments(self) -> dict:
         """name → (radiance (H, 2H, 3), exact irradiance map E)."""
+        import numpy as np
+
         from baker.envmap import load_environment
         from baker.irradiance import irradiance_map
         from scenes.library import scene_path
@@ -111,6 +111,8 @@ class Work:
 
     def scene(self, bundle, env: str | None):
         """SceneData of a bundle under a named environment (None: white, L = 1)."""
+        import numpy as np
+
         from ..scene import mesh_arrays, white_environment
         from ..renderer import SceneData
 
