@@ -17,7 +17,7 @@ from scenes.library import DEFAULT_ENVIRONMENT, ENVIRONMENT_NAMES
 from .bake import DEFAULT_WEIGHTING
 from .view import ViewRequest, camera_for, parse_size
 
-DEMO_MODES = ("vm", "ao", "no-occlusion", "visibility", "bent")
+DEMO_MODES = ("vm", "vm-lights", "ao", "no-occlusion", "visibility", "bent")
 DEMO_RESOLUTION, DEMO_RAYS = 400, 100
 
 
