@@ -4,8 +4,8 @@ Layout (DESIGN.md, "Files"):
     mesh.glb           the mesh as baked: atlas UVs as TEXCOORD_0, AO as occlusionTexture
     visibility.exr     float32 channels "visibility", "bent.x", "bent.y", "bent.z", "coverage";
                        header attributes "vismap:*" (version, parameters)
-    ao.png             16-bit grey V
-    bent_normals.png   8-bit RGB 0.5·B + 0.5
+    ao.png             16-bit grey V, linear (gAMA 1.0, no sRGB chunk)
+    bent_normals.png   8-bit RGB 0.5·B + 0.5, linear (gAMA 1.0, no sRGB chunk)
     bake.json          parameters and statistics (see `REQUIRED_KEYS`)
     shaded/            texture-space results of `vismap shade` (written by baker.shading)
 
@@ -173,8 +173,8 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict) -> Non
             "resolution", "rays", "weighting", "adaptive", "seed", "uv_source")}),
         "vismap:conventions": "row 0 = top (v=1); B in object space, +Y up; V in [0,1]",
     })
-    write_png(tmp / "ao.png", visibility, bits=16)
-    write_png(tmp / "bent_normals.png", 0.5 * bent + 0.5, bits=8)
+    write_png(tmp / "ao.png", visibility, bits=16, colour="linear")
+    write_png(tmp / "bent_normals.png", 0.5 * bent + 0.5, bits=8, colour="linear")
     _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png")
     meta = dict(meta, version=BUNDLE_VERSION, bundle_mesh_sha256=sha256_file(tmp / "mesh.glb"))
     text = json.dumps(meta, indent=2, sort_keys=True, allow_nan=False)  # NaN is not JSON
@@ -183,16 +183,21 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict) -> Non
 
 
 def _write_glb(path: Path, mesh, ao_png: Path) -> None:
-    """Export the mesh with its UVs, normals and the AO map as the glTF occlusionTexture."""
+    """Export the mesh with its UVs, normals and the AO map as the glTF occlusionTexture.
+
+    The occlusion image is ao.png's 16-bit grey V as it is (glTF reads occlusion from R, which a
+    grey PNG gives, and as linear whatever the PNG says; Pillow re-encodes it without colour
+    chunks)."""
     import trimesh
     from PIL import Image
 
-    ao_image = Image.open(ao_png)
-    ao_rgb = Image.fromarray((np.asarray(ao_image, dtype=np.float64) / 65535.0 * 255.0)
-                             .round().astype(np.uint8)).convert("RGB")
+    with Image.open(ao_png) as ao_image:
+        ao_image.load()
+    if ao_image.mode != "I;16":
+        raise ValueError(f"{ao_png}: expected a 16-bit grey PNG, got mode {ao_image.mode}")
     material = trimesh.visual.material.PBRMaterial(
         baseColorFactor=[255, 255, 255, 255], metallicFactor=0.0, roughnessFactor=1.0,
-        occlusionTexture=ao_rgb)
+        occlusionTexture=ao_image)
     baked = trimesh.Trimesh(vertices=mesh.vertices, faces=mesh.faces,
                             vertex_normals=mesh.vertex_normals, process=False,
                             visual=trimesh.visual.TextureVisuals(uv=mesh.visual.uv, material=material))

@@ -164,8 +164,18 @@ def write_exr(path: str | os.PathLike, pixels: np.ndarray, channels: tuple[str, 
     _write(path, spec, pixels)
 
 
-def write_png(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8) -> None:
-    """Write encoded values in [0, 1] (H, W) or (H, W, C) as an 8- or 16-bit PNG."""
+PNG_COLOUR_TAGS = {"srgb": "sRGB", "linear": "linear"}
+
+
+def write_png(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8, colour: str = "srgb") -> None:
+    """Write encoded values in [0, 1] (H, W) or (H, W, C) as an 8- or 16-bit PNG.
+
+    `colour` is what the values are and how the file is tagged: "srgb" (sRGB-encoded previews,
+    screenshots: sRGB, gAMA 0.45455 and cHRM chunks) or "linear" (data, e.g. AO or bent
+    normals: a gAMA of 1.0 and no sRGB/cHRM chunk, so colour-managed tools decode 0.5 as 0.5).
+    """
+    if colour not in PNG_COLOUR_TAGS:
+        raise ValueError(f"colour must be one of {sorted(PNG_COLOUR_TAGS)}, not {colour!r}")
     pixels = np.clip(np.asarray(pixels, dtype=np.float64), 0.0, 1.0)
     if pixels.ndim == 2:
         pixels = pixels[:, :, None]
@@ -175,6 +185,7 @@ def write_png(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8) -> Non
     else:
         data, fmt = np.round(pixels * 255.0).astype(np.uint8), "uint8"
     spec = oiio.ImageSpec(w, h, c, fmt)
+    spec.attribute("oiio:ColorSpace", PNG_COLOUR_TAGS[colour])  # OIIO's PNG writer: chunks from it
     _write(path, spec, np.ascontiguousarray(data))
 
 

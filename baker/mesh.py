@@ -20,7 +20,7 @@ What happens to the input, in order:
      of the faces around its vertex that lie within ``crease_angle`` of its own face, and a
      vertex is split where its corners disagree (a cube stays flat, a sphere is smooth).
 
-Length: about 350 lines, because steps 1–5 are one pipeline over the same arrays (each step
+Length: about 450 lines, because steps 1–5 are one pipeline over the same arrays (each step
 needs the previous one's output and its checks); split, the parts would only hand them on.
 """
 
@@ -43,6 +43,14 @@ if TYPE_CHECKING:   # trimesh (with scipy, ~0.4 s) is imported by the functions 
     import trimesh  # or build meshes: the bake's first line comes before it
 
 SUPPORTED_EXTENSIONS = (".obj", ".ply", ".stl", ".off", ".gltf", ".glb")
+# formats vismap does not read, with how to convert them (one line each)
+FOREIGN_FORMATS = {
+    ".fbx": "FBX, which vismap does not read; convert it to glTF: in Blender, File > Import > FBX, "
+            "then File > Export > glTF 2.0 (.glb)",
+    ".usd": "USD, which vismap does not read; convert it to glTF: `usd2gltf -i in.usd -o out.glb`, "
+            "or in Blender, File > Import > Universal Scene Description, then File > Export > glTF 2.0",
+}
+FOREIGN_FORMATS.update({e: FOREIGN_FORMATS[".usd"].replace("in.usd", f"in{e}") for e in (".usda", ".usdc", ".usdz")})
 MIN_EXTENT = 1e-18      # a mesh smaller than this: float32 squared distances underflow
 
 
@@ -195,6 +203,8 @@ def load_mesh(path, crease_angle: float = 60.0) -> Mesh:
     if path.is_dir():
         raise UserError(f"{where}: is a folder, not a mesh file")
     ext = path.suffix.lower()
+    if ext in FOREIGN_FORMATS:
+        raise UserError(f"{where}: {FOREIGN_FORMATS[ext]}")
     if ext not in SUPPORTED_EXTENSIONS:
         raise UserError(f"{where}: unsupported mesh format {ext or '(no extension)'!r}; "
                         f"use one of {', '.join(SUPPORTED_EXTENSIONS)}")
@@ -204,8 +214,17 @@ def load_mesh(path, crease_angle: float = 60.0) -> Mesh:
         raise UserError(f"{where}: is empty (0 bytes)")
     if ext == ".glb":
         _check_glb_chunks(path)
+    plain_glb = None
+    if ext in (".gltf", ".glb"):   # KHR_draco_mesh_compression: decoded here (trimesh cannot)
+        from .gltf_draco import decompressed_glb
+        plain_glb = decompressed_glb(path)
     try:
-        loaded = _trimesh_load(path, ext)
+        if plain_glb is not None:
+            import trimesh
+            loaded = trimesh.load(io.BytesIO(plain_glb), file_type="glb", process=False,
+                                  resolver=trimesh.resolvers.FilePathResolver(str(path.parent)))
+        else:
+            loaded = _trimesh_load(path, ext)
     except Exception as exc:   # trimesh raises many types for corrupt files
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise UserError(f"{where}: cannot read it as {ext[1:].upper()} ({reason[:120]})") from None
