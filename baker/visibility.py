@@ -25,14 +25,26 @@ from .raytrace import Occluder
 # Rays per worker block: bounds memory (≈ 40 bytes per ray in flight) whatever texels × rays.
 BLOCK_RAYS = 1 << 17
 
+# Adaptive stopping rules: the seed's "no change in consecutive batches", or the estimate's error.
+ADAPTIVE_RULES = ("seed", "error")
+Z = 1.96  # the Agresti–Coull interval's z (95 %)
+
 
 @dataclass(frozen=True)
 class RaySettings:
     """How rays are cast per texel.
 
-    rays: the count per texel (fixed), or the cap (adaptive).  Adaptive (seed §4): batches of
-    `batch` rays continue the Halton sequence; a texel stops after `patience` consecutive
-    batches that change V by at most `tolerance` and B by at most `angle_tolerance` degrees.
+    rays: the count per texel (fixed), or the cap (adaptive).  Adaptive: batches of `batch`
+    rays continue the Halton sequence, and `rule` says when a texel stops:
+
+    - "seed" (seed §4): after `patience` consecutive batches that change V by at most
+      `tolerance` and B by at most `angle_tolerance` degrees.
+    - "error": once the estimate's own uncertainty is small, with at least `min_rays` rays: the
+      Agresti–Coull standard error of V, √(p̃(1−p̃)/ñ) with ñ = n + z², p̃ = (k + z²/2)/ñ,
+      z = 1.96, is at most `v_error`, and (unless ao_only) the angular standard error of the
+      mean visible direction, √((1 − R̄²)/(k R̄²)) from the resultant length R̄ of the k visible
+      unit directions, is at most `b_error` degrees, or k·B's error weighs little: that angle
+      times V is at most `b_error` too (a texel that sees almost nothing).
     """
 
     rays: int = 100
@@ -43,6 +55,10 @@ class RaySettings:
     patience: int = 2
     tolerance: float = 0.01
     angle_tolerance: float = 2.0
+    rule: str = "seed"
+    v_error: float = 0.02
+    b_error: float = 6.0
+    min_rays: int = 32
     ao_only: bool = False
     max_distance: float | None = None
     threads: int | None = None
@@ -58,6 +74,12 @@ class RaySettings:
         check_number(self.patience, "--patience", 1)
         check_number(self.tolerance, "--tolerance", 0, 1)
         check_number(self.angle_tolerance, "--angle-tolerance", 0, 180)
+        if self.rule not in ADAPTIVE_RULES:
+            raise UserError(f"unknown --adaptive rule {self.rule!r} "
+                            f"(choose {' or '.join(ADAPTIVE_RULES)})")
+        check_number(self.v_error, "--v-error", 0, 1)
+        check_number(self.b_error, "--b-error", 0, 180)
+        check_number(self.min_rays, "--min-rays", 1)
         if self.max_distance is not None:
             check_number(self.max_distance, "--max-distance", 0, lo_open=True)
         if self.threads is not None:
@@ -155,7 +177,9 @@ def visibility_at_points(occluder: Occluder, position: np.ndarray, normal: np.nd
                     progress.advance(ids.size * count)
             rays[active] += count
             start += count
-            if settings.adaptive:
+            if settings.adaptive and settings.rule == "error":
+                active = _uncertain(active, vis_count, direction_sum, rays, settings)
+            elif settings.adaptive:
                 active = _still_active(active, vis_count, direction_sum, rays, stable, prev_v, prev_b,
                                        settings, first=(start == count))
     vis = (vis_count / np.maximum(rays, 1)).astype(np.float32)
@@ -183,3 +207,19 @@ def _still_active(active, vis_count, direction_sum, rays, stable, prev_v, prev_b
     prev_v[active] = v
     prev_b[active] = b
     return active[stable[active] < settings.patience]
+
+
+def _uncertain(active, vis_count, direction_sum, rays, settings):
+    """The "error" rule: the texels whose V or B is still uncertain (see RaySettings)."""
+    n = rays[active].astype(np.float64)
+    k = vis_count[active].astype(np.float64)
+    n_t = n + Z * Z
+    p_t = (k + Z * Z / 2) / n_t
+    done = (n >= settings.min_rays) & (np.sqrt(p_t * (1 - p_t) / n_t) <= settings.v_error)
+    if not settings.ao_only:
+        length = np.linalg.norm(direction_sum[active], axis=1)
+        r_bar = np.minimum(length / np.maximum(k, 1), 1.0)
+        spread = np.sqrt(np.maximum(1 - r_bar * r_bar, 0) / np.maximum(k * r_bar * r_bar, 1e-300))
+        angle = np.degrees(np.where(k > 0, spread, np.pi))
+        done &= np.minimum(angle, angle * k / n) <= settings.b_error
+    return active[~done]

@@ -157,6 +157,18 @@ def test_same_seed_same_bytes_whatever_threads_and_blocks(tmp_path, monkeypatch)
     assert sha256_file(other.path / "visibility.exr") != sha256_file(one.path / "visibility.exr")
 
 
+def test_error_rule_same_bytes_whatever_threads_and_blocks(tmp_path, monkeypatch):
+    args = ("--resolution", "40", "--rays", "128", "--seed", "5", "--adaptive", "error",
+            "--v-error", "0.04", "--b-error", "8")
+    one = bake(tmp_path, "sphere-over-plane", *args, "--threads", "1", name="a.vm")
+    monkeypatch.setattr(visibility, "BLOCK_RAYS", 999)
+    two = bake(tmp_path, "sphere-over-plane", *args, "--threads", "2", name="b.vm")
+    for f in ("visibility.exr", "ao.png", "bent_normals.png", "mesh.glb"):
+        assert sha256_file(one.path / f) == sha256_file(two.path / f), f
+    assert one.meta["adaptive_rule"] == "error" and one.meta["settings"]["rays"]["rule"] == "error"
+    assert one.meta["rays_cast"] == two.meta["rays_cast"]
+
+
 def test_adaptive_casts_no_more_than_fixed(tmp_path):
     fixed = bake(tmp_path, "sphere-over-plane", "--resolution", "48", "--rays", "128", name="f.vm")
     adapt = bake(tmp_path, "sphere-over-plane", "--resolution", "48", "--rays", "128", "--adaptive",

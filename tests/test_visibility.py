@@ -205,3 +205,16 @@ def test_adaptive_continues_the_sequence(rng):
     np.testing.assert_array_equal(adaptive.rays, 64)
     np.testing.assert_array_equal(adaptive.visibility, fixed.visibility)
     np.testing.assert_allclose(adaptive.bent, fixed.bent, atol=1e-6)
+
+
+def test_error_rule_independent_of_threads_and_blocks(rng, monkeypatch):
+    mesh = sphere_scene()
+    p = points_on_floor(500, rng, 2.0)
+    kw = dict(rays=256, adaptive=True, rule="error", batch=16, v_error=0.04, b_error=8.0)
+    _, one = run(mesh, p, UP, threads=1, **kw)
+    monkeypatch.setattr(visibility, "BLOCK_RAYS", 777)
+    _, two = run(mesh, p, UP, threads=2, **kw)
+    assert 0 < one.rays.min() < one.rays.max()   # the texels stopped at different counts
+    np.testing.assert_array_equal(one.rays, two.rays)
+    np.testing.assert_array_equal(one.visibility, two.visibility)
+    np.testing.assert_array_equal(one.bent, two.bent)

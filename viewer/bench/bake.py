@@ -153,6 +153,90 @@ def adaptive_vs_fixed(path: Path, resolution: int = 400, sample: int = 3000,
             "adaptive": adaptive}
 
 
+# The "error" rule's settings measured against fixed bakes: (batch, V target, B target in degrees).
+ERROR_RULE_ROWS = ((32, 0.02, 6.0), (32, 0.04, 10.0), (32, 0.06, 15.0), (16, 0.08, 20.0))
+
+
+def bunny_on_plane(out_dir: Path) -> Path:
+    """The Stanford bunny standing on a square plane 3× its width (a deep concavity where they
+    meet), written as a PLY under out_dir."""
+    import trimesh
+
+    bunny = trimesh.load(SHARED / "stanford_bunny.obj", force="mesh", process=False)
+    lo, hi = bunny.bounds
+    size = 1.5 * float(max(hi[0] - lo[0], hi[2] - lo[2]))
+    cx, cz = (lo[0] + hi[0]) / 2, (lo[2] + hi[2]) / 2
+    v = np.array([[cx - size, lo[1], cz - size], [cx + size, lo[1], cz - size],
+                  [cx + size, lo[1], cz + size], [cx - size, lo[1], cz + size]])
+    plane = trimesh.Trimesh(v, [[0, 2, 1], [0, 3, 2]], process=False)
+    plane = plane.subdivide().subdivide().subdivide()
+    scene = trimesh.util.concatenate([bunny, plane])
+    path = out_dir / "bunny_on_plane.ply"
+    scene.export(path)
+    return path
+
+
+def error_rule_vs_fixed(path: Path, resolution: int = 128, sample: int = 3000,
+                        reference_rays: int = 4096, seed: int = 1, cap: int = 1024,
+                        rows=ERROR_RULE_ROWS, repeats: int = 2) -> dict:
+    """The "error" rule against fixed bakes at equal V RMSE, rays and time, in one run.
+
+    On `sample` random texels: a `reference_rays` reference (another seed); fixed bakes give
+    the V RMSE per ray count; each adaptive setting's V RMSE gives the fixed count of equal error
+    (log-log interpolation), and a fixed bake at that count (rounded up) is timed against the
+    adaptive one (best of `repeats`, same threads, same texels).
+    """
+    mesh, (position, normal, geo), texels = _prepare(path, resolution)
+    pick = np.sort(np.random.default_rng(seed).choice(len(texels), min(sample, len(texels)), replace=False))
+    occ = Occluder(mesh.vertices, mesh.faces)
+    args = (position[pick], normal[pick], geo[pick], texels[pick])
+
+    def run(**kw):
+        best, res = float("inf"), None
+        for _ in range(repeats):
+            t = time.perf_counter()
+            res = visibility_at_points(occ, *args, RaySettings(**kw), resolution * resolution)
+            best = min(best, time.perf_counter() - t)
+        return res, best
+
+    ref = visibility_at_points(occ, *args, RaySettings(rays=reference_rays, seed=seed + 1),
+                               resolution * resolution)
+
+    def errors(res):
+        v = float(np.sqrt(np.mean((res.visibility.astype(np.float64) - ref.visibility) ** 2)))
+        cos = np.clip(np.sum(res.bent.astype(np.float64) * ref.bent, axis=1), -1, 1)
+        return v, float(np.degrees(np.sqrt(np.mean(np.arccos(cos) ** 2))))
+
+    fixed = []
+    for n in (16, 32, 64, 100, 160, 256, 512, 1024):
+        res, sec = run(rays=n)
+        fixed.append((n, *errors(res), sec))
+    f_rays = np.log([f[0] for f in fixed])
+    f_err = np.log([f[1] for f in fixed])
+    order = np.argsort(f_err)
+    out = []
+    for batch, v_error, b_error in rows:
+        res, sec = run(rays=cap, adaptive=True, rule="error", batch=batch, v_error=v_error,
+                       b_error=b_error)
+        v_err, b_err = errors(res)
+        equal = float(np.exp(np.interp(np.log(v_err), f_err[order], f_rays[order])))
+        fixed_res, fixed_sec = run(rays=int(np.ceil(equal)))
+        mean_rays = float(res.rays.mean())
+        out.append({"batch": batch, "v_error": v_error, "b_error": b_error,
+                    "mean_rays": round(mean_rays, 1), "rmse": round(v_err, 5),
+                    "bent_rms_deg": round(b_err, 3), "fixed_rays_at_equal_error": round(equal, 1),
+                    "fixed_rmse": round(errors(fixed_res)[0], 5),
+                    "fixed_bent_rms_deg": round(errors(fixed_res)[1], 3),
+                    "rays_saved": round(1 - mean_rays / equal, 3),
+                    "seconds": round(sec, 4), "fixed_seconds": round(fixed_sec, 4),
+                    "time_ratio": round(sec / fixed_sec, 3)})
+    return {"mesh": path.name, "resolution": resolution, "texels": int(len(pick)),
+            "mean_v": round(float(ref.visibility.mean()), 3), "reference_rays": reference_rays,
+            "fixed": [{"rays": int(r), "rmse": round(e, 5), "bent_rms_deg": round(b, 3),
+                       "seconds": round(t, 4)} for r, e, b, t in fixed],
+            "error_rule": out}
+
+
 def meshes(quick: bool) -> list[Path]:
     from scenes.library import scene_path
 
@@ -181,10 +265,7 @@ def run(quick: bool = False) -> list[dict]:
     a = adaptive_vs_fixed(meshes(True)[0], resolution, 500 if quick else 3000, 1024 if quick else 4096)
     print(f"\n## Adaptive vs fixed rays at equal error (V RMSE against {a['reference_rays']} rays, "
           f"{a['texels']} texels of {a['mesh']})\n")
-    print("| fixed rays | " + " | ".join(str(f["rays"]) for f in a["fixed"]) + " |")
-    print("|---" * (len(a["fixed"]) + 1) + "|")
-    print("| V RMSE | " + " | ".join(f"{f['rmse']:.4f}" for f in a["fixed"]) + " |")
-    print("| B RMS angle | " + " | ".join(f"{f['bent_rms_deg']:.2f}°" for f in a["fixed"]) + " |\n")
+    _print_fixed(a["fixed"], "B RMS angle", lambda f: f"{f['bent_rms_deg']:.2f}°")
     print("| adaptive (batch, patience, tolerance) | mean rays | V RMSE | B RMS angle | "
           "fixed rays at equal V RMSE | rays saved |")
     print("|---|---|---|---|---|---|")
@@ -194,4 +275,43 @@ def run(quick: bool = False) -> list[dict]:
         print(f"| {label} | {r['mean_rays']:.1f} | {r['rmse']:.4f} | {bent} | "
               f"{r['fixed_rays_at_equal_error']:.1f} | {100 * r['rays_saved']:.0f} % |")
     rows.append(a)
+    rows += error_rule_tables(quick)
     return rows
+
+
+def _print_fixed(fixed: list[dict], label: str, cell) -> None:
+    """The fixed-ray rows of an adaptive table: rays, V RMSE and one more row (`label`, `cell`)."""
+    print("| fixed rays | " + " | ".join(str(f["rays"]) for f in fixed) + " |")
+    print("|---" * (len(fixed) + 1) + "|")
+    print("| V RMSE | " + " | ".join(f"{f['rmse']:.4f}" for f in fixed) + " |")
+    print(f"| {label} | " + " | ".join(cell(f) for f in fixed) + " |\n")
+
+
+def error_rule_tables(quick: bool) -> list[dict]:
+    """Print the "error" rule's tables (issue 12: rays saved and time at equal V RMSE)."""
+    import tempfile
+
+    cases = [(meshes(True)[0], 128 if quick else 400)]
+    with tempfile.TemporaryDirectory() as tmp:
+        if not quick and (SHARED / "lucy_100k.ply").is_file():
+            cases.append((SHARED / "lucy_100k.ply", 128))
+        if not quick and (SHARED / "stanford_bunny.obj").is_file():
+            cases.append((bunny_on_plane(Path(tmp)), 128))
+        tables = []
+        for path, res in cases:
+            t = error_rule_vs_fixed(path, res, 500 if quick else 3000, 1024 if quick else 4096)
+            tables.append(t)
+            print(f"\n## Adaptive \"error\" rule vs fixed rays at equal V RMSE ({t['mesh']}, "
+                  f"{res}×{res}, mean V {t['mean_v']:.2f}; V RMSE against {t['reference_rays']} "
+                  f"rays of another seed, {t['texels']} texels; cap 1024; times best of 2, same run)\n")
+            _print_fixed(t["fixed"], "seconds", lambda f: f"{f['seconds']:.3f}")
+            print("| error rule (batch, V s.e., B s.e.) | mean rays | V RMSE | B RMS angle | "
+                  "fixed rays at equal V RMSE | its V RMSE | rays saved at equal V RMSE | "
+                  "time ratio vs the fixed bake at equal V RMSE |")
+            print("|---|---|---|---|---|---|---|---|")
+            for r in t["error_rule"]:
+                print(f"| {r['batch']}, {r['v_error']}, {r['b_error']}° | {r['mean_rays']:.1f} | "
+                      f"{r['rmse']:.4f} | {r['bent_rms_deg']:.2f}° | {r['fixed_rays_at_equal_error']:.1f} | "
+                      f"{r['fixed_rmse']:.4f} | {100 * r['rays_saved']:.0f} % | {r['time_ratio']:.2f}× |",
+                      flush=True)
+    return tables

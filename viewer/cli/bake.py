@@ -14,20 +14,31 @@ from pathlib import Path
 # "Quality").  The library (RaySettings) keeps the seed's uniform; `--weighting uniform` is the seed.
 DEFAULT_WEIGHTING = "cosine"
 
+# `--adaptive RULE` (baker.visibility.ADAPTIVE_RULES, spelled here so the parser needs no baker
+# import).  `--adaptive` alone is the seed's rule: the "error" rule (issue 12) saved no rays at
+# equal V error on the face mask, Lucy or the bunny on a plane (`vismap bench`).
+ADAPTIVE_CHOICES = ("seed", "error")
+DEFAULT_ADAPTIVE_RULE = "seed"
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "bake", help="bake a mesh's visibility map into a bundle",
         description="Bake the visibility map (V, bent normal B) of a triangle mesh (seed §1-§5).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("mesh", help="mesh file: OBJ, PLY, STL, OFF, glTF/GLB")
+    p.add_argument("mesh", nargs="?", help="mesh file: OBJ, PLY, STL, OFF, glTF/GLB")
     p.add_argument("-o", "--output", help="bundle folder (default: <mesh stem>.vm/ beside the mesh)")
     p.add_argument("--resolution", type=int, default=400, help="square map size in texels")
     p.add_argument("--rays", type=int, default=100, help="rays per texel (the cap when --adaptive)")
     p.add_argument("--weighting", choices=("uniform", "cosine"), default=DEFAULT_WEIGHTING,
                    help="ray distribution over the hemisphere: cosine (z = √ξ₂; measured better) or uniform (the seed)")
     p.add_argument("--seed", type=int, default=0, help="seed of the per-texel Halton offsets (0 to 2^32 - 1)")
-    p.add_argument("--adaptive", action="store_true", help="adaptive iterations (seed §4)")
+    p.add_argument("--adaptive", nargs="?", const=DEFAULT_ADAPTIVE_RULE, default=None, metavar="RULE",
+                   help="adaptive iterations, stopping by RULE: seed (seed §4: V and B stop changing "
+                        "for --patience batches) or error (the Agresti–Coull standard error of V "
+                        "≤ --v-error and the angular standard error of B ≤ --b-error); alone: "
+                        f"{DEFAULT_ADAPTIVE_RULE} (the error rule measured no cheaper at equal V "
+                        "error: `vismap bench`)")
     p.add_argument("--batch", type=int, default=16, help="rays per adaptive iteration")
     p.add_argument("--patience", type=int, default=2,
                    help="consecutive calm iterations before a texel stops")
@@ -35,6 +46,12 @@ def register(subparsers) -> None:
                    help="largest change of V that counts as calm")
     p.add_argument("--angle-tolerance", type=float, default=2.0,
                    help="largest change of B (degrees) that counts as calm")
+    p.add_argument("--v-error", type=float, default=0.02,
+                   help="--adaptive error: standard error of V at which a texel stops")
+    p.add_argument("--b-error", type=float, default=6.0,
+                   help="--adaptive error: angular standard error of B (degrees) at which a texel stops")
+    p.add_argument("--min-rays", type=int, default=32,
+                   help="--adaptive error: rays a texel casts before it may stop")
     p.add_argument("--ao-only", action="store_true",
                    help="ambient occlusion only (seed §5): no direction work; B is stored as N")
     p.add_argument("--blur", type=float, default=0.0, metavar="SIGMA",
@@ -73,17 +90,34 @@ def settings_from_args(args):
     check_number(args.blur, "--blur", 0, BLUR_MAX)
     check_number(args.crease_angle, "--crease-angle", 0, 180)
     rays = RaySettings(rays=args.rays, weighting=args.weighting, seed=args.seed,
-                       adaptive=args.adaptive, batch=args.batch, patience=args.patience,
+                       adaptive=args.adaptive is not None, rule=args.adaptive or "seed",
+                       batch=args.batch, patience=args.patience,
                        tolerance=args.tolerance, angle_tolerance=args.angle_tolerance,
+                       v_error=args.v_error, b_error=args.b_error, min_rays=args.min_rays,
                        ao_only=args.ao_only, max_distance=args.max_distance, threads=args.threads)
     return BakeSettings(resolution=args.resolution, rays=rays, blur=args.blur, uv=args.uv,
                         crease_angle=args.crease_angle)
+
+
+def resolve_mesh_and_rule(args) -> None:
+    """`--adaptive` takes an optional RULE, so in `vismap bake --adaptive head.glb` argparse
+    hands the mesh to --adaptive: give it back.  UserError for an unknown rule or no mesh."""
+    from baker.errors import UserError
+
+    if args.adaptive is not None and args.adaptive not in ADAPTIVE_CHOICES:
+        if args.mesh is not None:
+            raise UserError(f"--adaptive {args.adaptive!r}: unknown rule "
+                            f"(choose {' or '.join(ADAPTIVE_CHOICES)})")
+        args.mesh, args.adaptive = args.adaptive, DEFAULT_ADAPTIVE_RULE
+    if args.mesh is None:
+        raise UserError("a mesh file is required (vismap bake MESH)")
 
 
 def run(args) -> int:
     from baker.bake import bake_file, default_output
     from baker.progress import info
 
+    resolve_mesh_and_rule(args)
     settings = settings_from_args(args)
     settings.validate()
     settings.rays.validate()   # NaN and the flags BakeSettings does not range-check
@@ -96,5 +130,6 @@ def run(args) -> int:
          f"total {meta['total_seconds']:.2f} s", args.quiet)
     if settings.rays.adaptive:
         info(f"rays per texel: min {dist['min']}, median {dist['median']:.0f}, mean {dist['mean']:.1f}, "
-             f"p90 {dist['p90']:.0f}, max {dist['max']} (cap {settings.rays.rays})", args.quiet)
+             f"p90 {dist['p90']:.0f}, max {dist['max']} (cap {settings.rays.rays}, "
+             f"rule {settings.rays.rule})", args.quiet)
     return 0

@@ -67,7 +67,7 @@ def adaptive(work, out: Path) -> dict:
         r = bake(rays=n)
         fixed.append({"rays": n, "rmse": rmse(r), "bent_rmse_deg": angle(r), "seconds": r.meta["seconds"]})
     work.log("  fixed: " + ", ".join(f"{f['rays']} → {f['rmse']:.4f}" for f in fixed))
-    ad = bake(rays=s.adaptive_cap, adaptive=True)
+    ad = bake(rays=s.adaptive_cap, adaptive=True, rule="seed")  # the seed's rule, by name
     mean_rays = float(ad.rays_per_texel[cov].mean())
     err = rmse(ad)
     fr, fe = np.log([f["rays"] for f in fixed]), np.log([f["rmse"] for f in fixed])
