@@ -19,7 +19,7 @@ from .checks import check_number
 from .costs import (ATLAS_SECONDS_PER_TRIANGLE, FILTER_SECONDS_PER_TEXEL, LOAD_SECONDS_PER_TRIANGLE,
                     RASTER_SECONDS_PER_TEXEL, WRITE_SECONDS_PER_TEXEL, estimate_bake, guess_triangles)
 from .errors import UserError
-from .filtering import chart_blur, pull_push_fill
+from .filtering import BLUR_MAX, chart_blur, pull_push_fill
 from .gbuffer import rasterize
 from .mesh import Mesh, load_mesh, to_trimesh
 from .progress import Progress, Stage, enabled, info
@@ -53,7 +53,7 @@ class BakeSettings:
         r = self.rays
         if r.adaptive and not r.batch <= r.rays:
             raise UserError(f"batch {r.batch} must be between 1 and the ray count {r.rays}")
-        check_number(self.blur, "--blur", 0, 64)
+        check_number(self.blur, "--blur", 0, BLUR_MAX)
         check_number(self.crease_angle, "--crease-angle", 0, 180)
         if self.uv not in ("auto", "keep", "atlas"):
             raise UserError(f"unknown --uv mode {self.uv!r}")

@@ -12,16 +12,14 @@ import contextlib
 import fcntl
 import json
 import math
-import os
 import re
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
 from .errors import UserError
-from .images import atomic_path, read_image, srgb_preview, write_exr, write_png
+from .images import atomic_path, check_writable, read_image, srgb_preview, write_exr, write_png
 from .shading_models import DEFAULT_ALBEDO, MODELS
 
 SHADED_DIR = "shaded"
@@ -159,13 +157,9 @@ def check_store(bundle_path) -> None:
     """UserError unless `store_shaded` can write into the bundle: call it before the work."""
     folder = _shaded_dir(bundle_path)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=".index.", suffix=".json",
-                                   dir=folder if folder.is_dir() else folder.parent)
-        os.close(fd)
-        os.unlink(tmp)
-    except OSError as exc:
-        raise UserError(f"{folder}: cannot store the shaded map ({exc.strerror or exc}); "
-                        "use --no-store") from None
+        check_writable(folder / INDEX_NAME)
+    except UserError as exc:
+        raise UserError(f"{exc}; use --no-store to shade without storing") from None
 
 
 def list_shaded(bundle_path) -> list[dict]:

@@ -100,14 +100,12 @@ def shade(bundle: Bundle, radiance: np.ndarray, model: str, rotation_deg: float 
         info.update(samples=result.samples, seed=int(seed), noise=result.noise, rays=result.rays)
         rgb = result.rgb
     elif model == "vm-lights":
-        split = split_environment(radiance, max_lights)
-        E_res = irradiance_map(split.residual)
-        cone = cone_stack(split.residual) if uses_cone(bundle) else None
-        rgb = shade_vm_lights(bundle, E_res, split.lights, alpha, albedo, seed=seed, threads=threads,
+        lights, E_res, cone = residual_lighting(radiance, max_lights, uses_cone(bundle))
+        rgb = shade_vm_lights(bundle, E_res, lights, alpha, albedo, seed=seed, threads=threads,
                               cone=cone)
         info.update(irradiance=("bent-cone stack of the residual" if cone is not None else
                                 "exact {}x{} of the residual".format(*DEFAULT_SIZE)),
-                    lights=[light.as_dict() for light in split.lights], light_rays=DEFAULT_LIGHT_RAYS)
+                    lights=[light.as_dict() for light in lights], light_rays=DEFAULT_LIGHT_RAYS)
     else:
         if E is None:
             E = irradiance_map(radiance)
@@ -123,6 +121,15 @@ def uses_cone(bundle: Bundle) -> bool:
     """Whether vm-lights reads the residual through the bent cone (baker.cone_irradiance): for
     cosine-weighted bundles, where it measurably helps."""
     return bundle.meta.get("weighting") == "cosine"
+
+
+def residual_lighting(radiance: np.ndarray, max_lights: int = DEFAULT_MAX_LIGHTS,
+                      cone: bool = False) -> tuple[list[Light], np.ndarray, np.ndarray | None]:
+    """What vm-lights reads of an environment: (its compact lights, the residual's exact
+    irradiance map, the residual's bent-cone stack when `cone`, else None)."""
+    split = split_environment(radiance, max_lights)
+    residual = split.residual
+    return split.lights, irradiance_map(residual), (cone_stack(residual) if cone else None)
 
 
 def shade_vm_lights(bundle: Bundle, E_residual: np.ndarray, lights: list[Light],

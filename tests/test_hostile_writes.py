@@ -24,7 +24,7 @@ import trimesh
 
 from baker import atlas as atlas_mod
 from baker import bake as bake_module
-from baker import folders, shaded_store
+from baker import folders, images, shaded_store
 from baker.bundle import foreign_entries, is_bundle, read_bundle, sha256_file
 from baker.errors import UserError
 from baker.images import atomic_path, write_exr
@@ -423,8 +423,8 @@ def test_file_and_store_probes_find_unwritable_places_before_the_work(tmp_path, 
     def read_only(*args, **kwargs):
         raise OSError(errno.EROFS, os.strerror(errno.EROFS))
 
-    monkeypatch.setattr(shaded_store.tempfile, "mkstemp", read_only)
-    with pytest.raises(UserError, match=r"shaded: cannot store .*Read-only file system.*--no-store"):
+    monkeypatch.setattr(images.tempfile, "mkstemp", read_only)
+    with pytest.raises(UserError, match=r"shaded/index.json: cannot write .*Read-only file system.*--no-store"):
         shaded_store.check_store(out)
 
 

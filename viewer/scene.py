@@ -92,22 +92,18 @@ def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = 
 
 def split_lights(environment: np.ndarray, white: bool = False, cone: bool = False):
     """(lights, residual irradiance, residual cone stack or None) of an environment for
-    vm-lights: baker.lights' split_environment (at most MAX_SHADOWED_LIGHTS lights), then the
-    residual's exact irradiance and, when `cone` (a cosine-weighted VM, baker.shading.uses_cone),
-    its bent-cone stack: what `vismap shade --model vm-lights` computes.  white: the L = 1
-    environment, no lights and E_res = π exactly (every cone layer too)."""
-    from baker.cone_irradiance import cone_stack
-
+    vm-lights: baker.shading.residual_lighting with at most MAX_SHADOWED_LIGHTS lights, as
+    `vismap shade --model vm-lights` computes it; `cone` for a cosine-weighted VM
+    (baker.shading.uses_cone).  white: the L = 1 environment, no lights and E_res = π exactly
+    (every cone layer too)."""
     if white:
-        E = white_environment()[1]
-        return [], E, (cone_stack(white_environment()[0]) if cone else None)
-    from baker.irradiance import irradiance_map
-    from baker.lights import split_environment
+        from baker.cone_irradiance import cone_stack
 
-    split = split_environment(environment, max_lights=MAX_SHADOWED_LIGHTS)
-    lights = list(split.lights)[:MAX_SHADOWED_LIGHTS]
-    residual = np.asarray(split.residual, dtype=np.float32)
-    return lights, irradiance_map(residual), (cone_stack(residual) if cone else None)
+        env, E = white_environment()
+        return [], E, (cone_stack(env) if cone else None)
+    from baker.shading import residual_lighting
+
+    return residual_lighting(environment, MAX_SHADOWED_LIGHTS, cone)
 
 
 def add_lights(scene: LoadedScene) -> LoadedScene:

@@ -80,15 +80,10 @@ def __getattr__(name: str):
 
 
 def settings_from_args(args):
-    """The flags as BakeSettings; UserError naming the flag for a value out of range
-    (resolution and ray count: BakeSettings.validate)."""
+    """The flags as BakeSettings (BakeSettings.validate checks every value, naming its flag)."""
     from baker.bake import BakeSettings
-    from baker.checks import check_number
-    from baker.filtering import BLUR_MAX
     from baker.visibility import RaySettings
 
-    check_number(args.blur, "--blur", 0, BLUR_MAX)
-    check_number(args.crease_angle, "--crease-angle", 0, 180)
     rays = RaySettings(rays=args.rays, weighting=args.weighting, seed=args.seed,
                        adaptive=args.adaptive is not None, rule=args.adaptive or "seed",
                        batch=args.batch, patience=args.patience,
@@ -120,7 +115,6 @@ def run(args) -> int:
     resolve_mesh_and_rule(args)
     settings = settings_from_args(args)
     settings.validate()
-    settings.rays.validate()   # NaN and the flags BakeSettings does not range-check
     out = Path(args.output) if args.output else default_output(args.mesh)
     bundle = bake_file(args.mesh, out, settings, force=args.force, quiet=args.quiet)
     meta = json.loads((bundle / "bake.json").read_text())

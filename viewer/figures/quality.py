@@ -25,9 +25,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from baker import reference, shading
-from baker.cone_irradiance import cone_stack
-from baker.irradiance import irradiance_map
-from baker.lights import split_environment
 from baker.metrics import ErrorSums
 from baker.shading_models import DEFAULT_ALBEDO
 from baker.texels import texel_geometry
@@ -81,18 +78,16 @@ def evaluate(name: str, uniform, cosine, radiance: np.ndarray, E: np.ndarray, ro
     mask = mask & cos_mask
     noises = []
     per_rotation, maps, used = [], {}, samples
-    split = split_environment(radiance)
-    E_res = irradiance_map(split.residual).astype(np.float32)
-    cone = cone_stack(split.residual)
+    lights, E_res, cone = shading.residual_lighting(radiance, cone=True)   # the cosine bundle's
     for rot in rotations:
         alpha = math.radians(rot)
         ref = reference.shade_reference(uniform, radiance, alpha, albedo, samples, seed=0, threads=threads)
         candidates = {"no-occlusion": shading.shade_no_occlusion(uniform, E, alpha, albedo),
                       "vm-uniform": shading.shade_vm(uniform, E, alpha, albedo),
                       "vm-cosine": shading.shade_vm(cosine, E, alpha, albedo),
-                      "vm-lights-uniform": shading.shade_vm_lights(uniform, E_res, split.lights, alpha,
+                      "vm-lights-uniform": shading.shade_vm_lights(uniform, E_res, lights, alpha,
                                                                    albedo, threads=threads),
-                      "vm-lights-cosine": shading.shade_vm_lights(cosine, E_res, split.lights, alpha,
+                      "vm-lights-cosine": shading.shade_vm_lights(cosine, E_res, lights, alpha,
                                                                   albedo, threads=threads, cone=cone)}
         used = ref.samples
         r = ref.rgb[mask].astype(np.float64)
@@ -111,7 +106,7 @@ def evaluate(name: str, uniform, cosine, radiance: np.ndarray, E: np.ndarray, ro
         name=name, pooled=_mean_over_rotations(per_rotation), per_rotation=per_rotation,
         noise=max(noises, default=0.0),
         samples=used, texels=int(mask.sum()), seconds=time.perf_counter() - start,
-        lights=split.lights, maps=maps, mask=mask)
+        lights=lights, maps=maps, mask=mask)
 
 
 def _mean_over_rotations(per_rotation: list) -> dict:
