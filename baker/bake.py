@@ -40,6 +40,7 @@ class BakeSettings:
     uv: str = "auto"
     crease_angle: float = 60.0
     padding: int = 2
+    uv_set: int = 0        # which of the source's UV sets (TEXCOORD_n) a kept-UV bake uses
 
     def validate(self) -> None:
         """UserError (naming the `vismap bake` flag) for any value out of range or not finite."""
@@ -55,6 +56,8 @@ class BakeSettings:
             raise UserError(f"batch {r.batch} must be between 1 and the ray count {r.rays}")
         check_number(self.blur, "--blur", 0, BLUR_MAX)
         check_number(self.crease_angle, "--crease-angle", 0, 180)
+        if not isinstance(self.uv_set, int) or isinstance(self.uv_set, bool) or not 0 <= self.uv_set <= 7:
+            raise UserError(f"--uv-set {self.uv_set!r}: a UV set number from 0 to 7")
         if self.uv not in ("auto", "keep", "atlas"):
             raise UserError(f"unknown --uv mode {self.uv!r}")
 
@@ -76,7 +79,7 @@ def prepare_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = Tr
     """The mesh as it will be baked, and where its UVs came from ("mesh" or "xatlas")."""
     guess = guess_triangles(mesh_path)
     with Stage("loading", guess * LOAD_SECONDS_PER_TRIANGLE, enabled(quiet)):
-        mesh = load_mesh(mesh_path, crease_angle=settings.crease_angle)
+        mesh = load_mesh(mesh_path, crease_angle=settings.crease_angle, uv_set=settings.uv_set)
     estimate_bake(len(mesh.faces), settings).check(str(mesh_path))
     with Stage("atlas", len(mesh.faces) * ATLAS_SECONDS_PER_TRIANGLE
                if settings.uv == "atlas" or (settings.uv == "auto" and mesh.uvs is None) else None,
@@ -204,7 +207,7 @@ def bake_file(mesh_path: str | Path, out: str | Path | None = None, settings: Ba
     `resolution` and `blur` go to BakeSettings, the rest (rays, weighting, seed, ...) to RaySettings.
     """
     if settings is None:
-        top = {k: ray_options.pop(k) for k in ("resolution", "blur", "uv", "crease_angle")
+        top = {k: ray_options.pop(k) for k in ("resolution", "blur", "uv", "crease_angle", "uv_set")
                if k in ray_options}
         settings = BakeSettings(rays=RaySettings(**ray_options), **top)
     out = Path(out) if out is not None else default_output(mesh_path)
@@ -212,5 +215,5 @@ def bake_file(mesh_path: str | Path, out: str | Path | None = None, settings: Ba
     result = bake_mesh(mesh_path, settings, quiet=quiet)
     with Stage("writing", settings.resolution ** 2 * WRITE_SECONDS_PER_TEXEL, enabled(quiet)):
         write_bundle(out, result.mesh, result.visibility, result.bent, result.coverage, result.meta,
-                     force=force)
+                     force=force, asset=result.baked[0])
     return out

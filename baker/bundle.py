@@ -69,6 +69,12 @@ class Bundle:
             self._mesh = load_bundle_mesh(self.path / "mesh.glb")
         return self._mesh
 
+    def look(self):
+        """The asset's own colours for the viewer (baker.look.Look), for `mesh()`'s faces."""
+        from .gltf_asset import read_look
+
+        return read_look(self.path / "mesh.glb", self.mesh())
+
 
 def sha256_file(path: str | os.PathLike) -> str:
     """Hex SHA-256 of a file's bytes."""
@@ -80,19 +86,10 @@ def sha256_file(path: str | os.PathLike) -> str:
 
 
 def load_bundle_mesh(path: Path):
-    """Load mesh.glb as one trimesh.Trimesh with UVs (no processing: vertices stay as written)."""
-    import trimesh
+    """mesh.glb as one flattened trimesh.Trimesh whose `visual.uv` are the baked UVs (baker.gltf_asset)."""
+    from .gltf_asset import load_bundle_mesh as load
 
-    try:
-        scene = trimesh.load(str(path), force="scene", process=False)
-        meshes = [g for g in scene.dump()] if hasattr(scene, "dump") else [scene]
-    except Exception as exc:  # trimesh raises many types for a corrupt file
-        raise UserError(f"{path}: unreadable mesh ({exc.__class__.__name__}: {exc})") from None
-    if len(meshes) != 1:
-        raise UserError(f"{path}: expected one mesh in the bundle, found {len(meshes)}")
-    if not np.isfinite(np.asarray(meshes[0].vertices, dtype=np.float32)).all():
-        raise UserError(f"{path}: vertices are NaN or infinite (a corrupt mesh; bake it again)")
-    return meshes[0]
+    return load(path)
 
 
 def is_bundle(path: Path) -> bool:
@@ -143,12 +140,13 @@ def check_output_folder(path: Path, force: bool) -> None:
 
 
 def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.ndarray,
-                 coverage: np.ndarray, meta: dict, force: bool = False) -> Path:
+                 coverage: np.ndarray, meta: dict, force: bool = False, asset=None) -> Path:
     """Write a complete bundle atomically and return its path.
 
     mesh: trimesh.Trimesh with `visual.uv` (OpenGL v-up); visibility (R, R), bent (R, R, 3),
     coverage (R, R) bool, all with row 0 at the top (v = 1).  meta: bake.json content; version
-    and bundle_mesh_sha256 are filled in here.
+    and bundle_mesh_sha256 are filled in here.  asset: the baker.mesh.Mesh as baked, when the
+    bundle's glTF should keep its source asset (baker.gltf_asset.write_glb).
     """
     out = Path(out)
     check_output_folder(out, force)
@@ -157,14 +155,14 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
         raise ValueError("visibility, bent and coverage must be (R, R), (R, R, 3), (R, R)")
     try:
         with folders.temp_folder(out) as tmp:
-            _write_files(tmp, mesh, visibility, bent, coverage, meta)
+            _write_files(tmp, mesh, visibility, bent, coverage, meta, asset)
             folders.swap_in(tmp, out)
     except OSError as exc:
         raise UserError(f"{out}: cannot write the bundle ({exc.strerror or exc})") from None
     return out
 
 
-def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict) -> None:
+def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=None) -> None:
     """Write the bundle's files into the (temporary) folder `tmp`."""
     vmap = np.dstack([visibility, bent, coverage.astype(np.float32)]).astype(np.float32)
     write_exr(tmp / "visibility.exr", vmap, VISIBILITY_CHANNELS, {
@@ -175,34 +173,18 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict) -> Non
     })
     write_png(tmp / "ao.png", visibility, bits=16, colour="linear")
     write_png(tmp / "bent_normals.png", 0.5 * bent + 0.5, bits=8, colour="linear")
-    _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png")
+    _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png", asset)
     meta = dict(meta, version=BUNDLE_VERSION, bundle_mesh_sha256=sha256_file(tmp / "mesh.glb"))
     text = json.dumps(meta, indent=2, sort_keys=True, allow_nan=False)  # NaN is not JSON
     (tmp / "bake.json").write_text(text + "\n")
     os.chmod(tmp / "bake.json", 0o666 & ~current_umask())
 
 
-def _write_glb(path: Path, mesh, ao_png: Path) -> None:
-    """Export the mesh with its UVs, normals and the AO map as the glTF occlusionTexture.
+def _write_glb(path: Path, mesh, ao_png: Path, asset=None) -> None:
+    """Write mesh.glb (baker.gltf_asset.write_glb): the mesh, or the source asset, with the AO."""
+    from .gltf_asset import write_glb
 
-    The occlusion image is ao.png's 16-bit grey V as it is (glTF reads occlusion from R, which a
-    grey PNG gives, and as linear whatever the PNG says; Pillow re-encodes it without colour
-    chunks)."""
-    import trimesh
-    from PIL import Image
-
-    with Image.open(ao_png) as ao_image:
-        ao_image.load()
-    if ao_image.mode != "I;16":
-        raise ValueError(f"{ao_png}: expected a 16-bit grey PNG, got mode {ao_image.mode}")
-    material = trimesh.visual.material.PBRMaterial(
-        baseColorFactor=[255, 255, 255, 255], metallicFactor=0.0, roughnessFactor=1.0,
-        occlusionTexture=ao_image)
-    baked = trimesh.Trimesh(vertices=mesh.vertices, faces=mesh.faces,
-                            vertex_normals=mesh.vertex_normals, process=False,
-                            visual=trimesh.visual.TextureVisuals(uv=mesh.visual.uv, material=material))
-    data = baked.export(file_type="glb", include_normals=True)
-    path.write_bytes(data)
+    write_glb(path, mesh, ao_png, asset=asset)
 
 
 def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:

@@ -192,8 +192,10 @@ def _check_glb_chunks(path: Path) -> None:
             offset += 8 + length
 
 
-def load_mesh(path, crease_angle: float = 60.0) -> Mesh:
-    """Load, validate, weld and give normals to the mesh in `path` (see the module doc)."""
+def load_mesh(path, crease_angle: float = 60.0, uv_set: int = 0) -> Mesh:
+    """Load, validate, weld and give normals to the mesh in `path` (see the module doc).
+
+    uv_set: which UV set (glTF TEXCOORD_n) becomes `Mesh.uvs`."""
     path = Path(path)
     where = str(path)
     if not (np.isfinite(crease_angle) and 0.0 <= float(crease_angle) <= 180.0):

@@ -61,6 +61,8 @@ def register(subparsers) -> None:
     p.add_argument("--threads", type=int, default=None, help="worker threads (default: all cores)")
     p.add_argument("--uv", choices=("auto", "keep", "atlas"), default="auto",
                    help="keep the mesh's UVs, build an xatlas atlas, or keep them when valid")
+    p.add_argument("--uv-set", type=int, default=0, metavar="N",
+                   help="the source's UV set (glTF TEXCOORD_N) to bake into when its UVs are kept")
     p.add_argument("--crease-angle", type=float, default=60.0,
                    help="normals are split where faces meet at more than this (degrees), "
                         "when the file has none")
@@ -91,7 +93,7 @@ def settings_from_args(args):
                        v_error=args.v_error, b_error=args.b_error, min_rays=args.min_rays,
                        ao_only=args.ao_only, max_distance=args.max_distance, threads=args.threads)
     return BakeSettings(resolution=args.resolution, rays=rays, blur=args.blur, uv=args.uv,
-                        crease_angle=args.crease_angle)
+                        crease_angle=args.crease_angle, uv_set=args.uv_set)
 
 
 def resolve_mesh_and_rule(args) -> None:
