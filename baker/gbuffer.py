@@ -45,6 +45,27 @@ class GBuffer:
     def resolution(self) -> int:
         return int(self.valid.shape[0])
 
+    # The covered texels alone, what the per-texel stages of the bake work on (issue 12):
+    @property
+    def texels(self) -> np.ndarray:
+        """(k,) int64 row-major flat indices of the valid texels, ascending."""
+        return np.flatnonzero(self.valid.reshape(-1))
+
+    @property
+    def texel_position(self) -> np.ndarray:
+        """(k, 3) surface point of each valid texel (order of `texels`)."""
+        return self.position.reshape(-1, 3)[self.texels]
+
+    @property
+    def texel_normal(self) -> np.ndarray:
+        """(k, 3) unit shading normal of each valid texel."""
+        return self.normal.reshape(-1, 3)[self.texels]
+
+    @property
+    def texel_geometric_normal(self) -> np.ndarray:
+        """(k, 3) unit face normal of each valid texel."""
+        return self.geometric_normal.reshape(-1, 3)[self.texels]
+
 
 def texel_coordinates(uvs: np.ndarray, resolution: int) -> np.ndarray:
     """(n, 2) UVs (OpenGL, v up) -> texel coordinates (X column, Y row), centres at integers."""
