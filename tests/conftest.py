@@ -159,3 +159,42 @@ def _no_atlas_cache(monkeypatch):
     """xatlas runs in every test (the tests of its child process count on it); the atlas
     cache's own tests (tests/test_atlas_cache.py) turn it back on in a folder of their own."""
     monkeypatch.setenv("VISMAP_ATLAS_CACHE", "0")
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Every mesh.glb the tests wrote as a bundle's (its sha256 is bake.json's) passes the Khronos
+    glTF-Validator with zero errors and zero warnings (tests/gltf_validation.py); a failure
+    fails the session, naming the files and the validator's messages (pytest_terminal_summary)."""
+    import hashlib
+    import json
+
+    from gltf_validation import problems, validate, validator_missing
+
+    factory = getattr(session.config, "_tmp_path_factory", None)
+    base = getattr(factory, "_basetemp", None)
+    if base is None or not Path(base).is_dir():
+        return
+    missing = validator_missing()
+    if missing:
+        session.config._gltf_lines = [f"glTF-Validator not run on the tests' bundles: {missing}"]
+        return
+    by_digest = {}
+    for glb in sorted(Path(base).rglob("mesh.glb")):
+        try:
+            meta = json.loads((glb.parent / "bake.json").read_text())
+            digest = hashlib.sha256(glb.read_bytes()).hexdigest()
+        except (OSError, ValueError):
+            continue
+        if isinstance(meta, dict) and meta.get("bundle_mesh_sha256") == digest:
+            by_digest.setdefault(digest, glb)
+    reports = validate(by_digest.values())
+    failed = [p for p in map(problems, reports) if p]
+    session.config._gltf_lines = [f"glTF-Validator: {len(reports)} distinct bundle mesh.glb "
+                                  f"files, {len(failed)} with errors or warnings", *failed]
+    if failed:
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    for line in getattr(config, "_gltf_lines", []):
+        terminalreporter.write_line(line, red=not line.startswith("glTF-Validator"))
