@@ -2,11 +2,24 @@
 
 Layout (DESIGN.md, "Files"):
     mesh.glb           the mesh as baked: atlas UVs as TEXCOORD_0, AO as occlusionTexture
-    visibility.exr     float32 channels "visibility", "bent.x", "bent.y", "bent.z", "coverage";
-                       header attributes "vismap:*" (version, parameters)
+    visibility.exr     float32, one part, channels (header "vismap:channels" says the same):
+                         R, G, B    V, the visibility (AO) in [0, 1], the same value in all three,
+                                    so any viewer, Blender's image loader included, shows the AO
+                         coverage   1 where a texel holds surface values, 0 in the gutters (whose
+                                    V and bent are filled in from the charts, for filtering)
+                         bent_x, bent_y, bent_z   the unit bent normal B, object space
+                       No channel name has a dot and there is no second part: either makes
+                       Blender load it as a multilayer image (imb_exr_is_multi), which bpy sees
+                       as 0×0; viewers that know R, G, B, A skip the named channels.  No A: EXR
+                       colour is premultiplied, so A = coverage would brighten chart edges
+                       wherever a renderer filters the map.  Header attributes "vismap:*":
+                       version, parameters, conventions, channels.  Version 1 (channels
+                       "visibility", "bent.x", "bent.y", "bent.z", "coverage") is still read.
     ao.png             16-bit grey V, linear (gAMA 1.0, no sRGB chunk)
     bent_normals.png   8-bit RGB 0.5·B + 0.5, linear (gAMA 1.0, no sRGB chunk)
-    bake.json          parameters and statistics (see `REQUIRED_KEYS`)
+    bake.json          parameters and statistics (see `REQUIRED_KEYS`); "bundle_mesh" records
+                       mesh.glb as read back (triangles, vertices, bounds, UV area and bounds),
+                       so a mesh.glb that another tool re-exported is refused saying what changed
     shaded/            texture-space results of `vismap shade` (written by baker.shading)
 
 Map orientation: row 0 of every map is the TOP of the texture, i.e. v = 1 in OpenGL's UV
@@ -17,6 +30,10 @@ Writes are atomic: everything goes to a temporary folder beside the target, whic
 replaces the previous bundle in one exchange (baker.folders); an interrupted bake leaves the
 old bundle intact.  vismap replaces only its own bundles: a folder holding anything else
 (`foreign_entries`) is refused.
+
+Length: the reader checks every file against bake.json and, for a mesh.glb that is not the
+one baked, says what changed (`mesh_mismatch`, from the record `mesh_record` wrote); both
+belong with the format they check.
 """
 
 from __future__ import annotations
@@ -24,6 +41,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shlex
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,8 +51,15 @@ from . import folders
 from .errors import UserError
 from .images import current_umask, read_image, write_exr, write_png
 
-BUNDLE_VERSION = 1
-VISIBILITY_CHANNELS = ("visibility", "bent.x", "bent.y", "bent.z", "coverage")
+BUNDLE_VERSION = 2
+READ_VERSIONS = (1, 2)          # version 1: the same files, visibility.exr with the old names
+VISIBILITY_CHANNELS = ("R", "G", "B", "coverage", "bent_x", "bent_y", "bent_z")
+CHANNEL_MEANINGS = ("R, G, B: visibility V in [0, 1] (ambient occlusion), the same in all three; "
+                    "coverage: 1 where a texel holds surface values, 0 in gutters (filled in); "
+                    "bent_x, bent_y, bent_z: unit bent normal, object space")
+# per version: the channels holding V (all equal), B (x, y, z) and coverage
+_LAYOUTS = {1: (("visibility",), ("bent.x", "bent.y", "bent.z"), "coverage"),
+            2: (("R", "G", "B"), ("bent_x", "bent_y", "bent_z"), "coverage")}
 BUNDLE_FILES = ("mesh.glb", "visibility.exr", "ao.png", "bent_normals.png", "bake.json")
 REQUIRED_KEYS = ("version", "resolution", "rays", "weighting", "adaptive", "seed", "texels",
                  "rays_cast", "seconds", "rays_per_second", "total_seconds", "mesh_sha256",
@@ -164,17 +189,19 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
 
 def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=None) -> None:
     """Write the bundle's files into the (temporary) folder `tmp`."""
-    vmap = np.dstack([visibility, bent, coverage.astype(np.float32)]).astype(np.float32)
+    vmap = np.dstack([visibility, visibility, visibility, coverage, bent]).astype(np.float32)
     write_exr(tmp / "visibility.exr", vmap, VISIBILITY_CHANNELS, {
         "vismap:version": BUNDLE_VERSION,
         "vismap:parameters": json.dumps({k: meta.get(k) for k in (
             "resolution", "rays", "weighting", "adaptive", "seed", "uv_source")}),
         "vismap:conventions": "row 0 = top (v=1); B in object space, +Y up; V in [0,1]",
+        "vismap:channels": CHANNEL_MEANINGS,
     })
     write_png(tmp / "ao.png", visibility, bits=16, colour="linear")
     write_png(tmp / "bent_normals.png", 0.5 * bent + 0.5, bits=8, colour="linear")
     _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png", asset)
-    meta = dict(meta, version=BUNDLE_VERSION, bundle_mesh_sha256=sha256_file(tmp / "mesh.glb"))
+    meta = dict(meta, version=BUNDLE_VERSION, bundle_mesh_sha256=sha256_file(tmp / "mesh.glb"),
+                bundle_mesh=mesh_record(load_bundle_mesh(tmp / "mesh.glb")))
     text = json.dumps(meta, indent=2, sort_keys=True, allow_nan=False)  # NaN is not JSON
     (tmp / "bake.json").write_text(text + "\n")
     os.chmod(tmp / "bake.json", 0o666 & ~current_umask())
@@ -203,9 +230,10 @@ def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:
         raise UserError(f"{meta_path}: unreadable bake.json (nested too deeply)") from None
     if not isinstance(meta, dict):
         raise UserError(f"{meta_path}: not a bake record (expected a JSON object)")
-    if meta.get("version") != BUNDLE_VERSION:
-        raise UserError(f"{path}: bundle version {meta.get('version')!r}, this vismap reads "
-                        f"version {BUNDLE_VERSION}; bake it again")
+    version = meta.get("version")
+    if version not in READ_VERSIONS or isinstance(version, bool):
+        raise UserError(f"{path}: bundle version {version!r}, this vismap reads versions "
+                        f"{', '.join(map(str, READ_VERSIONS))}; bake it again")
     missing = [k for k in REQUIRED_KEYS if k not in meta]
     if missing:
         raise UserError(f"{meta_path}: missing keys {', '.join(missing)}")
@@ -215,23 +243,151 @@ def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:
     for name in BUNDLE_FILES:
         if not (path / name).is_file():
             raise UserError(f"{path}: bundle is missing {name}")
-    if check_mesh and sha256_file(path / "mesh.glb") != meta["bundle_mesh_sha256"]:
-        raise UserError(f"{path}: mesh.glb does not match bake.json (mesh and map do not belong together)")
-    pixels, attrs = read_image(path / "visibility.exr")
-    if attrs.get("vismap:version") != BUNDLE_VERSION:
-        raise UserError(f"{path / 'visibility.exr'}: wrong or missing vismap:version")
+    if check_mesh:
+        digest = sha256_file(path / "mesh.glb")
+        if digest != meta["bundle_mesh_sha256"]:
+            raise UserError(mesh_mismatch(path, meta, digest))
+    exr = path / "visibility.exr"
+    pixels, attrs = read_image(exr)
+    if attrs.get("vismap:version") != version:
+        raise UserError(f"{exr}: wrong or missing vismap:version (bake.json says {version})")
+    v_names, b_names, c_name = _LAYOUTS[version]
     names = attrs["channelnames"]
     try:
-        index = [names.index(c) for c in VISIBILITY_CHANNELS]
+        v_index = [names.index(c) for c in v_names]
+        b_index = [names.index(c) for c in b_names]
+        c_index = names.index(c_name)
     except ValueError:
-        raise UserError(f"{path / 'visibility.exr'}: channels {names}, expected {VISIBILITY_CHANNELS}") from None
+        expected = ", ".join(v_names + b_names + (c_name,))
+        raise UserError(f"{exr}: channels {', '.join(names)}, expected {expected}") from None
     if pixels.shape[:2] != (res, res):
-        raise UserError(f"{path / 'visibility.exr'}: size {pixels.shape[1]}×{pixels.shape[0]}, "
-                        f"bake.json says {res}")
-    bundle = Bundle(path=path, meta=meta, visibility=pixels[:, :, index[0]],
-                    bent=pixels[:, :, index[1:4]], coverage=pixels[:, :, index[4]] > 0.5)
-    _check_maps(path / "visibility.exr", pixels[:, :, index], bundle)
+        raise UserError(f"{exr}: size {pixels.shape[1]}×{pixels.shape[0]}, bake.json says {res}")
+    v = pixels[:, :, v_index[0]]
+    if any(not np.array_equal(pixels[:, :, i], v, equal_nan=True) for i in v_index[1:]):
+        raise UserError(f"{exr}: channels {', '.join(v_names)} differ, they all hold V "
+                        "(an edited map; bake it again)")
+    bundle = Bundle(path=path, meta=meta, visibility=v, bent=pixels[:, :, b_index],
+                    coverage=pixels[:, :, c_index] > 0.5)
+    _check_maps(exr, pixels[:, :, v_index[:1] + b_index + [c_index]], bundle)
     return bundle
+
+
+def mesh_record(mesh) -> dict:
+    """What bake.json keeps of mesh.glb as read back (load_bundle_mesh): triangle and vertex
+    counts, position bounds and, of the baked UVs, their total area and bounds (None without
+    UVs).  Order-free, so a merge or reorder of vertices keeps the UV part; `mesh_mismatch`
+    compares it with a changed mesh.glb."""
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
+    uv = getattr(mesh.visual, "uv", None)
+    record = {"triangles": int(len(faces)), "vertices": int(len(vertices)),
+              "bounds": _bounds(vertices), "uv": None}
+    if uv is not None and len(uv) == len(vertices) and len(vertices):
+        uv = np.asarray(uv, dtype=np.float64)[:, :2]
+        corner = uv[faces]
+        edge1, edge2 = corner[:, 1] - corner[:, 0], corner[:, 2] - corner[:, 0]
+        area = 0.5 * np.abs(edge1[:, 0] * edge2[:, 1] - edge1[:, 1] * edge2[:, 0]).sum()
+        record["uv"] = {"area": float(area), "bounds": _bounds(uv)}
+    return record
+
+
+def _bounds(points: np.ndarray) -> list:
+    """[[min...], [max...]] of an (N, D) array as plain floats ([] when empty)."""
+    if not len(points):
+        return []
+    return [points.min(axis=0).tolist(), points.max(axis=0).tolist()]
+
+
+def mesh_mismatch(path: Path, meta: dict, digest: str) -> str:
+    """The one line for a mesh.glb whose bytes are not the bake's: what changed (triangles,
+    vertices, bounds, UVs, compared with bake.json's "bundle_mesh", or its "triangles" for a
+    version 1 bundle), the two hashes, and the command that bakes the source again.  Loads
+    mesh.glb, so call it only once the hash differs."""
+    glb = path / "mesh.glb"
+    want = meta.get("bundle_mesh") if isinstance(meta.get("bundle_mesh"), dict) else {}
+    if "triangles" not in want:
+        want = dict(want, triangles=meta.get("triangles"))
+    refused = None
+    try:
+        found = mesh_record(load_bundle_mesh(glb))
+    except UserError as exc:     # not the bundle's mesh (e.g. no baked UVs): what trimesh sees
+        refused = " ".join(str(exc).removeprefix(f"{glb}: ").split())   # one line
+        found = _plain_record(glb)
+    except (AttributeError, TypeError, ValueError, IndexError) as exc:   # no triangle mesh
+        refused, found = f"not a triangle mesh ({exc.__class__.__name__})", None
+    if found is None:
+        changes = f"it cannot be read: {refused}"
+    else:
+        changes = _changes(found, want)
+        if refused and found["uv"] is not None:
+            changes += f"; vismap cannot use it ({refused})"
+    old = meta.get("bundle_mesh_sha256")
+    old = f"{old[:12]}…" if isinstance(old, str) else repr(old)
+    source = meta.get("mesh")           # the source's file name; where it lies, only the user knows
+    if not (isinstance(source, str) and source and source.isprintable()):
+        source = "SOURCE"
+    flags = "".join(f" --{k} {meta[k]}" for k in ("resolution", "rays")
+                    if isinstance(meta.get(k), int) and not isinstance(meta.get(k), bool))
+    command = f"vismap bake {shlex.quote(source)} -o {shlex.quote(str(path))}{flags}"
+    return (f"{path}: mesh.glb does not match bake.json (mesh and map do not belong together): "
+            f"{changes}; sha256 {digest[:12]}…, bake.json says {old}; if another tool re-exported "
+            f"it, bake the source again: {command}")
+
+
+def _plain_record(glb: Path) -> dict | None:
+    """`mesh_record` of mesh.glb as trimesh reads any glTF (every primitive, in world space),
+    for a mesh.glb that load_bundle_mesh refuses; None when it is no triangle mesh at all."""
+    import trimesh
+
+    try:
+        record = mesh_record(trimesh.load(str(glb), force="mesh", process=False))
+    except Exception:  # trimesh raises many types for a corrupt file, or one without triangles
+        return None
+    return record if record["triangles"] else None
+
+
+def _changes(found: dict, want: dict) -> str:
+    """What differs between two `mesh_record`s (`want` may hold only some keys), in words."""
+    changes, same = [], []
+    for key in ("triangles", "vertices"):
+        if isinstance(want.get(key), int):
+            if found[key] != want[key]:
+                changes.append(f"{found[key]:,} {key} where the bake wrote {want[key]:,}")
+            else:
+                same.append(f"{found[key]:,} {key}")
+    if "bounds" in want:
+        if _close(found["bounds"], want["bounds"]):
+            same.append("bounding box")
+        else:
+            changes.append("a different bounding box (moved, rotated or scaled)")
+    if found["uv"] is None:
+        changes.append("no UVs (the baked UVs were dropped)")
+    elif isinstance(want.get("uv"), dict):
+        w = want["uv"]
+        if _close([found["uv"]["area"]], [w.get("area")]) and _close(found["uv"]["bounds"],
+                                                                      w.get("bounds")):
+            same.append("UVs")
+        else:
+            area = w.get("area") if isinstance(w.get("area"), (int, float)) else float("nan")
+            changes.append(f"different UVs (UV area {found['uv']['area']:.4g} where the "
+                           f"baked UVs cover {area:.4g})")
+    if not changes:
+        return (f"its {', '.join(same) or 'mesh'} are the bake's as far as bake.json tells, "
+                "but not its bytes (rewritten by another tool?)")
+    return f"it has {', '.join(changes)}" + (f" (the same: {', '.join(same)})" if same else "")
+
+
+def _close(a, b, tol: float = 1e-5) -> bool:
+    """Nested lists of numbers equal within `tol`, relative to their largest magnitude (float32
+    round trips of another tool's re-export pass); False for malformed or differently shaped."""
+    try:
+        a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    except (TypeError, ValueError):
+        return False
+    if a.shape != b.shape:
+        return False
+    scale = max(1.0, float(np.abs(b).max())) if b.size else 1.0
+    return bool(np.all(np.abs(a - b) <= tol * scale))
 
 
 def _no_constant(name: str):

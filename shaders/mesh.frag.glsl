@@ -1,6 +1,8 @@
 #version 330 core
 // Diffuse shading of the mesh; MODE (a #define) picks the model (DESIGN.md, "Shading models").
 // Output: linear radiance before exposure and tone map, alpha 1 (colour modes: the value).
+// The reflectance RHO is the uniform grey `albedo`, or with BASE_COLOUR the asset's linear base
+// colour: the material's factor x its texture at the base-colour UVs x the vertex colour.
 // MODE_VM, MODE_AO, ...: numbers injected by viewer/shaders.py from viewer/numpy_shading.py.
 #include "common.glsl"
 
@@ -17,6 +19,16 @@ uniform vec3 flat_light;
 
 in vec3 v_normal;
 in vec2 v_uv;
+
+#ifdef BASE_COLOUR
+uniform vec4 base_factor;         // the material's baseColorFactor (linear)
+uniform sampler2D base_map;       // its texture (linear RGBA16F; a white texel when it has none), t = v, REPEAT
+in vec2 v_colour_uv;
+in vec3 v_colour;
+#ifdef GBUFFER
+uniform int face_offset;          // the first face of this draw in the renderer's face order
+#endif
+#endif
 
 #if MODE == MODE_VM_LIGHTS
 #include "shadows.glsl"
@@ -49,9 +61,15 @@ vec4 visibility_and_bent(vec3 n) {
 void main() {
     vec3 n = normalize(v_normal);
     vec3 c;
+#ifdef BASE_COLOUR
+    vec3 rho = base_factor.rgb * texture(base_map, v_colour_uv).rgb * v_colour;
+#define RHO rho
+#else
+#define RHO albedo
+#endif
 #if MODE == MODE_VM
     vec4 vb = visibility_and_bent(n);
-    c = (albedo / PI) * vb.x * equirect_lookup(irradiance_map, env_dir(vb.yzw, env_angle));
+    c = (RHO / PI) * vb.x * equirect_lookup(irradiance_map, env_dir(vb.yzw, env_angle));
 #elif MODE == MODE_VM_LIGHTS
     // the VM on the residual (irradiance_map is the residual's here) plus the shadowed lights
     vec4 vb = visibility_and_bent(n);
@@ -66,26 +84,34 @@ void main() {
 #endif
 #endif
 #ifdef NO_SHADOWED_LIGHTS
-    c = (albedo / PI) * e;
+    c = (RHO / PI) * e;
 #else
-    c = (albedo / PI) * (e + shadowed_lights(n, v_position));
+    c = (RHO / PI) * (e + shadowed_lights(n, v_position));
 #endif
 #elif MODE == MODE_AO
-    c = vec3(albedo * texture(vm_map, v_uv).x);
+    c = vec3(RHO * texture(vm_map, v_uv).x);
 #elif MODE == MODE_NO_OCCLUSION
-    c = (albedo / PI) * equirect_lookup(irradiance_map, env_dir(n, env_angle));
+    c = (RHO / PI) * equirect_lookup(irradiance_map, env_dir(n, env_angle));
 #elif MODE == MODE_REFERENCE || MODE == MODE_SHADED
     c = texture(shaded_map, v_uv).rgb;
+#ifdef BASE_COLOUR
+    c *= rho;                     // the stored map is at albedo 1 when the asset's colours show
+#endif
 #elif MODE == MODE_VISIBILITY
     c = vec3(texture(vm_map, v_uv).x);
 #elif MODE == MODE_BENT
     c = 0.5 * visibility_and_bent(n).yzw + 0.5;
 #elif MODE == MODE_FLAT
-    c = vec3(albedo * (0.1 + 0.9 * max(dot(n, flat_light), 0.0)));
+    c = vec3(RHO * (0.1 + 0.9 * max(dot(n, flat_light), 0.0)));
 #endif
     out_radiance = vec4(c, 1.0);
 #ifdef GBUFFER
+#ifdef BASE_COLOUR
+    out_uv = vec4(v_uv, v_colour_uv);
+    out_normal = vec4(n, float(face_offset + gl_PrimitiveID));
+#else
     out_uv = vec4(v_uv, 0.0, 1.0);
     out_normal = vec4(n, 1.0);
+#endif
 #endif
 }

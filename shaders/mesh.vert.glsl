@@ -9,6 +9,12 @@ in vec2 in_uv;
 
 out vec3 v_normal;
 out vec2 v_uv;
+#ifdef BASE_COLOUR
+in vec2 in_colour_uv;             // the base-colour texture's UVs (v up)
+in vec4 in_colour;                // linear vertex colour (COLOR_0; ones when none)
+out vec2 v_colour_uv;
+out vec3 v_colour;
+#endif
 #ifdef MODE
 #if MODE == MODE_VM_LIGHTS
 #define WITH_POSITION
@@ -19,6 +25,10 @@ out vec3 v_position;              // world (= object) space, for the shadow maps
 void main() {
     v_normal = in_normal;
     v_uv = in_uv;
+#ifdef BASE_COLOUR
+    v_colour_uv = in_colour_uv;
+    v_colour = in_colour.rgb;     // alpha (glTF alphaMode) is not used
+#endif
 #ifdef WITH_POSITION
     v_position = in_position;
 #endif

@@ -183,7 +183,7 @@ def pytest_sessionfinish(session, exitstatus):
         try:
             meta = json.loads((glb.parent / "bake.json").read_text())
             digest = hashlib.sha256(glb.read_bytes()).hexdigest()
-        except (OSError, ValueError):
+        except (OSError, ValueError, RecursionError):   # the hostile-input tests' bake.json files
             continue
         if isinstance(meta, dict) and meta.get("bundle_mesh_sha256") == digest:
             by_digest.setdefault(digest, glb)

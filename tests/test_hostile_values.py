@@ -114,9 +114,9 @@ def set_channels(names, value):
 BROKEN = {
     "bake.json nested 100000 deep": (nested_json, "bake.json"),
     "bake.json with NaN": (nan_in_json, "bake.json"),
-    "NaN visibility.exr": (set_channels(["visibility"], np.nan), "NaN"),
-    "visibility above 1": (set_channels(["visibility"], 7.0), "visibility outside"),
-    "all-zero bent normals": (set_channels(["bent.x", "bent.y", "bent.z"], 0.0), "bent normals"),
+    "NaN visibility.exr": (set_channels(["R", "G", "B"], np.nan), "NaN"),
+    "visibility above 1": (set_channels(["R", "G", "B"], 7.0), "visibility outside"),
+    "all-zero bent normals": (set_channels(["bent_x", "bent_y", "bent_z"], 0.0), "bent normals"),
     "no texel covered": (set_channels(["coverage"], 0.0), "covered"),
 }
 

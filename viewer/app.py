@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from baker.errors import UserError
+from baker.shading_models import DEFAULT_ALBEDO
 
 from . import context as glcontext
 from .numpy_shading import LIGHT_MODES, MODES
@@ -21,7 +22,7 @@ KEY_MODES = {str(i + 1): m for i, m in enumerate(MODES)}
 HELP = [
     f"1-{len(MODES)}  mode: " + "  ".join(f"{k} {m}" for k, m in KEY_MODES.items()),
     "drag orbit   right/shift-drag turn environment   scroll zoom",
-    "A auto-rotate   E / Shift-E exposure +/-   T tone map   B background",
+    "A auto-rotate   E / Shift-E exposure +/-   T tone map   B background   C colours/grey",
     "M mipmaps   S or F12 screenshot   R reset camera   H help   Esc/Q quit",
 ]
 AUTO_ROTATE_DEG_PER_S = 30.0
@@ -61,6 +62,8 @@ class App:
         self.ctx = glcontext.window_context()
         self.scene, self.request = scene, request
         self.settings = request.settings
+        # C toggles the asset's colours (albedo None) and a grey: the --albedo given, else the default
+        self.grey_albedo = request.settings.albedo if request.settings.albedo is not None else DEFAULT_ALBEDO
         self.samples = min(request.msaa, glcontext.limits(self.ctx)["max_samples"])
         self.renderer = Renderer(self.ctx, scene.data)  # uploads scene.data.shaded too
         self.home = framing_camera(scene.data.vertices, request.fov, request.eye, request.target, request.up)
@@ -103,6 +106,8 @@ class App:
             self.auto_rotate = not self.auto_rotate
         elif key == glfw.KEY_E:
             self.settings = self.settings.but(exposure=self.settings.exposure + (-0.5 if shift else 0.5))
+        elif key == glfw.KEY_C:
+            self.toggle_colours()
         elif key == glfw.KEY_B:
             self.settings = self.settings.but(background=not self.settings.background)
         elif key == glfw.KEY_M:
@@ -136,6 +141,14 @@ class App:
                       f"({', '.join(f'{100 * l.fraction:.0f} %' for l in data.lights) or 'none'} of the power)")
         self.settings = self.settings.but(mode=mode)
         self.status = status
+
+    def toggle_colours(self) -> None:
+        """Switch between the asset's base colours and the uniform grey; a stored map shown
+        is fetched again for the new albedo (the asset's colours tint the map of albedo 1)."""
+        albedo = None if self.settings.albedo is not None else self.grey_albedo
+        self.settings = self.settings.but(albedo=albedo)
+        if self.settings.mode in ("reference", "shaded"):
+            self.set_mode(self.settings.mode)
 
     def on_mouse_button(self, window, button, action, mods) -> None:
         glfw = self._glfw
@@ -211,7 +224,8 @@ class App:
         lines = [f"mode {s.mode}   env {s.env_rotation:5.1f} deg{' (auto)' if self.auto_rotate else ''}   "
                  f"{self._fps:5.1f} fps",
                  f"EV {s.exposure:+.1f}  {s.tonemap}  mipmaps {'on' if s.mipmaps else 'off'}  "
-                 f"background {'on' if s.background else 'off'}   env: {self.scene.env_label}"]
+                 f"background {'on' if s.background else 'off'}   "
+                 f"colours {'asset' if s.albedo is None else f'grey {s.albedo:g}'}   env: {self.scene.env_label}"]
         if self.status:
             lines.append(self.status)
         return lines + (HELP if self.show_help else ["H help"])

@@ -7,6 +7,11 @@ twins live in shaders/mesh.frag.glsl (`shade`) and shaders/tonemap.glsl (baker.d
 TONEMAP_ACES, ...): `GLSL_CONSTANTS` gives those names their numbers, from MODE_INDEX and
 TONEMAP_INDEX (and the size of the light arrays, MAX_SHADOWED_LIGHTS), and viewer.shaders
 injects them into every shader as #defines.
+
+The asset's base colour (baker.look: factor × texture at the base-colour UVs × vertex colour,
+all linear; `base_colour`) replaces the grey albedo ρ in every radiance mode, as the GLSL's
+BASE_COLOUR variant does; textures are looked up as the viewer holds them (`uploaded_texture`:
+RGBA16F, GL_LINEAR, REPEAT).
 """
 
 from __future__ import annotations
@@ -43,7 +48,7 @@ GLSL_CONSTANTS = ({glsl_name("MODE", m): i for m, i in MODE_INDEX.items()}
 def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarray,
           irradiance: np.ndarray | None, alpha: float, albedo: float,
           shaded: np.ndarray | None = None, lights=(), light_visibility=None,
-          cone: np.ndarray | None = None) -> np.ndarray:
+          cone: np.ndarray | None = None, base_colour: np.ndarray | None = None) -> np.ndarray:
     """Radiance (..., 3) of one mode at points with V (...,), B (..., 3) as filtered (not yet
     re-normalised), interpolated normals N (..., 3); irradiance: (h, w, 3) equirect E; alpha:
     environment rotation in radians; shaded: (..., 3) texture-space radiance for the map modes.
@@ -53,7 +58,13 @@ def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarra
     shadow maps, the caller gives what it knows):
     (ρ/π)·[V·E_res(B) + Σ_l P_l·max(0, N·R_y(α) d_l)·vis_l]; with `cone` (the residual's
     bent-cone stack, for a cosine-weighted VM) V·Ē_θ(B), sin²θ = V, replaces V·E_res(B).
+
+    base_colour: the asset's linear base colour (..., 3) (`base_colour`), which replaces the
+    scalar albedo, and tints the stored maps of 'reference' and 'shaded' (stored at albedo 1
+    for that); the colour modes ('visibility', 'bent') show their values as they are.
     """
+    if base_colour is not None:
+        albedo = np.asarray(base_colour, dtype=np.float64)
     n = normal / np.linalg.norm(normal, axis=-1, keepdims=True)
     length = np.linalg.norm(bent, axis=-1, keepdims=True)
     b = np.where(length > 1e-6, bent / np.maximum(length, 1e-30), n)
@@ -70,12 +81,14 @@ def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarra
             e = equirect.sample_bilinear(irradiance, equirect.environment_lookup_direction(b, alpha))
         return albedo / np.pi * (v * e + light_irradiance(n, lights, alpha, light_visibility))
     if mode == "ao":
+        if base_colour is not None:
+            return albedo * v
         return np.repeat(albedo * v, 3, axis=-1)
     if mode == "no-occlusion":
         e = equirect.sample_bilinear(irradiance, equirect.environment_lookup_direction(n, alpha))
         return albedo / np.pi * e
     if mode in ("reference", "shaded"):
-        return np.asarray(shaded, dtype=np.float64)
+        return np.asarray(shaded, dtype=np.float64) * (1.0 if base_colour is None else albedo)
     if mode == "visibility":
         return np.repeat(v, 3, axis=-1)
     if mode == "bent":
@@ -105,3 +118,43 @@ def bilinear_texture(image_top_first: np.ndarray, uv: np.ndarray) -> np.ndarray:
     img = np.asarray(image_top_first, dtype=np.float64)[::-1]
     h, w = img.shape[:2]
     return bilinear(img, uv[..., 0] * w - 0.5, uv[..., 1] * h - 0.5)
+
+
+def repeat_texture(image_top_first: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """GL_LINEAR + REPEAT lookup (in u and v) of a map stored row 0 = top at GL uv (..., 2): the
+    sampling of a base-colour texture (glTF's default sampler wraps)."""
+    from baker.bilinear import bilinear
+
+    img = np.asarray(image_top_first, dtype=np.float64)[::-1]
+    h, w = img.shape[:2]
+    wrapped = np.concatenate([img, img[:1]])   # row h is row 0 again: y in [0, h) reads rows y0, y0 + 1
+    y = np.mod(uv[..., 1] * h - 0.5, h)
+    return bilinear(wrapped, uv[..., 0] * w - 0.5, y, wrap_x=True)
+
+
+def uploaded_texture(texture: np.ndarray) -> np.ndarray:
+    """A base-colour texture (H, W, 4) as the viewer holds it: RGBA16F, linear. Half floats keep
+    the linear values that baker.look decoded (8-bit sRGB, 16-bit and float sources alike) to
+    a relative 2⁻¹¹, at half the memory of RGBA32F, and filter and mip-map in linear."""
+    return np.ascontiguousarray(np.asarray(texture, dtype=np.float32).astype(np.float16))
+
+
+def base_colour(look, faces: np.ndarray, face: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The asset's linear base colour (..., 3) at points of the mesh: `face` (...) indexes
+    `faces` (m, 3) and `look.material`, `weights` (..., 3) are the barycentric weights of that
+    face's corners.  factor × texture (`repeat_texture` of `uploaded_texture`, at the
+    interpolated base-colour UVs) × interpolated vertex colour; alpha is not used."""
+    face = np.asarray(face, dtype=np.int64)
+    corners = np.asarray(faces, dtype=np.int64)[face]                  # (..., 3)
+    w = np.asarray(weights, dtype=np.float64)[..., None]
+    uv = (np.asarray(look.colour_uv, np.float64)[corners] * w).sum(axis=-2)
+    vertex = (np.asarray(look.vertex_colour, np.float64)[corners, :3] * w).sum(axis=-2)
+    material = np.asarray(look.material)[face]
+    out = np.zeros(face.shape + (3,))
+    for k, mat in enumerate(look.materials):     # one vectorised lookup per material
+        on = material == k
+        colour = np.asarray(mat.base_colour[:3], dtype=np.float64)
+        if mat.texture is not None:
+            colour = colour * repeat_texture(uploaded_texture(mat.texture)[..., :3], uv[on])
+        out[on] = colour * vertex[on]
+    return out

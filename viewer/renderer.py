@@ -7,9 +7,20 @@ changes: the fragment shader does one VM fetch and one irradiance lookup (vm-lig
 residual's irradiance, plus the lights' shadow-map lookups; the maps, viewer.shadows, are
 re-rendered only when the environment's rotation changes).
 
-Texture orientation: maps from the bundle have row 0 at the top (v = 1) and are uploaded
-flipped so that GL's t = v; equirect maps have row 0 at +Y (v = 0) and are uploaded as they
-are, so that t = v samples row v·H exactly as baker.equirect.sample_bilinear does.
+Colour: the reflectance is the asset's base colour (SceneData.look, baker.look: factor ×
+texture × vertex colour, linear; the mesh shader's BASE_COLOUR variant, one draw per material,
+back faces culled for single-sided materials as glTF asks) when ViewSettings.albedo is None,
+and a uniform grey otherwise.  A look of one untextured grey material without vertex colours
+(baker.look.plain_look, a mesh without materials) is drawn as the seed drew every mesh: the
+grey variant, one draw, both sides, so those frames are unchanged bit for bit.  Base-colour
+textures are uploaded once as RGBA16F with mipmaps (numpy_shading.uploaded_texture), REPEAT.
+
+Texture orientation: maps from the bundle, and base-colour textures, have row 0 at the top
+(v = 1) and are uploaded flipped so that GL's t = v; equirect maps have row 0 at +Y (v = 0) and
+are uploaded as they are, so that t = v samples row v·H exactly as baker.equirect.sample_bilinear does.
+
+Length: one Renderer holds one scene's GL resources (maps, environment, lights, materials) and
+draws them; its parts share the buffers and the per-frame state, so they stay in one module.
 """
 
 from __future__ import annotations
@@ -19,6 +30,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from baker.errors import UserError
+from baker.look import Look
 from baker.shading_models import DEFAULT_ALBEDO
 
 from . import numpy_shading, shaders
@@ -32,12 +45,14 @@ VM_DTYPE = "f4"   # the VM texture: "f4" RGBA32F or "f2" RGBA16F (on llvmpipe 16
 @dataclass(frozen=True)
 class ViewSettings:
     """What a frame shows. mode: one of viewer.numpy_shading.MODE_INDEX ("shaded": the stored
-    baker `vm` map); env_rotation in degrees; exposure in EV (radiance × 2^EV); tonemap: one
-    of baker.display.TONEMAPS."""
+    baker `vm` map); env_rotation in degrees; albedo: a uniform grey ρ that overrides the
+    asset's colours, or None to show its base colour (SceneData.look; the stored maps of
+    'reference' and 'shaded' must then be those of albedo 1, see `map_albedo`); exposure in EV
+    (radiance × 2^EV); tonemap: one of baker.display.TONEMAPS."""
 
     mode: str = "vm"
     env_rotation: float = 0.0
-    albedo: float = DEFAULT_ALBEDO
+    albedo: float | None = DEFAULT_ALBEDO
     exposure: float = 0.0
     tonemap: str = "aces"
     mipmaps: bool = True
@@ -64,6 +79,8 @@ class SceneData:
     vm-lights reads instead of residual_irradiance for a cosine-weighted VM; None: not used.
     split: set by viewer.scene.load_scene so that the split is made only when a light mode is
     first drawn (the window's keys switch modes); other modes never pay for it.
+    look: the asset's base colours (baker.look.Look, indexed like vertices and faces); None:
+    grey (baker.look.plain_look).
     """
 
     vertices: np.ndarray
@@ -78,6 +95,51 @@ class SceneData:
     residual_irradiance: np.ndarray | None = None
     residual_cone: np.ndarray | None = None
     split: object = None   # None, or a function () -> (lights, residual_irradiance, cone) run on first need
+    look: Look | None = None
+
+
+def uniform_grey(look: Look | None) -> float | None:
+    """The grey ρ of a look that is one untextured grey material without vertex colours
+    (plain_look; None: DEFAULT_ALBEDO), or None for a look with colours of its own."""
+    if look is None:
+        return DEFAULT_ALBEDO
+    if len(look.materials) != 1:
+        return None
+    material = look.materials[0]
+    r, g, b = (float(x) for x in material.base_colour[:3])
+    if material.texture is not None or not r == g == b or not np.all(look.vertex_colour[:, :3] == 1.0):
+        return None
+    return r
+
+
+def check_look(look, vertex_count: int, face_count: int) -> None:
+    """UserError unless `look` fits a mesh of these counts (one material per face, one UV and
+    colour per vertex, textures (H, W, 4))."""
+    material = np.asarray(look.material)
+    problem = None
+    if material.shape != (face_count,):
+        problem = f"{material.shape[0] if material.ndim else 0} face materials for {face_count} faces"
+    elif face_count and (material.min() < 0 or material.max() >= len(look.materials)):
+        problem = f"a face material outside the {len(look.materials)} materials"
+    elif np.shape(look.colour_uv) != (vertex_count, 2) or np.shape(look.vertex_colour) != (vertex_count, 4):
+        problem = f"base-colour UVs or vertex colours not one per vertex ({vertex_count})"
+    else:
+        for m in look.materials:
+            if m.texture is not None and (np.ndim(m.texture) != 3 or np.shape(m.texture)[2] != 4
+                                          or min(np.shape(m.texture)[:2]) < 1):
+                problem = f"material {m.name!r}: texture of shape {np.shape(m.texture)}, not (H, W, 4)"
+    if problem:
+        raise UserError(f"the bundle's materials do not fit its mesh: {problem} (bake it again)")
+
+
+def map_albedo(look: Look | None, albedo: float | None) -> float:
+    """The albedo at which the stored 'reference' and 'shaded' maps are fetched for a frame
+    (radiance is linear in ρ): the override, the look's uniform grey, or 1 (the shader then
+    multiplies by the base colour)."""
+    if albedo is not None:
+        return albedo
+    grey = uniform_grey(look)
+    return 1.0 if grey is None else grey
 
 
 class Renderer:
@@ -91,7 +153,8 @@ class Renderer:
         self.shadow_tile = DEFAULT_TILE if shadow_tile is None else int(shadow_tile)
         vertex_data = np.hstack([scene.vertices, scene.normals, scene.uv]).astype("f4")
         self._vbo = ctx.buffer(np.ascontiguousarray(vertex_data).tobytes())
-        self._ibo = ctx.buffer(np.ascontiguousarray(scene.faces, dtype="u4").tobytes())
+        self._setup_look(scene.look, len(scene.vertices), len(scene.faces))
+        self._ibo = ctx.buffer(np.ascontiguousarray(scene.faces[self.face_order], dtype="u4").tobytes())
         self.vm_texture = self._map_texture(scene.vm, 4, self.vm_dtype)
         self.irradiance_texture = self._equirect_texture(scene.irradiance)
         self.environment_texture = self._equirect_texture(scene.environment)
@@ -107,6 +170,51 @@ class Renderer:
         self._mipmaps = None
 
     # -- resources -------------------------------------------------------------------------
+    def _setup_look(self, look: Look | None, vertex_count: int, face_count: int) -> None:
+        """The faces in material order (`face_order`: draw position → face), one draw per
+        material (`draws`: material, first face, count); for a look with colours the second
+        vertex buffer (base-colour UVs, vertex colour) and each material's texture, uploaded
+        once (`base_textures`, a white texel for an untextured material)."""
+        if look is not None:
+            check_look(look, vertex_count, face_count)
+        self.grey = uniform_grey(look)
+        self.look = look
+        self._colour_vbo = None
+        self.base_textures: list = []
+        if self.grey is not None:      # the seed's drawing: faces as given, one draw, both sides
+            self.face_order = np.arange(face_count)
+            self.draws = [(0, 0, face_count)]
+            return
+        material = np.asarray(look.material)
+        self.face_order = np.argsort(material, kind="stable")
+        counts = np.bincount(material, minlength=len(look.materials))
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        self.draws = [(k, int(starts[k]), int(counts[k])) for k in range(len(counts)) if counts[k]]
+        colour = np.hstack([np.asarray(look.colour_uv, "f4"), np.asarray(look.vertex_colour, "f4")])
+        self._colour_vbo = self.ctx.buffer(np.ascontiguousarray(colour, dtype="f4").tobytes())
+        white = None
+        for mat in look.materials:
+            if mat.texture is None:
+                if white is None:
+                    white = self._base_texture(np.ones((1, 1, 4), np.float32))
+                self.base_textures.append(white)
+            else:
+                self.base_textures.append(self._base_texture(mat.texture))
+
+    def _base_texture(self, image: np.ndarray):
+        """A base-colour texture (H, W, 4) linear, row 0 at the top: RGBA16F (halved until the
+        GL takes it), flipped so that t = v, REPEAT (glTF's default sampler), with mipmaps."""
+        img = np.asarray(image, dtype=np.float32)
+        limit = int(self.ctx.info.get("GL_MAX_TEXTURE_SIZE", 4096))
+        while max(img.shape[:2]) > limit:   # a 2×2 box average per halving (odd edges dropped)
+            h, w = (img.shape[0] // 2) * 2, (img.shape[1] // 2) * 2
+            img = img[:h, :w].reshape(h // 2, 2, w // 2, 2, 4).mean(axis=(1, 3))
+        img = numpy_shading.uploaded_texture(img[::-1])
+        tex = self.ctx.texture((img.shape[1], img.shape[0]), 4, img.tobytes(), dtype="f2")
+        tex.repeat_x = tex.repeat_y = True
+        tex.build_mipmaps()
+        return tex
+
     def _map_texture(self, image: np.ndarray, components: int, dtype: str = "f4"):
         img = np.asarray(image, dtype=np.float32)[::-1, :, :components]
         img = np.ascontiguousarray(img.astype(np.float16) if dtype == "f2" else img)
@@ -186,13 +294,15 @@ class Renderer:
             self.cone_texture.release()
         self.residual_texture = self.shadows = self.cone_texture = None
 
-    def mesh_program(self, mode: str):
+    def mesh_program(self, mode: str, base_colour: bool = False):
         """The program (viewer.shaders' cache) and this scene's vertex array of one mode; the
-        light modes have one variant per number of lights (SHADOW_LIGHTS, an unrolled loop)."""
-        key = mode
+        light modes have one variant per number of lights (SHADOW_LIGHTS, an unrolled loop);
+        base_colour: the BASE_COLOUR variant (the look's colours), for a look that has them."""
+        base_colour = bool(base_colour) and self._colour_vbo is not None
+        key = (mode, base_colour)
         cone = self.scene.residual_cone is not None
         if mode in numpy_shading.LIGHT_MODES:
-            key = (mode, len(self.scene.lights), cone)
+            key = (mode, base_colour, len(self.scene.lights), cone)
         if key not in self._mesh_programs:
             if mode not in numpy_shading.MODE_INDEX:
                 raise KeyError(f"unknown mode {mode!r}")
@@ -203,9 +313,12 @@ class Renderer:
                     defines["CONE_LAYERS"] = len(self.scene.residual_cone)
             if self.gbuffer:
                 defines["GBUFFER"] = None
+            buffers = [(self._vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")]
+            if base_colour:
+                defines["BASE_COLOUR"] = None
+                buffers.append((self._colour_vbo, "2f 4f", "in_colour_uv", "in_colour"))
             prog = shaders.program(self.ctx, "mesh.vert.glsl", "mesh.frag.glsl", defines)
-            vao = self.ctx.vertex_array(prog, [(self._vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")],
-                                        self._ibo, skip_errors=True)
+            vao = self.ctx.vertex_array(prog, buffers, self._ibo, skip_errors=True)
             self._mesh_programs[key] = (prog, vao)
         return self._mesh_programs[key]
 
@@ -216,7 +329,7 @@ class Renderer:
             return
         ctx = self.ctx
         aniso = float(min(max(anisotropy, 1.0), ctx.max_anisotropy or 1.0)) if mipmaps else 1.0
-        for tex in [self.vm_texture, *self.shaded_textures.values()]:
+        for tex in [self.vm_texture, *self.shaded_textures.values(), *self.base_textures]:
             tex.filter = (ctx.LINEAR_MIPMAP_LINEAR if mipmaps else ctx.LINEAR, ctx.LINEAR)
             tex.anisotropy = aniso
         self._mipmaps = state
@@ -254,7 +367,9 @@ class Renderer:
         if mode in ("reference", "shaded") and mode not in self.shaded_textures:
             raise KeyError(f"no {mode} map loaded")
         self._set_filtering(settings.mipmaps, settings.anisotropy)
-        prog, vao = self.mesh_program(mode)
+        base_colour = (settings.albedo is None and self.grey is None
+                       and mode not in numpy_shading.COLOUR_MODES)   # those show values, not colour
+        prog, vao = self.mesh_program(mode, base_colour)
         self.vm_texture.use(0)
         (self.irradiance_texture if lights is None else lights[0]).use(1)
         if mode in self.shaded_textures:
@@ -269,16 +384,40 @@ class Renderer:
                 for name, value in (("light_count", 0), ("shadow_compare", 3), ("shadow_depth", 4)):
                     if name in prog:
                         prog[name] = value
-        values = {"vm_map": 0, "irradiance_map": 1, "shaded_map": 2, "albedo": settings.albedo,
+        albedo = settings.albedo if settings.albedo is not None else (self.grey or 0.0)
+        values = {"vm_map": 0, "irradiance_map": 1, "shaded_map": 2, "albedo": albedo, "base_map": 6,
                   "env_angle": alpha,
                   "flat_light": tuple(np.array([0.3, 0.8, 0.5]) / np.linalg.norm([0.3, 0.8, 0.5]))}
         for name, value in values.items():
             if name in prog:
                 prog[name] = value
         prog["view_projection"].write(gl_bytes(view_projection))
-        vao.render()
+        if self.grey is not None:
+            vao.render()                 # the seed's single draw, both sides
+        else:
+            self._draw_materials(prog, vao, base_colour)
         if lights is not None and lights[1] is not None:
             self.ctx.clear_samplers(3, 5)  # units 3, 4 back to their textures' own state
+
+    def _draw_materials(self, prog, vao, base_colour: bool) -> None:
+        """One draw per material of the look: its factor and texture (BASE_COLOUR), back faces
+        culled unless it is double-sided (glTF's doubleSided; counter-clockwise is the front)."""
+        ctx = self.ctx
+        ctx.front_face, ctx.cull_face = "ccw", "back"
+        for k, first, count in self.draws:
+            material = self.look.materials[k]
+            if material.double_sided:
+                ctx.disable(ctx.CULL_FACE)
+            else:
+                ctx.enable(ctx.CULL_FACE)
+            if base_colour:
+                self.base_textures[k].use(6)
+                for name, value in (("base_factor", tuple(float(x) for x in material.base_colour)),
+                                    ("face_offset", first)):
+                    if name in prog:
+                        prog[name] = value
+            vao.render(vertices=3 * count, first=3 * first)
+        ctx.disable(ctx.CULL_FACE)
 
     def display(self, target: FrameTarget, settings: ViewSettings, framebuffer=None) -> None:
         """Tone-map target's linear frame into `framebuffer` (default: target.display)."""
@@ -301,6 +440,8 @@ class Renderer:
         self._release_lights()
         for _, vao in self._mesh_programs.values():
             vao.release()
+        unique_textures = {id(t): t for t in self.base_textures}.values()   # the white texel is shared
         for obj in (self._background_vao, self._post_vao, self._vbo, self._ibo, self.vm_texture,
-                    self.irradiance_texture, self.environment_texture, *self.shaded_textures.values()):
+                    self.irradiance_texture, self.environment_texture, *self.shaded_textures.values(),
+                    *unique_textures, *([self._colour_vbo] if self._colour_vbo is not None else [])):
             obj.release()

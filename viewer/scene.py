@@ -1,7 +1,8 @@
 """Scenes for the viewer: a bundle and an environment (file or white) loaded into a SceneData.
 
 `load_scene` reads the files and checks that they belong together (an irradiance map filtered
-from this environment, at rotation 0); `shaded_map` finds a texture-space map that
+from this environment, at rotation 0), and the asset's base colours (`Bundle.look`, baker.look)
+for the renderer to show; `shaded_map` finds a texture-space map that
 `vismap shade` stored in the bundle for the modes that show one; `add_lights` splits the
 environment into its compact lights and a residual (baker.lights) for the vm-lights mode:
 load_scene does it when asked for that mode, and otherwise leaves the SceneData a `split` to
@@ -18,7 +19,7 @@ import numpy as np
 from baker.errors import UserError
 
 from .numpy_shading import LIGHT_MODES, MAX_SHADOWED_LIGHTS
-from .renderer import SceneData
+from .renderer import SceneData, check_look, map_albedo
 
 WHITE_HEIGHT = 16
 
@@ -50,14 +51,17 @@ def mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 
 
 def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = "equirect",
-               mode: str | None = None) -> LoadedScene:
+               mode: str | None = None, look=None) -> LoadedScene:
     """Read a bundle and an environment (None: white) into a LoadedScene; UserError on bad input.
     mode: the view mode, so that what it needs beyond the rest is prepared (vm-lights: the
-    split, `add_lights`); other modes cost nothing more."""
+    split, `add_lights`); other modes cost nothing more.  look: the base colours to show
+    (baker.look.Look for the bundle mesh's vertices and faces); None: the bundle's own."""
     from baker.bundle import read_bundle
 
     bundle = read_bundle(bundle_path)
     vertices, normals, uv, faces = mesh_arrays(bundle.mesh())  # UserError for a corrupt mesh.glb
+    look = bundle.look() if look is None else look
+    check_look(look, len(vertices), len(faces))
     vm = np.dstack([bundle.visibility, bundle.bent]).astype(np.float32)
     if env_path is None:
         if irradiance_path is not None:
@@ -77,7 +81,7 @@ def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = 
         else:
             irradiance = irradiance_map(environment)
     data = SceneData(vertices=vertices, normals=normals, uv=uv, faces=faces, vm=vm,
-                     environment=environment, irradiance=irradiance)
+                     environment=environment, irradiance=irradiance, look=look)
     scene = LoadedScene(data=data, bundle_path=Path(bundle_path), env_sha256=sha, env_label=label)
     from baker.shading import uses_cone
 
@@ -147,12 +151,14 @@ def check_irradiance_matches(irradiance_path, env_path, env_sha256: str) -> None
 SHADED_MODELS = {"reference": "reference", "shaded": "vm"}
 
 
-def shaded_map(scene: LoadedScene, mode: str, rotation_deg: float, albedo: float) -> np.ndarray:
+def shaded_map(scene: LoadedScene, mode: str, rotation_deg: float, albedo: float | None) -> np.ndarray:
     """The stored texture-space radiance map of `mode` for this environment, rotation and
     albedo (baker.shaded_store rescales the stored map, radiance being linear in ρ), or UserError
-    listing what the bundle holds."""
+    listing what the bundle holds.  albedo None: the map the renderer multiplies by the asset's
+    base colour (renderer.map_albedo: albedo 1, or the grey of a look without colours)."""
     from baker.shaded_store import describe_shaded, find_shaded
 
+    albedo = map_albedo(scene.data.look, albedo)
     model_name = SHADED_MODELS[mode]
     found = None
     if scene.env_sha256 is not None:

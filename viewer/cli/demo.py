@@ -77,7 +77,7 @@ def run_demo(args) -> int:
     env = library.scene_path(env_name)
     scene = load_scene(bundle, env)
     base = dict(bundle=str(bundle), env=str(env), irradiance=None, mapping="equirect",
-                settings=ViewSettings(), size=size, eye=None, target=None, up=None, fov=35.0,
+                settings=ViewSettings(albedo=None), size=size, eye=None, target=None, up=None, fov=35.0,
                 msaa=4, screenshot=None, turntable=None, frames=args.frames, fps=15.0,
                 headless=True, auto_rotate=True, auto_exposure=True)
     if not args.headless and glcontext.display_available():

@@ -65,7 +65,11 @@ def add_view_arguments(p) -> None:
     p.add_argument("--up", metavar="X,Y,Z", help="camera up; omitted: +Y")
     p.add_argument("--fov", type=float, default=35.0, help="vertical field of view, degrees (1 to 179)")
     p.add_argument("--env-rotation", type=float, default=0.0, help="environment rotation about +Y, degrees")
-    p.add_argument("--albedo", type=float, default=shading_models.DEFAULT_ALBEDO, help="diffuse albedo rho")
+    p.add_argument("--albedo", type=float, default=None,
+                   help="show a uniform grey diffuse albedo rho (0 to 1) instead of the asset's base "
+                        "colour (its materials' factors, textures and vertex colours, in linear); "
+                        f"omitted: the asset's colours, grey {shading_models.DEFAULT_ALBEDO:g} "
+                        "for a mesh without materials")
     p.add_argument("--exposure", default=None, help="exposure in EV (radiance x 2^EV, -32 to 32), or 'auto' "
                                                     "(the mesh's median radiance to 0.3); omitted: 0, "
                                                     "and 'auto' in the window")
@@ -138,7 +142,8 @@ def request_from_args(args) -> ViewRequest:
     check_number(args.anisotropy, "--anisotropy", 1, 1024)
     check_number(args.msaa, "--msaa", 0, MSAA_LIMIT)
     check_rotation(args.env_rotation, "--env-rotation")
-    check_albedo(args.albedo)
+    if args.albedo is not None:
+        check_albedo(args.albedo)
     if args.irradiance is not None and args.env is None:
         raise UserError("--irradiance needs --env (the environment it was filtered from)")
     window = not (args.headless or args.screenshot or args.turntable)

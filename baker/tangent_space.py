@@ -1,0 +1,196 @@
+"""Tangent-space bent normals: per-texel tangent frames of a baked mesh, the conversions from
+and to object space, and the encodings engines read (Unreal, Unity, Substance, xNormal).
+
+Frame per texel (MikkTSpace's "per-pixel" convention, what a glTF shader does with the
+interpolated NORMAL and TANGENT attributes): the G-buffer's triangle and barycentrics
+(baker.gbuffer.rasterize, the same texels and points the bake used), then
+    N = normalize(interpolated vertex normal)           (the bake's shading normal)
+    T = normalize(t − (N·t) N),  t = interpolated corner tangent xyz  (Gram–Schmidt)
+    B = w · cross(N, T),         w = sign of the interpolated corner w (±1)
+an orthonormal frame, so a unit bent normal stays unit and the inverse is the transpose.
+(MikkTSpace's cheapest decode, normalize(x·t + y·B + z·n) with the raw interpolants, differs
+from this by the interpolants' loss of length inside a triangle: second order in curvature.)
+
+Tangent-space components (x, y, z) = (B·T, B·B_frame, B·N): x toward +u, z along the normal.
+convention "opengl" (glTF, Blender, Unity, Substance's default): y toward +v, up the image.
+convention "directx" (Unreal, 3ds Max): y toward −v (green flipped).
+Texels outside the G-buffer (gutters) hold the neutral (0, 0, 1).
+
+Files (written by baker.bundle; maps' row 0 is the top of the texture, v = 1):
+  bent_normals_tangent.png  16-bit RGB, linear data (gAMA 1.0, no sRGB chunk): R, G, B =
+                            0.5·(x, y, z) + 0.5, so the neutral (0, 0, 1) is (0.5, 0.5, 1.0)
+  bent_normals_tangent.exr  float32 channels R, G, B = x, y, z in [−1, 1]; attribute
+                            vismap:tangent_space names the convention
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from .gbuffer import rasterize
+from .mesh import Mesh, face_normals
+
+CONVENTIONS = ("opengl", "directx")
+TANGENT_PNG = "bent_normals_tangent.png"
+TANGENT_EXR = "bent_normals_tangent.exr"
+TANGENT_EXR_CHANNELS = ("R", "G", "B")
+NEUTRAL = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass
+class TexelFrames:
+    """Per-texel orthonormal tangent frames; all (R, R, 3) float64 except sign and valid."""
+
+    tangent: np.ndarray      # T, unit, orthogonal to normal
+    bitangent: np.ndarray    # B = sign · cross(N, T)
+    normal: np.ndarray       # N, the interpolated unit shading normal
+    sign: np.ndarray         # (R, R) float64 ±1 (1 in gutters)
+    valid: np.ndarray        # (R, R) bool, the G-buffer's texels
+
+    @property
+    def resolution(self) -> int:
+        return int(self.valid.shape[0])
+
+
+def texel_frames(mesh: Mesh, corner_tangents: np.ndarray, resolution: int) -> TexelFrames:
+    """The tangent frame of every texel of `mesh` (with UVs) at `resolution`.
+
+    corner_tangents: (m, 3, 4) per face corner (baker.tangents.corner_tangents, or a glTF
+    TANGENT attribute read back per corner).  The texels, their triangles and barycentrics
+    are baker.gbuffer.rasterize's: an unwelded copy of the mesh whose corner k sits at the
+    k-th unit vector rasterises to its barycentrics as positions and, since it keeps the UVs,
+    normals and face order, picks the same triangle and point for every texel as the bake.
+    """
+    if mesh.uvs is None:
+        raise ValueError("texel_frames needs a mesh with UVs")
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    m = len(faces)
+    ct = np.asarray(corner_tangents, dtype=np.float64)
+    if ct.shape != (m, 3, 4):
+        raise ValueError(f"corner_tangents must be (m, 3, 4) = ({m}, 3, 4), not {ct.shape}")
+    corners = np.arange(3 * m).reshape(m, 3)
+    probe = Mesh(vertices=np.tile(np.eye(3), (m, 1)), faces=corners,
+                 normals=np.asarray(mesh.normals, dtype=np.float64)[faces].reshape(-1, 3),
+                 uvs=np.asarray(mesh.uvs, dtype=np.float64)[faces].reshape(-1, 2),
+                 name=mesh.name, source_sha256=mesh.source_sha256, skipped_degenerate=0)
+    g = rasterize(probe, resolution)
+    R = g.resolution
+    valid = g.valid
+    f = g.face[valid]
+    bary = g.position[valid]                                      # (k, 3) barycentrics
+    n = g.normal[valid]
+    # rasterize falls back to the face normal where the interpolated normal vanishes: the
+    # probe's face normal is meaningless, so take the mesh's own there
+    raw_n = np.einsum("kj,kjd->kd", bary, np.asarray(mesh.normals, dtype=np.float64)[faces[f]])
+    vanished = np.linalg.norm(raw_n, axis=1) <= 1e-12
+    if vanished.any():
+        n[vanished] = face_normals(np.asarray(mesh.vertices, dtype=np.float64), faces[f[vanished]])
+    t = np.einsum("kj,kjd->kd", bary, ct[f, :, :3])
+    w = np.einsum("kj,kj->k", bary, ct[f, :, 3])
+    sign = np.where(w < 0, -1.0, 1.0)
+    tan = _orthonormal_tangent(t, n)
+    bit = sign[:, None] * np.cross(n, tan)
+
+    def full(values, fill):
+        out = np.empty((R, R) + values.shape[1:])
+        out[...] = fill
+        out[valid] = values
+        return out
+
+    return TexelFrames(tangent=full(tan, [1.0, 0.0, 0.0]), bitangent=full(bit, [0.0, 1.0, 0.0]),
+                       normal=full(n, [0.0, 0.0, 1.0]), sign=full(sign, 1.0), valid=valid.copy())
+
+
+def _orthonormal_tangent(t: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Gram–Schmidt of t against unit n; where t is (nearly) along n, x (or y) instead."""
+    t = t - (t * n).sum(axis=1, keepdims=True) * n
+    length = np.linalg.norm(t, axis=1)
+    bad = length <= 1e-9
+    if bad.any():
+        x = np.zeros((int(bad.sum()), 3))
+        along = np.abs(n[bad, 0]) > 0.9
+        x[~along, 0] = 1.0
+        x[along, 1] = 1.0
+        x -= (x * n[bad]).sum(axis=1, keepdims=True) * n[bad]
+        t[bad] = x
+        length[bad] = np.linalg.norm(x, axis=1)
+    return t / length[:, None]
+
+
+def _check_convention(convention: str) -> float:
+    if convention not in CONVENTIONS:
+        raise ValueError(f"convention must be one of {CONVENTIONS}, not {convention!r}")
+    return 1.0 if convention == "opengl" else -1.0
+
+
+def to_tangent_space(bent: np.ndarray, frames: TexelFrames,
+                     convention: str = "opengl") -> np.ndarray:
+    """(R, R, 3) object-space vectors -> (R, R, 3) tangent-space (x, y, z); gutters (0, 0, 1)."""
+    green = _check_convention(convention)
+    bent = np.asarray(bent, dtype=np.float64)
+    if bent.shape != frames.tangent.shape:
+        raise ValueError(f"bent must be {frames.tangent.shape}, not {bent.shape}")
+    out = np.stack([(bent * frames.tangent).sum(-1), green * (bent * frames.bitangent).sum(-1),
+                    (bent * frames.normal).sum(-1)], axis=-1)
+    out[~frames.valid] = NEUTRAL
+    return out
+
+
+def to_object_space(tangent_bent: np.ndarray, frames: TexelFrames,
+                    convention: str = "opengl") -> np.ndarray:
+    """The inverse of `to_tangent_space`: (R, R, 3) object-space vectors; gutters (0, 0, 0)."""
+    green = _check_convention(convention)
+    tb = np.asarray(tangent_bent, dtype=np.float64)
+    if tb.shape != frames.tangent.shape:
+        raise ValueError(f"tangent_bent must be {frames.tangent.shape}, not {tb.shape}")
+    out = (tb[..., 0:1] * frames.tangent + (green * tb[..., 1:2]) * frames.bitangent
+           + tb[..., 2:3] * frames.normal)
+    out[~frames.valid] = 0.0
+    return out
+
+
+def tangent_png_pixels(tangent_bent: np.ndarray, bits: int = 16) -> np.ndarray:
+    """(R, R, 3) tangent-space vectors -> the PNG's linear RGB, 0.5·v + 0.5 quantised to
+    uint16 (bits=16, bent_normals_tangent.png) or uint8 (bits=8)."""
+    if bits not in (8, 16):
+        raise ValueError("bits must be 8 or 16")
+    top = 65535.0 if bits == 16 else 255.0
+    encoded = np.clip(0.5 * np.asarray(tangent_bent, dtype=np.float64) + 0.5, 0.0, 1.0)
+    return np.round(encoded * top).astype(np.uint16 if bits == 16 else np.uint8)
+
+
+def tangent_from_png_pixels(pixels: np.ndarray) -> np.ndarray:
+    """The decode of `tangent_png_pixels` (8 or 16 bit by dtype): 2·p/max − 1, not
+    renormalised."""
+    pixels = np.asarray(pixels)
+    top = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}.get(pixels.dtype)
+    if top is None:
+        raise ValueError(f"PNG pixels must be uint8 or uint16, not {pixels.dtype}")
+    return 2.0 * (pixels.astype(np.float64) / top) - 1.0
+
+
+def tangent_exr_pixels(tangent_bent: np.ndarray) -> np.ndarray:
+    """(R, R, 3) float32 x, y, z in [−1, 1]: the channels R, G, B of bent_normals_tangent.exr."""
+    return np.clip(np.asarray(tangent_bent, dtype=np.float64), -1.0, 1.0).astype(np.float32)
+
+
+def write_tangent_maps(folder: str | os.PathLike, tangent_bent: np.ndarray,
+                       convention: str = "opengl") -> None:
+    """Write bent_normals_tangent.png (16-bit, linear) and .exr into `folder` (atomic writes,
+    baker.images); for the bundle, which writes into its temporary folder."""
+    from pathlib import Path
+
+    from .images import write_exr, write_png
+
+    _check_convention(convention)
+    folder = Path(folder)
+    write_png(folder / TANGENT_PNG, tangent_png_pixels(tangent_bent) / 65535.0, bits=16,
+              colour="linear")
+    write_exr(folder / TANGENT_EXR, tangent_exr_pixels(tangent_bent), TANGENT_EXR_CHANNELS, {
+        "vismap:tangent_space": f"MikkTSpace per-pixel (B = w cross(N, T)), {convention} "
+                                "(y " + ("+v" if convention == "opengl" else "-v") + "); "
+                                "row 0 = top (v=1); gutters (0,0,1)",
+    })
