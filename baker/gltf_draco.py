@@ -1,6 +1,8 @@
-"""Draco-compressed glTF (KHR_draco_mesh_compression) made plain for trimesh, which reads only
-uncompressed accessors: each compressed primitive is decoded with DracoPy and its accessors
-get ordinary buffer views; everything else in the file (nodes, materials, images) is kept.
+"""Draco-compressed glTF (KHR_draco_mesh_compression) made plain for baker.gltf_source, which
+reads only uncompressed accessors: each compressed primitive is decoded with DracoPy and its
+accessors get ordinary buffer views; everything else in the file (nodes, materials, images) is
+kept, and the extension leaves extensionsUsed/Required (mesh.glb is written uncompressed).
+`read_gltf`/`parse_gltf` split a GLB into its JSON and binary chunk; `buffer_data` loads buffers.
 
 `decompressed_glb(path)` returns None for a file that does not use the extension (the ordinary
 path loads it), else the GLB bytes of the same asset without Draco.  Without DracoPy, or for
@@ -30,7 +32,11 @@ COMPONENT_COUNTS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MA
 def read_gltf(path: Path) -> tuple[dict, bytes | None]:
     """(glTF JSON, GLB binary chunk or None) of a .gltf or .glb file; UserError when the JSON
     is not readable (a GLB's chunks are parsed here: header, JSON chunk, optional BIN chunk)."""
-    data = path.read_bytes()
+    return parse_gltf(path.read_bytes(), path)
+
+
+def parse_gltf(data: bytes, path: Path) -> tuple[dict, bytes | None]:
+    """read_gltf of the file's bytes `data` (`path` names it in errors)."""
     binary = None
     if data[:4] == b"glTF":
         if len(data) < 20:
@@ -102,16 +108,25 @@ def decompressed_glb(path: str | Path) -> bytes | None:
         raise UserError(f"{path}: cannot decode its {DRACO} data ({reason}); {CONVERT_HINT}") from None
 
 
-def _buffers(path: Path, gltf: dict, binary: bytes | None) -> list[bytes]:
+def buffer_data(path: Path, gltf: dict, binary: bytes | None) -> list[bytes]:
+    """The bytes of every buffer: the GLB binary chunk, a data: URI or a file beside `path`."""
     out = []
-    for i, buf in enumerate(gltf.get("buffers") or []):
-        uri = buf.get("uri")
+    buffers = gltf.get("buffers") or []
+    if not isinstance(buffers, list):
+        raise UserError(f"{path}: cannot read it as glTF ('buffers' is not a list)")
+    for i, buf in enumerate(buffers):
+        uri = buf.get("uri") if isinstance(buf, dict) else None
+        if uri is not None and not isinstance(uri, str):
+            raise UserError(f"{path}: buffer {i} has a uri that is not text")
         if uri is None:
             if binary is None:
                 raise UserError(f"{path}: buffer {i} has no data (no uri and no GLB binary chunk)")
             out.append(binary)
         elif uri.startswith("data:"):
-            out.append(base64.b64decode(uri.split(",", 1)[1]))
+            try:
+                out.append(base64.b64decode(uri.split(",", 1)[1]))
+            except (ValueError, IndexError):
+                raise UserError(f"{path}: buffer {i} has a data: URI that is not base64") from None
         else:
             file = path.parent / urllib.parse.unquote(uri)
             try:
@@ -122,7 +137,7 @@ def _buffers(path: Path, gltf: dict, binary: bytes | None) -> list[bytes]:
 
 
 def _decompress(path: Path, gltf: dict, binary: bytes | None, DracoPy) -> bytes:
-    buffers = _buffers(path, gltf, binary)
+    buffers = buffer_data(path, gltf, binary)
     views = gltf.get("bufferViews") or []
     accessors = gltf.get("accessors") or []
 

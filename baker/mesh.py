@@ -1,11 +1,15 @@
 """Load and validate a triangle mesh: one `Mesh` with positions, faces, unit shading normals
-and (when the file has them) UVs, from OBJ, PLY, STL, OFF or glTF/GLB (via trimesh).
+and (when the file has them) UVs, from OBJ, PLY, STL, OFF (via trimesh) or glTF/GLB (read
+whole by baker.gltf_source, so that the bundle can write the asset back: baker.gltf_asset).
 
 What happens to the input, in order:
-  1. trimesh loads the file with ``process=False`` (nothing merged, nothing reordered).  A
-     scene (glTF, multi-object OBJ) is flattened: every mesh instance of the scene graph with
-     its node transform applied (normals by the inverse transpose; winding flipped for a
-     mirroring transform).  UVs are kept only when every part has them.
+  1. trimesh loads OBJ/PLY/STL/OFF with ``process=False`` (nothing merged, nothing
+     reordered); baker.gltf_source reads glTF.  A scene (glTF, multi-object OBJ) is flattened:
+     every mesh instance of the scene graph with its node transform applied (normals by the
+     inverse transpose; winding flipped for a mirroring transform).  UVs (glTF: the set
+     `uv_set`) are kept only when every part has them.  For glTF every face keeps its
+     provenance (`Mesh.face_primitive`, `Mesh.corner_vertex`): the steps below keep the order
+     of the faces they keep.
   2. Validation: missing file, unreadable file, unsupported extension, no faces, a point
      cloud, vertices NaN/inf in float32 (what the bundle stores), beyond ±1e18 or a mesh
      under 1e-18 across -> one-line `UserError` naming the file.
@@ -63,6 +67,13 @@ class Mesh:
     name: str
     source_sha256: str        # sha256 of the input file's bytes
     skipped_degenerate: int   # faces dropped as degenerate (zero area, repeated index)
+    # where the UVs and the faces came from (every step keeps the faces' order, so these stay
+    # valid through welding, normals and the atlas; baker.gltf_asset writes the asset back):
+    uv_set: int | None = None                  # the file's UV set in `uvs`; None: generated
+    uv_note: str | None = None                 # why `uvs` is None though the file has UVs
+    source: object = None                      # baker.gltf_source.GltfSource of a glTF file
+    face_primitive: np.ndarray | None = None   # (m,) int32: its GltfSource.primitives index
+    corner_vertex: np.ndarray | None = None    # (m, 3) int64: each corner's source vertex
 
     @property
     def face_normals(self) -> np.ndarray:
@@ -216,25 +227,30 @@ def load_mesh(path, crease_angle: float = 60.0, uv_set: int = 0) -> Mesh:
         raise UserError(f"{where}: is empty (0 bytes)")
     if ext == ".glb":
         _check_glb_chunks(path)
-    plain_glb = None
-    if ext in (".gltf", ".glb"):   # KHR_draco_mesh_compression: decoded here (trimesh cannot)
-        from .gltf_draco import decompressed_glb
-        plain_glb = decompressed_glb(path)
-    try:
-        if plain_glb is not None:
-            import trimesh
-            loaded = trimesh.load(io.BytesIO(plain_glb), file_type="glb", process=False,
-                                  resolver=trimesh.resolvers.FilePathResolver(str(path.parent)))
-        else:
-            loaded = _trimesh_load(path, ext)
-    except Exception as exc:   # trimesh raises many types for corrupt files
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise UserError(f"{where}: cannot read it as {ext[1:].upper()} ({reason[:120]})") from None
+    source = provenance = None
+    if ext in (".gltf", ".glb"):   # read whole (baker.gltf_source), Draco decoded there
+        from .gltf_source import load_source, mesh_parts
 
-    parts = _parts(loaded, where)
-    parts = [p for p in parts if len(p[1])]
-    if not parts:
-        raise UserError(f"{where}: holds no faces (empty or not a triangle mesh)")
+        source = load_source(path)
+        provenance = mesh_parts(source, uv_set)
+        parts = provenance.parts
+        if not parts:
+            raise UserError(f"{where}: holds no triangles" + (
+                f" (only {source.skipped_primitives} point or line primitives)"
+                if source.skipped_primitives else " (empty or not a triangle mesh)"))
+    else:
+        try:
+            loaded = _trimesh_load(path, ext)
+        except Exception as exc:   # trimesh raises many types for corrupt files
+            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise UserError(f"{where}: cannot read it as {ext[1:].upper()} ({reason[:120]})") from None
+        parts = _parts(loaded, where)
+        parts = [p for p in parts if len(p[1])]
+        if not parts:
+            raise UserError(f"{where}: holds no faces (empty or not a triangle mesh)")
+        if uv_set:
+            raise UserError(f"{where}: --uv-set {uv_set}, but a {ext[1:].upper()} file has "
+                            + ("one UV set (0)" if all(p[3] is not None for p in parts) else "no UVs"))
 
     verts, faces, norms, uvs = [], [], [], []
     offset = 0
@@ -248,6 +264,9 @@ def load_mesh(path, crease_angle: float = 60.0, uv_set: int = 0) -> Mesh:
     faces_all = np.concatenate(faces).astype(np.int64)
     file_normals = np.concatenate(norms) if all(n is not None for n in norms) else None
     uv_all = np.concatenate(uvs) if all(u is not None for u in uvs) else None
+    uv_note = None if provenance is None else provenance.uv_note
+    if uv_all is None and uv_note is None and any(u is not None for u in uvs):
+        uv_note = f"{sum(u is None for u in uvs)} of {len(uvs)} parts have no UVs"
 
     if faces_all.ndim != 2 or faces_all.shape[1] != 3:
         raise UserError(f"{where}: faces are not triangles")
@@ -257,11 +276,13 @@ def load_mesh(path, crease_angle: float = 60.0, uv_set: int = 0) -> Mesh:
         file_normals = None   # normals that do not match the vertices: compute our own
     if uv_all is not None and uv_all.shape != (len(vertices), 2):
         uv_all = None         # UVs that do not match the vertices: the atlas stage rebuilds them
+        uv_note = "the mesh's UVs do not match its vertices"
     if faces_all.min() < 0 or faces_all.max() >= len(vertices):
         raise UserError(f"{where}: a face refers to a vertex that does not exist")
     check_coordinates(vertices, where)
     if uv_all is not None and not _finite32(uv_all).all():
         uv_all = None   # unusable UVs: the atlas stage rebuilds them
+        uv_note = "the mesh's UVs are NaN, infinite or beyond float32's range"
     if file_normals is not None:
         length = np.linalg.norm(file_normals, axis=1)
         if not np.isfinite(file_normals).all() or (length < 1e-12).any():
@@ -278,6 +299,10 @@ def load_mesh(path, crease_angle: float = 60.0, uv_set: int = 0) -> Mesh:
         raise UserError(f"{where}: all {len(faces_all)} faces are degenerate "
                         "(zero area in float32, or a repeated vertex)")
     faces_all = faces_all[keep]
+    face_primitive = corner_vertex = None
+    if provenance is not None:     # faces keep their order from here on: provenance by face
+        face_primitive = provenance.face_primitive[keep]
+        corner_vertex = provenance.corner_vertex[keep]
     vertices, faces_all, file_normals, uv_all = _drop_unused(vertices, faces_all,
                                                               file_normals, uv_all)
 
@@ -290,7 +315,10 @@ def load_mesh(path, crease_angle: float = 60.0, uv_set: int = 0) -> Mesh:
                 faces=np.ascontiguousarray(faces_all, dtype=np.int64),
                 normals=np.ascontiguousarray(normals, dtype=np.float64),
                 uvs=None if uv_all is None else np.ascontiguousarray(uv_all, dtype=np.float64),
-                name=path.stem, source_sha256=sha256_file(path), skipped_degenerate=skipped)
+                name=path.stem, source_sha256=sha256_file(path), skipped_degenerate=skipped,
+                uv_set=None if uv_all is None else uv_set,
+                uv_note=uv_note,
+                source=source, face_primitive=face_primitive, corner_vertex=corner_vertex)
 
 
 def _finite32(a: np.ndarray) -> np.ndarray:
