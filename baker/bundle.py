@@ -1,7 +1,10 @@
 """The bake bundle: a folder holding a mesh, its visibility map and the bake's record.
 
 Layout (DESIGN.md, "Files"):
-    mesh.glb           the mesh as baked: atlas UVs as TEXCOORD_0, AO as occlusionTexture
+    mesh.glb           a glTF source: the source asset itself (baker.gltf_asset) plus ao.png as
+                       every baked material's occlusionTexture on the baked UV set (a generated
+                       atlas is a new TEXCOORD_k) and TANGENT; other sources: one node, the
+                       mesh as baked; extras.vismap records the baked UV set and primitives
     visibility.exr     float32, one part, channels (header "vismap:channels" says the same):
                          R, G, B    V, the visibility (AO) in [0, 1], the same value in all three,
                                     so any viewer, Blender's image loader included, shows the AO
@@ -17,6 +20,10 @@ Layout (DESIGN.md, "Files"):
                        "visibility", "bent.x", "bent.y", "bent.z", "coverage") is still read.
     ao.png             16-bit grey V, linear (gAMA 1.0, no sRGB chunk)
     bent_normals.png   8-bit RGB 0.5·B + 0.5, linear (gAMA 1.0, no sRGB chunk)
+    bent_normals_tangent.png, bent_normals_tangent.exr
+                       B in the frame of mesh.glb's TANGENT (baker.tangent_space): 16-bit
+                       0.5·b + 0.5 and float32 R, G, B; OpenGL or DirectX green (bake.json's
+                       "normal_convention").  Written by bakes, optional in a bundle.
     bake.json          parameters and statistics (see `REQUIRED_KEYS`); "bundle_mesh" records
                        mesh.glb as read back (triangles, vertices, bounds, UV area and bounds),
                        so a mesh.glb that another tool re-exported is refused saying what changed
@@ -61,6 +68,7 @@ CHANNEL_MEANINGS = ("R, G, B: visibility V in [0, 1] (ambient occlusion), the sa
 _LAYOUTS = {1: (("visibility",), ("bent.x", "bent.y", "bent.z"), "coverage"),
             2: (("R", "G", "B"), ("bent_x", "bent_y", "bent_z"), "coverage")}
 BUNDLE_FILES = ("mesh.glb", "visibility.exr", "ao.png", "bent_normals.png", "bake.json")
+OPTIONAL_FILES = ("bent_normals_tangent.png", "bent_normals_tangent.exr")   # baker.tangent_space
 REQUIRED_KEYS = ("version", "resolution", "rays", "weighting", "adaptive", "seed", "texels",
                  "rays_cast", "seconds", "rays_per_second", "total_seconds", "mesh_sha256",
                  "uv_source", "bundle_mesh_sha256")
@@ -130,7 +138,7 @@ def foreign_entries(path: Path) -> list[str]:
 
     foreign = []
     for entry in sorted(Path(path).iterdir()):
-        if entry.name in BUNDLE_FILES and entry.is_file():
+        if entry.name in BUNDLE_FILES + OPTIONAL_FILES and entry.is_file():
             continue
         if entry.name == SHADED_DIR and entry.is_dir() and not entry.is_symlink():
             foreign += [f"{SHADED_DIR}/{e.name}" for e in sorted(entry.iterdir())
@@ -165,13 +173,17 @@ def check_output_folder(path: Path, force: bool) -> None:
 
 
 def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.ndarray,
-                 coverage: np.ndarray, meta: dict, force: bool = False, asset=None) -> Path:
+                 coverage: np.ndarray, meta: dict, force: bool = False, asset=None,
+                 normal_convention: str = "opengl", report=None) -> Path:
     """Write a complete bundle atomically and return its path.
 
     mesh: trimesh.Trimesh with `visual.uv` (OpenGL v-up); visibility (R, R), bent (R, R, 3),
     coverage (R, R) bool, all with row 0 at the top (v = 1).  meta: bake.json content; version
     and bundle_mesh_sha256 are filled in here.  asset: the baker.mesh.Mesh as baked, when the
-    bundle's glTF should keep its source asset (baker.gltf_asset.write_glb).
+    bundle's glTF should keep its source asset (baker.gltf_asset.write_glb); with it, the
+    tangent-space bent normals (baker.tangent_space) are written too, in `normal_convention`
+    ("opengl" or "directx"), and mesh.glb gets their TANGENT.  report(line): what the writer
+    says (an occlusion texture replaced, a fallback).
     """
     out = Path(out)
     check_output_folder(out, force)
@@ -180,14 +192,15 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
         raise ValueError("visibility, bent and coverage must be (R, R), (R, R, 3), (R, R)")
     try:
         with folders.temp_folder(out) as tmp:
-            _write_files(tmp, mesh, visibility, bent, coverage, meta, asset)
+            _write_files(tmp, mesh, visibility, bent, coverage, meta, asset, normal_convention, report)
             folders.swap_in(tmp, out)
     except OSError as exc:
         raise UserError(f"{out}: cannot write the bundle ({exc.strerror or exc})") from None
     return out
 
 
-def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=None) -> None:
+def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=None,
+                 normal_convention: str = "opengl", report=None) -> None:
     """Write the bundle's files into the (temporary) folder `tmp`."""
     vmap = np.dstack([visibility, visibility, visibility, coverage, bent]).astype(np.float32)
     write_exr(tmp / "visibility.exr", vmap, VISIBILITY_CHANNELS, {
@@ -199,7 +212,14 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=
     })
     write_png(tmp / "ao.png", visibility, bits=16, colour="linear")
     write_png(tmp / "bent_normals.png", 0.5 * bent + 0.5, bits=8, colour="linear")
-    _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png", asset)
+    tangents = None
+    if asset is not None and asset.uvs is not None:
+        from .tangent_space import bundle_tangents, write_tangent_maps
+
+        tangents, tangent_bent = bundle_tangents(asset, bent, normal_convention)
+        write_tangent_maps(tmp, tangent_bent, normal_convention)
+        meta = dict(meta, normal_convention=normal_convention)
+    _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png", asset, tangents, report)
     meta = dict(meta, version=BUNDLE_VERSION, bundle_mesh_sha256=sha256_file(tmp / "mesh.glb"),
                 bundle_mesh=mesh_record(load_bundle_mesh(tmp / "mesh.glb")))
     text = json.dumps(meta, indent=2, sort_keys=True, allow_nan=False)  # NaN is not JSON
@@ -207,11 +227,11 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=
     os.chmod(tmp / "bake.json", 0o666 & ~current_umask())
 
 
-def _write_glb(path: Path, mesh, ao_png: Path, asset=None) -> None:
+def _write_glb(path: Path, mesh, ao_png: Path, asset=None, corner_tangents=None, report=None) -> None:
     """Write mesh.glb (baker.gltf_asset.write_glb): the mesh, or the source asset, with the AO."""
     from .gltf_asset import write_glb
 
-    write_glb(path, mesh, ao_png, asset=asset)
+    write_glb(path, mesh, ao_png, asset=asset, corner_tangents=corner_tangents, report=report)
 
 
 def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:

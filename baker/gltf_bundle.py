@@ -86,6 +86,24 @@ def load_bundle_mesh(path: Path):
                            visual=trimesh.visual.TextureVisuals(uv=np.concatenate(uvs)))
 
 
+def load_bundle_tangents(path: Path) -> np.ndarray | None:
+    """(n, 4) world-space TANGENT of mesh.glb per vertex of `load_bundle_mesh(path)` (unit xyz,
+    w = ±1 with a mirroring node's flip), or None when a baked primitive has none: the frames
+    that bent_normals_tangent.* is expressed in."""
+    _, prims = _bundle_primitives(Path(path))
+    out = []
+    for p, _ in prims:
+        raw = p.attributes.get("TANGENT")
+        if raw is None:
+            return None
+        t = raw.floats()
+        xyz = t[:, :3] @ p.matrix[:3, :3].T
+        length = np.linalg.norm(xyz, axis=1, keepdims=True)
+        xyz = np.divide(xyz, length, out=np.zeros_like(xyz), where=length > 0)
+        out.append(np.column_stack([xyz, t[:, 3] * (-1.0 if p.mirrored else 1.0)]))
+    return np.concatenate(out)
+
+
 def srgb_to_linear(c: np.ndarray) -> np.ndarray:
     """The sRGB transfer function inverted (IEC 61966-2-1)."""
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)

@@ -194,3 +194,23 @@ def write_tangent_maps(folder: str | os.PathLike, tangent_bent: np.ndarray,
                                 "(y " + ("+v" if convention == "opengl" else "-v") + "); "
                                 "row 0 = top (v=1); gutters (0,0,1)",
     })
+
+
+def bundle_tangents(asset: Mesh, bent: np.ndarray, convention: str = "opengl"
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(corner tangents (m, 3, 4), tangent-space bent map (R, R, 3)) for a baked mesh.
+
+    The frames are glTF's: a source primitive's own TANGENT where it has one (kept in mesh.glb),
+    else MikkTSpace on the UVs glTF derives tangents from (baker.gltf_bundle.frame_uvs: the
+    normalTexture's set, else TEXCOORD_0, else the baked UVs), so an engine that reads mesh.glb's
+    TANGENT decodes the map to the bake's object-space bent normals."""
+    from .gltf_bundle import frame_uvs, source_tangents
+    from .tangents import corner_tangents
+
+    tangents = corner_tangents(asset.vertices, asset.normals, asset.faces, frame_uvs(asset))
+    own = source_tangents(asset)
+    if own is not None:
+        keep = ~np.isnan(own[:, 0, 0])
+        tangents[keep] = own[keep]
+    frames = texel_frames(asset, tangents, bent.shape[0])
+    return tangents, to_tangent_space(bent, frames, convention).astype(np.float32)

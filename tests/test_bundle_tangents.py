@@ -1,0 +1,111 @@
+"""Tangent-space bent normals end to end: what a bake writes (bent_normals_tangent.png/.exr and
+mesh.glb's TANGENT) decodes, with nothing but those files, to the bundle's object-space map.
+
+An engine reads mesh.glb's TANGENT and NORMAL, interpolates them per pixel and decodes the map
+with them; here that is baker.tangent_space.texel_frames on the TANGENT read back from the glb.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from baker.bake import bake_file
+from baker.bundle import read_bundle
+from baker.gltf_bundle import load_bundle_tangents
+from baker.images import read_image
+from baker.mesh import Mesh
+from baker.tangent_space import (TANGENT_EXR, TANGENT_PNG, tangent_from_png_pixels, texel_frames,
+                                 to_object_space)
+from gltf_validation import assert_valid_gltf
+from scenes.analytic import open_plane, sphere_over_plane
+from scenes.gltf_scene import write_scene
+
+R = 64
+
+
+def _decoded(bundle, name: str, convention: str) -> tuple[np.ndarray, np.ndarray]:
+    """(object-space bent map decoded from the tangent map file `name`, mask) using mesh.glb."""
+    tm = bundle.mesh()
+    mesh = Mesh(vertices=np.asarray(tm.vertices, np.float64), faces=np.asarray(tm.faces, np.int64),
+                normals=np.asarray(tm.vertex_normals, np.float64),
+                uvs=np.asarray(tm.visual.uv, np.float64), name="bundle", source_sha256="",
+                skipped_degenerate=0)
+    tangents = load_bundle_tangents(bundle.path / "mesh.glb")
+    assert tangents is not None, "mesh.glb has no TANGENT"
+    frames = texel_frames(mesh, tangents[mesh.faces], bundle.resolution)
+    pixels = _pixels(bundle.path / name)
+    decoded = to_object_space(np.asarray(pixels, np.float64)[..., :3], frames, convention)
+    return decoded, frames.valid & bundle.coverage
+
+
+def _pixels(path) -> np.ndarray:
+    """The tangent-space vectors a file holds: the EXR's floats, the PNG's 16-bit codes decoded
+    (OpenImageIO; Pillow reads 16-bit RGB PNGs as 8-bit)."""
+    if path.suffix == ".exr":
+        return read_image(path)[0][..., :3].astype(np.float64)
+    codes = np.round(read_image(path)[0][..., :3].astype(np.float64) * 65535).astype(np.uint16)
+    return tangent_from_png_pixels(codes)
+
+
+@pytest.fixture(scope="module")
+def scene_bundle(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("tangents")
+    source = write_scene(folder / "scene.glb")
+    return read_bundle(bake_file(source, folder / "scene.vm", resolution=R, rays=16))
+
+
+@pytest.mark.parametrize("name, bound", [
+    (TANGENT_PNG, 2 * np.sqrt(3) / 65535 + 1e-5),   # 16-bit quantisation, float32 TANGENT
+    (TANGENT_EXR, 1e-5),                            # float32
+])
+def test_the_written_tangent_map_decodes_to_the_object_space_map(scene_bundle, name, bound):
+    decoded, mask = _decoded(scene_bundle, name, "opengl")
+    assert mask.sum() > 0.3 * R * R
+    error = np.linalg.norm(decoded[mask] - scene_bundle.bent[mask], axis=-1)
+    assert error.max() <= bound, error.max()
+    # and within 8-bit quantisation once the 16-bit map is re-quantised to 8 bits
+    assert error.max() <= np.sqrt(3) / 255
+
+
+def test_decoding_needs_the_right_frames(scene_bundle):
+    """The check above can fail: with the handedness ignored the decode is far off."""
+    decoded, mask = _decoded(scene_bundle, TANGENT_EXR, "directx")   # green read flipped
+    error = np.linalg.norm(decoded[mask] - scene_bundle.bent[mask], axis=-1)
+    assert error.max() > 0.05
+
+
+def test_the_bundle_glb_with_tangents_is_valid(scene_bundle):
+    assert scene_bundle.meta["normal_convention"] == "opengl"
+    assert_valid_gltf(scene_bundle.path / "mesh.glb")
+
+
+def test_a_curved_mesh_with_seams_round_trips(tmp_path):
+    """A sphere (xatlas charts: seams, mirrored charts possible) over a plane."""
+    src = tmp_path / "s.glb"
+    sphere_over_plane().export(src)
+    bundle = read_bundle(bake_file(src, tmp_path / "s.vm", resolution=R, rays=16, uv="atlas"))
+    decoded, mask = _decoded(bundle, TANGENT_PNG, "opengl")
+    error = np.linalg.norm(decoded[mask] - bundle.bent[mask], axis=-1)
+    assert error.max() <= 2 * np.sqrt(3) / 65535 + 1e-5, error.max()
+
+
+def test_a_flat_open_plane_is_neutral(tmp_path):
+    """--ao-only stores B = N, which is (0, 0, 1) in tangent space: (0.5, 0.5, 1.0) exactly."""
+    src = tmp_path / "p.glb"
+    open_plane().export(src)
+    bundle = read_bundle(bake_file(src, tmp_path / "p.vm", resolution=32, rays=4, ao_only=True))
+    codes = np.round(read_image(bundle.path / TANGENT_PNG)[0] * 65535).astype(np.int64)
+    assert (codes[bundle.coverage] == [32768, 32768, 65535]).all()
+
+
+def test_directx_flips_green_only(tmp_path):
+    src = tmp_path / "s.glb"
+    sphere_over_plane().export(src)
+    gl = read_bundle(bake_file(src, tmp_path / "gl.vm", resolution=32, rays=8))
+    dx = read_bundle(bake_file(src, tmp_path / "dx.vm", resolution=32, rays=8,
+                               normal_convention="directx"))
+    a, _ = read_image(gl.path / TANGENT_EXR)
+    b, _ = read_image(dx.path / TANGENT_EXR)
+    assert np.array_equal(a[..., 0], b[..., 0]) and np.array_equal(a[..., 2], b[..., 2])
+    assert np.array_equal(a[..., 1], -b[..., 1])
