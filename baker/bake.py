@@ -1,20 +1,27 @@
 """The whole bake: mesh file → bundle (DESIGN.md, "Data flow").
 
-load (baker.mesh) → UVs (baker.atlas) → texel G-buffer (baker.gbuffer) → V and B per texel
-(baker.vismap) → chart-aware blur and gutter fill (baker.filtering) → bundle (baker.bundle).
+load (baker.mesh) → UVs (baker.atlas) → texel G-buffer (baker.gbuffer) → V and B per covered
+texel, in tiles traced here or on a Dask cluster and kept as they finish (baker.tiles,
+baker.cluster) → chart-aware blur and gutter fill (baker.filtering) → bundle (baker.bundle).
+
+Memory: after rasterising, the bake holds per covered texel its inputs (the G-buffer's texel
+views) and float32 results (V, B; int32 rays); the only full-map arrays are the masks, the
+float32 (R, R, 4) map the fill needs, and the (R, R) V, (R, R, 3) B and rays maps returned.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, tiles
 from .atlas import ensure_uvs
 from .bundle import check_output_folder, write_bundle
+from .checkpoint import Checkpoint, checkpoint_folder
 from .checks import check_number
 from .costs import (ATLAS_SECONDS_PER_TRIANGLE, FILTER_SECONDS_PER_TEXEL, LOAD_SECONDS_PER_TRIANGLE,
                     RASTER_SECONDS_PER_TEXEL, WRITE_SECONDS_PER_TEXEL, estimate_bake, guess_triangles)
@@ -22,9 +29,9 @@ from .errors import UserError
 from .filtering import BLUR_MAX, chart_blur, pull_push_fill
 from .gbuffer import rasterize
 from .mesh import Mesh, load_mesh, to_trimesh
-from .progress import Progress, Stage, enabled, info
-from .raytrace import Occluder
-from .visibility import RaySettings, visibility_at_points
+from .progress import Stage, enabled, info
+from .tiles import LocalRunner, TileJob, run_tiles
+from .visibility import RaySettings
 
 RESOLUTION_RANGE = (8, 8192)
 RAYS_RANGE = (1, 65536)
@@ -41,6 +48,7 @@ class BakeSettings:
     crease_angle: float = 60.0
     padding: int = 2
     uv_set: int = 0        # which of the source's UV sets (TEXCOORD_n) a kept-UV bake uses
+    normal_convention: str = "opengl"   # green of bent_normals_tangent.*: "opengl" or "directx"
 
     def validate(self) -> None:
         """UserError (naming the `vismap bake` flag) for any value out of range or not finite."""
@@ -58,6 +66,8 @@ class BakeSettings:
         check_number(self.crease_angle, "--crease-angle", 0, 180)
         if not isinstance(self.uv_set, int) or isinstance(self.uv_set, bool) or not 0 <= self.uv_set <= 7:
             raise UserError(f"--uv-set {self.uv_set!r}: a UV set number from 0 to 7")
+        if self.normal_convention not in ("opengl", "directx"):
+            raise UserError(f"--normal-convention {self.normal_convention!r}: opengl or directx")
         if self.uv not in ("auto", "keep", "atlas"):
             raise UserError(f"unknown --uv mode {self.uv!r}")
 
@@ -93,11 +103,17 @@ def prepare_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = Tr
 
 
 def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
-              prepared: tuple[Mesh, str] | None = None) -> BakeResult:
+              prepared: tuple[Mesh, str] | None = None, runner=None,
+              checkpoint: Checkpoint | None = None, tile_texels: int | None = None,
+              on_tile=None) -> BakeResult:
     """Run the bake of one mesh file in memory (no files written).
 
     `prepared`: the (mesh, uv_source) of an earlier `prepare_mesh` or BakeResult with the
     same resolution and UV settings, to skip loading and the atlas (benchmarks re-bake).
+    The ray stage runs in tiles (baker.tiles): `runner` traces them (default: a LocalRunner on
+    `settings.rays.threads`; baker.cluster.DaskRunner for a cluster), `checkpoint` keeps the
+    finished ones and gives back those of an interrupted bake, `tile_texels` overrides the
+    tile size (the maps do not depend on it), on_tile(i) is called as tile i finishes.
     """
     settings.validate()
     t_start = time.perf_counter()
@@ -113,38 +129,33 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     res = settings.resolution
     with Stage("rasterising", res * res * RASTER_SECONDS_PER_TEXEL, enabled(quiet)):
         gbuf = rasterize(mesh, res)
-    texels = np.flatnonzero(gbuf.valid.reshape(-1))
+    texels = gbuf.texels
     if texels.size == 0:
         raise UserError(f"{mesh_path}: the mesh covers no texel at resolution {res}")
     exact = estimate_bake(len(mesh.faces), settings, texels=texels.size)
     info(exact.line(), quiet)
     exact.check(str(mesh_path))
-    occluder = Occluder(mesh.vertices, mesh.faces, threads=settings.rays.threads)
-    progress = Progress("tracing", texels.size * settings.rays.rays, enabled=enabled(quiet))
-    t_rays = time.perf_counter()
-    point = visibility_at_points(
-        occluder, gbuf.position.reshape(-1, 3)[texels], gbuf.normal.reshape(-1, 3)[texels],
-        gbuf.geometric_normal.reshape(-1, 3)[texels], texels, settings.rays, res * res, progress)
-    seconds = time.perf_counter() - t_rays
-    progress.close()
-
-    values = np.zeros((res * res, 4))
-    values[texels, 0] = point.visibility
-    values[texels, 1:] = point.bent
-    values = values.reshape(res, res, 4)
-    with Stage("filtering", res * res * FILTER_SECONDS_PER_TEXEL, enabled(quiet)):
-        if settings.blur > 0:
-            values = chart_blur(values, np.where(gbuf.valid, gbuf.chart, -1), settings.blur)
-        values = pull_push_fill(values, gbuf.valid)
-    bent = values[..., 1:]
-    length = np.linalg.norm(bent, axis=-1, keepdims=True)
-    # a zero mean (opposite directions cancelled by blur or fill) falls back to the texel's
-    # shading normal on the surface, +Y in the gutters
-    fallback = np.where(gbuf.valid[..., None], gbuf.normal, [0.0, 1.0, 0.0])
-    bent = np.where(length > 1e-9, bent / np.maximum(length, 1e-300), fallback)
+    # from here on only the covered texels' values (and the full-map masks the filters need);
+    # their surface is interpolated a tile at a time (GBuffer.geometry)
+    job = TileJob(mesh.vertices, mesh.faces, texels, gbuf.geometry, settings.rays, res * res,
+                  tile_texels or tiles.tile_texels(settings.rays.rays),
+                  key_arrays=(("normals", mesh.normals), ("uvs", mesh.uvs)))
+    valid = gbuf.valid
+    chart = gbuf.chart if settings.blur > 0 else None
+    del gbuf                                  # held on through job.geometry, until the fill
+    runner = runner if runner is not None else LocalRunner(settings.rays.threads)
+    outcome = run_tiles(job, runner, checkpoint, enabled(quiet), on_tile)
+    point = outcome.point
+    if settings.blur <= 0:
+        # without blur the fill keeps every covered texel's unit B, so no shading normal is
+        # needed again: the G-buffer goes before the full-map stage
+        job.geometry = None
+    visibility, bent = _filled_maps(point, job, valid, chart, settings.blur, quiet)
     rays = np.zeros(res * res, dtype=np.int32)
     rays[texels] = point.rays
     rays_cast = int(point.rays.sum(dtype=np.int64))
+    seconds = outcome.seconds
+    where = runner.describe()
     meta = {
         "vismap_version": __version__,
         "mesh": str(Path(mesh_path).name),
@@ -161,17 +172,54 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
         "seed": settings.rays.seed,
         "blur": settings.blur,
         "max_distance": settings.rays.max_distance,
-        "threads": occluder.threads if settings.rays.threads is None else settings.rays.threads,
+        "threads": where["threads"],
+        "runner": where,
+        "tiles": {"count": job.tiles, "texels_per_tile": job.tile_size,
+                  "traced": outcome.traced, "resumed": outcome.resumed},
         "settings": _settings_record(settings),
         "texels": int(texels.size),
         "rays_cast": rays_cast,
         "seconds": round(seconds, 4),
-        "rays_per_second": round(rays_cast / max(seconds, 1e-9), 1),
+        # the rate of this run's own rays (a resumed bake traced only some of them)
+        "rays_per_second": round(outcome.rays_traced / max(seconds, 1e-9), 1),
         "rays_per_texel": _distribution(point.rays),
     }
     meta["total_seconds"] = round(time.perf_counter() - t_start, 4)
-    return BakeResult(values[..., 0].astype(np.float32), bent.astype(np.float32), gbuf.valid,
-                      rays.reshape(res, res), to_trimesh(mesh), meta, (mesh, uv_source))
+    return BakeResult(visibility, bent, valid, rays.reshape(res, res), to_trimesh(mesh), meta,
+                      (mesh, uv_source))
+
+
+def _filled_maps(point, job: TileJob, valid: np.ndarray, chart: np.ndarray | None, blur: float,
+                 quiet: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """The (R, R) V and (R, R, 3) unit B maps, float32: the covered texels' values, blurred
+    within charts (blur > 0), the gutters filled (pull-push), B renormalised.  A zero mean
+    (opposite directions cancelled by blur or fill) falls back to the texel's shading normal
+    on the surface, +Y in the gutters."""
+    res, texels = valid.shape[0], job.texels
+    values = np.zeros((res * res, 4), dtype=np.float32)   # the fill works on the full map
+    values[texels, 0] = point.visibility
+    values[texels, 1:] = point.bent
+    point.visibility = point.bent = None      # in `values` now: not held twice through the fill
+    values = values.reshape(res, res, 4)
+    with Stage("filtering", res * res * FILTER_SECONDS_PER_TEXEL, enabled(quiet)):
+        if blur > 0:
+            values = chart_blur(values, chart, blur)
+        values = pull_push_fill(values, valid, out=values)
+    visibility = np.ascontiguousarray(values[..., 0], dtype=np.float32)
+    bent = np.ascontiguousarray(values[..., 1:], dtype=np.float32).reshape(-1, 3)
+    del values
+    length = np.sqrt(np.einsum("ij,ij->i", bent, bent))
+    zero = length <= 1e-9
+    bent /= np.where(zero, np.float32(1), length)[:, None]
+    bent[zero] = (0.0, 1.0, 0.0)
+    on_surface = np.flatnonzero(zero[texels])        # rare: the shading normal, tile by tile
+    if on_surface.size and job.geometry is None:     # cannot happen without blur (see bake_mesh)
+        raise AssertionError("a covered texel lost its bent normal in the gutter fill")
+    for i in np.unique(on_surface // job.tile_size):
+        s = job.span(int(i))
+        local = on_surface[(on_surface >= s.start) & (on_surface < s.stop)]
+        bent[texels[local]] = job.geometry(s.start, s.stop)[1][local - s.start]
+    return visibility, bent.reshape(res, res, 3)
 
 
 def _f32(a: np.ndarray) -> np.ndarray:
@@ -193,6 +241,17 @@ def _distribution(rays: np.ndarray) -> dict:
             "histogram": {str(int(v)): int(c) for v, c in zip(values, counts)}}
 
 
+def write_result(out: Path, result: BakeResult, settings: BakeSettings, force: bool = False,
+                 quiet: bool = True) -> Path:
+    """Write a finished bake as the bundle `out` (the source asset kept, tangent-space maps in
+    the settings' normal convention); what the glTF writer says is shown unless quiet."""
+    with Stage("writing", settings.resolution ** 2 * WRITE_SECONDS_PER_TEXEL, enabled(quiet)):
+        return write_bundle(out, result.mesh, result.visibility, result.bent, result.coverage,
+                            result.meta, force=force, asset=result.baked[0],
+                            normal_convention=settings.normal_convention,
+                            report=lambda line: info(line, quiet))
+
+
 def default_output(mesh_path: str | Path) -> Path:
     """`<mesh stem>.vm/` beside the mesh."""
     mesh_path = Path(mesh_path)
@@ -200,20 +259,38 @@ def default_output(mesh_path: str | Path) -> Path:
 
 
 def bake_file(mesh_path: str | Path, out: str | Path | None = None, settings: BakeSettings | None = None,
-              force: bool = False, quiet: bool = True, **ray_options) -> Path:
+              force: bool = False, quiet: bool = True, runner=None, resume: bool = True,
+              tile_texels: int | None = None, **ray_options) -> Path:
     """Bake `mesh_path` into a bundle at `out` (default `<stem>.vm/` beside it); returns its path.
 
     Convenience for callers: `bake_file(path, out, resolution=400, rays=100)` — keyword
     `resolution` and `blur` go to BakeSettings, the rest (rays, weighting, seed, ...) to RaySettings.
+    runner: where the tiles are traced (bake_mesh).  The finished tiles are kept in
+    `.NAME.partial/` beside `out` (baker.tiles) while the bake runs; an interrupted bake of the
+    same output with the same settings goes on from them (resume=False: they are discarded
+    first); a finished bake removes them.
     """
     if settings is None:
-        top = {k: ray_options.pop(k) for k in ("resolution", "blur", "uv", "crease_angle", "uv_set")
+        top = {k: ray_options.pop(k) for k in ("resolution", "blur", "uv", "crease_angle", "uv_set",
+                                             "normal_convention")
                if k in ray_options}
         settings = BakeSettings(rays=RaySettings(**ray_options), **top)
     out = Path(out) if out is not None else default_output(mesh_path)
     check_output_folder(out, force)
-    result = bake_mesh(mesh_path, settings, quiet=quiet)
-    with Stage("writing", settings.resolution ** 2 * WRITE_SECONDS_PER_TEXEL, enabled(quiet)):
-        write_bundle(out, result.mesh, result.visibility, result.bent, result.coverage, result.meta,
-                     force=force, asset=result.baked[0])
+    checkpoint = Checkpoint(checkpoint_folder(out), report=lambda line: info(line, quiet))
+    if not resume:
+        checkpoint.remove()
+    try:
+        result = bake_mesh(mesh_path, settings, quiet=quiet, runner=runner, checkpoint=checkpoint,
+                           tile_texels=tile_texels)
+        result.rays_per_texel = None          # not written: not held through the write
+        write_result(out, result, settings, force=force, quiet=quiet)
+        checkpoint.remove()
+    except KeyboardInterrupt:
+        if checkpoint.active and checkpoint.kept:
+            print(f"kept {checkpoint.kept} finished tiles in {checkpoint.folder}; the same command "
+                  "goes on from them", file=sys.stderr, flush=True)
+        raise
+    finally:
+        checkpoint.close()
     return out

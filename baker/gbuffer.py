@@ -14,57 +14,151 @@ Each texel takes the surface values of one triangle:
     is a real point of that triangle, on its boundary.
 `coverage` is the fraction of the texel's square inside triangles, from 4×4 subsamples
 (exact 1 for squares wholly inside one triangle), clipped to 1.  The edge functions and the
-(triangle, texel) candidate pairs come from baker.triangles (shared with baker.atlas).
+(triangle, texel) candidate boxes come from baker.triangles (shared with baker.atlas).
+
+How (issue 12): along one row of a triangle's box each test (centre inside, square inside,
+square cut, square touching) is a half-line in the column x for each edge, because the
+rounded edge function fl(fl(fl(α·x) + fl(β·y)) + γ) is monotone in x.  So the rasteriser
+works on (triangle, row) spans: it estimates each half-line's end, confirms it with the very
+expression a per-texel test evaluates (so the answers are bit-for-bit those of testing every
+(triangle, texel) pair), and only expands into texels what needs per-texel work: the centres
+inside (lowest face by np.minimum.at), the squares an edge cuts (4×4 subsamples) and, once
+every inside centre is known, the band texels outside all triangles (closest point).  Squares
+wholly inside count 1 through a difference array.  Each test runs only on the rows and columns
+of the triangle's box where it can pass (`_windows`); chart ids are computed on first use.
+
+Storage: only the covered texels — flat index (int64), face (int32), barycentrics 1 and 2
+(float64: positions on map-sized triangles are exact to 1e-9, which float32 barycentrics
+would round at 1e-7 of the triangle) and coverage (float32, exact: sums of sixteenths) —
+32 bytes per covered texel.  Positions and normals are interpolated on demand in float64, a
+tile at a time (`GBuffer.geometry`); the full (R, R) maps of older callers (`position`,
+`normal`, `geometric_normal`, `chart`, `face`, `coverage`, `valid`) are built on each access.
+Length: the span rasteriser (its half-line ends confirmed exactly, the rare fallback) and the
+lazily expanded G-buffer belong together; split, neither reads on its own.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .mesh import Mesh, face_normals
-from .triangles import TriangleEdges, candidate_pairs, pair_chunks
+from .triangles import TriangleEdges, candidate_pairs, corner_extent, runs
 
-_PAIR_CHUNK = 1 << 19          # (triangle, texel) candidate pairs processed at once
+_PAIR_CHUNK = 1 << 15          # spans, or texels of spans, processed at once (bounded memory)
 _SUB = 4                       # coverage subsamples per axis
 _SUB_OFFSETS = (np.arange(_SUB) + 0.5) / _SUB - 0.5
+_NONE = np.iinfo(np.int32).max
+# the per-(triangle, texel) tests: added to the edge function (a multiple of |dx| + |dy|, the
+# square's reach) and the threshold: touching (Chebyshev ≤ 1), cut (half-size ½), centre, whole
+_TESTS = {"touch": (1.0, -1e-9), "part": (0.5, 0.0), "inside": (0.0, 0.0), "full": (-0.5, 0.0)}
 
 
-@dataclass
+@dataclass(eq=False)
 class GBuffer:
-    position: np.ndarray          # (R, R, 3) float64 object-space surface point
-    normal: np.ndarray            # (R, R, 3) float64 unit shading normal
-    geometric_normal: np.ndarray  # (R, R, 3) float64 unit face normal
-    chart: np.ndarray             # (R, R) int32 chart id, -1 where empty
-    face: np.ndarray              # (R, R) int64 face index, -1 where empty
-    coverage: np.ndarray          # (R, R) float32 fraction of the texel inside triangles
-    valid: np.ndarray             # (R, R) bool texels that hold surface values
+    """The covered texels of an R × R map and the surface behind each (see the module notes)."""
 
-    @property
-    def resolution(self) -> int:
-        return int(self.valid.shape[0])
+    resolution: int
+    texels: np.ndarray             # (k,) int64 row-major flat indices of the valid texels, ascending
+    texel_face: np.ndarray         # (k,) int32 face of each
+    texel_barycentric: np.ndarray  # (k, 2) float64 barycentrics 1 and 2 (0 is 1 − both)
+    texel_coverage: np.ndarray     # (k,) float32 fraction of the texel inside triangles
+    mesh: Mesh = field(repr=False)
+    face_normal: np.ndarray = field(repr=False)   # (m, 3) float64 unit geometric normals
+    _face_chart: np.ndarray | None = field(default=None, repr=False)
 
-    # The covered texels alone, what the per-texel stages of the bake work on (issue 12):
-    @property
-    def texels(self) -> np.ndarray:
-        """(k,) int64 row-major flat indices of the valid texels, ascending."""
-        return np.flatnonzero(self.valid.reshape(-1))
+    # --- the covered texels (order of `texels`), what the bake's per-texel stages work on ---
+    def geometry(self, start: int = 0, stop: int | None = None):
+        """(position, shading normal, geometric normal), each (n, 3) float64, of the covered
+        texels texels[start:stop], interpolated now (bounded temporaries): a tile's worth."""
+        f = self.texel_face[start:stop]
+        b12 = self.texel_barycentric[start:stop]
+        n = len(f)
+        position, normal = np.empty((n, 3)), np.empty((n, 3))
+        faces, fn = np.asarray(self.mesh.faces), self.face_normal
+        for s in range(0, n, _PAIR_CHUNK):
+            e = min(s + _PAIR_CHUNK, n)
+            b = np.empty((e - s, 3))
+            b[:, 1:] = b12[s:e]
+            b[:, 0] = 1.0 - b12[s:e, 0] - b12[s:e, 1]
+            corners = faces[f[s:e]]
+            position[s:e] = np.einsum("kj,kjd->kd", b, self.mesh.vertices[corners])
+            ns = np.einsum("kj,kjd->kd", b, self.mesh.normals[corners])
+            length = np.linalg.norm(ns, axis=1, keepdims=True)
+            normal[s:e] = np.where(length > 1e-12, ns / np.maximum(length, 1e-300), fn[f[s:e]])
+        return position, normal, fn[f]
 
     @property
     def texel_position(self) -> np.ndarray:
-        """(k, 3) surface point of each valid texel (order of `texels`)."""
-        return self.position.reshape(-1, 3)[self.texels]
+        """(k, 3) float64 surface point of each valid texel (built on each access)."""
+        return self.geometry()[0]
 
     @property
     def texel_normal(self) -> np.ndarray:
-        """(k, 3) unit shading normal of each valid texel."""
-        return self.normal.reshape(-1, 3)[self.texels]
+        """(k, 3) float64 unit shading normal of each valid texel (built on each access)."""
+        return self.geometry()[1]
 
     @property
     def texel_geometric_normal(self) -> np.ndarray:
-        """(k, 3) unit face normal of each valid texel."""
-        return self.geometric_normal.reshape(-1, 3)[self.texels]
+        """(k, 3) float64 unit face normal of each valid texel."""
+        return self.face_normal[self.texel_face]
+
+    @property
+    def face_chart(self) -> np.ndarray:
+        """(m,) int32 chart of each face (chart_ids), computed on first use."""
+        if self._face_chart is None:
+            self._face_chart = chart_ids(self.mesh)
+        return self._face_chart
+
+    @property
+    def texel_chart(self) -> np.ndarray:
+        """(k,) int32 chart of each valid texel."""
+        return self.face_chart[self.texel_face]
+
+    # --- full (R, R) maps, built on each access ---------------------------------------------
+    def full(self, values: np.ndarray, fill=0, dtype=None) -> np.ndarray:
+        """Per-covered-texel values (k, ...) spread onto the (R, R, ...) map, `fill` elsewhere."""
+        values = np.asarray(values)
+        R = self.resolution
+        out = np.full((R * R,) + values.shape[1:], fill, dtype=dtype or values.dtype)
+        out[self.texels] = values
+        return out.reshape((R, R) + values.shape[1:])
+
+    @property
+    def valid(self) -> np.ndarray:
+        """(R, R) bool texels that hold surface values."""
+        return self.full(np.ones(len(self.texels), dtype=bool), False)
+
+    @property
+    def position(self) -> np.ndarray:
+        """(R, R, 3) float64 object-space surface point, 0 where empty."""
+        return self.full(self.texel_position, 0.0)
+
+    @property
+    def normal(self) -> np.ndarray:
+        """(R, R, 3) float64 unit shading normal, 0 where empty."""
+        return self.full(self.texel_normal, 0.0)
+
+    @property
+    def geometric_normal(self) -> np.ndarray:
+        """(R, R, 3) float64 unit face normal, 0 where empty."""
+        return self.full(self.texel_geometric_normal, 0.0)
+
+    @property
+    def chart(self) -> np.ndarray:
+        """(R, R) int32 chart id, −1 where empty."""
+        return self.full(self.texel_chart, -1)
+
+    @property
+    def face(self) -> np.ndarray:
+        """(R, R) int64 face index, −1 where empty."""
+        return self.full(self.texel_face, -1, np.int64)
+
+    @property
+    def coverage(self) -> np.ndarray:
+        """(R, R) float32 fraction of each texel inside triangles, 0 where empty."""
+        return self.full(self.texel_coverage, 0.0)
 
 
 def texel_coordinates(uvs: np.ndarray, resolution: int) -> np.ndarray:
@@ -80,6 +174,142 @@ def texel_centres_uv(resolution: int) -> np.ndarray:
     return np.stack([u, v], axis=-1)
 
 
+def _edge_values(coef_t: np.ndarray, tri: np.ndarray, col: np.ndarray, row: np.ndarray) -> np.ndarray:
+    """(3, p) edge functions of triangles `tri` at texel centres (col, row), evaluated exactly as
+    ((α·x) + (β·y)) + γ: every test of the rasteriser rests on this one expression."""
+    x = col.astype(np.float64)
+    y = row.astype(np.float64)
+    e = coef_t[0][:, tri] * x
+    e += coef_t[1][:, tri] * y
+    e += coef_t[2][:, tri]
+    return e
+
+
+def _intervals(coef_t, tri, row, xa, xb, names):
+    """Per (triangle, row) span: {test: (lo, hi)} int64 column intervals (empty when lo > hi)
+    within [xa, xb] of the texels passing the tests `names` (module notes), exactly as
+    per-texel tests.
+
+    coef_t: the edge coefficients as (4, 3, m) (α, β, γ, reach by edge).  Per edge the
+    estimated end x0 of the half-line is tested with its two neighbours, the very expression
+    of a per-texel test: the end is x0 or a neighbour, or the half-line misses the row, or
+    (an estimate off by more, e.g. a nearly level edge) the span is tested texel by texel.
+    Arrays are (3 edges, spans), so that combining the edges is elementwise.
+    """
+    al, be, ga, reach = (coef_t[i][:, tri] for i in range(4))
+    bpy = be * row.astype(np.float64)                        # the same product a per-texel test forms
+    lo_box, hi_box = xa.astype(np.float64), xb.astype(np.float64)
+    rising, falling = al > 0, al < 0
+    const = ~rising & ~falling                              # α = 0: the whole row or none of it
+    d = np.where(rising, 1.0, -1.0)
+    big = float(1 << 40)
+    back_end = np.where(rising, lo_box, hi_box)             # the row's end on the failing side
+    out, bad = {}, np.zeros(len(tri), dtype=bool)
+    for name in names:
+        k, thr = _TESTS[name]
+        shift = reach * k if k else None
+
+        def ok(x):
+            e = al * x
+            e += bpy
+            e += ga
+            if shift is not None:
+                e += shift
+            return e >= thr
+
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            root = (thr - (0.0 if shift is None else shift) - ga - bpy) / al
+        root = np.clip(np.nan_to_num(root, nan=0.0), lo_box - 1.0, hi_box + 1.0)
+        x0 = np.where(rising, np.ceil(root), np.floor(root))
+        a, b, c = ok(x0), ok(x0 - d), ok(x0 + d)
+        x = x0 + np.where(a, np.where(b, -d, 0.0), np.where(c, d, 2 * d))
+        # a & b: the end lies further back, fine only at the row's end; ~a & ~c: further on
+        back_ok = (x0 - d - back_end) * d <= 0
+        fore_ok = (x0 + d - (lo_box + hi_box - back_end)) * d >= 0
+        wrong = ~const & ((a & b & ~back_ok) | (~a & ~c & ~fore_ok))
+        bad |= wrong[0] | wrong[1] | wrong[2]
+        none = const & ~ok(np.broadcast_to(lo_box, al.shape))
+        lo_e = np.where(rising, x, np.where(none, big, -big))
+        hi_e = np.where(falling, x, big)
+        lo = np.maximum(np.maximum(lo_e[0], lo_e[1]), np.maximum(lo_e[2], lo_box))
+        hi = np.minimum(np.minimum(hi_e[0], hi_e[1]), np.minimum(hi_e[2], hi_box))
+        out[name] = [lo.astype(np.int64), hi.astype(np.int64)]
+    if bad.any():
+        _brute_force_spans(coef_t, tri, row, xa, xb, np.flatnonzero(bad), out)
+    return out
+
+
+def _spans(coef_t, flat, windows, tri, row, xa, xb):
+    """All four tests' intervals (see _intervals) of spans in [xa, xb].
+
+    windows: per test but "touch", (4, m) per triangle the columns and rows x0, x1, y0, y1 of
+    the texels where the test can pass (`_windows`), so that it runs on those spans and
+    columns only.  A zero-area UV triangle: no centre, no area, touching its whole box.
+    """
+    out = _intervals(coef_t, tri, row, xa, xb, ("touch",))
+    out["touch"] = [np.where(flat[tri], xa, out["touch"][0]), np.where(flat[tri], xb, out["touch"][1])]
+    for name, win in windows.items():
+        c = np.flatnonzero(~flat[tri] & (row >= win[2][tri]) & (row <= win[3][tri]))
+        ct = tri[c]
+        lo, hi = _intervals(coef_t, ct, row[c], np.maximum(xa[c], win[0][ct]),
+                            np.minimum(xb[c], win[1][ct]), (name,))[name]
+        full_lo, full_hi = xb + 1, xb.copy()
+        full_lo[c], full_hi[c] = lo, hi
+        out[name] = [full_lo, full_hi]
+    return out
+
+
+def _windows(P: np.ndarray, R: int) -> dict:
+    """Per test, (4, m) int64 per triangle: the columns and rows x0, x1, y0, y1 outside which the
+    test cannot pass, from the corners' bounding box.  A square (half-size ½) is cut only if it
+    meets the box (one outside passes the edge-only test near a sharp corner, but none of its
+    subsamples is inside: it adds nothing), a centre is inside only within the box and a square
+    wholly inside only within the box shrunk by ½; the 1e-3 texel margins keep every texel
+    that rounding could pass (the edge functions err by ~1e-12 texel)."""
+    bmin, bmax = (np.nan_to_num(b, posinf=4 * R, neginf=-4 * R) for b in corner_extent(P))
+    out = {}
+    for name, grow in (("part", 0.5), ("inside", 1e-3), ("full", -0.5 + 1e-3)):
+        out[name] = np.stack([np.ceil(bmin[:, 0] - grow), np.floor(bmax[:, 0] + grow),
+                              np.ceil(bmin[:, 1] - grow), np.floor(bmax[:, 1] + grow)]).astype(np.int64)
+    return out
+
+
+def _brute_force_spans(coef_t, tri, row, xa, xb, which, out):
+    """The intervals of spans `which` by testing each texel of their rows (rare: see _spans)."""
+    width = xb[which] - xa[which] + 1
+    starts = np.cumsum(width) - width
+    rep = np.repeat(np.arange(len(which)), width)
+    col = xa[which][rep] + np.arange(len(rep)) - starts[rep]
+    t = tri[which][rep]
+    e = _edge_values(coef_t, t, col, row[which][rep])
+    reach = coef_t[3][:, t]
+    for name in out:
+        k, thr = _TESTS[name]
+        passing = ((e if not k else e + reach * k) >= thr).all(axis=0)
+        lo = np.minimum.reduceat(np.where(passing, col, np.int64(1) << 40), starts)
+        hi = np.maximum.reduceat(np.where(passing, col, -(np.int64(1) << 40)), starts)
+        out[name][0][which] = np.maximum(lo, xa[which])
+        out[name][1][which] = np.where(lo <= hi, hi, xa[which] - 1)
+
+
+def _minus(a, b):
+    """Interval a = (lo, hi) less the interval b ⊆ a: (lo, hi) of the parts left and right of
+    b, interleaved per span (left, right, left, ...), so expanding them keeps span order."""
+    lo, hi = a
+    b_lo, b_hi = b
+    has = b_lo <= b_hi
+    left_hi = np.where(has, np.minimum(hi, b_lo - 1), hi)
+    right_lo = np.where(has, np.maximum(lo, b_hi + 1), hi + 1)
+    return np.stack([lo, right_lo], axis=1).reshape(-1), np.stack([left_hi, hi], axis=1).reshape(-1)
+
+
+def _texels_of(lo, hi, row):
+    """Yield (interval index, col, row) of every texel in the intervals [lo, hi] on `row`,
+    in order, a bounded chunk at a time."""
+    for i, col in runs(lo, np.maximum(hi - lo + 1, 0), _PAIR_CHUNK):
+        yield i, col, row[i]
+
+
 def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
     """The texel G-buffer of `mesh` (which must have UVs) at `resolution` × `resolution`."""
     if mesh.uvs is None:
@@ -91,154 +321,135 @@ def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
     P = texel_coordinates(mesh.uvs, R)[faces]                     # (m, 3, 2)
     edges = TriangleEdges.of(P)                                  # baker.triangles
     flat = np.abs(edges.area2) <= 1e-12
-    any_flat = bool(flat.any())
     A, D = edges.A, edges.D                                      # (m, 3, 2) edge starts, vectors
-    coef = edges.coefficients()                                  # (m, 3, 4) edge functions
-    len2 = np.maximum((D ** 2).sum(axis=2), 1e-300)
+    coef_t = np.ascontiguousarray(edges.coefficients().transpose(2, 1, 0))   # (4, 3, m) edge functions
+    len2 = np.maximum(D[..., 0] ** 2 + D[..., 1] ** 2, 1e-300)
 
     npix = R * R
-    inside_face = np.full(npix, -1, dtype=np.int64)   # lowest face whose inside holds the centre
-    out_d2 = np.full(npix, np.inf)                    # closest triangle otherwise
-    out_face = np.full(npix, -1, dtype=np.int64)
-    out_edge = np.zeros(npix, dtype=np.int64)
-    out_t = np.zeros(npix)
-    coverage = np.zeros(npix)
+    inside_face = np.full(npix, _NONE, dtype=np.int32)   # lowest face whose inside holds the centre
+    whole = np.zeros(npix + 1, dtype=np.int32)           # difference array: squares wholly inside
+    partial = np.zeros(npix, dtype=np.float32)           # subsampled squares (sums of 1/16: exact)
+    band_spans = []                                      # (tri, row, lo, hi): touching, not inside
 
     lo, w, n = candidate_pairs(P, R, 1.0)
-    for tri, col, row in pair_chunks(lo, w, n, _PAIR_CHUNK):    # ascending face order
-        px = col.astype(np.float64)[:, None]
-        py = row.astype(np.float64)[:, None]
-        C = coef[tri]                                          # (pairs, 3, 4)
-        E = C[..., 0] * px + C[..., 1] * py + C[..., 2]         # (pairs, 3)
-        touches = (E + C[..., 3]).min(axis=1) >= -1e-9
-        inside = E.min(axis=1) >= 0
-        if any_flat:
-            ft = flat[tri]
-            inside &= ~ft
-            touches |= ft
-        sel = np.flatnonzero(touches)
-        tri, col, row, E, C, inside = tri[sel], col[sel], row[sel], E[sel], C[sel], inside[sel]
-        pix = row * R + col
+    rows = np.where(w > 0, n // np.maximum(w, 1), 0)
+    windows = _windows(P, R)
+    for tri, row in runs(lo[:, 1], rows, _PAIR_CHUNK):        # spans, ascending faces
+        xa = lo[tri, 0]
+        xb = xa + w[tri] - 1
+        iv = _spans(coef_t, flat, windows, tri, row, xa, xb)
+        tri32 = tri.astype(np.int32)
+        i_lo, i_hi = iv["inside"]
+        for s, col, r in _texels_of(i_lo, i_hi, row):
+            np.minimum.at(inside_face, r * R + col, tri32[s])
+        f_lo, f_hi = iv["full"]
+        has = f_lo <= f_hi
+        np.add.at(whole, (row * R + f_lo)[has], 1)
+        np.add.at(whole, (row * R + f_hi + 1)[has], -1)
+        p_lo, p_hi = _minus(iv["part"], iv["full"])
+        two = np.repeat(np.arange(len(tri)), 2)
+        for s, col, r in _texels_of(p_lo, p_hi, row[two]):
+            t = tri[two[s]]
+            e = _edge_values(coef_t, t, col, r)
+            np.add.at(partial, r * R + col, _subsample_coverage(e, coef_t[0][:, t], coef_t[1][:, t]))
+        b_lo, b_hi = _minus(iv["touch"], iv["inside"])
+        keep = b_lo <= b_hi
+        band_spans.append(tuple(a[keep].astype(np.int32) for a in (tri[two], row[two], b_lo, b_hi)))
 
-        # coverage: 1 for squares (half-size ½) wholly inside, 4×4 subsamples where cut
-        full = (E - 0.5 * C[..., 3]).min(axis=1) >= 0
-        part = np.flatnonzero(~full & ((E + 0.5 * C[..., 3]).min(axis=1) >= 0))
-        if any_flat:
-            ft = flat[tri]
-            full &= ~ft
-            part = part[~ft[part]]
-        cov = full.astype(np.float64)
-        if len(part):
-            cov[part] = _subsample_coverage(E[part], C[part])
-        coverage += np.bincount(pix, weights=cov, minlength=npix)
-
-        # centres inside: the lowest face (pairs come in ascending face order)
-        ins = np.flatnonzero(inside)
-        if len(ins):
-            ip = pix[ins]
-            order = np.argsort(ip, kind="stable")
-            ipo = ip[order]
-            first = ins[order[np.r_[True, ipo[1:] != ipo[:-1]]]]
-            fp = pix[first]
-            unset = inside_face[fp] < 0
-            inside_face[fp[unset]] = tri[first[unset]]
-
-        # centres outside: the closest point of the closest triangle (boundary of it)
-        out = np.flatnonzero(~inside)
-        out = out[inside_face[pix[out]] < 0]
-        if not len(out):
-            continue
-        ot = tri[out]
-        rx = col[out, None] - A[ot, :, 0]
-        ry = row[out, None] - A[ot, :, 1]
-        dx = D[ot, :, 0]
-        dy = D[ot, :, 1]
-        t = np.clip((rx * dx + ry * dy) / len2[ot], 0.0, 1.0)
-        ex = rx - t * dx
-        ey = ry - t * dy
-        d2e = ex * ex + ey * ey
-        kmin = np.argmin(d2e, axis=1)
-        r_ = np.arange(len(out))
-        d2 = d2e[r_, kmin]
-        tk = t[r_, kmin]
-        if any_flat:   # a zero-area UV triangle: within one texel of it (Euclidean)
-            okf = ~flat[ot] | (d2 <= 1.0 + 1e-9)
-            out, ot, d2, tk, kmin = out[okf], ot[okf], d2[okf], tk[okf], kmin[okf]
-            if not len(out):
-                continue
-        op = pix[out]
-        order = np.lexsort((d2, op))                           # stable: ties keep face order
+    # the band: texels touching a triangle whose centre is inside none take the closest point
+    found = []
+    for tri_b, row_b, b_lo, b_hi in band_spans:
+        for s, col, r in _texels_of(b_lo, b_hi, row_b):
+            pix = r * R + col
+            out = np.flatnonzero(inside_face[pix] == _NONE)
+            if len(out):
+                found.append(_closest(out, tri_b[s[out]], col[out], r[out], pix[out], A, D, len2, flat))
+    del band_spans
+    valid = inside_face != _NONE
+    if found:
+        op, d2, face_b, edge_b, t_b = (np.concatenate(x) for x in zip(*found))
+        order = np.lexsort((d2, op))                  # stable: ties keep the lowest face
         opo = op[order]
         first = order[np.r_[True, opo[1:] != opo[:-1]]]
-        fp = op[first]
-        better = d2[first] < out_d2[fp]          # later chunks have higher faces: strict
-        first, fp = first[better], fp[better]
-        out_d2[fp] = d2[first]
-        out_face[fp] = ot[first]
-        out_edge[fp] = kmin[first]
-        out_t[fp] = tk[first]
-
-    has_inside = inside_face >= 0
-    face_of = np.where(has_inside, inside_face, out_face)
-    valid = face_of >= 0
-    position = np.zeros((npix, 3))
-    normal = np.zeros((npix, 3))
-    geo = np.zeros((npix, 3))
-    chart = np.full(npix, -1, dtype=np.int32)
-    fn = face_normals(mesh.vertices, faces)
-    charts = chart_ids(mesh)
-    valid_idx = np.flatnonzero(valid)
-    for c0 in range(0, len(valid_idx), _PAIR_CHUNK):      # bounded memory at any resolution
-        idx = valid_idx[c0:c0 + _PAIR_CHUNK]
-        f = face_of[idx]
-        b = np.zeros((len(idx), 3))
-        # inside: barycentrics of the centre itself
-        ii = np.flatnonzero(has_inside[idx])
-        if len(ii):
-            p = idx[ii]
-            c = coef[f[ii]]
-            lam = (c[..., 0] * (p % R)[:, None] + c[..., 1] * (p // R)[:, None] + c[..., 2])
-            lam = np.maximum(lam, 0.0)
-            b[ii] = lam / lam.sum(axis=1, keepdims=True)
-        # outside: the closest boundary point, on edge k at parameter t
-        oo = np.flatnonzero(~has_inside[idx])
-        if len(oo):
-            p = idx[oo]
-            kk = out_edge[p]
-            b[oo, (kk + 1) % 3] = 1.0 - out_t[p]
-            b[oo, (kk + 2) % 3] = out_t[p]
-        corners = faces[f]                                        # (k, 3)
-        position[idx] = np.einsum("kj,kjd->kd", b, mesh.vertices[corners])
-        ns = np.einsum("kj,kjd->kd", b, mesh.normals[corners])
-        length = np.linalg.norm(ns, axis=1, keepdims=True)
-        ns = np.where(length > 1e-12, ns / np.maximum(length, 1e-300), fn[f])
-        normal[idx] = ns
-        geo[idx] = fn[f]
-        chart[idx] = charts[f]
-    face_of = np.where(valid, face_of, -1)
-    return GBuffer(position=position.reshape(R, R, 3), normal=normal.reshape(R, R, 3),
-                   geometric_normal=geo.reshape(R, R, 3), chart=chart.reshape(R, R),
-                   face=face_of.reshape(R, R),
-                   coverage=np.clip(coverage, 0.0, 1.0).astype(np.float32).reshape(R, R),
-                   valid=valid.reshape(R, R))
+        op, face_b, edge_b, t_b = op[first], face_b[first], edge_b[first], t_b[first]
+        valid[op] = True
+    else:
+        op = np.zeros(0, dtype=np.int64)
+    texels = np.flatnonzero(valid)
+    del valid
+    np.cumsum(whole[:-1], dtype=np.int32, out=whole[:-1])     # squares wholly inside, per texel
+    cov = partial[texels]
+    cov += whole[texels]
+    np.minimum(cov, np.float32(1.0), out=cov)
+    del whole, partial
+    face = inside_face[texels]
+    del inside_face
+    in_texel = face != _NONE
+    bary = np.empty((len(texels), 2))
+    ii = np.flatnonzero(in_texel)
+    for s in range(0, len(ii), _PAIR_CHUNK):    # inside: barycentrics of the centre itself
+        idx = ii[s:s + _PAIR_CHUNK]
+        p = texels[idx]
+        lam = np.maximum(_edge_values(coef_t, face[idx], p % R, p // R), 0.0)
+        total = lam[0] + lam[1] + lam[2]
+        bary[idx, 0] = lam[1] / total
+        bary[idx, 1] = lam[2] / total
+    if len(op):                                   # outside: the closest point, on edge k at t
+        j = np.searchsorted(texels, op)
+        face[j] = face_b
+        b = np.zeros((len(op), 3))
+        b[np.arange(len(op)), (edge_b + 1) % 3] = 1.0 - t_b
+        b[np.arange(len(op)), (edge_b + 2) % 3] = t_b
+        bary[j] = b[:, 1:]
+    return GBuffer(resolution=R, texels=texels, texel_face=face, texel_barycentric=bary,
+                   texel_coverage=cov, mesh=mesh, face_normal=face_normals(mesh.vertices, faces))
 
 
-def _subsample_coverage(E: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """Fraction of the 4×4 subsamples of each texel inside the triangle.
+def _closest(out, ot, col, row, pix, A, D, len2, flat):
+    """For band pairs (triangle ot, texel centre (col, row)): the closest point of the triangle.
 
-    E: (p, 3) oriented edge functions at the texel centre; C: (p, 3, 4) their coefficients,
-    so that E at centre + (ox, oy) is E + α·ox + β·oy.
+    Returns, one per texel of this chunk (its closest triangle, ties: the lowest face; the pairs
+    come in ascending face order), (pix, d2, face, edge, t): the squared distance in texels and
+    the point at parameter t along edge `edge`.  A zero-area UV triangle only within 1 texel.
+    """
+    rx = col[:, None] - A[ot, :, 0]
+    ry = row[:, None] - A[ot, :, 1]
+    dx = D[ot, :, 0]
+    dy = D[ot, :, 1]
+    t = np.clip((rx * dx + ry * dy) / len2[ot], 0.0, 1.0)
+    ex = rx - t * dx
+    ey = ry - t * dy
+    d2e = ex * ex + ey * ey
+    kmin = np.argmin(d2e, axis=1)
+    r_ = np.arange(len(ot))
+    d2 = d2e[r_, kmin]
+    tk = t[r_, kmin]
+    okf = ~flat[ot] | (d2 <= 1.0 + 1e-9)
+    pix, ot, d2, tk, kmin = pix[okf], ot[okf], d2[okf], tk[okf], kmin[okf]
+    order = np.lexsort((d2, pix))                           # stable: ties keep face order
+    opo = pix[order]
+    first = order[np.r_[True, opo[1:] != opo[:-1]]]
+    return pix[first], d2[first], ot[first].astype(np.int32), kmin[first], tk[first]
+
+
+
+def _subsample_coverage(E: np.ndarray, alpha: np.ndarray, beta: np.ndarray) -> np.ndarray:
+    """Fraction of the 4×4 subsamples of each texel inside the triangle, float32.
+
+    E: (3, p) oriented edge functions at the texel centre, alpha and beta (3, p) their x and
+    y coefficients, so that E at centre + (ox, oy) is E + α·ox + β·oy (in float32).
     """
     ox, oy = np.meshgrid(_SUB_OFFSETS, _SUB_OFFSETS)
     ox = ox.reshape(-1).astype(np.float32)
     oy = oy.reshape(-1).astype(np.float32)
     e = E.astype(np.float32)
-    a = C[..., 0].astype(np.float32)
-    b = C[..., 1].astype(np.float32)
-    inside = (e[:, 0, None] + a[:, 0, None] * ox + b[:, 0, None] * oy) >= 0
+    a = alpha.astype(np.float32)
+    b = beta.astype(np.float32)
+    inside = (e[0, :, None] + a[0, :, None] * ox + b[0, :, None] * oy) >= 0
     for k in (1, 2):   # the other two edges
-        inside &= (e[:, k, None] + a[:, k, None] * ox + b[:, k, None] * oy) >= 0
-    return inside.mean(axis=1)
+        inside &= (e[k, :, None] + a[k, :, None] * ox + b[k, :, None] * oy) >= 0
+    count = np.bitwise_count(inside.view(np.uint64))        # 16 bools: two words of 0/1 bytes
+    return (count[:, 0] + count[:, 1]).astype(np.float32) / np.float32(_SUB * _SUB)
 
 
 def chart_ids(mesh: Mesh) -> np.ndarray:

@@ -147,13 +147,33 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
     return pixels, attrs
 
 
-def write_exr(path: str | os.PathLike, pixels: np.ndarray, channels: tuple[str, ...] | None = None,
+def write_exr(path: str | os.PathLike, pixels, channels: tuple[str, ...] | None = None,
               attributes: dict | None = None, half: bool = False) -> None:
-    """Write a float (H, W, C) array as OpenEXR with named channels and string/number attributes."""
-    pixels = np.ascontiguousarray(pixels, dtype=np.float32)
-    if pixels.ndim == 2:
-        pixels = pixels[:, :, None]
-    h, w, c = pixels.shape
+    """Write float pixels as OpenEXR with named channels and string/number attributes.
+
+    pixels: an (H, W) or (H, W, C) array, or a sequence of such arrays whose channels follow
+    one another (e.g. (V, coverage, B)): these are interleaved a block of rows at a time, so
+    no (H, W, C) copy of the whole image is made.  Same bytes either way.
+    """
+    if isinstance(pixels, (list, tuple)):
+        planes = [np.asarray(p) for p in pixels]
+        planes = [p[:, :, None] if p.ndim == 2 else p for p in planes]
+        h, w = planes[0].shape[:2]
+        if any(p.shape[:2] != (h, w) for p in planes):
+            raise ValueError("every plane of an EXR must have the same height and width")
+        c = sum(p.shape[2] for p in planes)
+        step = max(1, EXR_BLOCK_VALUES // max(w * c, 1))
+
+        def blocks():
+            for y in range(0, h, step):
+                yield y, np.concatenate([np.asarray(p[y:y + step], dtype=np.float32) for p in planes],
+                                        axis=2)
+        data = blocks
+    else:
+        data = np.ascontiguousarray(pixels, dtype=np.float32)
+        if data.ndim == 2:
+            data = data[:, :, None]
+        h, w, c = data.shape
     spec = oiio.ImageSpec(w, h, c, "half" if half else "float")
     if channels is not None:
         spec.channelnames = tuple(channels)
@@ -161,14 +181,25 @@ def write_exr(path: str | os.PathLike, pixels: np.ndarray, channels: tuple[str, 
     spec.attribute("DateTime", "")  # otherwise stamped with the time: same input, same bytes
     for key, value in (attributes or {}).items():
         spec.attribute(key, value if isinstance(value, (int, float)) else str(value))
-    _write(path, spec, pixels)
+    _write(path, spec, data)
+
+
+EXR_BLOCK_VALUES = 1 << 21  # values interleaved at once from separate planes (a multiple of 16 rows
+                            # is not needed: OpenEXR gathers whole zip blocks itself)
 
 
 PNG_COLOUR_TAGS = {"srgb": "sRGB", "linear": "linear"}
+PNG_ZLIB_LEVEL = 1
+PNG_FILTER_UP = 32          # libpng's PNG_FILTER_UP
+PNG_BLOCK_VALUES = 1 << 21  # values converted at once (bounded temporaries)
 
 
-def write_png(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8, colour: str = "srgb") -> None:
+def write_png(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8, colour: str = "srgb",
+              scale: float | None = None, offset: float | None = None) -> None:
     """Write encoded values in [0, 1] (H, W) or (H, W, C) as an 8- or 16-bit PNG.
+
+    scale, offset: write pixels · scale + offset (in the pixels' own dtype, as that expression
+    would be evaluated on the whole array) without a full-size copy, e.g. 0.5 · B + 0.5.
 
     `colour` is what the values are and how the file is tagged: "srgb" (sRGB-encoded previews,
     screenshots: sRGB, gAMA 0.45455 and cHRM chunks) or "linear" (data, e.g. AO or bent
@@ -176,26 +207,46 @@ def write_png(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8, colour
     """
     if colour not in PNG_COLOUR_TAGS:
         raise ValueError(f"colour must be one of {sorted(PNG_COLOUR_TAGS)}, not {colour!r}")
-    pixels = np.clip(np.asarray(pixels, dtype=np.float64), 0.0, 1.0)
+    pixels = np.asarray(pixels)
     if pixels.ndim == 2:
         pixels = pixels[:, :, None]
     h, w, c = pixels.shape
-    if bits == 16:
-        data, fmt = np.round(pixels * 65535.0).astype(np.uint16), "uint16"
-    else:
-        data, fmt = np.round(pixels * 255.0).astype(np.uint8), "uint8"
+    fmt, dtype, top = ("uint16", np.uint16, 65535.0) if bits == 16 else ("uint8", np.uint8, 255.0)
+    data = np.empty((h, w, c), dtype=dtype)
+    step = max(1, PNG_BLOCK_VALUES // max(w * c, 1))
+    for y in range(0, h, step):      # float64 as before, a block of rows at a time
+        block = pixels[y:y + step]
+        if scale is not None:
+            block = scale * block
+        if offset is not None:
+            block = block + offset
+        block = np.clip(np.asarray(block, dtype=np.float64), 0.0, 1.0)
+        block *= top
+        data[y:y + step] = np.round(block, out=block)
     spec = oiio.ImageSpec(w, h, c, fmt)
     spec.attribute("oiio:ColorSpace", PNG_COLOUR_TAGS[colour])  # OIIO's PNG writer: chunks from it
-    _write(path, spec, np.ascontiguousarray(data))
+    # speed over the last few per cent of size (issue 12): zlib level 1 and the "up" row filter
+    # write a 4096² map several times faster than the defaults (6, adaptive) at about the same size
+    spec.attribute("png:compressionLevel", PNG_ZLIB_LEVEL)
+    spec.attribute("png:filter", PNG_FILTER_UP)
+    _write(path, spec, data)
 
 
-def _write(path: str | os.PathLike, spec: "oiio.ImageSpec", data: np.ndarray) -> None:
+def _write(path: str | os.PathLike, spec: "oiio.ImageSpec", data) -> None:
+    """Write `data`, an array of the whole image or a callable yielding (first row, block of
+    rows) in order, atomically."""
     with atomic_path(path) as tmp:
         out = oiio.ImageOutput.create(str(tmp))
         if out is None:
             raise UserError(f"{path}: cannot write this image format ({oiio.geterror().strip()})")
         try:
-            if not out.open(str(tmp), spec) or not out.write_image(data):
+            if not out.open(str(tmp), spec):
+                raise UserError(f"{path}: write failed ({out.geterror().strip()})")
+            if callable(data):
+                for y, block in data():
+                    if not out.write_scanlines(y, y + len(block), 0, np.ascontiguousarray(block)):
+                        raise UserError(f"{path}: write failed ({out.geterror().strip()})")
+            elif not out.write_image(data):
                 raise UserError(f"{path}: write failed ({out.geterror().strip()})")
         finally:
             out.close()

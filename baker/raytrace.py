@@ -50,7 +50,8 @@ class Occluder:
         local = ((vertices - self.center) * self.scale).astype(np.float32)
         self.threads = threads or default_threads()
         self._scene = rtcs.EmbreeScene()
-        TriangleMesh(self._scene, np.ascontiguousarray(local[faces]))
+        # indexed (shared vertices): half the build time and memory of a triangle soup
+        TriangleMesh(self._scene, np.ascontiguousarray(local), np.ascontiguousarray(faces, dtype=np.int32))
 
     def offset_origins(self, points: np.ndarray, geometric_normals: np.ndarray) -> np.ndarray:
         """Points moved ORIGIN_OFFSET × diagonal along their (unit) geometric normals."""

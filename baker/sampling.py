@@ -19,6 +19,7 @@ The bake's hot path (`world_directions`) inlines the same warps, fused with the 
 
 from __future__ import annotations
 
+import copy
 from functools import lru_cache
 from typing import Callable, NamedTuple
 
@@ -74,6 +75,34 @@ def texel_offsets(count: int, seed: int) -> np.ndarray:
     Texel t (its index in the R×R map, row-major) always gets row t, whatever the batching.
     """
     return np.random.default_rng(seed).random((count, 2))
+
+
+def texel_offsets_at(texels: np.ndarray, seed: int) -> np.ndarray:
+    """Rows `texels` of texel_offsets(count, seed), (k, 2) float64, without the whole table.
+
+    The generator (PCG64) draws one 64-bit number per float64 in row-major order, so row t
+    starts at draw 2t: each run of nearby texels advances a fresh generator there and draws
+    its span only.  Memory and time follow the texels asked for, not the map.
+    """
+    texels = np.asarray(texels, dtype=np.int64).reshape(-1)
+    out = np.empty((len(texels), 2))
+    if not len(texels):
+        return out
+    order = np.argsort(texels, kind="stable")
+    t = texels[order]
+    cut = np.flatnonzero(np.diff(t) > _OFFSET_GAP) + 1
+    starts, stops = np.r_[0, cut], np.r_[cut, len(t)]
+    base = np.random.PCG64(seed)
+    for a, b in zip(starts, stops):
+        first, last = int(t[a]), int(t[b - 1])
+        bits = copy.deepcopy(base) if len(starts) > 1 else base
+        bits.advance(2 * first)
+        rows = np.random.Generator(bits).random((last - first + 1, 2))
+        out[order[a:b]] = rows[t[a:b] - first]
+    return out
+
+
+_OFFSET_GAP = 4096   # texels between two runs that texel_offsets_at draws separately
 
 
 # --- hemisphere warps ---------------------------------------------------------------------------
@@ -225,12 +254,11 @@ def world_directions(points: np.ndarray, offsets: np.ndarray, weighting: str, no
     co, so = np.cos(2 * np.pi * o[:, 0])[:, None], np.sin(2 * np.pi * o[:, 0])[:, None]
     frame = np.stack([co * t + so * b, co * b - so * t, n], axis=1)          # (k, 3, 3) rows t', b', n
     z = h[:, 1].astype(_F32)[None, :] + o[:, 1].astype(_F32)[:, None]
-    np.subtract(z, _F32(1), out=z, where=z >= 1)
+    z -= z >= 1                          # (h₂ + o₂) mod 1: both in [0, 1)
     if weighting == "cosine":
         np.sqrt(z, out=z)
-    r = z * z
+    r = z * z                            # < 1 for z < 1, also in float32: no clamp needed
     np.subtract(_F32(1), r, out=r)
-    np.maximum(r, _F32(0), out=r)
     np.sqrt(r, out=r)
     local = np.empty(z.shape + (3,), dtype=_F32)                             # (r cos, r sin, z)
     np.multiply(r, np.cos(2 * np.pi * h[:, 0]).astype(_F32), out=local[..., 0])

@@ -56,18 +56,45 @@ def candidate_pairs(P: np.ndarray, resolution: int, pad: float):
     texels) of the texels whose centre is within `pad` (Chebyshev) of its bounding box on an
     R × R grid; n = 0 for a box wholly outside the grid or a triangle with non-finite points."""
     finite = np.nan_to_num(P, nan=-1e9, posinf=1e9, neginf=-1e9)
-    lo = np.ceil(np.clip(finite.min(axis=1) - pad, -1, resolution)).astype(np.int64)
-    hi = np.floor(np.clip(finite.max(axis=1) + pad, -1, resolution)).astype(np.int64)
+    fmin, fmax = corner_extent(finite)
+    lo = np.ceil(np.clip(fmin - pad, -1, resolution)).astype(np.int64)
+    hi = np.floor(np.clip(fmax + pad, -1, resolution)).astype(np.int64)
     lo = np.clip(lo, 0, resolution - 1)
     hi = np.clip(hi, -1, resolution - 1)
     w = np.maximum(hi[:, 0] - lo[:, 0] + 1, 0)
     h = np.maximum(hi[:, 1] - lo[:, 1] + 1, 0)
     # a box entirely outside the map clips to an empty range
-    outside = ((P.max(axis=1) + pad < 0).any(axis=1)
-               | (P.min(axis=1) - pad > resolution - 1).any(axis=1)
-               | ~np.isfinite(P).all(axis=(1, 2)))
+    pmin, pmax = corner_extent(P)
+    outside = ((pmax[:, 0] + pad < 0) | (pmax[:, 1] + pad < 0)
+               | (pmin[:, 0] - pad > resolution - 1) | (pmin[:, 1] - pad > resolution - 1)
+               | ~(np.isfinite(pmin[:, 0]) & np.isfinite(pmin[:, 1])
+                 & np.isfinite(pmax[:, 0]) & np.isfinite(pmax[:, 1])))
     n = np.where(outside, 0, w * h)
     return lo, w, n
+
+
+def corner_extent(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(min, max) (m, 2) over the three corners of triangles P (m, 3, 2), NaN where a corner is
+    NaN (elementwise across corners: far faster than a reduction over an axis of length 3)."""
+    return (np.minimum(np.minimum(P[:, 0], P[:, 1]), P[:, 2]),
+            np.maximum(np.maximum(P[:, 0], P[:, 1]), P[:, 2]))
+
+
+def runs(start: np.ndarray, n: np.ndarray, limit: int):
+    """Yield (run index, value) arrays of at most `limit` entries: for each run i in order the
+    values start[i], start[i] + 1, ..., start[i] + n[i] − 1 (no division: one row's texels, or
+    one box's rows)."""
+    cum = np.cumsum(n)
+    total = int(cum[-1]) if len(cum) else 0
+    first = cum - n
+    offset = np.asarray(start) - first
+    for p0 in range(0, total, limit):
+        p1 = min(p0 + limit, total)
+        t0 = int(np.searchsorted(cum, p0, side="right"))
+        t1 = int(np.searchsorted(cum, p1 - 1, side="right")) + 1
+        counts = np.minimum(cum[t0:t1], p1) - np.maximum(first[t0:t1], p0)
+        idx = np.repeat(np.arange(t0, t1), counts)
+        yield idx, offset[idx] + np.arange(p0, p1)
 
 
 def pair_chunks(lo: np.ndarray, w: np.ndarray, n: np.ndarray, limit: int):

@@ -3,8 +3,9 @@
 `visibility_at_points` is the kernel: for k surface points with shading and geometric normals it
 casts the seed's Halton rays (through baker.sampling) against an Occluder, in bounded blocks of
 texels spread over threads, and returns V, B and the rays spent per point.  Each block is
-generated, traced and reduced inside one worker, so memory is O(block) and the numpy work runs
-in parallel with Embree (both release the GIL).
+generated (its texels' offsets drawn for it alone: baker.sampling.texel_offsets_at, never the
+map's whole table), traced and reduced inside one worker, so memory is O(block) beyond the
+(k,) results and the numpy work runs in parallel with Embree (both release the GIL).
 
 A direction below the geometric surface (d · N_g ≤ 0, possible when the shading normal differs
 from the face normal) counts as occluded without being traced.
@@ -107,15 +108,20 @@ def block_rays(occluder: Occluder, settings: RaySettings, points: np.ndarray, of
     return world, above, occluder.to_local(occluder.offset_origins(position, geo_normal))
 
 
-def _trace_block(occluder: Occluder, settings: RaySettings, points: np.ndarray, offsets: np.ndarray,
+def _trace_block(occluder: Occluder, settings: RaySettings, points: np.ndarray, texels: np.ndarray,
                  position: np.ndarray, normal: np.ndarray,
                  geo_normal: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-    """Cast the given Halton points' rays for a block of points.
+    """Cast the given Halton points' rays for a block of points (their texel indices `texels`,
+    whose offsets are drawn here: baker.sampling.texel_offsets_at).
 
     Returns (visible count (k,), sum of visible world directions (k, 3) or None when ao_only).
     Rays below the geometric surface are traced with the rest (cheaper than compacting them
     out) and then counted as occluded.
     """
+    offsets = sampling.texel_offsets_at(texels, settings.seed)
+    position = np.asarray(position, dtype=np.float64)
+    normal = np.asarray(normal, dtype=np.float64)
+    geo_normal = np.asarray(geo_normal, dtype=np.float64)
     world, above, origins = block_rays(occluder, settings, points, offsets, position, normal,
                                        geo_normal)
     k, s = above.shape
@@ -137,23 +143,59 @@ def _normalised(world: np.ndarray, normal: np.ndarray) -> np.ndarray:
 def visibility_at_points(occluder: Occluder, position: np.ndarray, normal: np.ndarray,
                          geo_normal: np.ndarray, point_ids: np.ndarray, settings: RaySettings,
                          offset_count: int, progress=None) -> PointVisibility:
-    """V and B at k points (object space; normals unit (k, 3)).
+    """V and B at k points (object space; normals unit (k, 3), any float dtype).
 
     point_ids (k,) int: each point's texel index into the per-texel offset table of
     `offset_count` rows, so results do not depend on which points are baked together.
+
+    Memory beyond the inputs and the (k,) results: one block of rays per thread, and for a
+    fixed ray count nothing else (each block's V and B are final); adaptive bakes keep running
+    sums, 36 bytes per point.
     """
     settings.validate()
     k = len(position)
-    normal = np.asarray(normal, dtype=np.float64)
-    geo_normal = np.asarray(geo_normal, dtype=np.float64)
-    offsets = sampling.texel_offsets(offset_count, settings.seed)[point_ids]
+    point_ids = np.asarray(point_ids, dtype=np.int64)
+    if k and (point_ids.min() < 0 or point_ids.max() >= offset_count):
+        raise ValueError("point_ids must index the offset table of offset_count rows")
     total = settings.rays
     points = sampling.halton_2d(total)
+    threads = settings.threads or occluder.threads
+    vis = np.zeros(k, dtype=np.float32)
+    bent = np.zeros((k, 3), dtype=np.float32)
+    if not settings.adaptive:
+        per_block = max(1, BLOCK_RAYS // total)
+        blocks = [slice(i, min(i + per_block, k)) for i in range(0, k, per_block)]
+
+        def work(ids):
+            counts, dsum = _trace_block(occluder, settings, points, point_ids[ids], position[ids],
+                                        normal[ids], geo_normal[ids])
+            vis[ids] = (counts / total).astype(np.float32)
+            n = np.asarray(normal[ids], dtype=np.float64)
+            bent[ids] = n if dsum is None else _normalised(dsum, n)
+            return ids.stop - ids.start
+
+        with ThreadPoolExecutor(max(threads, 1)) as pool:
+            for done in pool.map(work, blocks):
+                if progress is not None:
+                    progress.advance(done * total)
+        rays = np.full(k, total, dtype=np.int32)
+    else:
+        vis, bent, rays = _adaptive(occluder, position, normal, geo_normal, point_ids, settings,
+                                    points, threads, progress)
+    check_finite_array(vis, "the baked visibility V")
+    check_finite_array(bent, "the baked bent normals B")
+    return PointVisibility(vis, bent, rays)
+
+
+def _adaptive(occluder, position, normal, geo_normal, point_ids, settings, points, threads,
+              progress):
+    """Batches of rays continuing the Halton sequence until each point's rule stops it."""
+    k = len(position)
+    total = settings.rays
     vis_count = np.zeros(k, dtype=np.int64)
     direction_sum = np.zeros((k, 3), dtype=np.float64)
     rays = np.zeros(k, dtype=np.int32)
-    threads = settings.threads or occluder.threads
-    step = settings.batch if settings.adaptive else total
+    step = settings.batch
     active = np.arange(k)
     stable = np.zeros(k, dtype=np.int32)
     prev_v = np.zeros(k)
@@ -166,7 +208,7 @@ def visibility_at_points(occluder: Occluder, position: np.ndarray, normal: np.nd
             blocks = [active[i:i + per_block] for i in range(0, active.size, per_block)]
 
             def work(ids, start=start, count=count):
-                return _trace_block(occluder, settings, points[start:start + count], offsets[ids],
+                return _trace_block(occluder, settings, points[start:start + count], point_ids[ids],
                                     position[ids], normal[ids], geo_normal[ids])
 
             for ids, (counts, dsum) in zip(blocks, pool.map(work, blocks)):
@@ -177,16 +219,15 @@ def visibility_at_points(occluder: Occluder, position: np.ndarray, normal: np.nd
                     progress.advance(ids.size * count)
             rays[active] += count
             start += count
-            if settings.adaptive and settings.rule == "error":
+            if settings.rule == "error":
                 active = _uncertain(active, vis_count, direction_sum, rays, settings)
-            elif settings.adaptive:
+            else:
                 active = _still_active(active, vis_count, direction_sum, rays, stable, prev_v, prev_b,
                                        settings, first=(start == count))
     vis = (vis_count / np.maximum(rays, 1)).astype(np.float32)
+    normal = np.asarray(normal, dtype=np.float64)
     bent = normal if settings.ao_only else _normalised(direction_sum, normal)
-    check_finite_array(vis, "the baked visibility V")
-    check_finite_array(bent, "the baked bent normals B")
-    return PointVisibility(vis, bent.astype(np.float32), rays)
+    return vis, bent.astype(np.float32), rays
 
 
 def _still_active(active, vis_count, direction_sum, rays, stable, prev_v, prev_b, settings, first):

@@ -10,6 +10,7 @@ import pytest
 
 from baker import bake as bake_module
 from baker import raytrace
+from baker import tiles as tiles_module
 from baker import visibility
 from baker.bundle import read_bundle, sha256_file
 from baker.errors import UserError
@@ -314,7 +315,7 @@ def test_interrupted_bake_leaves_previous_bundle(tmp_path, monkeypatch):
     def interrupt(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(bake_module, "visibility_at_points", interrupt)
+    monkeypatch.setattr(tiles_module, "visibility_at_points", interrupt)
     assert main(["bake", str(scene_path("open-plane")), "-o", str(b.path), "--quiet",
                  "--resolution", "32", "--rays", "8"]) == 130
     monkeypatch.undo()

@@ -249,3 +249,110 @@ def test_result_does_not_depend_on_the_chunk_size(monkeypatch):
         lowest[inside_uv(centres, uvs[faces[f]])] = f
     has = lowest >= 0
     assert (a.face[has] == lowest[has]).all()
+
+
+def brute_force(mesh, R):
+    """Every (triangle, texel) pair tested one by one (the per-texel definition in the module
+    notes, as the seed rasteriser did it): (face (R, R), coverage (R, R), barycentrics (R, R, 3))."""
+    from baker.gbuffer import texel_coordinates
+    from baker.triangles import TriangleEdges
+
+    P = texel_coordinates(mesh.uvs, R)[mesh.faces]
+    edges = TriangleEdges.of(P)
+    coef = edges.coefficients()
+    flat = np.abs(edges.area2) <= 1e-12
+    m = len(P)
+    row, col = np.divmod(np.arange(R * R), R)
+    face = np.full(R * R, -1)
+    best = np.full(R * R, np.inf)
+    cov = np.zeros(R * R)
+    bary = np.zeros((R * R, 3))
+    ox, oy = (g.reshape(-1).astype(np.float32) for g in np.meshgrid((np.arange(4) + 0.5) / 4 - 0.5,
+                                                                     (np.arange(4) + 0.5) / 4 - 0.5))
+    lo = np.floor(P.min(axis=1)) - 2
+    hi = np.ceil(P.max(axis=1)) + 2
+    for f in range(m):                                 # ascending faces: the lowest wins ties
+        c = coef[f]
+        E = c[:, 0] * col.astype(np.float64)[:, None] + c[:, 1] * row.astype(np.float64)[:, None] + c[:, 2]
+        box = (col >= lo[f, 0]) & (col <= hi[f, 0]) & (row >= lo[f, 1]) & (row <= hi[f, 1])
+        box &= (col >= np.ceil(P[f, :, 0].min() - 1)) & (col <= np.floor(P[f, :, 0].max() + 1))
+        box &= (row >= np.ceil(P[f, :, 1].min() - 1)) & (row <= np.floor(P[f, :, 1].max() + 1))
+        inside = box & (E.min(axis=1) >= 0) & ~flat[f]
+        full = box & ((E - 0.5 * c[:, 3]).min(axis=1) >= 0) & ~flat[f]
+        part = box & ~full & ((E + 0.5 * c[:, 3]).min(axis=1) >= 0) & ~flat[f]
+        e = E.astype(np.float32)
+        sub = np.ones((R * R, 16), dtype=bool)
+        for k in range(3):
+            sub &= (e[:, k, None] + c[k, 0].astype(np.float32) * ox + c[k, 1].astype(np.float32) * oy) >= 0
+        cov += full + part * sub.mean(axis=1)
+        new = inside & (best != -1)                    # not yet inside a lower face
+        lam = np.maximum(E[new], 0)
+        bary[new] = lam / lam.sum(axis=1, keepdims=True)
+        face[new], best[new] = f, -1.0                 # -1: taken by an inside centre
+        touch = box & (((E + c[:, 3]).min(axis=1) >= -1e-9) | flat[f]) & ~inside
+        A, D = edges.A[f], edges.D[f]
+        rx, ry = col[:, None] - A[:, 0], row[:, None] - A[:, 1]
+        t = np.clip((rx * D[:, 0] + ry * D[:, 1]) / np.maximum((D ** 2).sum(axis=1), 1e-300), 0, 1)
+        d2e = (rx - t * D[:, 0]) ** 2 + (ry - t * D[:, 1]) ** 2
+        k = np.argmin(d2e, axis=1)
+        d2 = d2e[np.arange(R * R), k]
+        closer = touch & (d2 < best) & (best >= 0) & (~flat[f] | (d2 <= 1 + 1e-9))
+        for j in np.flatnonzero(closer):
+            b = np.zeros(3)
+            b[(k[j] + 1) % 3], b[(k[j] + 2) % 3] = 1 - t[j, k[j]], t[j, k[j]]
+            bary[j], face[j], best[j] = b, f, d2[j]
+    return face.reshape(R, R), np.minimum(cov, 1).reshape(R, R), bary.reshape(R, R, 3)
+
+
+@pytest.mark.parametrize("case", range(8))
+def test_span_rasteriser_equals_every_pair_tested(case):
+    """Bit for bit the per-pair definition: ties (vertices on texel centres and edges), slivers,
+    nearly level edges (whose half-line ends need the texel-by-texel fallback), zero-area UVs,
+    triangles off the map."""
+    rng = np.random.default_rng(case)
+    n = 40
+    uvs = rng.random((n, 2)) * 1.2 - 0.1
+    if case % 2 == 0:
+        uvs = np.round(uvs * 16) / 16                         # on texel centres and edges
+    if case % 4 == 1:
+        uvs[n // 2:, 1] = uvs[: n // 2, 1] + rng.normal(0, 1e-7, n // 2)   # nearly level edges
+        uvs[n // 2::2, 1] = np.nextafter(uvs[: n // 2:2, 1], 2.0)           # level within an ulp
+    faces = rng.integers(0, n, (30, 3))
+    faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])]
+    if case % 4 == 1:
+        pairs = rng.integers(0, n // 2, (10, 2))
+        faces = np.concatenate([faces, np.stack([pairs[:, 0], pairs[:, 0] + n // 2, pairs[:, 1]], 1)])
+    mesh = make_mesh(uvs, faces)
+    R = (16, 31, 48, 24)[case % 4]
+    g = rasterize(mesh, R)
+    face, cov, bary = brute_force(mesh, R)
+    np.testing.assert_array_equal(g.face, face)
+    np.testing.assert_array_equal(g.valid, face >= 0)
+    np.testing.assert_array_equal(g.coverage, cov.astype(np.float32))
+    corners = mesh.vertices[mesh.faces[np.maximum(face, 0)]]
+    want = np.einsum("rcj,rcjd->rcd", bary, corners)
+    np.testing.assert_allclose(g.position[face >= 0], want[face >= 0], rtol=0, atol=1e-12)
+
+
+def test_texel_by_texel_fallback_gives_the_same_intervals():
+    """The fallback for spans whose estimated ends miss (rare, so forced here on every span)."""
+    import baker.gbuffer as gb
+    from baker.triangles import TriangleEdges, candidate_pairs, runs
+
+    rng = np.random.default_rng(9)
+    R = 40
+    P = gb.texel_coordinates(rng.random((60, 2)), R)[rng.integers(0, 60, (40, 3))]
+    coef_t = np.ascontiguousarray(TriangleEdges.of(P).coefficients().transpose(2, 1, 0))
+    lo, w, n = candidate_pairs(P, R, 1.0)
+    tri, row = next(runs(lo[:, 1], np.where(w > 0, n // np.maximum(w, 1), 0), 1 << 20))
+    xa = lo[tri, 0]
+    xb = xa + w[tri] - 1
+    names = tuple(gb._TESTS)
+    fast = gb._intervals(coef_t, tri, row, xa, xb, names)
+    slow = {name: [np.zeros_like(xa), np.zeros_like(xa)] for name in names}
+    gb._brute_force_spans(coef_t, tri, row, xa, xb, np.arange(len(tri)), slow)
+    for name in names:
+        empty = fast[name][0] > fast[name][1]
+        assert (empty == (slow[name][0] > slow[name][1])).all(), name
+        np.testing.assert_array_equal(fast[name][0][~empty], slow[name][0][~empty], err_msg=name)
+        np.testing.assert_array_equal(fast[name][1][~empty], slow[name][1][~empty], err_msg=name)

@@ -322,13 +322,13 @@ def test_sigterm_during_the_trace_leaves_the_old_bundle_and_no_debris(tmp_path):
     flag = tmp_path.with_name(tmp_path.name + "-tracing")   # not beside the bundle
     proc = run_python(f"""
         import sys
-        from baker import bake
+        from baker import tiles
         from viewer.cli import main
-        trace = bake.visibility_at_points
+        trace = tiles.visibility_at_points
         def traced(*args, **kwargs):
             open({str(flag)!r}, "w").close()
             return trace(*args, **kwargs)
-        bake.visibility_at_points = traced
+        tiles.visibility_at_points = traced
         sys.exit(main(["bake", {str(scene_path("face-mask"))!r}, "-o", {str(out)!r},
                        "--resolution", "64", "--rays", "4096", "--quiet"]))
     """)

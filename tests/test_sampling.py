@@ -327,3 +327,13 @@ def test_cone_warp_chi2_round_trip_and_normalisation():
     assert _chi2_p(_cells(sampling.uniform_cone(xi, 0.9)), probabilities) < 1e-6   # power
     np.testing.assert_allclose(sampling.uniform_cone_inverse(dirs, cos_max), xi, atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(dirs, axis=-1), 1.0, atol=1e-12)
+
+
+def test_offsets_of_some_texels_are_rows_of_the_whole_table(rng):
+    """texel_offsets_at draws only what it is asked for, and draws exactly the table's rows."""
+    count = 300_000
+    table = sampling.texel_offsets(count, 11)
+    for ids in (np.arange(0), np.arange(5), np.array([count - 1, 0, 7, 7, 150_000]),
+                rng.choice(count, 4000), np.arange(17, count, 97), np.array([count - 1])):
+        np.testing.assert_array_equal(sampling.texel_offsets_at(ids, 11), table[ids])
+    assert not np.array_equal(sampling.texel_offsets_at([3], 12), table[[3]])

@@ -36,7 +36,7 @@ def test_building_the_parser_imports_no_numerical_library():
     assert loaded_after("import viewer.cli; viewer.cli.build_parser()") == []
 
 
-@pytest.mark.parametrize("verb", ["bake", "filter-env", "shade", "view", "demo", "figures", "bench"])
+@pytest.mark.parametrize("verb", ["bake", "bake-many", "filter-env", "shade", "view", "demo", "figures", "bench"])
 def test_a_verbs_help_imports_no_numerical_library(verb):
     code = ("import contextlib, io, viewer.cli\n"
             "with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):\n"

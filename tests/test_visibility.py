@@ -166,6 +166,25 @@ def test_result_independent_of_threads_and_blocks(rng, monkeypatch):
     np.testing.assert_array_equal(one.bent, two.bent)
 
 
+def test_tiles_of_points_give_the_same_values_as_all_at_once(rng):
+    """Texel i's rays depend on i alone: any split (the bake's tiles), order or dtype of the
+    inputs gives the same bytes, with texel indices far into a large map."""
+    mesh = sphere_scene()
+    occ = Occluder(mesh.vertices, mesh.faces, threads=2)
+    p = points_on_floor(600, rng, 2.0)
+    n = np.tile(UP, (len(p), 1))
+    ids = np.sort(rng.choice(4096 ** 2, len(p), replace=False))
+    settings = RaySettings(rays=40)
+    whole = visibility_at_points(occ, p, n, n, ids, settings, 4096 ** 2)
+    order = rng.permutation(len(p))
+    parts = [order[:250], order[250:]]
+    for part in parts:
+        got = visibility_at_points(occ, p[part], n[part].astype(np.float32), n[part], ids[part],
+                                   settings, 4096 ** 2)
+        np.testing.assert_array_equal(got.visibility, whole.visibility[part])
+        np.testing.assert_array_equal(got.bent, whole.bent[part])
+
+
 def test_ao_only_gives_the_same_visibility_and_no_direction(rng):
     mesh = sphere_scene()
     p = points_on_floor(200, rng, 1.0)

@@ -44,9 +44,7 @@ def _prepare(path: Path, resolution: int, prepared=None):
     """(mesh, (position, normal, geometric normal) of the covered texels, texel indices)."""
     mesh, _ = prepared or prepare_mesh(path, BakeSettings(resolution=resolution))
     gbuf = rasterize(mesh, resolution)
-    texels = np.flatnonzero(gbuf.valid.reshape(-1))
-    flat = lambda a: a.reshape(-1, 3)[texels]
-    return mesh, (flat(gbuf.position), flat(gbuf.normal), flat(gbuf.geometric_normal)), texels
+    return mesh, gbuf.geometry(), gbuf.texels
 
 
 def raw_embree_rate(occluder: Occluder, geometry, texels, resolution, settings: RaySettings) -> float:
@@ -56,7 +54,7 @@ def raw_embree_rate(occluder: Occluder, geometry, texels, resolution, settings: 
     handed to embreex in the same chunks on the same number of threads as the bake.
     """
     position, normal, geo = geometry
-    offsets = sampling.texel_offsets(resolution * resolution, settings.seed)[texels]
+    offsets = sampling.texel_offsets_at(texels, settings.seed)
     points = sampling.halton_2d(settings.rays)
     origins, dirs = [], []
     for s in range(0, len(texels), 4096):

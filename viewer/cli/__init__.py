@@ -18,6 +18,7 @@ from baker.errors import UserError
 
 VERB_MODULES = (
     "viewer.cli.bake",     # vismap bake
+    "viewer.cli.bake_many",  # vismap bake-many
     "viewer.cli.env",      # vismap filter-env, vismap shade
     "viewer.cli.view",     # vismap view
     "viewer.cli.demo",     # vismap demo

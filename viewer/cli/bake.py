@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 from pathlib import Path
 
@@ -28,6 +29,12 @@ def register(subparsers) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("mesh", nargs="?", help="mesh file: OBJ, PLY, STL, OFF, glTF/GLB")
     p.add_argument("-o", "--output", help="bundle folder (default: <mesh stem>.vm/ beside the mesh)")
+    add_bake_options(p)
+    p.set_defaults(func=run)
+
+
+def add_bake_options(p) -> None:
+    """The flags of one bake (shared by `vismap bake` and `vismap bake-many`)."""
     p.add_argument("--resolution", type=int, default=400, help="square map size in texels")
     p.add_argument("--rays", type=int, default=100, help="rays per texel (the cap when --adaptive)")
     p.add_argument("--weighting", choices=("uniform", "cosine"), default=DEFAULT_WEIGHTING,
@@ -61,6 +68,9 @@ def register(subparsers) -> None:
     p.add_argument("--threads", type=int, default=None, help="worker threads (default: all cores)")
     p.add_argument("--uv", choices=("auto", "keep", "atlas"), default="auto",
                    help="keep the mesh's UVs, build an xatlas atlas, or keep them when valid")
+    p.add_argument("--normal-convention", choices=("opengl", "directx"), default="opengl",
+                   help="green channel of bent_normals_tangent.*: opengl (+Y up: glTF, Blender, "
+                        "Unity) or directx (flipped: Unreal)")
     p.add_argument("--uv-set", type=int, default=0, metavar="N",
                    help="the source's UV set (glTF TEXCOORD_N) to bake into when its UVs are kept")
     p.add_argument("--crease-angle", type=float, default=60.0,
@@ -70,7 +80,13 @@ def register(subparsers) -> None:
                    help="replace an incomplete bundle (its files without bake.json); a folder "
                         "holding anything vismap did not write is never replaced")
     p.add_argument("--quiet", action="store_true", help="no progress or summary")
-    p.set_defaults(func=run)
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="trace the tiles on the Dask cluster of this scheduler (tcp://host:8786; "
+                        "start one with `dask scheduler` and `dask worker ADDRESS`): the same bytes "
+                        "as a local bake; --threads is then the workers' own")
+    p.add_argument("--no-resume", action="store_true",
+                   help="discard the finished tiles an interrupted bake of the same output kept "
+                        "(.NAME.partial/ beside it) instead of going on from them")
 
 
 def __getattr__(name: str):
@@ -93,7 +109,8 @@ def settings_from_args(args):
                        v_error=args.v_error, b_error=args.b_error, min_rays=args.min_rays,
                        ao_only=args.ao_only, max_distance=args.max_distance, threads=args.threads)
     return BakeSettings(resolution=args.resolution, rays=rays, blur=args.blur, uv=args.uv,
-                        crease_angle=args.crease_angle, uv_set=args.uv_set)
+                        crease_angle=args.crease_angle, uv_set=args.uv_set,
+                        normal_convention=args.normal_convention)
 
 
 def resolve_mesh_and_rule(args) -> None:
@@ -110,6 +127,36 @@ def resolve_mesh_and_rule(args) -> None:
         raise UserError("a mesh file is required (vismap bake MESH)")
 
 
+@contextlib.contextmanager
+def cluster_client(address: str | None, quiet: bool):
+    """The distributed.Client of `--scheduler ADDRESS` (None without one), closed on the way out."""
+    if not address:
+        yield None
+        return
+    from baker.cluster import connect, workers_threads
+    from baker.progress import info
+
+    client = connect(address)
+    try:
+        workers, threads = workers_threads(client)
+        info(f"cluster {address}: {workers} workers, {threads} threads", quiet)
+        yield client
+    finally:
+        client.close()
+
+
+@contextlib.contextmanager
+def cluster_runner(address: str | None, quiet: bool):
+    """The tile runner of `--scheduler ADDRESS` (None: local)."""
+    with cluster_client(address, quiet) as client:
+        if client is None:
+            yield None
+        else:
+            from baker.cluster import DaskRunner
+
+            yield DaskRunner(client)
+
+
 def run(args) -> int:
     from baker.bake import bake_file, default_output
     from baker.progress import info
@@ -118,11 +165,16 @@ def run(args) -> int:
     settings = settings_from_args(args)
     settings.validate()
     out = Path(args.output) if args.output else default_output(args.mesh)
-    bundle = bake_file(args.mesh, out, settings, force=args.force, quiet=args.quiet)
+    with cluster_runner(args.scheduler, args.quiet) as runner:
+        bundle = bake_file(args.mesh, out, settings, force=args.force, quiet=args.quiet,
+                           runner=runner, resume=not args.no_resume)
     meta = json.loads((bundle / "bake.json").read_text())
     dist = meta["rays_per_texel"]
-    info(f"wrote {bundle}/: {meta['texels']} texels, {meta['rays_cast']:,} rays in "
-         f"{meta['seconds']:.2f} s ({meta['rays_per_second'] / 1e6:.2f} M rays/s), "
+    tiles = meta["tiles"]
+    resumed = (f", {tiles['resumed']} of {tiles['count']} tiles from the interrupted bake"
+               if tiles["resumed"] else "")
+    info(f"wrote {bundle}/: {meta['texels']} texels, {meta['rays_cast']:,} rays{resumed}; "
+         f"tracing {meta['seconds']:.2f} s ({meta['rays_per_second'] / 1e6:.2f} M rays/s), "
          f"total {meta['total_seconds']:.2f} s", args.quiet)
     if settings.rays.adaptive:
         info(f"rays per texel: min {dist['min']}, median {dist['median']:.0f}, mean {dist['mean']:.1f}, "
