@@ -3,13 +3,14 @@ and (when the file has them) UVs, from OBJ, PLY, STL, OFF (via trimesh) or glTF/
 whole by baker.gltf_source, so that the bundle can write the asset back: baker.gltf_asset).
 
 What happens to the input, in order:
-  1. trimesh loads OBJ/PLY/STL/OFF with ``process=False`` (nothing merged, nothing
-     reordered); baker.gltf_source reads glTF.  A scene (glTF, multi-object OBJ) is flattened:
-     every mesh instance of the scene graph with its node transform applied (normals by the
-     inverse transpose; winding flipped for a mirroring transform).  UVs (glTF: the set
-     `uv_set`) are kept only when every part has them.  For glTF every face keeps its
-     provenance (`Mesh.face_primitive`, `Mesh.corner_vertex`): the steps below keep the order
-     of the faces they keep.
+  1. baker.mesh_readers reads PLY/OBJ/STL of the usual shapes (numpy: the arrays trimesh
+     would give), trimesh the rest of OBJ/PLY/STL/OFF with ``process=False`` (nothing
+     merged, nothing reordered); baker.gltf_source reads glTF. A scene (glTF, multi-object
+     OBJ) is flattened: every mesh instance of the scene graph with its node transform
+     applied (normals by the inverse transpose; winding flipped for a mirroring transform).
+     UVs (glTF: the set `uv_set`) are kept only when every part has them. For glTF every
+     face keeps its provenance (`Mesh.face_primitive`, `Mesh.corner_vertex`): the steps
+     below keep the order of the faces they keep.
   2. Validation: missing file, unreadable file, unsupported extension, no faces, a point
      cloud, vertices NaN/inf in float32 (what the bundle stores), beyond ±1e18 or a mesh
      under 1e-18 across -> one-line `UserError` naming the file.
@@ -24,8 +25,9 @@ What happens to the input, in order:
      of the faces around its vertex that lie within ``crease_angle`` of its own face, and a
      vertex is split where its corners disagree (a cube stays flat, a sphere is smooth).
 
-Length: about 450 lines, because steps 1–5 are one pipeline over the same arrays (each step
-needs the previous one's output and its checks); split, the parts would only hand them on.
+Length: about 360 lines, because steps 1–5 are one pipeline over the same arrays (each step
+needs the previous one's output and its checks); the readers and the steps' work live in
+baker.mesh_readers and baker.mesh_ops.
 """
 
 from __future__ import annotations
@@ -39,9 +41,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .bundle import sha256_file
+from . import mesh_ops
+from .folders import sha256_file
 from .checks import MAX_COORDINATE
 from .errors import UserError
+from .mesh_readers import read_mesh
 
 if TYPE_CHECKING:   # trimesh (with scipy, ~0.4 s) is imported by the functions that load
     import trimesh  # or build meshes: the bake's first line comes before it
@@ -240,11 +244,12 @@ def load_mesh(path, crease_angle: float = 60.0, uv_set: int = 0) -> Mesh:
                 if source.skipped_primitives else " (empty or not a triangle mesh)"))
     else:
         try:
-            loaded = _trimesh_load(path, ext)
+            fast = read_mesh(path)         # PLY, OBJ, STL of the usual shapes; None: trimesh
+            loaded = None if fast is not None else _trimesh_load(path, ext)
         except Exception as exc:   # trimesh raises many types for corrupt files
             reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise UserError(f"{where}: cannot read it as {ext[1:].upper()} ({reason[:120]})") from None
-        parts = _parts(loaded, where)
+        parts = [fast] if fast is not None else _parts(loaded, where)
         parts = [p for p in parts if len(p[1])]
         if not parts:
             raise UserError(f"{where}: holds no faces (empty or not a triangle mesh)")
@@ -348,134 +353,8 @@ def check_coordinates(vertices: np.ndarray, where: str) -> None:
 # ----------------------------------------------------------------------------------------
 # processing
 
-def weld(vertices, faces, normals=None, uvs=None):
-    """Merge vertices exactly equal in position and in every attribute present."""
-    cols = [vertices]
-    if normals is not None:
-        cols.append(normals)
-    if uvs is not None:
-        cols.append(uvs)
-    first, inverse = _unique_rows(np.concatenate(cols, axis=1))
-    if len(first) == len(vertices):
-        return vertices, faces, normals, uvs
-    order = np.sort(first)                   # keep the file's vertex order
-    remap = np.empty(len(first), dtype=np.int64)
-    rank = np.empty(len(vertices), dtype=np.int64)
-    rank[order] = np.arange(len(order))
-    remap[:] = rank[first]
-    new_index = remap[inverse]
-    return (vertices[order], new_index[faces],
-            None if normals is None else normals[order],
-            None if uvs is None else uvs[order])
-
-
-def degenerate_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(m,) bool: a repeated vertex index, or an area negligible against the mesh size."""
-    repeated = ((faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2])
-                | (faces[:, 0] == faces[:, 2]))
-    tri = vertices[faces]
-    double_area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    used = vertices[np.unique(faces)] if len(faces) else vertices
-    diag = float(np.linalg.norm(used.max(axis=0) - used.min(axis=0))) if len(used) else 0.0
-    tiny = double_area <= (1e-14 * diag * diag if diag > 0 else 0.0)
-    return repeated | tiny
-
-
-def _drop_unused(vertices, faces, normals, uvs):
-    used = np.zeros(len(vertices), dtype=bool)
-    used[faces.reshape(-1)] = True
-    if used.all():
-        return vertices, faces, normals, uvs
-    remap = np.cumsum(used) - 1
-    return (vertices[used], remap[faces], None if normals is None else normals[used],
-            None if uvs is None else uvs[used])
-
-
-def _corner_angles(tri: np.ndarray) -> np.ndarray:
-    """(m, 3) interior angle at each corner of each triangle."""
-    angles = np.empty(tri.shape[:2])
-    for k in range(3):   # three corners, not a loop over triangles
-        a = tri[:, (k + 1) % 3] - tri[:, k]
-        b = tri[:, (k + 2) % 3] - tri[:, k]
-        cosang = np.einsum("ij,ij->i", a, b) / np.maximum(
-            np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-300)
-        angles[:, k] = np.arccos(np.clip(cosang, -1.0, 1.0))
-    return angles
-
-
-def crease_normals(vertices, faces, uvs, crease_angle: float = 60.0):
-    """Angle-weighted smooth normals with a crease angle; vertices split where needed.
-
-    Corners of faces around one position (vertices at the same position count as one, so a
-    UV seam does not become a crease) average the normals of those faces whose normal lies
-    within `crease_angle` degrees of their own face's.  Returns (vertices, faces, normals,
-    uvs), with vertices duplicated where their corners' normals differ.
-    """
-    m = len(faces)
-    fn = face_normals(vertices, faces)
-    weights = _corner_angles(vertices[faces])                     # (m, 3)
-    _, pos_id = _unique_rows(vertices)
-    corner_pos = pos_id[faces].reshape(-1)                        # (3m,)
-    corner_face = np.repeat(np.arange(m), 3)
-    corner_w = weights.reshape(-1)
-
-    order = np.argsort(corner_pos, kind="stable")
-    sorted_pos = corner_pos[order]
-    starts = np.flatnonzero(np.r_[True, sorted_pos[1:] != sorted_pos[:-1]])
-    sizes = np.diff(np.r_[starts, len(order)])
-    cos_crease = np.cos(np.radians(float(crease_angle)))
-
-    acc = np.zeros((3 * m, 3))
-    # pairs (corner i, corner j) in the same position group, built in chunks of groups
-    group_of = np.repeat(np.arange(len(starts)), sizes)           # group of sorted corner
-    pair_counts = sizes[group_of]                                 # each corner pairs with its group
-    cum = np.cumsum(pair_counts)
-    chunk = 4_000_000
-    lo = 0
-    while lo < len(order):
-        base = cum[lo - 1] if lo else 0
-        hi = int(np.searchsorted(cum, base + chunk, side="right"))
-        hi = max(hi, lo + 1)
-        idx = np.arange(lo, hi)
-        counts = pair_counts[idx]
-        i_sorted = np.repeat(idx, counts)
-        within = np.arange(len(i_sorted)) - np.repeat(np.cumsum(counts) - counts, counts)
-        j_sorted = starts[group_of[i_sorted]] + within
-        ci, cj = order[i_sorted], order[j_sorted]
-        fi, fj = corner_face[ci], corner_face[cj]
-        ok = np.einsum("ij,ij->i", fn[fi], fn[fj]) >= cos_crease - 1e-12
-        ok |= fi == fj
-        contrib = fn[fj[ok]] * corner_w[cj[ok]][:, None]
-        _scatter_add(acc, ci[ok], contrib)
-        lo = hi
-
-    length = np.linalg.norm(acc, axis=1, keepdims=True)
-    corner_n = np.where(length > 1e-300, acc / np.maximum(length, 1e-300), fn[corner_face])
-    # one vertex per (original vertex, corner normal); quantise to merge equal normals
-    corner_v = faces.reshape(-1)
-    q = np.round(corner_n * 1e9).astype(np.int64)
-    first, inverse = _unique_rows(np.concatenate([corner_v[:, None], q], axis=1))
-    new_vertices = vertices[corner_v[first]]
-    new_normals = corner_n[first]
-    new_uvs = None if uvs is None else uvs[corner_v[first]]
-    new_faces = inverse.reshape(m, 3).astype(np.int64)
-    return new_vertices, new_faces, new_normals, new_uvs
-
-
-def _scatter_add(target: np.ndarray, index: np.ndarray, values: np.ndarray) -> None:
-    """target[index] += values with repeated indices, via bincount (much faster than add.at)."""
-    n = len(target)
-    for k in range(target.shape[1]):
-        target[:, k] += np.bincount(index, weights=values[:, k], minlength=n)
-
-
-def _unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(index of each distinct row's first occurrence, id of every row); rows equal bit for
-    bit are one (floats: -0.0 counts as 0.0).  Much faster than np.unique(axis=0)."""
-    rows = np.asarray(rows)
-    if rows.dtype.kind == "f":
-        rows = rows.astype(np.float64) + 0.0
-    rows = np.ascontiguousarray(rows)
-    void = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).reshape(-1)
-    _, first, inverse = np.unique(void, return_index=True, return_inverse=True)
-    return first, inverse.reshape(-1)
+# the steps, fast and memory-lean, with the seed's results (baker.mesh_ops says how)
+weld = mesh_ops.weld
+degenerate_faces = mesh_ops.degenerate_faces
+_drop_unused = mesh_ops.drop_unused
+crease_normals = mesh_ops.crease_normals
