@@ -45,7 +45,6 @@ belong with the format they check.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shlex
@@ -55,6 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from . import folders
+from .folders import sha256_file  # noqa: F401  (the bundle's hashes; re-exported)
 from .errors import UserError
 from .images import current_umask, read_image, write_exr, write_png
 
@@ -107,15 +107,6 @@ class Bundle:
         from .gltf_asset import read_look
 
         return read_look(self.path / "mesh.glb", self.mesh())
-
-
-def sha256_file(path: str | os.PathLike) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def load_bundle_mesh(path: Path):
@@ -202,8 +193,8 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
 def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=None,
                  normal_convention: str = "opengl", report=None) -> None:
     """Write the bundle's files into the (temporary) folder `tmp`."""
-    vmap = np.dstack([visibility, visibility, visibility, coverage, bent]).astype(np.float32)
-    write_exr(tmp / "visibility.exr", vmap, VISIBILITY_CHANNELS, {
+    write_exr(tmp / "visibility.exr", [visibility, visibility, visibility, coverage, bent],
+              VISIBILITY_CHANNELS, {       # interleaved a block of rows at a time (baker.images)
         "vismap:version": BUNDLE_VERSION,
         "vismap:parameters": json.dumps({k: meta.get(k) for k in (
             "resolution", "rays", "weighting", "adaptive", "seed", "uv_source")}),
@@ -211,7 +202,7 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=
         "vismap:channels": CHANNEL_MEANINGS,
     })
     write_png(tmp / "ao.png", visibility, bits=16, colour="linear")
-    write_png(tmp / "bent_normals.png", 0.5 * bent + 0.5, bits=8, colour="linear")
+    write_png(tmp / "bent_normals.png", bent, bits=8, colour="linear", scale=0.5, offset=0.5)
     tangents = None
     if asset is not None and asset.uvs is not None:
         from .tangent_space import bundle_tangents, write_tangent_maps

@@ -30,7 +30,7 @@ import numpy as np
 
 from . import equirect
 from .bilinear import bilinear
-from .bundle import sha256_file
+from .folders import sha256_file
 from .errors import UserError
 from .images import read_image
 

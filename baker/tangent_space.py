@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .gbuffer import rasterize
-from .mesh import Mesh, face_normals
+from .mesh import Mesh
 
 CONVENTIONS = ("opengl", "directx")
 TANGENT_PNG = "bent_normals_tangent.png"
@@ -56,52 +56,73 @@ class TexelFrames:
 
 
 def texel_frames(mesh: Mesh, corner_tangents: np.ndarray, resolution: int) -> TexelFrames:
-    """The tangent frame of every texel of `mesh` (with UVs) at `resolution`.
+    """The tangent frame of every texel of `mesh` (with UVs) at `resolution`, as full maps.
 
     corner_tangents: (m, 3, 4) per face corner (baker.tangents.corner_tangents, or a glTF
-    TANGENT attribute read back per corner).  The texels, their triangles and barycentrics
-    are baker.gbuffer.rasterize's: an unwelded copy of the mesh whose corner k sits at the
-    k-th unit vector rasterises to its barycentrics as positions and, since it keeps the UVs,
-    normals and face order, picks the same triangle and point for every texel as the bake.
+    TANGENT attribute read back per corner).  The texels, their triangles, barycentrics and
+    shading normals are baker.gbuffer.rasterize's, the very ones the bake used.  For tests and
+    small maps; `tangent_space_bent` converts a map a tile at a time without full frame maps.
     """
-    if mesh.uvs is None:
-        raise ValueError("texel_frames needs a mesh with UVs")
-    faces = np.asarray(mesh.faces, dtype=np.int64)
-    m = len(faces)
-    ct = np.asarray(corner_tangents, dtype=np.float64)
-    if ct.shape != (m, 3, 4):
-        raise ValueError(f"corner_tangents must be (m, 3, 4) = ({m}, 3, 4), not {ct.shape}")
-    corners = np.arange(3 * m).reshape(m, 3)
-    probe = Mesh(vertices=np.tile(np.eye(3), (m, 1)), faces=corners,
-                 normals=np.asarray(mesh.normals, dtype=np.float64)[faces].reshape(-1, 3),
-                 uvs=np.asarray(mesh.uvs, dtype=np.float64)[faces].reshape(-1, 2),
-                 name=mesh.name, source_sha256=mesh.source_sha256, skipped_degenerate=0)
-    g = rasterize(probe, resolution)
-    R = g.resolution
+    g, ct = _rasterised(mesh, corner_tangents, resolution)
+    tan, bit, n, sign = _frames(g, ct, 0, len(g.texels))
     valid = g.valid
-    f = g.face[valid]
-    bary = g.position[valid]                                      # (k, 3) barycentrics
-    n = g.normal[valid]
-    # rasterize falls back to the face normal where the interpolated normal vanishes: the
-    # probe's face normal is meaningless, so take the mesh's own there
-    raw_n = np.einsum("kj,kjd->kd", bary, np.asarray(mesh.normals, dtype=np.float64)[faces[f]])
-    vanished = np.linalg.norm(raw_n, axis=1) <= 1e-12
-    if vanished.any():
-        n[vanished] = face_normals(np.asarray(mesh.vertices, dtype=np.float64), faces[f[vanished]])
-    t = np.einsum("kj,kjd->kd", bary, ct[f, :, :3])
-    w = np.einsum("kj,kj->k", bary, ct[f, :, 3])
-    sign = np.where(w < 0, -1.0, 1.0)
-    tan = _orthonormal_tangent(t, n)
-    bit = sign[:, None] * np.cross(n, tan)
 
     def full(values, fill):
-        out = np.empty((R, R) + values.shape[1:])
+        out = np.empty((resolution, resolution) + values.shape[1:])
         out[...] = fill
         out[valid] = values
         return out
 
     return TexelFrames(tangent=full(tan, [1.0, 0.0, 0.0]), bitangent=full(bit, [0.0, 1.0, 0.0]),
-                       normal=full(n, [0.0, 0.0, 1.0]), sign=full(sign, 1.0), valid=valid.copy())
+                       normal=full(n, [0.0, 0.0, 1.0]), sign=full(sign, 1.0), valid=valid)
+
+
+def tangent_space_bent(mesh: Mesh, corner_tangents: np.ndarray, bent: np.ndarray,
+                       convention: str = "opengl") -> np.ndarray:
+    """`to_tangent_space(bent, texel_frames(...))` as (R, R, 3) float32, computed a tile of
+    covered texels at a time (the frames never exist as full maps: 4096² stays in memory)."""
+    green = _check_convention(convention)
+    R = bent.shape[0]
+    g, ct = _rasterised(mesh, corner_tangents, R)
+    out = np.empty((R * R, 3), dtype=np.float32)
+    out[:] = NEUTRAL
+    flat = np.asarray(bent).reshape(-1, 3)
+    for start in range(0, len(g.texels), _TILE):
+        stop = min(start + _TILE, len(g.texels))
+        tan, bit, n, _ = _frames(g, ct, start, stop)
+        b = flat[g.texels[start:stop]].astype(np.float64)
+        out[g.texels[start:stop]] = np.stack(
+            [(b * tan).sum(1), green * (b * bit).sum(1), (b * n).sum(1)], axis=1)
+    return out.reshape(R, R, 3)
+
+
+_TILE = 1 << 16        # covered texels converted at once
+
+
+def _rasterised(mesh: Mesh, corner_tangents: np.ndarray, resolution: int):
+    """The bake's G-buffer of `mesh` and the checked (m, 3, 4) corner tangents."""
+    if mesh.uvs is None:
+        raise ValueError("tangent frames need a mesh with UVs")
+    m = len(mesh.faces)
+    ct = np.asarray(corner_tangents, dtype=np.float64)
+    if ct.shape != (m, 3, 4):
+        raise ValueError(f"corner_tangents must be (m, 3, 4) = ({m}, 3, 4), not {ct.shape}")
+    return rasterize(mesh, resolution), ct
+
+
+def _frames(g, ct: np.ndarray, start: int, stop: int):
+    """(T, B, N, sign) of the covered texels g.texels[start:stop]: the corner tangents at each
+    texel's barycentrics, Gram–Schmidt'd against its shading normal (GBuffer.geometry)."""
+    f = g.texel_face[start:stop]
+    bary = np.empty((len(f), 3))
+    bary[:, 1:] = g.texel_barycentric[start:stop]
+    bary[:, 0] = 1.0 - bary[:, 1] - bary[:, 2]
+    n = g.geometry(start, stop)[1]
+    t = np.einsum("kj,kjd->kd", bary, ct[f, :, :3])
+    w = np.einsum("kj,kj->k", bary, ct[f, :, 3])
+    sign = np.where(w < 0, -1.0, 1.0)
+    tan = _orthonormal_tangent(t, n)
+    return tan, sign[:, None] * np.cross(n, tan), n, sign
 
 
 def _orthonormal_tangent(t: np.ndarray, n: np.ndarray) -> np.ndarray:
@@ -212,5 +233,4 @@ def bundle_tangents(asset: Mesh, bent: np.ndarray, convention: str = "opengl"
     if own is not None:
         keep = ~np.isnan(own[:, 0, 0])
         tangents[keep] = own[keep]
-    frames = texel_frames(asset, tangents, bent.shape[0])
-    return tangents, to_tangent_space(bent, frames, convention).astype(np.float32)
+    return tangents, tangent_space_bent(asset, tangents, bent, convention)

@@ -81,8 +81,12 @@ def test_scene_json_is_kept_with_only_the_expected_additions(scene):
     record = after["extras"]["vismap"]
     assert record["uv_set_generated"] and record["baked_primitives"] == [[1, 0, 0, 2], [3, 1, 0, 0], [4, 2, 0, 0]]
     ground = after["meshes"][0]["primitives"][0]["attributes"]
-    assert set(ground) == {"POSITION", "TEXCOORD_0", "TEXCOORD_1", "COLOR_0", "NORMAL", "TEXCOORD_2"}
-    assert set(after["meshes"][1]["primitives"][0]["attributes"]) == {"POSITION", "NORMAL", "TEXCOORD_0"}
+    # added: the atlas (TEXCOORD_2 on the ground, TEXCOORD_0 on the boxes, which had no UVs)
+    # and TANGENT (the frames of bent_normals_tangent.*)
+    assert set(ground) == {"POSITION", "TEXCOORD_0", "TEXCOORD_1", "COLOR_0", "NORMAL", "TEXCOORD_2",
+                           "TANGENT"}
+    assert set(after["meshes"][1]["primitives"][0]["attributes"]) == {"POSITION", "NORMAL", "TEXCOORD_0",
+                                                                       "TANGENT"}
     assert after["accessors"][ground["COLOR_0"]]["componentType"] == 5121
     assert after["accessors"][ground["COLOR_0"]]["normalized"] is True
 
@@ -163,7 +167,7 @@ def test_uv_set_1_bakes_into_the_second_set(tmp_path):
     doc = doc_of(b1.path / "mesh.glb")
     assert doc["materials"][0]["occlusionTexture"]["texCoord"] == 1
     assert set(doc["meshes"][0]["primitives"][0]["attributes"]) == {
-        "POSITION", "NORMAL", "TEXCOORD_0", "TEXCOORD_1", "COLOR_0"}
+        "POSITION", "NORMAL", "TEXCOORD_0", "TEXCOORD_1", "COLOR_0", "TANGENT"}
     assert_valid_gltf(b1.path / "mesh.glb")
     # set 1 is the floor rotated and scaled into [0.1, 0.9]²; set 0 fills the square
     centre = (np.arange(RES) + 0.5) / RES
