@@ -34,6 +34,8 @@ from .tiles import LocalRunner, TileJob, run_tiles
 from .visibility import RaySettings
 
 RESOLUTION_RANGE = (8, 8192)
+GBUFFER_BYTES_PER_TEXEL = 32        # baker.gbuffer: what a covered texel holds
+KEEP_GBUFFER = 64 << 20             # bytes of G-buffer a finished bake keeps for the writer
 RAYS_RANGE = (1, 65536)
 
 
@@ -80,9 +82,18 @@ class BakeResult:
     bent: np.ndarray
     coverage: np.ndarray
     rays_per_texel: np.ndarray  # (R, R) int32, 0 outside the surface
-    mesh: object                # trimesh.Trimesh with the UVs that were baked
     meta: dict
     baked: tuple[Mesh, str]     # (baker.mesh.Mesh as baked, uv_source): `prepared` for re-bakes
+    gbuffer: object = None      # the bake's G-buffer, kept for the writer when small (KEEP_GBUFFER)
+    _trimesh: object = field(default=None, repr=False)
+
+    @property
+    def mesh(self):
+        """The baked mesh as a trimesh.Trimesh with its UVs (built on first use: trimesh's
+        import is a second the bake itself does not need)."""
+        if self._trimesh is None:
+            self._trimesh = to_trimesh(self.baked[0])
+        return self._trimesh
 
 
 def prepare_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True) -> tuple[Mesh, str]:
@@ -142,6 +153,9 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
                   key_arrays=(("normals", mesh.normals), ("uvs", mesh.uvs)))
     valid = gbuf.valid
     chart = gbuf.chart if settings.blur > 0 else None
+    # the writer's tangent frames need the same triangles and points: a small G-buffer is kept
+    # for it, a big one is rasterised again there (memory at 4096² outweighs the seconds)
+    kept = gbuf if texels.size * GBUFFER_BYTES_PER_TEXEL <= KEEP_GBUFFER else None
     del gbuf                                  # held on through job.geometry, until the fill
     runner = runner if runner is not None else LocalRunner(settings.rays.threads)
     outcome = run_tiles(job, runner, checkpoint, enabled(quiet), on_tile)
@@ -185,8 +199,8 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
         "rays_per_texel": _distribution(point.rays),
     }
     meta["total_seconds"] = round(time.perf_counter() - t_start, 4)
-    return BakeResult(visibility, bent, valid, rays.reshape(res, res), to_trimesh(mesh), meta,
-                      (mesh, uv_source))
+    return BakeResult(visibility, bent, valid, rays.reshape(res, res), meta, (mesh, uv_source),
+                      kept)
 
 
 def _filled_maps(point, job: TileJob, valid: np.ndarray, chart: np.ndarray | None, blur: float,
@@ -246,10 +260,10 @@ def write_result(out: Path, result: BakeResult, settings: BakeSettings, force: b
     """Write a finished bake as the bundle `out` (the source asset kept, tangent-space maps in
     the settings' normal convention); what the glTF writer says is shown unless quiet."""
     with Stage("writing", settings.resolution ** 2 * WRITE_SECONDS_PER_TEXEL, enabled(quiet)):
-        return write_bundle(out, result.mesh, result.visibility, result.bent, result.coverage,
+        return write_bundle(out, None, result.visibility, result.bent, result.coverage,
                             result.meta, force=force, asset=result.baked[0],
                             normal_convention=settings.normal_convention,
-                            report=lambda line: info(line, quiet))
+                            report=lambda line: info(line, quiet), gbuffer=result.gbuffer)
 
 
 def default_output(mesh_path: str | Path) -> Path:

@@ -109,6 +109,13 @@ class Bundle:
         return read_look(self.path / "mesh.glb", self.mesh())
 
 
+def load_bundle_arrays(path: Path):
+    """mesh.glb's flattened arrays, without trimesh (baker.gltf_bundle.load_bundle_arrays)."""
+    from .gltf_bundle import load_bundle_arrays as load
+
+    return load(path)
+
+
 def load_bundle_mesh(path: Path):
     """mesh.glb as one flattened trimesh.Trimesh whose `visual.uv` are the baked UVs (baker.gltf_asset)."""
     from .gltf_asset import load_bundle_mesh as load
@@ -165,16 +172,18 @@ def check_output_folder(path: Path, force: bool) -> None:
 
 def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.ndarray,
                  coverage: np.ndarray, meta: dict, force: bool = False, asset=None,
-                 normal_convention: str = "opengl", report=None) -> Path:
+                 normal_convention: str = "opengl", report=None, gbuffer=None) -> Path:
     """Write a complete bundle atomically and return its path.
 
-    mesh: trimesh.Trimesh with `visual.uv` (OpenGL v-up); visibility (R, R), bent (R, R, 3),
+    mesh: trimesh.Trimesh with `visual.uv` (OpenGL v-up; unused, may be None, when `asset` is
+    given); visibility (R, R), bent (R, R, 3),
     coverage (R, R) bool, all with row 0 at the top (v = 1).  meta: bake.json content; version
     and bundle_mesh_sha256 are filled in here.  asset: the baker.mesh.Mesh as baked, when the
     bundle's glTF should keep its source asset (baker.gltf_asset.write_glb); with it, the
     tangent-space bent normals (baker.tangent_space) are written too, in `normal_convention`
     ("opengl" or "directx"), and mesh.glb gets their TANGENT.  report(line): what the writer
-    says (an occlusion texture replaced, a fallback).
+    says (an occlusion texture replaced, a fallback).  gbuffer: the bake's G-buffer of `asset`,
+    when it kept it, so the tangent frames need no second rasterise.
     """
     out = Path(out)
     check_output_folder(out, force)
@@ -183,7 +192,8 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
         raise ValueError("visibility, bent and coverage must be (R, R), (R, R, 3), (R, R)")
     try:
         with folders.temp_folder(out) as tmp:
-            _write_files(tmp, mesh, visibility, bent, coverage, meta, asset, normal_convention, report)
+            _write_files(tmp, mesh, visibility, bent, coverage, meta, asset, normal_convention, report,
+                         gbuffer)
             folders.swap_in(tmp, out)
     except OSError as exc:
         raise UserError(f"{out}: cannot write the bundle ({exc.strerror or exc})") from None
@@ -191,7 +201,7 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
 
 
 def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=None,
-                 normal_convention: str = "opengl", report=None) -> None:
+                 normal_convention: str = "opengl", report=None, gbuffer=None) -> None:
     """Write the bundle's files into the (temporary) folder `tmp`."""
     write_exr(tmp / "visibility.exr", [visibility, visibility, visibility, coverage, bent],
               VISIBILITY_CHANNELS, {       # interleaved a block of rows at a time (baker.images)
@@ -207,12 +217,12 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=
     if asset is not None and asset.uvs is not None:
         from .tangent_space import bundle_tangents, write_tangent_maps
 
-        tangents, tangent_bent = bundle_tangents(asset, bent, normal_convention)
+        tangents, tangent_bent = bundle_tangents(asset, bent, normal_convention, gbuffer)
         write_tangent_maps(tmp, tangent_bent, normal_convention)
         meta = dict(meta, normal_convention=normal_convention)
     _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png", asset, tangents, report)
     meta = dict(meta, version=BUNDLE_VERSION, bundle_mesh_sha256=sha256_file(tmp / "mesh.glb"),
-                bundle_mesh=mesh_record(load_bundle_mesh(tmp / "mesh.glb")))
+                bundle_mesh=mesh_record(load_bundle_arrays(tmp / "mesh.glb")))
     text = json.dumps(meta, indent=2, sort_keys=True, allow_nan=False)  # NaN is not JSON
     (tmp / "bake.json").write_text(text + "\n")
     os.chmod(tmp / "bake.json", 0o666 & ~current_umask())
@@ -287,10 +297,10 @@ def mesh_record(mesh) -> dict:
     """What bake.json keeps of mesh.glb as read back (load_bundle_mesh): triangle and vertex
     counts, position bounds and, of the baked UVs, their total area and bounds (None without
     UVs).  Order-free, so a merge or reorder of vertices keeps the UV part; `mesh_mismatch`
-    compares it with a changed mesh.glb."""
+    compares it with a changed mesh.glb.  mesh: a trimesh or baker.gltf_bundle.BundleArrays."""
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
-    uv = getattr(mesh.visual, "uv", None)
+    uv = getattr(mesh, "uv", None) if not hasattr(mesh, "visual") else getattr(mesh.visual, "uv", None)
     record = {"triangles": int(len(faces)), "vertices": int(len(vertices)),
               "bounds": _bounds(vertices), "uv": None}
     if uv is not None and len(uv) == len(vertices) and len(vertices):

@@ -19,6 +19,7 @@ that define its tangent frame by glTF's rule and the source's own TANGENT, for b
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -64,10 +65,18 @@ def _baked_uvs(p, texcoord: int) -> np.ndarray:
     return uv
 
 
-def load_bundle_mesh(path: Path):
-    """mesh.glb as one flattened trimesh.Trimesh with the baked UVs (see the module doc)."""
-    import trimesh
+@dataclass
+class BundleArrays:
+    """mesh.glb's flattened baked primitives as numpy arrays (what load_bundle_mesh wraps)."""
 
+    vertices: np.ndarray              # (n, 3) float64, world space, float32-exact
+    faces: np.ndarray                 # (m, 3) int64, counter-clockwise
+    normals: np.ndarray | None        # (n, 3) unit world normals, None when a primitive has none
+    uv: np.ndarray                    # (n, 2) the baked UVs (v up)
+
+
+def load_bundle_arrays(path: Path) -> BundleArrays:
+    """mesh.glb as flattened arrays (see the module doc), without trimesh."""
     path = Path(path)
     _, prims = _bundle_primitives(path)
     vertices, faces, normals, uvs, offset = [], [], [], [], 0
@@ -81,9 +90,17 @@ def load_bundle_mesh(path: Path):
     if not np.isfinite(vertices).all():
         raise UserError(f"{path}: vertices are NaN or infinite (a corrupt mesh; bake it again)")
     normals = np.concatenate(normals) if all(n is not None for n in normals) else None
-    return trimesh.Trimesh(vertices=vertices.astype(np.float64), faces=np.concatenate(faces),
-                           vertex_normals=normals, process=False,
-                           visual=trimesh.visual.TextureVisuals(uv=np.concatenate(uvs)))
+    return BundleArrays(vertices.astype(np.float64), np.concatenate(faces).astype(np.int64),
+                        normals, np.concatenate(uvs))
+
+
+def load_bundle_mesh(path: Path):
+    """mesh.glb as one flattened trimesh.Trimesh with the baked UVs (see the module doc)."""
+    import trimesh
+
+    a = load_bundle_arrays(path)
+    return trimesh.Trimesh(vertices=a.vertices, faces=a.faces, vertex_normals=a.normals,
+                           process=False, visual=trimesh.visual.TextureVisuals(uv=a.uv))
 
 
 def load_bundle_tangents(path: Path) -> np.ndarray | None:

@@ -78,12 +78,13 @@ def texel_frames(mesh: Mesh, corner_tangents: np.ndarray, resolution: int) -> Te
 
 
 def tangent_space_bent(mesh: Mesh, corner_tangents: np.ndarray, bent: np.ndarray,
-                       convention: str = "opengl") -> np.ndarray:
+                       convention: str = "opengl", gbuffer=None) -> np.ndarray:
     """`to_tangent_space(bent, texel_frames(...))` as (R, R, 3) float32, computed a tile of
-    covered texels at a time (the frames never exist as full maps: 4096² stays in memory)."""
+    covered texels at a time (the frames never exist as full maps: 4096² stays in memory).
+    gbuffer: rasterize(mesh, R) when the caller has it (the bake's own)."""
     green = _check_convention(convention)
     R = bent.shape[0]
-    g, ct = _rasterised(mesh, corner_tangents, R)
+    g, ct = _rasterised(mesh, corner_tangents, R, gbuffer)
     out = np.empty((R * R, 3), dtype=np.float32)
     out[:] = NEUTRAL
     flat = np.asarray(bent).reshape(-1, 3)
@@ -99,14 +100,17 @@ def tangent_space_bent(mesh: Mesh, corner_tangents: np.ndarray, bent: np.ndarray
 _TILE = 1 << 16        # covered texels converted at once
 
 
-def _rasterised(mesh: Mesh, corner_tangents: np.ndarray, resolution: int):
-    """The bake's G-buffer of `mesh` and the checked (m, 3, 4) corner tangents."""
+def _rasterised(mesh: Mesh, corner_tangents: np.ndarray, resolution: int, gbuffer=None):
+    """The bake's G-buffer of `mesh` (`gbuffer`, else rasterised now) and the checked
+    (m, 3, 4) corner tangents."""
     if mesh.uvs is None:
         raise ValueError("tangent frames need a mesh with UVs")
     m = len(mesh.faces)
     ct = np.asarray(corner_tangents, dtype=np.float64)
     if ct.shape != (m, 3, 4):
         raise ValueError(f"corner_tangents must be (m, 3, 4) = ({m}, 3, 4), not {ct.shape}")
+    if gbuffer is not None and gbuffer.resolution == resolution and gbuffer.mesh is mesh:
+        return gbuffer, ct
     return rasterize(mesh, resolution), ct
 
 
@@ -217,7 +221,7 @@ def write_tangent_maps(folder: str | os.PathLike, tangent_bent: np.ndarray,
     })
 
 
-def bundle_tangents(asset: Mesh, bent: np.ndarray, convention: str = "opengl"
+def bundle_tangents(asset: Mesh, bent: np.ndarray, convention: str = "opengl", gbuffer=None
                     ) -> tuple[np.ndarray, np.ndarray]:
     """(corner tangents (m, 3, 4), tangent-space bent map (R, R, 3)) for a baked mesh.
 
@@ -233,4 +237,4 @@ def bundle_tangents(asset: Mesh, bent: np.ndarray, convention: str = "opengl"
     if own is not None:
         keep = ~np.isnan(own[:, 0, 0])
         tangents[keep] = own[keep]
-    return tangents, tangent_space_bent(asset, tangents, bent, convention)
+    return tangents, tangent_space_bent(asset, tangents, bent, convention, gbuffer)

@@ -1,4 +1,5 @@
-"""`vismap bench`: the benchmark tables (bake, environment, viewer, start-up), as ratios within one run.
+"""`vismap bench`: the benchmark tables (bake, environment, viewer, start-up, cluster, big bakes), as ratios
+within one run.
 
 Not timed tests: these machines are shared and noisy, so every figure that matters is a ratio
 against a baseline measured in the same run (raw Embree on the same rays, a flat-shaded draw
@@ -19,6 +20,8 @@ SECTIONS = {
     "env": "viewer.bench.env",
     "viewer": "viewer.bench.view",
     "startup": "viewer.bench.startup",
+    "cluster": "viewer.bench.cluster",
+    "big": "viewer.bench.big",
 }
 
 

@@ -1,0 +1,117 @@
+"""Benchmark of big bakes (issue 12's goals), each step in a fresh process so that its peak
+memory (ru_maxrss) is its own:
+
+  map      an R² × rays bake (4096² × 64; --quick 1024² × 16) of the sphere over a plane, which
+           has its own UVs: peak RSS and the time outside the ray stage (goals ≤ 1.2 GB, ≤ 12 s)
+  1M       a 1 M-triangle height grid with its own UVs at 400² × 100: time outside the ray
+           stage over the ray stage (goal ≤ 1)
+  load     load_mesh of a 10 M-triangle binary PLY (--quick 1 M): seconds and peak RSS
+           (goals ≤ 20 s, ≤ 3 GB)
+  re-bake  Lucy (../shared/data) at 400² × 100, the atlas cached: whole command over its ray
+           stage (goal ≤ 2); skipped without the shared data
+
+Times outside the rays are the whole `bake_file` (load, atlas, rasterise, fill, write) minus
+bake.json's "seconds" (the ray stage), measured in the same process, so both see the same
+machine load.  `run(quick=False) -> list[dict]` prints the table and returns its rows.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+GOALS = {"map_bytes": 1.2e9, "map_non_ray_s": 12.0, "mesh_ratio": 1.0, "load_s": 20.0,
+         "load_bytes": 3e9, "rebake_ratio": 2.0}
+
+_BAKE = r"""
+import json, resource, sys, time
+from baker.bake import bake_file
+mesh, out, res, rays = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+start = time.perf_counter()
+bake_file(mesh, out, resolution=res, rays=rays, force=True)
+wall = time.perf_counter() - start
+meta = json.load(open(out + "/bake.json"))
+print(json.dumps({"wall": wall, "rays_s": meta["seconds"], "texels": meta["texels"],
+                  "triangles": meta["triangles"],
+                  "peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))
+"""
+
+_LOAD = r"""
+import json, resource, sys, time
+from baker.mesh import load_mesh
+start = time.perf_counter()
+mesh = load_mesh(sys.argv[1])
+print(json.dumps({"wall": time.perf_counter() - start, "triangles": len(mesh.faces),
+                  "peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))
+"""
+
+
+def _child(script: str, *args, env=None) -> dict:
+    done = subprocess.run([sys.executable, "-c", script, *map(str, args)], capture_output=True,
+                          text=True, env=dict(os.environ, **(env or {})))
+    if done.returncode != 0:
+        raise RuntimeError(f"bench child failed: {done.stderr.strip()[-400:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _sphere_over_plane(folder: Path) -> Path:
+    from scenes.analytic import sphere_over_plane
+
+    path = folder / "sphere-over-plane.glb"
+    sphere_over_plane().export(path)
+    return path
+
+
+def run(quick: bool = False) -> list[dict]:
+    from scenes.grid import write_height_grid_ply
+    from scenes.library import shared_data_dir
+
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="vismap-bench-big-") as tmp:
+        tmp = Path(tmp)
+        res, rays = (1024, 16) if quick else (4096, 64)
+        r = _child(_BAKE, _sphere_over_plane(tmp), tmp / "map.vm", res, rays)
+        rows.append({"case": f"map {res}² × {rays}", "texels": r["texels"], "ray_s": r["rays_s"],
+                     "non_ray_s": r["wall"] - r["rays_s"], "peak_bytes": r["peak"]})
+
+        grid = write_height_grid_ply(tmp / "grid1m.ply", 100_000 if quick else 1_000_000)
+        r = _child(_BAKE, grid, tmp / "grid.vm", 400, 100)
+        rows.append({"case": f"{r['triangles']:,} triangles, own UVs, 400² × 100",
+                     "texels": r["texels"], "ray_s": r["rays_s"],
+                     "non_ray_s": r["wall"] - r["rays_s"], "peak_bytes": r["peak"]})
+
+        big = write_height_grid_ply(tmp / "grid10m.ply", 1_000_000 if quick else 10_000_000,
+                                    uvs=False)
+        r = _child(_LOAD, big)
+        rows.append({"case": f"load {r['triangles']:,} triangles (PLY)", "load_s": r["wall"],
+                     "peak_bytes": r["peak"]})
+
+        lucy = shared_data_dir() / "lucy_100k.ply"
+        if lucy.is_file() and not quick:
+            cache = {"VISMAP_CACHE": str(tmp / "cache")}
+            _child(_BAKE, lucy, tmp / "lucy.vm", 400, 100, env=cache)      # fills the atlas cache
+            r = _child(_BAKE, lucy, tmp / "lucy.vm", 400, 100, env=cache)
+            rows.append({"case": "Lucy re-bake, atlas cached, 400² × 100", "texels": r["texels"],
+                         "ray_s": r["rays_s"], "non_ray_s": r["wall"] - r["rays_s"],
+                         "peak_bytes": r["peak"]})
+    _print(rows)
+    return rows
+
+
+def _print(rows: list[dict]) -> None:
+    print("| case | ray stage s | outside the rays s | ratio | load s | peak MB |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        ray, non = r.get("ray_s"), r.get("non_ray_s")
+        cells = [r["case"], f"{ray:.2f}" if ray is not None else "",
+                 f"{non:.2f}" if non is not None else "",
+                 f"{non / ray:.2f}" if ray else "", f"{r['load_s']:.2f}" if "load_s" in r else "",
+                 f"{r['peak_bytes'] / 1e6:,.0f}"]
+        print("| " + " | ".join(cells) + " |")
+    print("goals (issue 12): map peak ≤ 1,200 MB and ≤ 12 s outside the rays; 1 M triangles: "
+          "ratio ≤ 1; 10 M load ≤ 20 s and ≤ 3,000 MB; Lucy re-bake: whole ≤ 2× the ray stage "
+          "(ratio ≤ 1)")
