@@ -185,6 +185,14 @@ def _overlap_count(uv: np.ndarray, faces: np.ndarray, R: int) -> int:
     return int((counts > 1).sum())
 
 
+def overlap_resolution(faces: int, bake_resolution: int) -> int:
+    """The grid whose texel centres the overlap test samples for a bake at `bake_resolution`:
+    finer for more triangles (4·√faces, 256 to 2048), but no finer than twice the bake's own
+    (an overlap that holds no centre of a half-texel grid claims no texel of this bake; at 1 M
+    triangles and 400² this is 800² instead of 2048², 3.5 s less)."""
+    return int(min(np.clip(4 * np.sqrt(faces), 256, 2048), max(2 * bake_resolution, 256)))
+
+
 def ensure_uvs(mesh: Mesh, mode: str = "auto", resolution: int = 400,
                padding: int = 2, report=None) -> tuple[Mesh, str]:
     """(mesh with UVs, uv_source): "mesh" when its own UVs were kept (charts moved by whole
@@ -197,7 +205,7 @@ def ensure_uvs(mesh: Mesh, mode: str = "auto", resolution: int = 400,
     if mode not in UV_MODES:
         raise UserError(f"--uv must be one of {', '.join(UV_MODES)}, not {mode!r}")
     if mode in ("keep", "auto"):
-        plan = plan_uvs(mesh)
+        plan = plan_uvs(mesh, overlap_resolution(len(mesh.faces), resolution))
         if plan.problem is None:
             if plan.note and report:
                 report(plan.note)

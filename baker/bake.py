@@ -51,6 +51,7 @@ class BakeSettings:
     padding: int = 2
     uv_set: int = 0        # which of the source's UV sets (TEXCOORD_n) a kept-UV bake uses
     normal_convention: str = "opengl"   # green of bent_normals_tangent.*: "opengl" or "directx"
+    tangent_space: bool = True          # write bent_normals_tangent.* and mesh.glb's TANGENT
 
     def validate(self) -> None:
         """UserError (naming the `vismap bake` flag) for any value out of range or not finite."""
@@ -262,7 +263,8 @@ def write_result(out: Path, result: BakeResult, settings: BakeSettings, force: b
     with Stage("writing", settings.resolution ** 2 * WRITE_SECONDS_PER_TEXEL, enabled(quiet)):
         return write_bundle(out, None, result.visibility, result.bent, result.coverage,
                             result.meta, force=force, asset=result.baked[0],
-                            normal_convention=settings.normal_convention,
+                            normal_convention=settings.normal_convention if settings.tangent_space
+                            else None,
                             report=lambda line: info(line, quiet), gbuffer=result.gbuffer)
 
 
@@ -286,7 +288,7 @@ def bake_file(mesh_path: str | Path, out: str | Path | None = None, settings: Ba
     """
     if settings is None:
         top = {k: ray_options.pop(k) for k in ("resolution", "blur", "uv", "crease_angle", "uv_set",
-                                             "normal_convention")
+                                             "normal_convention", "tangent_space")
                if k in ray_options}
         settings = BakeSettings(rays=RaySettings(**ray_options), **top)
     out = Path(out) if out is not None else default_output(mesh_path)

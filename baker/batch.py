@@ -154,17 +154,20 @@ def bake_many(paths: list[Path], out_dir: Path, settings: BakeSettings, force: b
             try:
                 bake_file(p, r.out, settings, force=force, quiet=True, runner=runner, resume=resume)
                 _record(r, json.loads((r.out / "bake.json").read_text()))
-            except KeyboardInterrupt:
-                raise
-            except Exception as exc:
-                if debug and not isinstance(exc, (UserError, OSError)):
-                    raise
-                r.message = _describe(exc)
+            except Exception as exc:     # one asset's failure: said, and the others go on
+                _failed(r, exc, debug)
                 r.seconds = round(time.perf_counter() - start, 3)
             finish(r)
         return results
     _on_cluster(client, todo, settings, force, finish, debug)
     return results
+
+
+def _failed(r, exc: Exception, debug: bool) -> None:
+    """Record why asset `r` failed; with --debug an unexpected error is raised instead."""
+    if debug and not isinstance(exc, (UserError, OSError)):
+        raise exc
+    r.message = _describe(exc)
 
 
 def _asset_task(path: str, settings: BakeSettings):
@@ -187,12 +190,8 @@ def _on_cluster(client, todo, settings, force, finish, debug) -> None:
                 result = fut.result()
                 write_result(r.out, result, settings, force=force)
                 _record(r, result.meta)
-            except KeyboardInterrupt:
-                raise
-            except Exception as exc:
-                if debug and not isinstance(exc, (UserError, OSError)):
-                    raise
-                r.message = _describe(exc)
+            except Exception as exc:     # one asset's failure: said, and the others go on
+                _failed(r, exc, debug)
             fut.release()
             finish(r)
     finally:

@@ -181,7 +181,7 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
     and bundle_mesh_sha256 are filled in here.  asset: the baker.mesh.Mesh as baked, when the
     bundle's glTF should keep its source asset (baker.gltf_asset.write_glb); with it, the
     tangent-space bent normals (baker.tangent_space) are written too, in `normal_convention`
-    ("opengl" or "directx"), and mesh.glb gets their TANGENT.  report(line): what the writer
+    ("opengl" or "directx"; None: object space only), and mesh.glb gets their TANGENT.  report(line): what the writer
     says (an occlusion texture replaced, a fallback).  gbuffer: the bake's G-buffer of `asset`,
     when it kept it, so the tangent frames need no second rasterise.
     """
@@ -214,7 +214,7 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=
     write_png(tmp / "ao.png", visibility, bits=16, colour="linear")
     write_png(tmp / "bent_normals.png", bent, bits=8, colour="linear", scale=0.5, offset=0.5)
     tangents = None
-    if asset is not None and asset.uvs is not None:
+    if asset is not None and asset.uvs is not None and normal_convention is not None:
         from .tangent_space import bundle_tangents, write_tangent_maps
 
         tangents, tangent_bent = bundle_tangents(asset, bent, normal_convention, gbuffer)

@@ -151,18 +151,9 @@ def glb_bytes(doc: dict, binary: bytes) -> bytes:
 
 def _unique_corners(columns: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """(first corner of each distinct row in order of first appearance, row id per corner)."""
-    if len(columns) <= 2:            # vertex ids: one int64 key (each below 2**31)
-        key = columns[0].astype(np.int64)
-        if len(columns) == 2:
-            key = key * (int(columns[1].max(initial=0)) + 1) + columns[1]
-    else:
-        rows = np.ascontiguousarray(np.stack(columns, axis=1).astype(np.int64))
-        key = rows.view(np.dtype((np.void, 8 * rows.shape[1]))).reshape(-1)
-    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
-    order = np.argsort(first, kind="stable")
-    rank = np.empty(len(order), np.int64)
-    rank[order] = np.arange(len(order))
-    return first[order], rank[inverse.reshape(-1)]
+    from .mesh_ops import unique_rows
+
+    return unique_rows(*columns)
 
 
 def _tangent_columns(tangents: np.ndarray) -> list[np.ndarray]:

@@ -116,11 +116,12 @@ def _f32(a) -> np.ndarray:
 
 
 def _vertex_ids(rows: np.ndarray) -> np.ndarray:
-    """(k,) for each row the index of the first row bit-for-bit equal to it."""
-    rows = np.ascontiguousarray(rows)
-    void = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).reshape(-1)
-    _, first, inverse = np.unique(void, return_index=True, return_inverse=True)
-    return first[inverse.reshape(-1)].astype(np.int64)
+    """(k,) for each row the index of the first row equal to it (bit for bit, but -0.0 = 0.0,
+    as mikktspace.c's float comparisons have it)."""
+    from .mesh_ops import unique_rows      # hashed rows: a tenth of np.unique's sort at 1 M
+
+    first, inverse = unique_rows(np.ascontiguousarray(rows))
+    return first[inverse]
 
 
 def _face_derivatives(P: np.ndarray, UV: np.ndarray):

@@ -109,3 +109,14 @@ def test_directx_flips_green_only(tmp_path):
     b, _ = read_image(dx.path / TANGENT_EXR)
     assert np.array_equal(a[..., 0], b[..., 0]) and np.array_equal(a[..., 2], b[..., 2])
     assert np.array_equal(a[..., 1], -b[..., 1])
+
+
+def test_object_space_only_writes_no_tangent_maps(tmp_path):
+    src = tmp_path / "s.glb"
+    sphere_over_plane().export(src)
+    bundle = read_bundle(bake_file(src, tmp_path / "o.vm", resolution=32, rays=8,
+                                   tangent_space=False))
+    assert not (bundle.path / TANGENT_PNG).exists() and not (bundle.path / TANGENT_EXR).exists()
+    assert load_bundle_tangents(bundle.path / "mesh.glb") is None
+    assert "normal_convention" not in bundle.meta
+    assert_valid_gltf(bundle.path / "mesh.glb")

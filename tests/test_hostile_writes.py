@@ -25,6 +25,7 @@ import trimesh
 from baker import atlas as atlas_mod
 from baker import bake as bake_module
 from baker import folders, images, shaded_store
+from viewer.cli import UNFINISHED
 from baker.bundle import foreign_entries, is_bundle, read_bundle, sha256_file
 from baker.errors import UserError
 from baker.images import atomic_path, write_exr
@@ -337,7 +338,7 @@ def test_sigterm_during_the_trace_leaves_the_old_bundle_and_no_debris(tmp_path):
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err
-    assert err.strip() == "vismap bake: terminated; previous output left intact"
+    assert err.strip() == f"vismap bake: terminated; {UNFINISHED}"
     assert hashes(out) == before and siblings(out) == []
     assert bake(out, scene="face-mask") == 0
 
@@ -453,7 +454,7 @@ def test_a_signal_at_each_stage_leaves_the_old_bundle_and_no_debris(tmp_path, st
     wait_for(flag, proc)
     proc.send_signal(getattr(signal, how))
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == code and err.strip() == f"vismap bake: {word}; previous output left intact", err
+    assert proc.returncode == code and err.strip() == f"vismap bake: {word}; {UNFINISHED}", err
     assert hashes(out) == before and siblings(out) == []
 
 

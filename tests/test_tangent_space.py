@@ -7,6 +7,7 @@ around both circles; its bent field leans off the normal by up to ~35°.
 import numpy as np
 import pytest
 
+from surfaces import grid_chart
 from baker.gbuffer import rasterize
 from baker.images import read_image
 from baker.mesh import Mesh
@@ -21,20 +22,6 @@ R = 96
 def _mesh(P, N, F, UV):
     return Mesh(vertices=P, faces=F, normals=N, uvs=UV, name="t", source_sha256="",
                 skipped_degenerate=0)
-
-
-def grid_chart(nu, nv, surface, normal, uv, offset=0):
-    """Vertices, normals, UVs and counter-clockwise faces of a (nu × nv)-cell grid on
-    s, t in [0, 1]; face indices start at `offset`."""
-    s, t = np.meshgrid(np.linspace(0, 1, nu + 1), np.linspace(0, 1, nv + 1), indexing="ij")
-    P, N, UV = surface(s, t).reshape(-1, 3), normal(s, t).reshape(-1, 3), uv(s, t).reshape(-1, 2)
-    a = (np.arange(nu)[:, None] * (nv + 1) + np.arange(nv)[None]).reshape(-1)
-    b = a + nv + 1
-    F = np.concatenate([np.stack([a, b, b + 1], 1), np.stack([a, b + 1, a + 1], 1)])
-    fn = np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]])
-    flip = (fn * N[F].sum(axis=1)).sum(axis=1) < 0
-    F[flip] = F[flip][:, ::-1]
-    return P, N, UV, F + offset
 
 
 def torus(nu=24, nv=12, major=1.0, minor=0.4):

@@ -9,6 +9,7 @@ triangle and a triangle with two equal positions are in it.
 import numpy as np
 import pytest
 
+from surfaces import grid_chart
 from baker.tangents import corner_tangents
 
 
@@ -100,18 +101,8 @@ UNREACHED = (5, 2)
 
 
 def grid(nu, nv, surface, uv, normal):
-    """A (nu × nv)-cell grid: surface(s, t), uv(s, t), normal(s, t) on s, t in [0, 1], two
-    triangles per cell, wound counter-clockwise seen from `normal`."""
-    s, t = np.meshgrid(np.linspace(0, 1, nu + 1), np.linspace(0, 1, nv + 1), indexing="ij")
-    P = surface(s, t).reshape(-1, 3)
-    UV = uv(s, t).reshape(-1, 2)
-    N = normal(s, t).reshape(-1, 3)
-    a = (np.arange(nu)[:, None] * (nv + 1) + np.arange(nv)[None]).reshape(-1)
-    b = a + nv + 1
-    F = np.concatenate([np.stack([a, b, b + 1], 1), np.stack([a, b + 1, a + 1], 1)])
-    fn = np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]])
-    flip = (fn * N[F].sum(axis=1)).sum(axis=1) < 0
-    F[flip] = F[flip][:, ::-1]
+    """(P, N, F, corner UVs) of tests/surfaces.grid_chart."""
+    P, N, UV, F = grid_chart(nu, nv, surface, normal, uv)
     return P, N, F, UV[F]
 
 

@@ -31,8 +31,9 @@ _BAKE = r"""
 import json, resource, sys, time
 from baker.bake import bake_file
 mesh, out, res, rays = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+tangent_space = len(sys.argv) < 6 or sys.argv[5] != "object-only"
 start = time.perf_counter()
-bake_file(mesh, out, resolution=res, rays=rays, force=True)
+bake_file(mesh, out, resolution=res, rays=rays, force=True, tangent_space=tangent_space)
 wall = time.perf_counter() - start
 meta = json.load(open(out + "/bake.json"))
 print(json.dumps({"wall": wall, "rays_s": meta["seconds"], "texels": meta["texels"],
@@ -74,15 +75,21 @@ def run(quick: bool = False) -> list[dict]:
     with tempfile.TemporaryDirectory(prefix="vismap-bench-big-") as tmp:
         tmp = Path(tmp)
         res, rays = (1024, 16) if quick else (4096, 64)
-        r = _child(_BAKE, _sphere_over_plane(tmp), tmp / "map.vm", res, rays)
-        rows.append({"case": f"map {res}² × {rays}", "texels": r["texels"], "ray_s": r["rays_s"],
-                     "non_ray_s": r["wall"] - r["rays_s"], "peak_bytes": r["peak"]})
+        scene = _sphere_over_plane(tmp)
+        for space in ("object-only", "tangent"):
+            r = _child(_BAKE, scene, tmp / "map.vm", res, rays, space)
+            rows.append({"case": f"map {res}² × {rays}, " + (
+                "object space only (--no-tangent-space)" if space == "object-only"
+                else "with the tangent-space maps"), "texels": r["texels"], "ray_s": r["rays_s"],
+                         "non_ray_s": r["wall"] - r["rays_s"], "peak_bytes": r["peak"]})
 
         grid = write_height_grid_ply(tmp / "grid1m.ply", 100_000 if quick else 1_000_000)
-        r = _child(_BAKE, grid, tmp / "grid.vm", 400, 100)
-        rows.append({"case": f"{r['triangles']:,} triangles, own UVs, 400² × 100",
-                     "texels": r["texels"], "ray_s": r["rays_s"],
-                     "non_ray_s": r["wall"] - r["rays_s"], "peak_bytes": r["peak"]})
+        for space in ("object-only", "tangent"):
+            r = _child(_BAKE, grid, tmp / "grid.vm", 400, 100, space)
+            rows.append({"case": f"{r['triangles']:,} triangles, own UVs, 400² × 100, " + (
+                "object space only" if space == "object-only" else "with the tangent-space maps"),
+                         "texels": r["texels"], "ray_s": r["rays_s"],
+                         "non_ray_s": r["wall"] - r["rays_s"], "peak_bytes": r["peak"]})
 
         big = write_height_grid_ply(tmp / "grid10m.ply", 1_000_000 if quick else 10_000_000,
                                     uvs=False)

@@ -67,6 +67,11 @@ def _sigterm_raises():
         signal.signal(signal.SIGTERM, previous)
 
 
+# what an interrupted verb leaves: its output is written atomically, so nothing half-made, and
+# whatever was there before (a bundle, an image, or nothing) is as it was
+UNFINISHED = "nothing was written (earlier output, if any, is as it was)"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -88,10 +93,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vismap {args.verb}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except Terminated:
-        print(f"vismap {args.verb}: terminated; previous output left intact", file=sys.stderr)
+        print(f"vismap {args.verb}: terminated; {UNFINISHED}", file=sys.stderr)
         return 143
     except KeyboardInterrupt:
-        print(f"vismap {args.verb}: interrupted; previous output left intact", file=sys.stderr)
+        print(f"vismap {args.verb}: interrupted; {UNFINISHED}", file=sys.stderr)
         return 130
 
 
