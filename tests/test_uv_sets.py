@@ -1,4 +1,4 @@
-"""Which UVs a bake uses (baker.atlas.plan_uvs / ensure_uvs): UVs outside [0,1] that do not
+"""Which UVs a bake uses (baker.uv_plan.plan_uvs / baker.atlas.ensure_uvs): UVs outside [0,1] that do not
 overlap once each chart moves by whole tiles are kept; a chart straddling the border by a little
 is clipped, with the area said; every time the mesh's UVs are not used, the reason is said."""
 
@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baker.atlas import CLIP_TOLERANCE, _area_outside, ensure_uvs, plan_uvs
+from baker.atlas import ensure_uvs
+from baker.uv_plan import CLIP_TOLERANCE, _area_outside, plan_uvs
 from baker.mesh import Mesh
 
 
