@@ -16,15 +16,15 @@ from .errors import UserError
 from .progress import duration
 
 # --- what a bake costs: measured constants (estimate_bake's docstring says how) ---------------
-BYTES_PER_TRIANGLE = 950
-BYTES_PER_TEXEL = 360
+BYTES_PER_TRIANGLE = 1000
+BYTES_PER_TEXEL = 56
 FIXED_BYTES = 320 << 20
-LOAD_SECONDS_PER_TRIANGLE = 15e-6
-RASTER_SECONDS_PER_TEXEL = 1.5e-6
-FILTER_SECONDS_PER_TEXEL = 0.4e-6
+LOAD_SECONDS_PER_TRIANGLE = 3e-6
+RASTER_SECONDS_PER_TEXEL = 0.3e-6
+FILTER_SECONDS_PER_TEXEL = 0.1e-6
 RAYS_PER_SECOND_PER_THREAD = 17e6
 ATLAS_SECONDS_PER_TRIANGLE = 40e-6
-WRITE_SECONDS_PER_TEXEL = 0.4e-6
+WRITE_SECONDS_PER_TEXEL = 1.2e-6
 COVERAGE_GUESS = 0.6          # share of the map's texels a typical atlas covers (before rasterising)
 # bytes of file per triangle by format, for the triangle count before loading: binary STL is
 # exact (50); the others vary with what the file holds (measured: GLB 22 B for positions, UVs and
@@ -184,6 +184,17 @@ def estimate_bake(triangles: int, settings, texels: int | None = None,
 
     Peak memory = FIXED_BYTES + BYTES_PER_TRIANGLE · triangles + BYTES_PER_TEXEL · resolution²;
     trace time ≥ rays / (RAYS_PER_SECOND_PER_THREAD · threads).  The constants:
+
+    Re-measured after issue 12 (`vismap bench --only big`, ru_maxrss of a fresh process per
+    bake): a 4096² × 64 bake of the sphere over a plane (14.6 M covered texels) peaks at 950 MB
+    object space only and 1,145 MB with the tangent-space maps (the default): ~50 B per texel
+    of R² over FIXED_BYTES, hence 56; a 1 M-triangle grid with its own UVs at 400² peaks at
+    1,304 MB with the tangent maps (MikkTSpace's per-corner arrays), 877 MB without: ~1 KB per
+    triangle.  The new readers load a PLY at ~1.2 µs and an OBJ with UVs at ~2.7 µs per
+    triangle (3 µs taken); the span rasteriser takes ~0.25 µs and the float32 fill ~0.08 µs per
+    texel of R² (C's measurements); the write, tangent maps included, ~1.2 µs per texel at
+    4096² (0.5 µs object space only).  The figures below are the first measurements, before
+    issue 12, kept for how they were made.
 
     Measured on this code (Python 3.11, numpy 2, trimesh 4, embreex; 2 cores, x86-64, 23 GB) with
     resource.getrusage(RUSAGE_SELF).ru_maxrss: a fresh process imports vismap, notes its RSS, runs

@@ -205,16 +205,23 @@ def tangent_exr_pixels(tangent_bent: np.ndarray) -> np.ndarray:
 def write_tangent_maps(folder: str | os.PathLike, tangent_bent: np.ndarray,
                        convention: str = "opengl") -> None:
     """Write bent_normals_tangent.png (16-bit, linear) and .exr into `folder` (atomic writes,
-    baker.images); for the bundle, which writes into its temporary folder."""
+    baker.images); for the bundle, which writes into its temporary folder.  A float
+    `tangent_bent` is clipped to [-1, 1] in place."""
     from pathlib import Path
 
     from .images import write_exr, write_png
 
     _check_convention(convention)
     folder = Path(folder)
-    write_png(folder / TANGENT_PNG, tangent_png_pixels(tangent_bent) / 65535.0, bits=16,
-              colour="linear")
-    write_exr(folder / TANGENT_EXR, tangent_exr_pixels(tangent_bent), TANGENT_EXR_CHANNELS, {
+    # 0.5·v + 0.5 (in the map's own precision: tangent_png_pixels' codes for a float64 map)
+    # quantised by write_png a block of rows at a time,
+    # and the EXR's values clipped in place: no full-size float64 copy at 4096²
+    tb = np.asarray(tangent_bent)
+    if tb.dtype not in (np.float32, np.float64):
+        tb = tb.astype(np.float32)
+    write_png(folder / TANGENT_PNG, tb, bits=16, colour="linear", scale=0.5, offset=0.5)
+    np.clip(tb, -1.0, 1.0, out=tb)
+    write_exr(folder / TANGENT_EXR, tb, TANGENT_EXR_CHANNELS, {
         "vismap:tangent_space": f"MikkTSpace per-pixel (B = w cross(N, T)), {convention} "
                                 "(y " + ("+v" if convention == "opengl" else "-v") + "); "
                                 "row 0 = top (v=1); gutters (0,0,1)",
