@@ -40,7 +40,6 @@ materials, images, the accessors and views they keep) sharing one binary builder
 from __future__ import annotations
 
 import copy
-import io
 import json
 import struct
 from pathlib import Path
@@ -104,18 +103,31 @@ class _Binary:
         return len(self.accessors) - 1
 
 
-def _ao_png_bytes(ao_png: Path) -> bytes:
-    """ao.png's 16-bit grey V re-encoded without colour chunks (glTF reads occlusion from R, which
-    a grey PNG gives, and as linear whatever the PNG says)."""
-    from PIL import Image
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_COLOUR_CHUNKS = (b"gAMA", b"cHRM", b"sRGB", b"iCCP")
 
-    with Image.open(ao_png) as image:
-        image.load()
-    if image.mode != "I;16":
-        raise ValueError(f"{ao_png}: expected a 16-bit grey PNG, got mode {image.mode}")
-    out = io.BytesIO()
-    image.save(out, format="PNG")
-    return out.getvalue()
+
+def _ao_png_bytes(ao_png: Path) -> bytes:
+    """ao.png's bytes without its colour chunks (glTF reads occlusion from R, which a grey PNG
+    gives, and as linear whatever the PNG says): the chunks are dropped, nothing is re-encoded
+    (a 4096² AO is 100 MB of pixels; Pillow took 2 s to compress it again)."""
+    data = Path(ao_png).read_bytes()
+    if not data.startswith(_PNG_SIGNATURE):
+        raise ValueError(f"{ao_png}: not a PNG")
+    out, at = [_PNG_SIGNATURE], len(_PNG_SIGNATURE)
+    while at + 12 <= len(data):
+        (length,) = struct.unpack(">I", data[at:at + 4])
+        kind, end = data[at + 4:at + 8], at + 12 + length
+        if end > len(data):
+            raise ValueError(f"{ao_png}: truncated PNG chunk {kind!r}")
+        if kind == b"IHDR" and data[at + 16:at + 18] != b"\x10\x00":     # bit depth, colour type
+            raise ValueError(f"{ao_png}: expected a 16-bit grey PNG")
+        if kind not in _COLOUR_CHUNKS:
+            out.append(data[at:end])
+        at = end
+        if kind == b"IEND":
+            break
+    return b"".join(out)
 
 
 def write_glb(path: Path, mesh, ao_png: Path, asset=None, corner_tangents=None, report=None) -> None:
