@@ -39,6 +39,13 @@ def ensure_uvs(mesh: Mesh, mode: str = "auto", resolution: int = 400,
             if plan.note and report:
                 report(plan.note)
             return (mesh if plan.uvs is mesh.uvs else replace(mesh, uvs=plan.uvs)), "mesh"
+        if mode == "keep" and plan.problem == "overlapping":
+            # the artist asked for their own layout: bake it, saying what the overlap costs
+            if report:
+                why = plan.reason.removeprefix("UVs from xatlas: the mesh's UVs are ")
+                report(f"UVs kept (--uv keep) although they are {why}: each such texel holds "
+                       "one of the overlapping surfaces; --uv auto would build an atlas")
+            return (mesh if plan.uvs is mesh.uvs else replace(mesh, uvs=plan.uvs)), "mesh"
         if mode == "keep":
             why = plan.reason.removeprefix("UVs from xatlas: ")
             raise UserError(f"{mesh.name}: --uv keep, but {why}; "

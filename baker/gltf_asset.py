@@ -148,7 +148,20 @@ def write_glb(path: Path, mesh, ao_png: Path, asset=None, corner_tangents=None, 
                        "mesh.glb holds the baked mesh alone")
     if doc is None:
         doc, binary = _single_node(mesh, asset, ao, corner_tangents)
+    elif report:
+        report(_uv_line(doc["extras"][VM_KEY]))
     Path(path).write_bytes(glb_bytes(doc, binary))
+
+
+def _uv_line(record: dict) -> str:
+    """Where mesh.glb's occlusion texture reads its UVs: a generated atlas's new set(s), or the
+    source set baked into."""
+    sets = sorted({b[3] for b in record["baked_primitives"]})
+    names = " and ".join(f"TEXCOORD_{k}" for k in sets)
+    if record["uv_set_generated"]:
+        return (f"mesh.glb: the atlas is a new UV set, {names} (the occlusion texture's "
+                "texCoord); the asset's own UV sets and textures are kept as they were")
+    return f"mesh.glb: the occlusion texture uses the asset's {names}"
 
 
 def glb_bytes(doc: dict, binary: bytes) -> bytes:

@@ -356,9 +356,11 @@ def mesh_parts(source: GltfSource, uv_set: int) -> Parts:
     if prims and uv_set and not having:
         sets = sorted(set.intersection(*(set(p.uv_sets()) for p in prims)))
         some = sorted(set.union(*(set(p.uv_sets()) for p in prims)) - set(sets))
-        have = (f"UV sets {', '.join(map(str, sets))}" if sets else "no UV set in every primitive")
-        have += f" (and {', '.join(map(str, some))} in some)" if some else ""
-        raise UserError(f"{source.path}: --uv-set {uv_set}, but the mesh has {have}")
+        every = (f"UV sets {', '.join(map(str, sets))} in every primitive" if sets
+                 else "no UV set that every primitive has")
+        every += f"; {', '.join(map(str, some))} only in some" if some else ""
+        raise UserError(f"{source.path.stem}: --uv-set {uv_set}, but no primitive has "
+                        f"TEXCOORD_{uv_set} (the mesh has {every})")
     note = None
     if having and len(having) < len(prims):
         note = f"{len(prims) - len(having)} of {len(prims)} primitives have no TEXCOORD_{uv_set}"

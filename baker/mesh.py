@@ -254,7 +254,9 @@ def load_mesh(path, crease_angle: float = 60.0, uv_set: int = 0) -> Mesh:
         if not parts:
             raise UserError(f"{where}: holds no faces (empty or not a triangle mesh)")
         if uv_set:
-            raise UserError(f"{where}: --uv-set {uv_set}, but a {ext[1:].upper()} file has "
+            fmt = ext[1:].upper()
+            raise UserError(f"{where}: --uv-set {uv_set}, but {'an' if fmt[0] in 'AEFHILMNORSX' else 'a'} "
+                            f"{fmt} file has "
                             + ("one UV set (0)" if all(p[3] is not None for p in parts) else "no UVs"))
 
     verts, faces, norms, uvs = [], [], [], []

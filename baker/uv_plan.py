@@ -24,7 +24,8 @@ CLIP_TOLERANCE = 0.01          # of the UV area: outside [0,1]² once charts are
 class UvPlan:
     """What the bake can do with a mesh's own UVs (see `plan_uvs`)."""
 
-    uvs: np.ndarray | None      # the UVs to bake into (charts shifted into [0,1]²), or None
+    uvs: np.ndarray | None      # the UVs to bake into (charts shifted into [0,1]²; when they only
+                                # overlap, the UVs `--uv keep` bakes anyway), or None
     problem: str | None         # uv_problems' word when they cannot be used
     reason: str | None          # the sentence the user reads when they are not used
     note: str | None = None     # what was tolerated (charts shifted, area clipped)
@@ -66,7 +67,7 @@ def plan_uvs(mesh: Mesh, resolution: int | None = None) -> UvPlan:
                           "whole tiles)")
         overlap = _overlap_count(shifted, faces, resolution)
         if overlap:
-            return UvPlan(None, "overlapping", "UVs from xatlas: the mesh's UVs are outside [0,1] "
+            return UvPlan(shifted, "overlapping", "UVs from xatlas: the mesh's UVs are outside [0,1] "
                           f"and overlapping once wrapped ({overlap} texel centres in two triangles)")
         parts = []
         if moved:
@@ -78,7 +79,7 @@ def plan_uvs(mesh: Mesh, resolution: int | None = None) -> UvPlan:
         return UvPlan(shifted, None, None, "UVs kept: " + "; ".join(parts) if parts else None)
     overlap = _overlap_count(uv, faces, resolution)
     if overlap:
-        return UvPlan(None, "overlapping", "UVs from xatlas: the mesh's UVs are overlapping "
+        return UvPlan(mesh.uvs, "overlapping", "UVs from xatlas: the mesh's UVs are overlapping "
                       f"({overlap} texel centres in two triangles)")
     return UvPlan(mesh.uvs, None, None, note)
 

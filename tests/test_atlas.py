@@ -92,8 +92,10 @@ def test_overlapping_uvs_are_rebuilt_with_xatlas():
                 skipped_degenerate=0)
     assert overlapping_texels(mesh) > 0
     assert uv_problems(mesh) == "overlapping"
-    with pytest.raises(UserError, match="overlapping"):
-        ensure_uvs(mesh, "keep")
+    said = []
+    kept, source = ensure_uvs(mesh, "keep", report=said.append)   # the artist's own layout,
+    assert source == "mesh" and kept.uvs is mesh.uvs              # baked as asked, with a warning
+    assert len(said) == 1 and "overlapping" in said[0] and "--uv keep" in said[0]
     out, source = ensure_uvs(mesh, "auto", resolution=128)
     assert source == "xatlas"
     assert uv_problems(out) is None

@@ -381,7 +381,9 @@ def test_an_occlusion_texture_of_the_source_is_replaced_and_said(tmp_path, scene
     write_glb(out, None, bundle.path / "ao.png", asset=mesh, report=lines.append)
     after = doc_of(out)
     assert after["materials"][1]["occlusionTexture"] == {"index": 1, "texCoord": 0}
-    assert lines == ["material Paint: its occlusionTexture is replaced by the baked AO (ao.png)"]
+    assert lines == ["material Paint: its occlusionTexture is replaced by the baked AO (ao.png)",
+                     "mesh.glb: the atlas is a new UV set, TEXCOORD_0 and TEXCOORD_2 (the occlusion "
+                     "texture's texCoord); the asset's own UV sets and textures are kept as they were"]
     assert after["extras"]["vismap"]["replaced_occlusion"] == ["Paint"]
 
 

@@ -72,8 +72,10 @@ def add_bake_options(p) -> None:
                    help="green channel of bent_normals_tangent.*: opengl (+Y up: glTF, Blender, "
                         "Unity) or directx (flipped: Unreal)")
     p.add_argument("--no-tangent-space", dest="tangent_space", action="store_false",
+                   default=argparse.SUPPRESS,
                    help="object space only: no bent_normals_tangent.* and no TANGENT in mesh.glb "
-                        "(MikkTSpace and the conversion cost ~8 s per million triangles, ~15 s at 4096²)")
+                        "(MikkTSpace and the conversion cost ~8 s per million triangles, ~15 s "
+                        "at 4096²); without it both are written")
     p.add_argument("--uv-set", type=int, default=0, metavar="N",
                    help="the source's UV set (glTF TEXCOORD_N) to bake into when its UVs are kept")
     p.add_argument("--crease-angle", type=float, default=60.0,
@@ -113,7 +115,8 @@ def settings_from_args(args):
                        ao_only=args.ao_only, max_distance=args.max_distance, threads=args.threads)
     return BakeSettings(resolution=args.resolution, rays=rays, blur=args.blur, uv=args.uv,
                         crease_angle=args.crease_angle, uv_set=args.uv_set,
-                        normal_convention=args.normal_convention, tangent_space=args.tangent_space)
+                        normal_convention=args.normal_convention,
+                        tangent_space=getattr(args, "tangent_space", True))
 
 
 def resolve_mesh_and_rule(args) -> None:
