@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UserError
-from .look import Look, MaterialLook, plain_look
+from .look import CLAMP, LINEAR, MIRROR, NEAREST, REPEAT, Look, MaterialLook, Sampler, plain_look
 from .shading_models import DEFAULT_ALBEDO
 
 VM_KEY = "vismap"
@@ -160,6 +160,23 @@ def _texture(source, index, cache: dict) -> np.ndarray | None:
     return rgba
 
 
+def _sampler(doc: dict, texture_index) -> Sampler:
+    """The glTF sampler of texture `texture_index` (glTF's defaults where it says nothing)."""
+    try:
+        sampler = doc["samplers"][doc["textures"][texture_index]["sampler"]]
+        sampler.get
+    except (KeyError, IndexError, TypeError, AttributeError):
+        return Sampler()
+
+    def pick(key, allowed, default):
+        value = sampler.get(key)
+        return value if value in allowed else default
+
+    wraps = (REPEAT, CLAMP, MIRROR)
+    return Sampler(pick("magFilter", (NEAREST, LINEAR), LINEAR), pick("wrapS", wraps, REPEAT),
+                   pick("wrapT", wraps, REPEAT))
+
+
 def _material_look(path: Path, source, k: int, cache: dict) -> MaterialLook:
     """MaterialLook of glTF material `k`; UserError for a malformed one."""
     try:
@@ -171,7 +188,8 @@ def _material_look(path: Path, source, k: int, cache: dict) -> MaterialLook:
             raise ValueError("baseColorFactor or baseColorTexture malformed")
         texture = None if tex is None else _texture(source, tex.get("index"), cache)
         return MaterialLook(str(mat.get("name", f"material {k}")), factor, texture,
-                            bool(mat.get("doubleSided", False)))
+                            bool(mat.get("doubleSided", False)),
+                            None if texture is None else _sampler(source.doc, tex.get("index")))
     except (AttributeError, KeyError, IndexError, TypeError, ValueError) as exc:
         raise UserError(f"{path}: material {k} is malformed ({str(exc)[:80]})") from None
 

@@ -23,6 +23,21 @@ class MaterialLook:
     base_colour: tuple[float, float, float, float]     # baseColorFactor (linear RGBA)
     texture: np.ndarray | None = None                  # (H, W, 4) float32 linear RGBA, row 0 = top
     double_sided: bool = False
+    sampler: "Sampler" = None                          # the texture's glTF sampler (None: default)
+
+
+REPEAT, CLAMP, MIRROR = 10497, 33071, 33648            # glTF wrap modes (GL enums)
+NEAREST, LINEAR = 9728, 9729                            # glTF magFilter values (GL enums)
+
+
+@dataclass(frozen=True)
+class Sampler:
+    """A glTF sampler: magnification filter and wrap modes (GL enum values, as glTF stores them).
+    minFilter is not kept: the viewer minifies every base-colour texture trilinearly."""
+
+    mag_filter: int = LINEAR
+    wrap_s: int = REPEAT
+    wrap_t: int = REPEAT
 
 
 @dataclass

@@ -63,9 +63,11 @@ def _gl_errors(request):
         yield
         return
     context = request.getfixturevalue("ctx")
-    assert context.error == "GL_NO_ERROR"
-    yield
-    assert context.error == "GL_NO_ERROR"
+    # current again: a test that ran `vismap view` made (and dropped) a context of its own
+    with context:
+        assert context.error == "GL_NO_ERROR"
+        yield
+        assert context.error == "GL_NO_ERROR"
 
 
 ARTIFACTS = "VISMAP_TEST_ARTIFACTS"

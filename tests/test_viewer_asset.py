@@ -43,3 +43,13 @@ def test_the_viewer_shows_the_assets_own_colours(scene_bundle, tmp_path):
     # the grey frame is grey: the override replaces every colour
     g = grey[lit, :3]
     assert np.abs(g - g.mean(axis=-1, keepdims=True)).max() < 1e-4
+
+
+def test_the_textures_sampler_comes_from_the_file(scene_bundle):
+    from baker.bundle import read_bundle
+    from baker.look import CLAMP, NEAREST, Sampler
+
+    look = read_bundle(scene_bundle).look()
+    textured = [m for m in look.materials if m.texture is not None]
+    assert len(textured) == 1 and textured[0].sampler == Sampler(NEAREST, CLAMP, CLAMP)
+    assert all(m.sampler is None for m in look.materials if m.texture is None)

@@ -334,3 +334,54 @@ def test_view_command_shows_the_bundles_colours_unless_albedo_is_given(tmp_path,
     assert (asset[left, 1:3] == 0).all() and asset[left, 0].min() > 0.05
     assert asset[right, 2].max() > 0.3 and asset[right, 1].min() > 0.01
     assert np.array_equal(grey[on, 0], grey[on, 1]) and np.array_equal(grey[on, 1], grey[on, 2])
+
+
+@pytest.mark.parametrize("mag, wrap", [("nearest", "clamp"), ("linear", "clamp"), ("nearest", "repeat")])
+def test_the_textures_glTF_sampler_is_honoured(ctx, mag, wrap, frame_artifacts):
+    """A 2 × 2 texture over base-colour UVs from −0.5 to 1.5 on a quad facing the camera: with
+    the asset's sampler (NEAREST / LINEAR, CLAMP_TO_EDGE / REPEAT) the frame equals the numpy
+    lookup; NEAREST shows only the four texel colours, CLAMP the edge texels beyond [0, 1]."""
+    from baker.look import CLAMP, LINEAR, NEAREST, REPEAT, Sampler
+
+    quad = facing_quad()
+    texels = np.array([[[0.9, 0.1, 0.1, 1], [0.1, 0.9, 0.1, 1]],
+                       [[0.1, 0.1, 0.9, 1], [0.9, 0.9, 0.1, 1]]], np.float32)   # row 0 = top
+    sampler = Sampler(NEAREST if mag == "nearest" else LINEAR,
+                      *(2 * (CLAMP if wrap == "clamp" else REPEAT,)))
+    n = len(quad.vertices)
+    look = Look(material=np.zeros(len(quad.faces), np.int32),
+                colour_uv=(2.0 * np.asarray(quad.visual.uv, np.float32) - 0.5),
+                vertex_colour=np.ones((n, 4), np.float32),
+                materials=[MaterialLook("sampled", (1.0, 1.0, 1.0, 1.0), texels, False, sampler)])
+    viewer = HeadlessViewer(scene_data(quad, look, vm=unit_vm()), size=(64, 64), ctx=ctx)
+    try:
+        front = viewer.linear(FRONT, ViewSettings(mode="ao", albedo=None, background=False,
+                                                  mipmaps=False))
+    finally:
+        viewer.release()
+    # points where the lookup is flat, so that a pixel centre half a pixel from the point reads
+    # the same value: NEAREST away from texel edges; LINEAR + CLAMP beyond the texel centres
+    # (u, v < 0.25 or > 0.75: REPEAT would blend the opposite texel in there)
+    s = np.linspace(-0.9, 0.9, 13)
+    x, y = np.meshgrid(s, s)
+    points = np.c_[x.ravel(), y.ravel(), np.zeros(x.size)]
+    uv = 2.0 * (points[:, :2] + 1) / 2 - 0.5
+    if mag == "nearest":
+        away = (np.abs(np.mod(uv * 2, 1.0) - 0.5) < 0.4).all(axis=1)
+    else:
+        away = ((uv < 0.2) | (uv > 0.8)).all(axis=1)
+    rows, cols = project(FRONT, (64, 64), points[away])
+    want = numpy_shading.sampled_texture(numpy_shading.uploaded_texture(texels)[..., :3],
+                                         uv[away], sampler)
+    got = front[rows, cols, :3]
+    with frame_artifacts(f"sampler-{mag}-{wrap}", want, got, at=(rows, cols, (64, 64))):
+        np.testing.assert_allclose(got, want, rtol=2e-3, atol=2e-3)
+    if mag == "nearest":
+        palette = numpy_shading.uploaded_texture(texels)[..., :3].reshape(-1, 3).astype(np.float64)
+        nearest = np.abs(got[:, None, :] - palette[None]).max(axis=-1).min(axis=1)
+        assert nearest.max() < 1e-3                  # only the four texel colours
+    if wrap == "clamp":                              # beyond u > 1, v > 1: the top-right texel
+        corner = (uv[away] > 1.05).all(axis=1)
+        assert corner.any()
+        np.testing.assert_allclose(got[corner], np.broadcast_to(texels[0, 1, :3], got[corner].shape),
+                                   atol=2e-3)

@@ -132,6 +132,34 @@ def repeat_texture(image_top_first: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return bilinear(wrapped, uv[..., 0] * w - 0.5, y, wrap_x=True)
 
 
+def sampled_texture(image_top_first: np.ndarray, uv: np.ndarray, sampler=None) -> np.ndarray:
+    """A base-colour texture looked up as the GL does with its glTF sampler (baker.look.Sampler;
+    None: linear, repeat): GL_NEAREST or GL_LINEAR magnification, REPEAT or CLAMP_TO_EDGE per
+    axis (mirrored repeat is drawn as repeat, as the viewer does), no minification."""
+    from baker.bilinear import bilinear
+    from baker.look import CLAMP, NEAREST, Sampler
+
+    sampler = sampler or Sampler()
+    if sampler == Sampler():
+        return repeat_texture(image_top_first, uv)
+    img = np.asarray(image_top_first, dtype=np.float64)[::-1]      # row 0 = v 0
+    h, w = img.shape[:2]
+    x, y = uv[..., 0] * w, uv[..., 1] * h                          # texel coordinates, edges at integers
+    clamp_x, clamp_y = sampler.wrap_s == CLAMP, sampler.wrap_t == CLAMP
+    if sampler.mag_filter == NEAREST:
+        i = np.floor(x).astype(np.int64)
+        j = np.floor(y).astype(np.int64)
+        i = np.clip(i, 0, w - 1) if clamp_x else np.mod(i, w)
+        j = np.clip(j, 0, h - 1) if clamp_y else np.mod(j, h)
+        return img[j, i]
+    if not clamp_y:                                                 # repeat in v: one more row
+        img = np.concatenate([img, img[:1]])
+        y = np.mod(y - 0.5, h)
+    else:
+        y = y - 0.5
+    return bilinear(img, x - 0.5, y, wrap_x=not clamp_x)
+
+
 def uploaded_texture(texture: np.ndarray) -> np.ndarray:
     """A base-colour texture (H, W, 4) as the viewer holds it: RGBA16F, linear. Half floats keep
     the linear values that baker.look decoded (8-bit sRGB, 16-bit and float sources alike) to
@@ -142,7 +170,7 @@ def uploaded_texture(texture: np.ndarray) -> np.ndarray:
 def base_colour(look, faces: np.ndarray, face: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """The asset's linear base colour (..., 3) at points of the mesh: `face` (...) indexes
     `faces` (m, 3) and `look.material`, `weights` (..., 3) are the barycentric weights of that
-    face's corners.  factor × texture (`repeat_texture` of `uploaded_texture`, at the
+    face's corners.  factor × texture (`sampled_texture` of `uploaded_texture`, at the
     interpolated base-colour UVs) × interpolated vertex colour; alpha is not used."""
     face = np.asarray(face, dtype=np.int64)
     corners = np.asarray(faces, dtype=np.int64)[face]                  # (..., 3)
@@ -155,6 +183,7 @@ def base_colour(look, faces: np.ndarray, face: np.ndarray, weights: np.ndarray) 
         on = material == k
         colour = np.asarray(mat.base_colour[:3], dtype=np.float64)
         if mat.texture is not None:
-            colour = colour * repeat_texture(uploaded_texture(mat.texture)[..., :3], uv[on])
+            colour = colour * sampled_texture(uploaded_texture(mat.texture)[..., :3], uv[on],
+                                              getattr(mat, "sampler", None))
         out[on] = colour * vertex[on]
     return out

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from baker.errors import UserError
-from baker.look import Look
+from baker.look import CLAMP, NEAREST, Look, Sampler
 from baker.shading_models import DEFAULT_ALBEDO
 
 from . import numpy_shading, shaders
@@ -199,11 +199,12 @@ class Renderer:
                     white = self._base_texture(np.ones((1, 1, 4), np.float32))
                 self.base_textures.append(white)
             else:
-                self.base_textures.append(self._base_texture(mat.texture))
+                self.base_textures.append(self._base_texture(mat.texture, mat.sampler))
 
-    def _base_texture(self, image: np.ndarray):
+    def _base_texture(self, image: np.ndarray, sampler=None):
         """A base-colour texture (H, W, 4) linear, row 0 at the top: RGBA16F (halved until the
-        GL takes it), flipped so that t = v, REPEAT (glTF's default sampler), with mipmaps."""
+        GL takes it), flipped so that t = v, with mipmaps; wrapped and magnified as its glTF
+        `sampler` says (baker.look.Sampler; mirrored repeat is drawn as repeat)."""
         img = np.asarray(image, dtype=np.float32)
         limit = int(self.ctx.info.get("GL_MAX_TEXTURE_SIZE", 4096))
         while max(img.shape[:2]) > limit:   # a 2×2 box average per halving (odd edges dropped)
@@ -211,8 +212,10 @@ class Renderer:
             img = img[:h, :w].reshape(h // 2, 2, w // 2, 2, 4).mean(axis=(1, 3))
         img = numpy_shading.uploaded_texture(img[::-1])
         tex = self.ctx.texture((img.shape[1], img.shape[0]), 4, img.tobytes(), dtype="f2")
-        tex.repeat_x = tex.repeat_y = True
+        sampler = sampler or Sampler()
+        tex.repeat_x, tex.repeat_y = sampler.wrap_s != CLAMP, sampler.wrap_t != CLAMP
         tex.build_mipmaps()
+        tex.extra = sampler.mag_filter      # the magnification filter, set with the others
         return tex
 
     def _map_texture(self, image: np.ndarray, components: int, dtype: str = "f4"):
@@ -329,8 +332,13 @@ class Renderer:
             return
         ctx = self.ctx
         aniso = float(min(max(anisotropy, 1.0), ctx.max_anisotropy or 1.0)) if mipmaps else 1.0
-        for tex in [self.vm_texture, *self.shaded_textures.values(), *self.base_textures]:
+        for tex in [self.vm_texture, *self.shaded_textures.values()]:
             tex.filter = (ctx.LINEAR_MIPMAP_LINEAR if mipmaps else ctx.LINEAR, ctx.LINEAR)
+            tex.anisotropy = aniso
+        for tex in self.base_textures:     # the asset's magnification filter (glTF sampler)
+            nearest = getattr(tex, "extra", None) == NEAREST
+            tex.filter = (ctx.LINEAR_MIPMAP_LINEAR if mipmaps else ctx.LINEAR,
+                          ctx.NEAREST if nearest else ctx.LINEAR)
             tex.anisotropy = aniso
         self._mipmaps = state
 
