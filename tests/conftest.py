@@ -63,11 +63,12 @@ def _gl_errors(request):
         yield
         return
     context = request.getfixturevalue("ctx")
-    # current again: a test that ran `vismap view` made (and dropped) a context of its own
-    with context:
-        assert context.error == "GL_NO_ERROR"
-        yield
-        assert context.error == "GL_NO_ERROR"
+    # made current (and left so): a test that ran `vismap view` made, and dropped, a context of
+    # its own, and the module's fixtures draw in this one
+    context.__enter__()
+    assert context.error == "GL_NO_ERROR"
+    yield
+    assert context.error == "GL_NO_ERROR"
 
 
 ARTIFACTS = "VISMAP_TEST_ARTIFACTS"
