@@ -16,7 +16,7 @@ import math
 import numpy as np
 import pytest
 
-from baker import display
+from frames import assert_frame_matches
 from baker.errors import UserError
 from baker.gbuffer import texel_centres_uv
 from baker.look import Look, MaterialLook, plain_look
@@ -157,7 +157,6 @@ def test_coloured_frame_matches_numpy(gviewer, mode, rotation, frame_artifacts):
     settings = ViewSettings(mode=mode, env_rotation=rotation, albedo=None, exposure=0.5, mipmaps=False)
     linear = gviewer.linear(CAMERA, settings)
     rows, cols = mesh_pixels(linear[..., 3])
-    at = (rows, cols, linear.shape[:2])
     rho = None   # the colour modes show their values, uncoloured
     if mode not in numpy_shading.COLOUR_MODES:
         face, weights, gpu_colour_uv = surface_at(gviewer, rows, cols)
@@ -178,17 +177,7 @@ def test_coloured_frame_matches_numpy(gviewer, mode, rotation, frame_artifacts):
                                    numpy_shading.bilinear_texture(vm[..., 1:4], uv), normal,
                                    gviewer.scene.irradiance.astype(np.float64), math.radians(rotation),
                                    0.0, shaded, base_colour=rho)
-    got = linear[rows, cols, :3]
-    with frame_artifacts(f"{mode}-{rotation:g}-linear", expected, got, at=at):
-        np.testing.assert_allclose(got, expected, rtol=3e-3, atol=1e-3)
-    gviewer.renderer.display(gviewer.target, settings)
-    shown = gviewer.target.read_display()[rows, cols].astype(int)
-    if mode in numpy_shading.COLOUR_MODES:
-        want = np.round(np.clip(expected, 0, 1) * 255)
-    else:
-        want = np.round(display.display(expected, settings.exposure, settings.tonemap) * 255)
-    with frame_artifacts(f"{mode}-{rotation:g}-display", want / 255, shown / 255, at=at, encoded=True):
-        assert np.abs(shown - want).max() <= 2
+    assert_frame_matches(gviewer, settings, linear, rows, cols, expected, frame_artifacts)
 
 
 def test_red_faces_are_red(gviewer):

@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pytest
 
+from frames import assert_frame_matches
 from baker import display, equirect
 from baker.gbuffer import texel_centres_uv
 from baker.irradiance import irradiance_map
@@ -101,20 +102,8 @@ def test_modes_match_numpy(gviewer, mode, rotation, frame_artifacts):
     settings = ViewSettings(mode=mode, env_rotation=rotation, albedo=0.7, exposure=0.5, mipmaps=False)
     linear = gviewer.linear(CAMERA, settings)
     rows, cols = mesh_pixels(linear[..., 3])
-    at = (rows, cols, linear.shape[:2])
     expected = model_frame(gviewer, settings, rows, cols)
-    got = linear[rows, cols, :3]
-    with frame_artifacts(f"{mode}-{rotation:g}-linear", expected, got, at=at):
-        np.testing.assert_allclose(got, expected, rtol=3e-3, atol=1e-3)
-    # the display image: exposure, tone map, sRGB (colour modes: values as they are)
-    gviewer.renderer.display(gviewer.target, settings)
-    shown = gviewer.target.read_display()[rows, cols].astype(int)
-    if mode in numpy_shading.COLOUR_MODES:
-        want = np.round(np.clip(expected, 0, 1) * 255)
-    else:
-        want = np.round(display.display(expected, settings.exposure, settings.tonemap) * 255)
-    with frame_artifacts(f"{mode}-{rotation:g}-display", want / 255, shown / 255, at=at, encoded=True):
-        assert np.abs(shown - want).max() <= 2
+    assert_frame_matches(gviewer, settings, linear, rows, cols, expected, frame_artifacts)
 
 
 @pytest.mark.parametrize("tonemap", ["aces", "reinhard", "none"])
