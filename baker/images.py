@@ -177,7 +177,7 @@ def write_exr(path: str | os.PathLike, pixels, channels: tuple[str, ...] | None 
     spec = oiio.ImageSpec(w, h, c, "half" if half else "float")
     if channels is not None:
         spec.channelnames = tuple(channels)
-    spec.attribute("compression", "zip")
+    spec.attribute("compression", EXR_COMPRESSION)
     spec.attribute("DateTime", "")  # otherwise stamped with the time: same input, same bytes
     for key, value in (attributes or {}).items():
         spec.attribute(key, value if isinstance(value, (int, float)) else str(value))
@@ -188,6 +188,9 @@ EXR_BLOCK_VALUES = 1 << 21  # values interleaved at once from separate planes (a
                             # is not needed: OpenEXR gathers whole zip blocks itself)
 
 
+# zip at zlib level 1: 0.8× the time of the default level 6 for ~1.5 % more bytes (a 2048² ×
+# 7-channel map: 0.77 s against 0.95 s); still plain ZIP_COMPRESSION to every reader
+EXR_COMPRESSION = "zip:1"
 PNG_COLOUR_TAGS = {"srgb": "sRGB", "linear": "linear"}
 PNG_ZLIB_LEVEL = 1
 PNG_FILTER_UP = 32          # libpng's PNG_FILTER_UP
