@@ -34,7 +34,6 @@ from .tiles import LocalRunner, TileJob, run_tiles
 from .visibility import RaySettings
 
 RESOLUTION_RANGE = (8, 8192)
-GBUFFER_BYTES_PER_TEXEL = 32        # baker.gbuffer: what a covered texel holds
 KEEP_GBUFFER = 64 << 20             # bytes of G-buffer a finished bake keeps for the writer
 RAYS_RANGE = (1, 65536)
 
@@ -156,7 +155,7 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     chart = gbuf.chart if settings.blur > 0 else None
     # the writer's tangent frames need the same triangles and points: a small G-buffer is kept
     # for it, a big one is rasterised again there (memory at 4096² outweighs the seconds)
-    kept = gbuf if texels.size * GBUFFER_BYTES_PER_TEXEL <= KEEP_GBUFFER else None
+    kept = gbuf if gbuf.nbytes <= KEEP_GBUFFER else None
     del gbuf                                  # held on through job.geometry, until the fill
     runner = runner if runner is not None else LocalRunner(settings.rays.threads)
     outcome = run_tiles(job, runner, checkpoint, enabled(quiet), on_tile)

@@ -4,7 +4,8 @@ The one home of these rules for every picture the project writes: the PNG previe
 EXRs (baker.images.srgb_preview), the viewer's numpy reference of its GLSL
 (viewer.numpy_shading; shaders/tonemap.glsl is the GLSL twin of `tonemap` and
 `linear_to_srgb`, and gets the tone maps' numbers as #defines from viewer.numpy_shading),
-the headless viewer's auto exposure and the figures.
+the headless viewer's auto exposure and the figures.  `srgb_to_linear` is the way back, for
+sRGB-encoded inputs (8-bit environments, glTF base-colour textures).
 
 Exposure is in EV: radiance × 2^EV.  A *key* rule picks the exposure that maps a luminance
 statistic (a median, a percentile) of a picture to a target value, the key; each caller says
@@ -67,6 +68,12 @@ def tonemap(x: np.ndarray, name: str) -> np.ndarray:
     if name == "none":
         return np.clip(x, 0.0, 1.0)
     raise ValueError(f"unknown tone map {name!r}")
+
+
+def srgb_to_linear(encoded: np.ndarray) -> np.ndarray:
+    """The sRGB transfer function's inverse, for values in [0, 1] (float32)."""
+    c = np.clip(np.asarray(encoded, dtype=np.float32), 0.0, 1.0)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
 def linear_to_srgb(x: np.ndarray) -> np.ndarray:

@@ -30,6 +30,7 @@ import numpy as np
 
 from . import equirect
 from .bilinear import bilinear
+from .display import srgb_to_linear
 from .folders import sha256_file
 from .errors import UserError
 from .images import read_image
@@ -110,12 +111,6 @@ def _integer_bits(path: Path) -> int:
     finally:
         inp.close()
     return 0 if str(fmt) in FLOAT_FORMATS else 8 * fmt.size()
-
-
-def srgb_to_linear(encoded: np.ndarray) -> np.ndarray:
-    """The sRGB transfer function's inverse, for values in [0, 1] (float32)."""
-    c = np.clip(np.asarray(encoded, dtype=np.float32), 0.0, 1.0)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
 def clamp_bad_pixels(pixels: np.ndarray) -> tuple[np.ndarray, int]:

@@ -68,6 +68,12 @@ class GBuffer:
     face_normal: np.ndarray = field(repr=False)   # (m, 3) float64 unit geometric normals
     _face_chart: np.ndarray | None = field(default=None, repr=False)
 
+    @property
+    def nbytes(self) -> int:
+        """Bytes the G-buffer holds per covered texel, summed (its per-face arrays aside)."""
+        return sum(a.nbytes for a in (self.texels, self.texel_face, self.texel_barycentric,
+                                      self.texel_coverage))
+
     # --- the covered texels (order of `texels`), what the bake's per-texel stages work on ---
     def geometry(self, start: int = 0, stop: int | None = None):
         """(position, shading normal, geometric normal), each (n, 3) float64, of the covered

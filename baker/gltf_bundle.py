@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .display import srgb_to_linear
 from .errors import UserError
 from .look import CLAMP, LINEAR, MIRROR, NEAREST, REPEAT, Look, MaterialLook, Sampler, plain_look
 from .shading_models import DEFAULT_ALBEDO
@@ -119,11 +120,6 @@ def load_bundle_tangents(path: Path) -> np.ndarray | None:
         xyz = np.divide(xyz, length, out=np.zeros_like(xyz), where=length > 0)
         out.append(np.column_stack([xyz, t[:, 3] * (-1.0 if p.mirrored else 1.0)]))
     return np.concatenate(out)
-
-
-def srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    """The sRGB transfer function inverted (IEC 61966-2-1)."""
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
 def _texture(source, index, cache: dict) -> np.ndarray | None:

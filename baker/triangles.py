@@ -99,17 +99,8 @@ def runs(start: np.ndarray, n: np.ndarray, limit: int):
 
 def pair_chunks(lo: np.ndarray, w: np.ndarray, n: np.ndarray, limit: int):
     """Yield (triangle, col, row) arrays of at most `limit` candidate pairs each, in pair order
-    (triangles ascending; one large triangle may span several chunks), via np.repeat-like
-    index arithmetic, so memory is bounded whatever the triangle sizes."""
-    cum = np.cumsum(n)
-    total = int(cum[-1]) if len(cum) else 0
-    starts = cum - n
-    for p0 in range(0, total, limit):
-        p1 = min(p0 + limit, total)
-        t0 = int(np.searchsorted(cum, p0, side="right"))
-        t1 = int(np.searchsorted(cum, p1 - 1, side="right")) + 1
-        counts = np.minimum(cum[t0:t1], p1) - np.maximum(starts[t0:t1], p0)
-        tri = np.repeat(np.arange(t0, t1), counts)
-        k = np.arange(p0, p1) - starts[tri]
+    (triangles ascending; one large triangle may span several chunks): pair k of triangle t is
+    texel (lo[t] + (k mod w[t], k div w[t])) of its box; memory is bounded whatever the sizes."""
+    for tri, k in runs(np.zeros(len(n), dtype=np.int64), n, limit):
         wt = w[tri]
         yield tri, lo[tri, 0] + k % wt, lo[tri, 1] + k // wt

@@ -120,18 +120,6 @@ def bilinear_texture(image_top_first: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return bilinear(img, uv[..., 0] * w - 0.5, uv[..., 1] * h - 0.5)
 
 
-def repeat_texture(image_top_first: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """GL_LINEAR + REPEAT lookup (in u and v) of a map stored row 0 = top at GL uv (..., 2): the
-    sampling of a base-colour texture (glTF's default sampler wraps)."""
-    from baker.bilinear import bilinear
-
-    img = np.asarray(image_top_first, dtype=np.float64)[::-1]
-    h, w = img.shape[:2]
-    wrapped = np.concatenate([img, img[:1]])   # row h is row 0 again: y in [0, h) reads rows y0, y0 + 1
-    y = np.mod(uv[..., 1] * h - 0.5, h)
-    return bilinear(wrapped, uv[..., 0] * w - 0.5, y, wrap_x=True)
-
-
 def sampled_texture(image_top_first: np.ndarray, uv: np.ndarray, sampler=None) -> np.ndarray:
     """A base-colour texture looked up as the GL does with its glTF sampler (baker.look.Sampler;
     None: linear, repeat): GL_NEAREST or GL_LINEAR magnification, REPEAT or CLAMP_TO_EDGE per
@@ -140,8 +128,6 @@ def sampled_texture(image_top_first: np.ndarray, uv: np.ndarray, sampler=None) -
     from baker.look import CLAMP, NEAREST, Sampler
 
     sampler = sampler or Sampler()
-    if sampler == Sampler():
-        return repeat_texture(image_top_first, uv)
     img = np.asarray(image_top_first, dtype=np.float64)[::-1]      # row 0 = v 0
     h, w = img.shape[:2]
     x, y = uv[..., 0] * w, uv[..., 1] * h                          # texel coordinates, edges at integers
