@@ -154,8 +154,10 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     valid = gbuf.valid
     chart = gbuf.chart if settings.blur > 0 else None
     # the writer's tangent frames need the same triangles and points: a small G-buffer is kept
-    # for it, a big one is rasterised again there (memory at 4096² outweighs the seconds)
+    # whole; a big one, when tangent maps are asked for, as GBuffer.for_frames (20 bytes a
+    # texel, made once the ray stage no longer needs the float64 barycentrics)
     kept = gbuf if gbuf.nbytes <= KEEP_GBUFFER else None
+    for_frames = gbuf if kept is None and settings.tangent_space else None
     del gbuf                                  # held on through job.geometry, until the fill
     runner = runner if runner is not None else LocalRunner(settings.rays.threads)
     outcome = run_tiles(job, runner, checkpoint, enabled(quiet), on_tile)
@@ -164,7 +166,11 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
         # without blur the fill keeps every covered texel's unit B, so no shading normal is
         # needed again: the G-buffer goes before the full-map stage
         job.geometry = None
+        if for_frames is not None:
+            kept, for_frames = for_frames.for_frames(), None
     visibility, bent = _filled_maps(point, job, valid, chart, settings.blur, quiet)
+    if for_frames is not None:
+        kept, for_frames = for_frames.for_frames(), None
     rays = np.zeros(res * res, dtype=np.int32)
     rays[texels] = point.rays
     rays_cast = int(point.rays.sum(dtype=np.int64))

@@ -75,13 +75,15 @@ class GBuffer:
                                       self.texel_coverage))
 
     # --- the covered texels (order of `texels`), what the bake's per-texel stages work on ---
-    def geometry(self, start: int = 0, stop: int | None = None):
+    def geometry(self, start: int = 0, stop: int | None = None, positions: bool = True):
         """(position, shading normal, geometric normal), each (n, 3) float64, of the covered
-        texels texels[start:stop], interpolated now (bounded temporaries): a tile's worth."""
+        texels texels[start:stop], interpolated now (bounded temporaries): a tile's worth.
+        positions=False: the position is None (the tangent frames need only the normals)."""
         f = self.texel_face[start:stop]
         b12 = self.texel_barycentric[start:stop]
         n = len(f)
-        position, normal = np.empty((n, 3)), np.empty((n, 3))
+        position = np.empty((n, 3)) if positions else None
+        normal = np.empty((n, 3))
         faces, fn = np.asarray(self.mesh.faces), self.face_normal
         for s in range(0, n, _PAIR_CHUNK):
             e = min(s + _PAIR_CHUNK, n)
@@ -89,11 +91,24 @@ class GBuffer:
             b[:, 1:] = b12[s:e]
             b[:, 0] = 1.0 - b12[s:e, 0] - b12[s:e, 1]
             corners = faces[f[s:e]]
-            position[s:e] = np.einsum("kj,kjd->kd", b, self.mesh.vertices[corners])
+            if positions:
+                position[s:e] = np.einsum("kj,kjd->kd", b, self.mesh.vertices[corners])
             ns = np.einsum("kj,kjd->kd", b, self.mesh.normals[corners])
             length = np.linalg.norm(ns, axis=1, keepdims=True)
             normal[s:e] = np.where(length > 1e-12, ns / np.maximum(length, 1e-300), fn[f[s:e]])
         return position, normal, fn[f]
+
+    def for_frames(self) -> "GBuffer":
+        """This G-buffer as the writer's tangent frames need it, in 20 bytes per texel (not 32):
+        texels as int32 (when R² fits) and barycentrics as float32, the same arrays otherwise.
+        Float32 barycentrics move a frame by ~1e-7, far below the 16-bit maps' step."""
+        texels = self.texels
+        if self.resolution ** 2 < 2 ** 31:
+            texels = texels.astype(np.int32)
+        return GBuffer(resolution=self.resolution, texels=texels, texel_face=self.texel_face,
+                       texel_barycentric=self.texel_barycentric.astype(np.float32),
+                       texel_coverage=self.texel_coverage, mesh=self.mesh,
+                       face_normal=self.face_normal, _face_chart=self._face_chart)
 
     @property
     def texel_position(self) -> np.ndarray:

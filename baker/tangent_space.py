@@ -88,16 +88,29 @@ def tangent_space_bent(mesh: Mesh, corner_tangents: np.ndarray, bent: np.ndarray
     out = np.empty((R * R, 3), dtype=np.float32)
     out[:] = NEUTRAL
     flat = np.asarray(bent).reshape(-1, 3)
-    for start in range(0, len(g.texels), _TILE):
+
+    def convert(start: int) -> None:          # tiles write disjoint texels: thread-safe
         stop = min(start + _TILE, len(g.texels))
         tan, bit, n, _ = _frames(g, ct, start, stop)
         b = flat[g.texels[start:stop]].astype(np.float64)
         out[g.texels[start:stop]] = np.stack(
-            [(b * tan).sum(1), green * (b * bit).sum(1), (b * n).sum(1)], axis=1)
+            [_dot(b, tan), green * _dot(b, bit), _dot(b, n)], axis=1)
+
+    starts = range(0, len(g.texels), _TILE)
+    if len(starts) > 1 and _WORKERS > 1:      # numpy releases the GIL: tiles on every core
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(_WORKERS, thread_name_prefix="vismap-frames") as pool:
+            for _ in pool.map(convert, starts):
+                pass
+    else:
+        for start in starts:
+            convert(start)
     return out.reshape(R, R, 3)
 
 
 _TILE = 1 << 16        # covered texels converted at once
+_WORKERS = min(os.cpu_count() or 1, 8)
 
 
 def _rasterised(mesh: Mesh, corner_tangents: np.ndarray, resolution: int, gbuffer=None):
@@ -121,7 +134,7 @@ def _frames(g, ct: np.ndarray, start: int, stop: int):
     bary = np.empty((len(f), 3))
     bary[:, 1:] = g.texel_barycentric[start:stop]
     bary[:, 0] = 1.0 - bary[:, 1] - bary[:, 2]
-    n = g.geometry(start, stop)[1]
+    n = g.geometry(start, stop, positions=False)[1]
     t = np.einsum("kj,kjd->kd", bary, ct[f, :, :3])
     w = np.einsum("kj,kj->k", bary, ct[f, :, 3])
     sign = np.where(w < 0, -1.0, 1.0)
@@ -131,18 +144,23 @@ def _frames(g, ct: np.ndarray, start: int, stop: int):
 
 def _orthonormal_tangent(t: np.ndarray, n: np.ndarray) -> np.ndarray:
     """Gram–Schmidt of t against unit n; where t is (nearly) along n, x (or y) instead."""
-    t = t - (t * n).sum(axis=1, keepdims=True) * n
-    length = np.linalg.norm(t, axis=1)
+    t = t - _dot(t, n)[:, None] * n
+    length = np.sqrt(_dot(t, t))
     bad = length <= 1e-9
     if bad.any():
         x = np.zeros((int(bad.sum()), 3))
         along = np.abs(n[bad, 0]) > 0.9
         x[~along, 0] = 1.0
         x[along, 1] = 1.0
-        x -= (x * n[bad]).sum(axis=1, keepdims=True) * n[bad]
+        x -= _dot(x, n[bad])[:, None] * n[bad]
         t[bad] = x
-        length[bad] = np.linalg.norm(x, axis=1)
+        length[bad] = np.sqrt(_dot(x, x))
     return t / length[:, None]
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row dot products of (k, 3) arrays (einsum: several times faster than (a * b).sum(1))."""
+    return np.einsum("ij,ij->i", a, b)
 
 
 def _check_convention(convention: str) -> float:
@@ -203,29 +221,38 @@ def tangent_exr_pixels(tangent_bent: np.ndarray) -> np.ndarray:
 
 
 def write_tangent_maps(folder: str | os.PathLike, tangent_bent: np.ndarray,
-                       convention: str = "opengl") -> None:
+                       convention: str = "opengl", png_pool=None):
     """Write bent_normals_tangent.png (16-bit, linear) and .exr into `folder` (atomic writes,
     baker.images); for the bundle, which writes into its temporary folder.  A float
-    `tangent_bent` is clipped to [-1, 1] in place."""
+    `tangent_bent` is clipped to [-1, 1] in place.
+
+    png_pool: an executor to write the PNG on while the EXR is written here; then the PNG's
+    future is returned (its .result() raises a failed write), else None."""
     from pathlib import Path
 
     from .images import write_exr, write_png
 
     _check_convention(convention)
     folder = Path(folder)
-    # 0.5·v + 0.5 (in the map's own precision: tangent_png_pixels' codes for a float64 map)
-    # quantised by write_png a block of rows at a time,
-    # and the EXR's values clipped in place: no full-size float64 copy at 4096²
+    # clipped in place first (no full-size copy at 4096²), which leaves the PNG's codes as
+    # they are: 0.5·v + 0.5 maps [-1, 1] onto [0, 1] exactly and write_png clips to [0, 1];
+    # then 0.5·v + 0.5 in the map's own precision (tangent_png_pixels' codes for a float64
+    # map) quantised by write_png a block of rows at a time, and the EXR, from the same array
     tb = np.asarray(tangent_bent)
     if tb.dtype not in (np.float32, np.float64):
         tb = tb.astype(np.float32)
-    write_png(folder / TANGENT_PNG, tb, bits=16, colour="linear", scale=0.5, offset=0.5)
     np.clip(tb, -1.0, 1.0, out=tb)
+    png = (folder / TANGENT_PNG, tb)
+    png_args = dict(bits=16, colour="linear", scale=0.5, offset=0.5)
+    future = png_pool.submit(write_png, *png, **png_args) if png_pool is not None else None
+    if future is None:
+        write_png(*png, **png_args)
     write_exr(folder / TANGENT_EXR, tb, TANGENT_EXR_CHANNELS, {
         "vismap:tangent_space": f"MikkTSpace per-pixel (B = w cross(N, T)), {convention} "
                                 "(y " + ("+v" if convention == "opengl" else "-v") + "); "
                                 "row 0 = top (v=1); gutters (0,0,1)",
     })
+    return future
 
 
 def bundle_tangents(asset: Mesh, bent: np.ndarray, convention: str = "opengl", gbuffer=None

@@ -72,7 +72,7 @@ def corner_tangents(vertices: np.ndarray, normals: np.ndarray, faces: np.ndarray
     if not (np.isfinite(P).all() and np.isfinite(N).all() and np.isfinite(UV).all()):
         raise ValueError("corner_tangents: positions, normals and UVs must be finite")
 
-    vid = _vertex_ids(np.concatenate([P, N, UV], axis=2).reshape(3 * m, 8))   # (3m,)
+    vid = _vertex_ids(vertices, normals, faces, UV)                          # (3m,)
     degenerate = ((P[:, 0] == P[:, 1]).all(1) | (P[:, 0] == P[:, 2]).all(1)
                   | (P[:, 1] == P[:, 2]).all(1))
     good = ~degenerate
@@ -115,12 +115,16 @@ def _f32(a) -> np.ndarray:
     return np.asarray(a, dtype=np.float32).astype(np.float64) + 0.0
 
 
-def _vertex_ids(rows: np.ndarray) -> np.ndarray:
-    """(k,) for each row the index of the first row equal to it (bit for bit, but -0.0 = 0.0,
-    as mikktspace.c's float comparisons have it)."""
+def _vertex_ids(vertices, normals, faces: np.ndarray, UV: np.ndarray) -> np.ndarray:
+    """(3m,) for each corner the index of the first corner equal to it in float32 position,
+    normal and UV (bit for bit, but -0.0 = 0.0, as mikktspace.c's float comparisons have it).
+
+    Positions and normals are per vertex: the vertices equal in both are found first (n rows
+    of 6), so the corners are compared by (that class, u, v) only: 3 columns, not 8."""
     from .mesh_ops import unique_rows      # hashed rows: a tenth of np.unique's sort at 1 M
 
-    first, inverse = unique_rows(np.ascontiguousarray(rows))
+    _, vertex_class = unique_rows(_f32(vertices), _f32(normals))
+    first, inverse = unique_rows(vertex_class[faces].reshape(-1), UV.reshape(-1, 2))
     return first[inverse]
 
 
@@ -140,8 +144,8 @@ def _face_derivatives(P: np.ndarray, UV: np.ndarray):
     os_ = t31[:, 1, None] * d1 - t21[:, 1, None] * d2               # eq. 18
     ot_ = -t31[:, 0, None] * d1 + t21[:, 0, None] * d2              # eq. 19
     orient = area2 > 0
-    len_s = np.linalg.norm(os_, axis=1)
-    len_t = np.linalg.norm(ot_, axis=1)
+    len_s = _length(os_)
+    len_t = _length(ot_)
     nonzero_area = np.abs(area2) > FLT_MIN
     sign = np.where(orient, 1.0, -1.0)
     vos = np.where((nonzero_area & (len_s > FLT_MIN))[:, None],
@@ -177,7 +181,7 @@ def _group_tangents(group, n_groups, solid, any_corner, vos, vot, n, angle):
     for v in (s, t):
         mean = _normalize_safe(np.stack([np.bincount(g, weights=v[contributes, k],
                                                      minlength=n_groups) for k in range(3)], 1))
-        near = (v[contributes] * mean[g]).sum(axis=1) <= 1e-3
+        near = _dot(v[contributes], mean[g]) <= 1e-3
         split[g[near]] = True
     if not split.any():
         return tangent
@@ -325,14 +329,23 @@ def _resolve_any(group, group_orient, link_a, link_b, corner_any, orient):
     return group
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row dot products of (k, 3) arrays (einsum: several times faster than (a * b).sum(1))."""
+    return np.einsum("ij,ij->i", a, b)
+
+
+def _length(v: np.ndarray) -> np.ndarray:
+    return np.sqrt(_dot(v, v))
+
+
 def _project(v: np.ndarray, n: np.ndarray) -> np.ndarray:
-    return v - (v * n).sum(axis=1, keepdims=True) * n
+    return v - _dot(v, n)[:, None] * n
 
 
 def _normalize_safe(v: np.ndarray) -> np.ndarray:
     """v / |v|, zero stays zero (MikkTSpace's NormalizeSafe)."""
     v = np.asarray(v, dtype=np.float64)      # bincount of nothing is an int array
-    length = np.linalg.norm(v, axis=1, keepdims=True)
+    length = _length(v)[:, None]
     return np.divide(v, length, out=np.zeros_like(v), where=length > 0)
 
 
@@ -343,14 +356,14 @@ def _corner_angles(P: np.ndarray, n: np.ndarray) -> np.ndarray:
     p2 = np.roll(P, -1, axis=1).reshape(-1, 3)                  # next corner
     v1 = _normalize_safe(_project(p0 - p1, n))
     v2 = _normalize_safe(_project(p2 - p1, n))
-    return np.arccos(np.clip((v1 * v2).sum(axis=1), -1.0, 1.0))
+    return np.arccos(np.clip(_dot(v1, v2), -1.0, 1.0))
 
 
 def _complete(t: np.ndarray, n: np.ndarray) -> np.ndarray:
     """Unit tangents orthogonal to n: t where it is one, else x (or y) made orthogonal."""
     nn = _normalize_safe(n)
-    missing = np.linalg.norm(t, axis=1) < 0.5
-    missing |= np.abs((t * nn).sum(axis=1)) > 1e-6
+    missing = _length(t) < 0.5
+    missing |= np.abs(_dot(t, nn)) > 1e-6
     if missing.any():
         k = np.flatnonzero(missing)
         x = np.zeros((len(k), 3))

@@ -120,3 +120,26 @@ def test_object_space_only_writes_no_tangent_maps(tmp_path):
     assert load_bundle_tangents(bundle.path / "mesh.glb") is None
     assert "normal_convention" not in bundle.meta
     assert_valid_gltf(bundle.path / "mesh.glb")
+
+
+def test_a_big_bake_keeps_a_slim_gbuffer_for_the_frames(tmp_path, monkeypatch):
+    """Over KEEP_GBUFFER the bake hands the writer GBuffer.for_frames (int32 texels, float32
+    barycentrics) instead of rasterising again: one rasterisation, and the tangent maps of a
+    whole kept G-buffer within float32 rounding (PNG codes at most one step apart)."""
+    import baker.bake as bake
+    import baker.tangent_space as tangent_space
+
+    source = tmp_path / "scene.glb"
+    sphere_over_plane().export(source)
+    whole = read_bundle(bake_file(source, tmp_path / "whole.vm", resolution=R, rays=8))
+    calls = []
+    real = tangent_space.rasterize
+    monkeypatch.setattr(tangent_space, "rasterize", lambda *a: calls.append(a) or real(*a))
+    monkeypatch.setattr(bake, "KEEP_GBUFFER", 0)
+    slim = read_bundle(bake_file(source, tmp_path / "slim.vm", resolution=R, rays=8))
+    assert calls == []                                  # the writer did not rasterise again
+    for name, step in ((TANGENT_EXR, 1e-6), (TANGENT_PNG, 1.0 / 65535 + 1e-9)):
+        a, b = (read_image(bundle.path / name)[0] for bundle in (whole, slim))
+        assert np.abs(a.astype(np.float64) - b).max() <= step
+    np.testing.assert_array_equal(read_image(whole.path / "visibility.exr")[0],
+                                  read_image(slim.path / "visibility.exr")[0])
