@@ -501,16 +501,9 @@ def chart_ids(mesh: Mesh) -> np.ndarray:
     group_start = np.maximum.accumulate(np.where(first_of_group, np.arange(len(eid)), 0))
     a = edge_face[order]
     b = edge_face[order[group_start]]
-    from scipy.sparse import coo_matrix           # scipy on use: a fast start (issue 12)
-    from scipy.sparse.csgraph import connected_components
+    from .graph import connected_components      # numbered by first face: stable, ordered
 
-    graph = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(m, m))
-    _, labels = connected_components(graph, directed=False)
-    # renumber by first face, so ids are stable and ordered
-    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
-    rank = np.empty(len(first), dtype=np.int64)
-    rank[np.argsort(first)] = np.arange(len(first))
-    return rank[inverse.reshape(-1)].astype(np.int32)
+    return connected_components(m, a, b)[1].astype(np.int32)
 
 
 def _row_ids(rows: np.ndarray) -> np.ndarray:

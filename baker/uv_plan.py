@@ -86,14 +86,11 @@ def plan_uvs(mesh: Mesh, resolution: int | None = None) -> UvPlan:
 
 def _shift_charts(uv: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, int]:
     """(UVs with every chart moved by whole tiles towards [0,1]², number of charts moved)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    from .graph import connected_components
 
-    n = len(uv)
     rows = np.concatenate([faces[:, 0], faces[:, 1]])
     cols = np.concatenate([faces[:, 1], faces[:, 2]])
-    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-    count, label = connected_components(graph, directed=False)
+    count, label = connected_components(len(uv), rows, cols)
     tri = uv[faces]
     area = np.abs(_cross2(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])) + 1e-30
     chart = label[faces[:, 0]]
