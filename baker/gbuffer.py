@@ -343,7 +343,7 @@ def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
     edges = TriangleEdges.of(P)                                  # baker.triangles
     flat = np.abs(edges.area2) <= 1e-12
     A, D = edges.A, edges.D                                      # (m, 3, 2) edge starts, vectors
-    coef_t = np.ascontiguousarray(edges.coefficients().transpose(2, 1, 0))   # (4, 3, m) edge functions
+    coef_t = edges.by_edge()                                     # (4, 3, m) edge functions
     len2 = np.maximum(D[..., 0] ** 2 + D[..., 1] ** 2, 1e-300)
 
     npix = R * R

@@ -42,12 +42,19 @@ class TriangleEdges:
 
     def coefficients(self) -> np.ndarray:
         """(m, 3, 4) per edge: α, β, γ of the oriented edge function, and |dx| + |dy|."""
-        D, A, sign = self.D, self.A, self.sign[:, None]
-        coef = np.empty(D.shape[:2] + (4,))
-        coef[..., 0] = -D[..., 1] * sign
-        coef[..., 1] = D[..., 0] * sign
-        coef[..., 2] = (D[..., 1] * A[..., 0] - D[..., 0] * A[..., 1]) * sign
-        coef[..., 3] = np.abs(D).sum(axis=2)
+        return self.by_edge().transpose(2, 1, 0)
+
+    def by_edge(self) -> np.ndarray:
+        """The same values as (4, 3, m), contiguous: α, β, γ and reach, each (edge, triangle),
+        the layout the rasteriser reads (no (m, 3, 4) array and transposed copy)."""
+        dx, dy = self.D[..., 0].T, self.D[..., 1].T              # (3, m)
+        ax, ay = self.A[..., 0].T, self.A[..., 1].T
+        sign = self.sign
+        coef = np.empty((4,) + dx.shape)
+        np.multiply(-dy, sign, out=coef[0])
+        np.multiply(dx, sign, out=coef[1])
+        np.multiply(dy * ax - dx * ay, sign, out=coef[2])
+        np.add(np.abs(dx), np.abs(dy), out=coef[3])
         return coef
 
 

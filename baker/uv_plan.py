@@ -8,6 +8,8 @@ resolution (`overlap_resolution`), vectorised.  baker.atlas builds an atlas when
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -156,22 +158,39 @@ def _clipped_shoelace(p, q, normals, offsets, strict: bool) -> np.ndarray:
 def _overlap_count(uv: np.ndarray, faces: np.ndarray, R: int) -> int:
     """Texel centres strictly inside (by more than a tolerance) two or more triangles."""
     P = texel_coordinates(uv, R)[faces]
-    P = P[np.abs(TriangleEdges.of(P).area2) > 1e-12]        # zero-area triangles hold no centre
-    if not len(P):
-        return 0
     edges = TriangleEdges.of(P)                              # baker.triangles
+    held = np.abs(edges.area2) > 1e-12                       # zero-area triangles hold no centre
+    if not held.any():
+        return 0
     A, D, sign = edges.A, edges.D, edges.sign
+    if not held.all():
+        P, A, D, sign = P[held], A[held], D[held], sign[held]
     # edge functions divided by the edge length: signed distance in texels
     inv_len = 1.0 / np.sqrt((D ** 2).sum(axis=2))
-    counts = np.zeros(R * R, dtype=np.int32)
     lo, w, n = candidate_pairs(P, R, 0.0)
-    for t, col, row in pair_chunks(lo, w, n, 1 << 21):
+
+    def centres_inside(chunk) -> np.ndarray:
+        t, col, row = chunk
         rx = col[:, None] - A[t, :, 0]
         ry = row[:, None] - A[t, :, 1]
         dist = (D[t, :, 0] * ry - D[t, :, 1] * rx) * (sign[t][:, None] * inv_len[t])
         inside = (dist > _OVERLAP_TOLERANCE).all(axis=1)
-        counts += np.bincount((row * R + col)[inside], minlength=R * R).astype(np.int32)
+        return np.bincount((row * R + col)[inside], minlength=R * R).astype(np.int32)
+
+    counts = np.zeros(R * R, dtype=np.int32)
+    chunks = pair_chunks(lo, w, n, 1 << 20)
+    with ThreadPoolExecutor(_WORKERS) as pool:       # numpy releases the GIL: every core
+        pending = []
+        for chunk in chunks:                         # at most 2 per worker in flight (memory)
+            pending.append(pool.submit(centres_inside, chunk))
+            if len(pending) >= 2 * _WORKERS:
+                counts += pending.pop(0).result()
+        for done in pending:
+            counts += done.result()
     return int((counts > 1).sum())
+
+
+_WORKERS = min(os.cpu_count() or 1, 8)
 
 
 def overlap_resolution(faces: int, bake_resolution: int) -> int:
