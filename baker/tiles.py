@@ -148,10 +148,10 @@ class LocalRunner:
     def run(self, job: TileJob, todo: list[int], progress=None) -> Iterator[tuple[int, PointVisibility]]:
         if not todo:
             return
-        occluder = Occluder(job.vertices, job.faces, threads=self.threads)
         settings = replace(job.settings, threads=self.threads)
         with ThreadPoolExecutor(1) as prepare:
-            ahead = prepare.submit(job.inputs, todo[0])
+            ahead = prepare.submit(job.inputs, todo[0])       # beside the Embree scene's build
+            occluder = Occluder(job.vertices, job.faces, threads=self.threads)
             for n, i in enumerate(todo):
                 inputs = ahead.result()
                 if n + 1 < len(todo):

@@ -47,13 +47,16 @@ def _prepare(path: Path, resolution: int, prepared=None):
     return mesh, gbuf.geometry(), gbuf.texels
 
 
-def raw_embree_rate(occluder: Occluder, geometry, texels, resolution, settings: RaySettings) -> float:
-    """Embree's own occluded-query rate (rays/s) on exactly the bake's rays, same threads.
+def raw_embree_rate(mesh, geometry, texels, resolution, settings: RaySettings) -> float:
+    """Embree's own rate (rays/s) on exactly the bake's rays, same threads, doing what the
+    bake's ray stage does in Embree: build the scene (a fresh Occluder of the same mesh: its
+    float32 copy, embreex's TriangleMesh and the BVH, which the first query commits) and trace.
 
     The rays are generated first (not timed), already in the occluder's float32 local frame, and
     handed to embreex in the same chunks on the same number of threads as the bake.
     """
     position, normal, geo = geometry
+    occluder = Occluder(mesh.vertices, mesh.faces)          # for the rays' frame only
     offsets = sampling.texel_offsets_at(texels, settings.seed)
     points = sampling.halton_2d(settings.rays)
     origins, dirs = [], []
@@ -66,8 +69,8 @@ def raw_embree_rate(occluder: Occluder, geometry, texels, resolution, settings: 
     origins, dirs = np.concatenate(origins), np.concatenate(dirs)
     chunks = [(np.ascontiguousarray(origins[s:s + CHUNK_RAYS]), np.ascontiguousarray(dirs[s:s + CHUNK_RAYS]))
               for s in range(0, len(origins), CHUNK_RAYS)]
-    scene = occluder._scene
     start = time.perf_counter()
+    scene = Occluder(mesh.vertices, mesh.faces, threads=occluder.threads)._scene
     with ThreadPoolExecutor(occluder.threads) as pool:
         list(pool.map(lambda c: scene.run(c[0], c[1], query="OCCLUDED"), chunks))
     return len(origins) / (time.perf_counter() - start)
@@ -86,8 +89,7 @@ def bench_mesh(path: Path, resolution: int, rays: int) -> dict:
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     mesh, geometry, texels = _prepare(path, resolution, full.baked)
-    occluder = Occluder(mesh.vertices, mesh.faces)
-    raw = raw_embree_rate(occluder, geometry, texels, resolution, settings.rays)
+    raw = raw_embree_rate(mesh, geometry, texels, resolution, settings.rays)
     m = full.meta
     return {
         "mesh": path.name, "triangles": m["triangles"], "texels": m["texels"],
