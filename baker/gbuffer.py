@@ -39,6 +39,7 @@ lazily expanded G-buffer belong together; split, neither reads on its own.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -355,27 +356,36 @@ def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
     lo, w, n = candidate_pairs(P, R, 1.0)
     rows = np.where(w > 0, n // np.maximum(w, 1), 0)
     windows = _windows(P, R)
-    for tri, row in runs(lo[:, 1], rows, _PAIR_CHUNK):        # spans, ascending faces
+
+    def span_work(chunk):
+        """A chunk of spans' intervals and partly covered texels: pure, so chunks run on
+        every core; what they add to the shared maps is applied below, in chunk order."""
+        tri, row = chunk
         xa = lo[tri, 0]
-        xb = xa + w[tri] - 1
-        iv = _spans(coef_t, flat, windows, tri, row, xa, xb)
-        tri32 = tri.astype(np.int32)
-        i_lo, i_hi = iv["inside"]
-        for s, col, r in _texels_of(i_lo, i_hi, row):
-            np.minimum.at(inside_face, r * R + col, tri32[s])
-        f_lo, f_hi = iv["full"]
-        has = f_lo <= f_hi
-        np.add.at(whole, (row * R + f_lo)[has], 1)
-        np.add.at(whole, (row * R + f_hi + 1)[has], -1)
+        iv = _spans(coef_t, flat, windows, tri, row, xa, xa + w[tri] - 1)
         p_lo, p_hi = _minus(iv["part"], iv["full"])
         two = np.repeat(np.arange(len(tri)), 2)
+        part = []
         for s, col, r in _texels_of(p_lo, p_hi, row[two]):
             t = tri[two[s]]
             e = _edge_values(coef_t, t, col, r)
-            np.add.at(partial, r * R + col, _subsample_coverage(e, coef_t[0][:, t], coef_t[1][:, t]))
+            part.append((r * R + col, _subsample_coverage(e, coef_t[0][:, t], coef_t[1][:, t])))
         b_lo, b_hi = _minus(iv["touch"], iv["inside"])
         keep = b_lo <= b_hi
-        band_spans.append(tuple(a[keep].astype(np.int32) for a in (tri[two], row[two], b_lo, b_hi)))
+        band = tuple(a[keep].astype(np.int32) for a in (tri[two], row[two], b_lo, b_hi))
+        return tri, row, iv["inside"], iv["full"], part, band
+
+    spans = runs(lo[:, 1], rows, SPAN_CHUNK)                   # spans, ascending faces
+    for tri, row, (i_lo, i_hi), (f_lo, f_hi), part, band in ordered_map(span_work, spans):
+        tri32 = tri.astype(np.int32)
+        for s, col, r in _texels_of(i_lo, i_hi, row):
+            np.minimum.at(inside_face, r * R + col, tri32[s])
+        has = f_lo <= f_hi
+        np.add.at(whole, (row * R + f_lo)[has], 1)
+        np.add.at(whole, (row * R + f_hi + 1)[has], -1)
+        for pix, cov in part:            # sums of sixteenths: exact in any order
+            np.add.at(partial, pix, cov)
+        band_spans.append(band)
 
     # the band: texels touching a triangle whose centre is inside none take the closest point
     found = []
@@ -408,13 +418,17 @@ def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
     in_texel = face != _NONE
     bary = np.empty((len(texels), 2))
     ii = np.flatnonzero(in_texel)
-    for s in range(0, len(ii), _PAIR_CHUNK):    # inside: barycentrics of the centre itself
+
+    def centre_barycentrics(s: int) -> None:    # inside: barycentrics of the centre itself
         idx = ii[s:s + _PAIR_CHUNK]
         p = texels[idx]
         lam = np.maximum(_edge_values(coef_t, face[idx], p % R, p // R), 0.0)
         total = lam[0] + lam[1] + lam[2]
         bary[idx, 0] = lam[1] / total
         bary[idx, 1] = lam[2] / total
+
+    for _ in ordered_map(centre_barycentrics, range(0, len(ii), _PAIR_CHUNK)):
+        pass                                     # disjoint rows of bary: any order
     if len(op):                                   # outside: the closest point, on edge k at t
         j = np.searchsorted(texels, op)
         face[j] = face_b
@@ -424,6 +438,32 @@ def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
         bary[j] = b[:, 1:]
     return GBuffer(resolution=R, texels=texels, texel_face=face, texel_barycentric=bary,
                    texel_coverage=cov, mesh=mesh, face_normal=face_normals(mesh.vertices, faces))
+
+
+def ordered_map(fn, items, workers: int | None = None):
+    """fn over items on `workers` threads (default: every core), results yielded in the items'
+    order with at most 2 per worker in flight (bounded memory); numpy releases the GIL, so
+    chunks of array work run side by side.  One worker: a plain loop."""
+    workers = workers or WORKERS
+    if workers <= 1:
+        yield from map(fn, items)
+        return
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(workers, thread_name_prefix="vismap-raster") as pool:
+        pending = deque()
+        for item in items:
+            pending.append(pool.submit(fn, item))
+            if len(pending) >= 2 * workers:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+
+
+WORKERS = min(os.cpu_count() or 1, 8)      # threads for the rasteriser's chunks
+SPAN_CHUNK = _PAIR_CHUNK                    # spans a chunk of span_work takes (2¹⁷: fewer
+                                            # calls, but 2 threads scale worse; measured)
 
 
 def _closest(out, ot, col, row, pix, A, D, len2, flat):

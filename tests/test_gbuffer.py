@@ -239,9 +239,12 @@ def test_result_does_not_depend_on_the_chunk_size(monkeypatch):
     mesh = make_mesh(uvs, faces)
     a = rasterize(mesh, 48)
     monkeypatch.setattr(gb, "_PAIR_CHUNK", 97)
-    b = rasterize(mesh, 48)
-    for name in ("position", "normal", "geometric_normal", "chart", "face", "coverage", "valid"):
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    monkeypatch.setattr(gb, "SPAN_CHUNK", 97)
+    for workers in (1, 2, 3):                    # chunks on threads, applied in chunk order
+        monkeypatch.setattr(gb, "WORKERS", workers)
+        b = rasterize(mesh, 48)
+        for name in ("position", "normal", "geometric_normal", "chart", "face", "coverage", "valid"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
     # centres inside several triangles take the lowest face among them
     centres = texel_centres_uv(48)
     lowest = np.full((48, 48), -1)
