@@ -204,15 +204,24 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=
                  normal_convention: str = "opengl", report=None, gbuffer=None) -> None:
     """Write the bundle's files into the (temporary) folder `tmp`.
 
-    The PNGs are written on a second thread while this one writes the EXRs (OpenEXR compresses
-    on its own threads) and computes the tangent frames: OIIO's PNG writer is single-threaded
-    and releases the GIL, so at 4096² this takes ~0.6× the time of one file after another."""
+    The PNGs are written on a second thread while this one computes the tangent frames and
+    writes the EXRs (OpenEXR compresses on its own threads): OIIO's PNG writer is
+    single-threaded and releases the GIL.  The frames come first, so that the tangent PNG,
+    the longest, is queued early; at 4096² this takes ~0.6× one file after another."""
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(1, thread_name_prefix="vismap-png") as pngs:
         ao = pngs.submit(write_png, tmp / "ao.png", visibility, bits=16, colour="linear")
         written = [ao, pngs.submit(write_png, tmp / "bent_normals.png", bent, bits=8,
                                    colour="linear", scale=0.5, offset=0.5)]
+        tangents = None
+        if asset is not None and asset.uvs is not None and normal_convention is not None:
+            from .tangent_space import bundle_tangents, write_tangent_maps
+
+            tangents, tangent_bent = bundle_tangents(asset, bent, normal_convention, gbuffer)
+            written.append(write_tangent_maps(tmp, tangent_bent, normal_convention, pngs))
+            del tangent_bent                  # the PNG's future holds it until written
+            meta = dict(meta, normal_convention=normal_convention)
         write_exr(tmp / "visibility.exr", [visibility, visibility, visibility, coverage, bent],
                   VISIBILITY_CHANNELS, {   # interleaved a block of rows at a time (baker.images)
             "vismap:version": BUNDLE_VERSION,
@@ -221,13 +230,6 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=
             "vismap:conventions": "row 0 = top (v=1); B in object space, +Y up; V in [0,1]",
             "vismap:channels": CHANNEL_MEANINGS,
         })
-        tangents = None
-        if asset is not None and asset.uvs is not None and normal_convention is not None:
-            from .tangent_space import bundle_tangents, write_tangent_maps
-
-            tangents, tangent_bent = bundle_tangents(asset, bent, normal_convention, gbuffer)
-            written.append(write_tangent_maps(tmp, tangent_bent, normal_convention, pngs))
-            meta = dict(meta, normal_convention=normal_convention)
         ao.result()
         _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png", asset, tangents, report)
         for done in written:
