@@ -174,11 +174,51 @@ def glb_bytes(doc: dict, binary: bytes) -> bytes:
     return struct.pack("<4sII", b"glTF", 2, 12 + len(chunks)) + chunks
 
 
-def _unique_corners(columns: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """(first corner of each distinct row in order of first appearance, row id per corner)."""
+def _unique_corners(keys: list[np.ndarray], extra: list[np.ndarray] = ()
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(first corner of each distinct row in order of first appearance, row id per corner) of
+    the rows (keys..., extra...): baker.mesh_ops.unique_rows' answer.
+
+    keys are non-negative integer columns (vertex ids).  Usually every corner of a key row
+    agrees in the extra columns (one tangent per vertex): then the rows are the key rows, found
+    from one packed integer by np.minimum.at, not by hashing every column (0.1 s, not 0.8 s, at
+    1 M triangles)."""
     from .mesh_ops import unique_rows
 
-    return unique_rows(*columns)
+    key = _packed(keys)
+    if key is not None:
+        first, inverse = _first_appearance(key)
+        if all(np.array_equal(c, c[first][inverse]) for c in extra):
+            return first, inverse
+    return unique_rows(*keys, *extra)
+
+
+def _packed(keys: list[np.ndarray]) -> np.ndarray | None:
+    """One int64 per row equal exactly where all key columns are, or None if it cannot fit."""
+    key, span = np.zeros(len(keys[0]), np.int64), 1
+    for c in keys:
+        c = np.asarray(c, np.int64)
+        top = int(c.max()) + 1 if len(c) else 1
+        if len(c) and c.min() < 0 or span * top >= 2 ** 62:
+            return None
+        key = key * top + c
+        span *= top
+    return key
+
+
+def _first_appearance(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """unique_rows for one non-negative integer column."""
+    n = len(key)
+    if n == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    if key.max() >= 4 * n:                      # sparse values: renumber them first
+        key = np.unique(key, return_inverse=True)[1].reshape(-1)
+    first_of = np.full(int(key.max()) + 1, n, np.int64)
+    np.minimum.at(first_of, key, np.arange(n))
+    first = np.sort(first_of[first_of < n])
+    rank = np.empty(len(first_of), np.int64)
+    rank[key[first]] = np.arange(len(first))
+    return first, rank[key]
 
 
 def _tangent_columns(tangents: np.ndarray) -> list[np.ndarray]:
@@ -223,7 +263,7 @@ def _single_node(tm, asset, ao: bytes, corner_tangents):
         source, inverse = np.arange(len(vertices)), faces
     else:                            # split where corners' tangents disagree
         corner_tangents = np.asarray(corner_tangents, np.float64).reshape(-1, 4)
-        first, inverse = _unique_corners([faces.reshape(-1)] + _tangent_columns(corner_tangents))
+        first, inverse = _unique_corners([faces.reshape(-1)], _tangent_columns(corner_tangents))
         source = faces.reshape(-1)[first]
     binary = _Binary()
     n = np.asarray(normals, np.float64)[source]
@@ -384,11 +424,11 @@ def _rewrite(binary: _Binary, prim: dict, sp, asset, faces: np.ndarray, tangents
     if sp.mirrored:                              # back to the source's winding
         s, b = s[:, ::-1], b[:, ::-1]
         tangents = None if tangents is None else tangents[:, ::-1]
-    columns = [s.reshape(-1), b.reshape(-1)]
+    extra = []
     if tangents is not None:
         tangents = _local_tangents(tangents.reshape(-1, 4), sp.matrix)
-        columns += _tangent_columns(tangents)
-    first, inverse = _unique_corners(columns)
+        extra = _tangent_columns(tangents)
+    first, inverse = _unique_corners([s.reshape(-1), b.reshape(-1)], extra)
     out_s, out_b = s.reshape(-1)[first], b.reshape(-1)[first]
     attributes = {}
     for name, raw in sp.attributes.items():

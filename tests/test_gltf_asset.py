@@ -419,3 +419,32 @@ def test_a_broken_reference_the_bake_did_not_need_falls_back_to_the_baked_mesh(t
     assert len(lines) == 1 and "cannot be written back (IndexError" in lines[0]
     assert [n["name"] for n in doc_of(out)["nodes"]] == ["scene"]
     assert_valid_gltf(out)
+
+
+@pytest.mark.parametrize("agree", [True, False])
+@pytest.mark.parametrize("sparse", [False, True])
+def test_unique_corners_is_unique_rows(agree, sparse, monkeypatch):
+    """The corner split's fast path (one key, extras agreeing per key) gives unique_rows' answer
+    without calling it, and its fallback calls it."""
+    import baker.mesh_ops
+    from baker.gltf_asset import _unique_corners
+    from baker.mesh_ops import unique_rows
+
+    calls = []
+    monkeypatch.setattr(baker.mesh_ops, "unique_rows",
+                        lambda *c: calls.append(len(c)) or unique_rows(*c))
+
+    rng = np.random.default_rng(3 + agree + 2 * sparse)
+    a = rng.integers(0, 500, 6000) * (10 ** 9 if sparse else 1)
+    b = rng.integers(0, 3, 6000)
+    per_key = rng.integers(-5, 5, (3, 4000))
+    extra = [per_key[k][(a // (10 ** 9 if sparse else 1)) % 4000] for k in range(3)]
+    if not agree:
+        extra[1] = extra[1].copy()
+        extra[1][::97] += 1
+    for keys in ([a], [a, b]):
+        got = _unique_corners(keys, extra)
+        want = unique_rows(*keys, *extra)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
+    assert (calls == []) == agree
