@@ -281,14 +281,15 @@ def _spans(coef_t, flat, windows, tri, row, xa, xb):
     return out
 
 
-def _windows(P: np.ndarray, R: int) -> dict:
+def _windows(extent: tuple[np.ndarray, np.ndarray], R: int) -> dict:
     """Per test, (4, m) int64 per triangle: the columns and rows x0, x1, y0, y1 outside which the
-    test cannot pass, from the corners' bounding box.  A square (half-size ½) is cut only if it
-    meets the box (one outside passes the edge-only test near a sharp corner, but none of its
-    subsamples is inside: it adds nothing), a centre is inside only within the box and a square
-    wholly inside only within the box shrunk by ½; the 1e-3 texel margins keep every texel
-    that rounding could pass (the edge functions err by ~1e-12 texel)."""
-    bmin, bmax = (np.nan_to_num(b, posinf=4 * R, neginf=-4 * R) for b in corner_extent(P))
+    test cannot pass, from the corners' bounding box `extent` (corner_extent).  A square
+    (half-size ½) is cut only if it meets the box (one outside passes the edge-only test near a
+    sharp corner, but none of its subsamples is inside: it adds nothing), a centre is inside
+    only within the box and a square wholly inside only within the box shrunk by ½; the 1e-3
+    texel margins keep every texel that rounding could pass (the edge functions err by ~1e-12
+    texel)."""
+    bmin, bmax = (np.nan_to_num(b, posinf=4 * R, neginf=-4 * R) for b in extent)
     out = {}
     for name, grow in (("part", 0.5), ("inside", 1e-3), ("full", -0.5 + 1e-3)):
         out[name] = np.stack([np.ceil(bmin[:, 0] - grow), np.floor(bmax[:, 0] + grow),
@@ -353,9 +354,10 @@ def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
     partial = np.zeros(npix, dtype=np.float32)           # subsampled squares (sums of 1/16: exact)
     band_spans = []                                      # (tri, row, lo, hi): touching, not inside
 
-    lo, w, n = candidate_pairs(P, R, 1.0)
+    extent = corner_extent(P)                                    # (min, max) corner per triangle
+    lo, w, n = candidate_pairs(P, R, 1.0, extent)
     rows = np.where(w > 0, n // np.maximum(w, 1), 0)
-    windows = _windows(P, R)
+    windows = _windows(extent, R)
 
     def span_work(chunk):
         """A chunk of spans' intervals and partly covered texels: pure, so chunks run on

@@ -58,12 +58,14 @@ class TriangleEdges:
         return coef
 
 
-def candidate_pairs(P: np.ndarray, resolution: int, pad: float):
+def candidate_pairs(P: np.ndarray, resolution: int, pad: float, extent=None):
     """Per triangle of P (m, 3, 2): (lo (m, 2) first column and row, w (m,) columns, n (m,)
     texels) of the texels whose centre is within `pad` (Chebyshev) of its bounding box on an
-    R × R grid; n = 0 for a box wholly outside the grid or a triangle with non-finite points."""
-    finite = np.nan_to_num(P, nan=-1e9, posinf=1e9, neginf=-1e9)
-    fmin, fmax = corner_extent(finite)
+    R × R grid; n = 0 for a box wholly outside the grid or a triangle with non-finite points
+    (whose lo and w mean nothing).  extent: corner_extent(P) when the caller has it."""
+    pmin, pmax = extent if extent is not None else corner_extent(P)
+    fmin = np.nan_to_num(pmin, nan=-1e9, posinf=1e9, neginf=-1e9)
+    fmax = np.nan_to_num(pmax, nan=-1e9, posinf=1e9, neginf=-1e9)
     lo = np.ceil(np.clip(fmin - pad, -1, resolution)).astype(np.int64)
     hi = np.floor(np.clip(fmax + pad, -1, resolution)).astype(np.int64)
     lo = np.clip(lo, 0, resolution - 1)
@@ -71,7 +73,6 @@ def candidate_pairs(P: np.ndarray, resolution: int, pad: float):
     w = np.maximum(hi[:, 0] - lo[:, 0] + 1, 0)
     h = np.maximum(hi[:, 1] - lo[:, 1] + 1, 0)
     # a box entirely outside the map clips to an empty range
-    pmin, pmax = corner_extent(P)
     outside = ((pmax[:, 0] + pad < 0) | (pmax[:, 1] + pad < 0)
                | (pmin[:, 0] - pad > resolution - 1) | (pmin[:, 1] - pad > resolution - 1)
                | ~(np.isfinite(pmin[:, 0]) & np.isfinite(pmin[:, 1])
