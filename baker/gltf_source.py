@@ -100,7 +100,8 @@ class SourcePrimitive:
         p = self.attributes["POSITION"].floats()
         M = self.matrix
         with np.errstate(invalid="ignore", over="ignore"):   # non-finite: check_coordinates says
-            return p @ M[:3, :3].T + M[:3, 3]
+            # einsum, not p @ M.T: numpy's (n, 3) @ (3, 3) is ~5x slower at a million rows
+            return np.einsum("ij,kj->ik", p, M[:3, :3]) + M[:3, 3]
 
     def world_normals(self) -> np.ndarray | None:
         """Unit world normals (inverse transpose), or None without NORMAL (or a singular node)."""
@@ -109,7 +110,8 @@ class SourcePrimitive:
             return None
         try:
             with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-                n = raw.floats() @ np.linalg.inv(self.matrix[:3, :3])     # (M^-T n) as row vectors
+                n = np.einsum("ij,jk->ik", raw.floats(),                 # (M^-T n) as rows
+                              np.linalg.inv(self.matrix[:3, :3]))
         except np.linalg.LinAlgError:
             return None
         length = np.linalg.norm(n, axis=1, keepdims=True)
