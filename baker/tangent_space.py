@@ -88,13 +88,15 @@ def tangent_space_bent(mesh: Mesh, corner_tangents: np.ndarray, bent: np.ndarray
     out = np.empty((R * R, 3), dtype=np.float32)
     out[:] = NEUTRAL
     flat = np.asarray(bent).reshape(-1, 3)
+    # per face corner (m, 3, 7): shading normal, tangent xyz, w: one gather per texel, not three
+    corner = np.concatenate([np.asarray(mesh.normals, np.float64)[np.asarray(mesh.faces)], ct],
+                            axis=2)
 
     def convert(start: int) -> None:          # tiles write disjoint texels: thread-safe
         stop = min(start + _TILE, len(g.texels))
-        tan, bit, n, _ = _frames(g, ct, start, stop)
-        b = flat[g.texels[start:stop]].astype(np.float64)
-        out[g.texels[start:stop]] = np.stack(
-            [_dot(b, tan), green * _dot(b, bit), _dot(b, n)], axis=1)
+        texels = g.texels[start:stop]
+        out[texels] = _tile_tangent_bent(corner, g.face_normal, g.texel_face[start:stop],
+                                         g.texel_barycentric[start:stop], flat[texels], green)
 
     starts = range(0, len(g.texels), _TILE)
     if len(starts) > 1 and _WORKERS > 1:      # numpy releases the GIL: tiles on every core
@@ -109,8 +111,29 @@ def tangent_space_bent(mesh: Mesh, corner_tangents: np.ndarray, bent: np.ndarray
     return out.reshape(R, R, 3)
 
 
-_TILE = 1 << 16        # covered texels converted at once
+_TILE = 1 << 14        # texels converted at once (temporaries stay in cache: 2¹⁶ is 1.5x slower)
 _WORKERS = min(os.cpu_count() or 1, 8)
+
+
+def _tile_tangent_bent(corner: np.ndarray, face_normal: np.ndarray, f: np.ndarray,
+                       b12: np.ndarray, bent: np.ndarray, green: float) -> np.ndarray:
+    """(k, 3) tangent-space bent normals of k texels (faces f, barycentrics b12, object-space
+    `bent`): `_frames` and `to_tangent_space` fused, with the bitangent's dot product taken as
+    the triple product b · (N × T) and no frame arrays kept (a tile costs a third as much)."""
+    bary = np.empty((len(f), 3))
+    bary[:, 1:] = b12
+    bary[:, 0] = 1.0 - bary[:, 1] - bary[:, 2]
+    v = np.einsum("kj,kjd->kd", bary, corner[f])                  # (k, 7) interpolated
+    n, t = v[:, :3], v[:, 3:6]
+    length = np.sqrt(_dot(n, n))                                  # GBuffer.geometry's normal
+    n = np.where((length > 1e-12)[:, None], n / np.maximum(length, 1e-300)[:, None], face_normal[f])
+    tan = _orthonormal_tangent(t, n)
+    b = np.asarray(bent, dtype=np.float64)
+    y = (b[:, 0] * (n[:, 1] * tan[:, 2] - n[:, 2] * tan[:, 1])
+         + b[:, 1] * (n[:, 2] * tan[:, 0] - n[:, 0] * tan[:, 2])
+         + b[:, 2] * (n[:, 0] * tan[:, 1] - n[:, 1] * tan[:, 0]))
+    y *= np.where(v[:, 6] < 0, -green, green)
+    return np.stack([_dot(b, tan), y, _dot(b, n)], axis=1)
 
 
 def _rasterised(mesh: Mesh, corner_tangents: np.ndarray, resolution: int, gbuffer=None):

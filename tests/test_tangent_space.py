@@ -11,8 +11,9 @@ from surfaces import grid_chart
 from baker.gbuffer import rasterize
 from baker.images import read_image
 from baker.mesh import Mesh
-from baker.tangent_space import (TANGENT_EXR, TANGENT_PNG, tangent_exr_pixels,
-                                 tangent_from_png_pixels, tangent_png_pixels, texel_frames,
+from baker.tangent_space import (NEUTRAL, TANGENT_EXR, TANGENT_PNG, tangent_exr_pixels,
+                                 tangent_from_png_pixels, tangent_png_pixels,
+                                 tangent_space_bent, texel_frames,
                                  to_object_space, to_tangent_space, write_tangent_maps)
 from baker.tangents import corner_tangents
 
@@ -207,3 +208,24 @@ def test_files_hold_the_encodings(tmp_path):
     assert "directx" in attrs["vismap:tangent_space"]
     np.testing.assert_array_equal(exr, tangent_exr_pixels(tangent))
     np.testing.assert_allclose(exr, tangent, atol=1e-7)
+
+
+@pytest.mark.parametrize("convention", ["opengl", "directx"])
+def test_tiled_conversion_is_the_frames_definition(convention, monkeypatch):
+    """tangent_space_bent (the bake's fused, tiled, threaded path) gives to_tangent_space of
+    texel_frames (the definition) on the torus's mirrored charts, whatever the tile size, and
+    the neutral (0, 0, 1) outside the charts."""
+    import baker.tangent_space as ts
+
+    mesh = torus()
+    frames, ct = frames_of(mesh)
+    rng = np.random.default_rng(11)
+    bent = rng.normal(size=(R, R, 3))
+    bent /= np.linalg.norm(bent, axis=2, keepdims=True)
+    want = to_tangent_space(bent, frames, convention)
+    for tile in (ts._TILE, 37):
+        monkeypatch.setattr(ts, "_TILE", tile)
+        got = tangent_space_bent(mesh, ct, bent.astype(np.float32), convention)
+        assert got.dtype == np.float32
+        np.testing.assert_allclose(got[frames.valid], want[frames.valid], atol=2e-6, rtol=0)
+        np.testing.assert_array_equal(got[~frames.valid], np.broadcast_to(NEUTRAL, got[~frames.valid].shape))
