@@ -128,7 +128,7 @@ def _run_xatlas(positions, indices, normals, resolution, padding, report=None):
             return out
     out = _run_worker(unit, indices, normals, resolution, padding)
     if key is not None and atlas_cache.valid(out, len(positions), len(indices)):
-        stored = atlas_cache.store(key, out)
+        stored = atlas_cache.store(key, out, report=report)
         if report:
             report("atlas: built by xatlas" + (", cached for the next bake" if stored else
                                                " (the atlas cache could not be written)"))

@@ -15,6 +15,14 @@ package's version (the code version of the atlas step); and `FORMAT_VERSION`.
   write the same bytes, and the last rename wins.
 * Never trusted: an entry that cannot be read, has another format version or key, or fails the
   checks of `valid` (shapes, index ranges, finite UVs in [0, 1]) is ignored and rebuilt.
+* Bounded: after a store (a miss, which already cost xatlas' seconds; never on a hit) the
+  folder is listed and, while its entries total more than `max_bytes()` (VISMAP_ATLAS_CACHE_MAX,
+  default 2 GiB), the least recently used are deleted (`evict`) — but never the one just stored.
+  "Used" is the entry's mtime, which `load` refreshes on a hit (atime is unreliable: noatime,
+  relatime).  Only files named as `entry_path` names them are counted or deleted, and temporary
+  files of crashed writers (`.<key>.<random>.npz`, from atomic_path) once over an hour old.
+  No lock: every step tolerates another bake storing, evicting or reading at once (a file gone
+  between the listing and its stat or unlink is skipped; a reader whose entry goes just misses).
 * Best effort: a cache that cannot be written (read-only, full disk) only costs the next bake
   its atlas again.
 """
@@ -24,6 +32,11 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import re
+import stat
+import sys
+import time
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +44,13 @@ import numpy as np
 FORMAT_VERSION = 1
 ENABLE_ENV = "VISMAP_ATLAS_CACHE"     # "0" (or "off", "no", "false"): no cache
 _FIELDS = ("vmapping", "indices", "uv", "size")
+MAX_ENV = "VISMAP_ATLAS_CACHE_MAX"    # the cap in bytes: 123456, 500M, 2G (K, M, G, T: powers of 1024)
+DEFAULT_MAX_BYTES = 2 << 30
+STALE_TEMP_S = 3600.0                 # a temporary entry this old has no writer (it takes < 1 s)
+_ENTRY_NAME = re.compile(r"[0-9a-f]{64}\.npz")                 # entry_path: <sha256 key>.npz
+_TEMP_NAME = re.compile(r"\.[0-9a-f]{64}\.[a-z0-9_]+\.npz")     # atomic_path: .<stem>.<mkstemp>.npz
+_SIZE = re.compile(r"(\d+(?:\.\d*)?|\.\d+)\s*(?:([kmgt])(?:i?b)?|b)?", re.IGNORECASE)
+_warned: set[str] = set()
 
 
 def cache_root() -> Path:
@@ -104,21 +124,122 @@ def load(key: str, vertices: int, faces: int) -> dict | None:
             if int(d["format_version"]) != FORMAT_VERSION or str(d["key"]) != key:
                 return None
             out = {k: np.array(d[k]) for k in _FIELDS}
-    except Exception:   # missing, truncated, not a zip, wrong fields: a miss, rebuilt
+    except Exception:   # missing, evicted, truncated, not a zip, wrong fields: a miss, rebuilt
         return None
-    return out if valid(out, vertices, faces) else None
+    if not valid(out, vertices, faces):
+        return None
+    with contextlib.suppress(OSError):  # used now: last in line for eviction (evicted meanwhile: fine)
+        os.utime(path)
+    return out
 
 
-def store(key: str, out: dict) -> bool:
-    """Write `out` (the worker's vmapping, indices, uv, size) under `key`, atomically; False
-    when the cache cannot be written (never an error: the bake goes on)."""
+def store(key: str, out: dict, report=None) -> bool:
+    """Write `out` (the worker's vmapping, indices, uv, size) under `key`, atomically, then
+    evict down to `max_bytes()`; False when the cache cannot be written (never an error: the
+    bake goes on).  `report` (a line callback) hears of a bad cap and of evictions."""
     from .errors import UserError
     from .images import atomic_path
 
-    with contextlib.suppress(OSError, UserError):
+    try:
         with atomic_path(entry_path(key)) as tmp:
             with open(tmp, "wb") as fh:
                 np.savez(fh, format_version=np.int64(FORMAT_VERSION), key=np.str_(key),
                          **{k: np.asarray(out[k]) for k in _FIELDS})
-        return True
-    return False
+    except (OSError, UserError):
+        return False
+    cap = max_bytes(report)
+    with contextlib.suppress(OSError):
+        removed = evict(key, cap)
+        if removed and report:
+            report(f"atlas cache: removed {len(removed)} least recently used "
+                   f"entr{'y' if len(removed) == 1 else 'ies'} to stay under {_human(cap)} ({MAX_ENV})")
+    return True
+
+
+def parse_size(text: str) -> int | None:
+    """Bytes from "123456", "500M", "2G", "1.5GiB", "64kb" (K, M, G, T: powers of 1024; case and
+    a trailing B or iB ignored; a fraction of a byte rounded down); None unless at least 1 byte."""
+    m = _SIZE.fullmatch(text.strip())
+    if not m:
+        return None
+    n = int(Fraction(m.group(1)) * 1024 ** " kmgt".index((m.group(2) or " ").lower()))
+    return n if n > 0 else None
+
+
+def max_bytes(report=None) -> int:
+    """The cap from VISMAP_ATLAS_CACHE_MAX (unset or empty: 2 GiB).  "0" or a value that is no
+    size falls back to the default and says so once per process, to `report` or stderr: a
+    mistyped cap must neither stop a bake nor fill the disk."""
+    raw = os.environ.get(MAX_ENV, "").strip()
+    if not raw:
+        return DEFAULT_MAX_BYTES
+    n = parse_size(raw)
+    if n is not None:
+        return n
+    if raw not in _warned:
+        _warned.add(raw)
+        m = _SIZE.fullmatch(raw)
+        why = ("is no cap (to turn the cache off: VISMAP_ATLAS_CACHE=0)"
+               if m and float(m.group(1)) == 0 else "is not a size in bytes (e.g. 500M, 2G)")
+        line = (f"warning: {MAX_ENV}={raw!r} {why}; the atlas cache keeps its default cap of "
+                f"{_human(DEFAULT_MAX_BYTES)}")
+        if report:
+            report(line)
+        else:
+            print(line, file=sys.stderr)
+    return DEFAULT_MAX_BYTES
+
+
+def evict(keep: str, cap: int) -> list[Path]:
+    """Delete the least recently used entries (oldest mtime first) until the entries total at
+    most `cap` bytes, never the entry of `keep`; also temporary files older than STALE_TEMP_S.
+    Anything else in the folder is neither counted nor touched.  A file another bake removes
+    or uses (a newer mtime) meanwhile is skipped.  Returns the entries deleted."""
+    root = cache_root()
+    try:
+        names = os.listdir(root)
+    except OSError:
+        return []
+    now, total, candidates = time.time(), 0, []
+    for name in names:
+        is_entry = _ENTRY_NAME.fullmatch(name) is not None
+        if not is_entry and _TEMP_NAME.fullmatch(name) is None:
+            continue
+        path = root / name
+        try:
+            st = os.stat(path, follow_symlinks=False)
+            if not stat.S_ISREG(st.st_mode):
+                continue
+            if not is_entry:
+                if now - st.st_mtime > STALE_TEMP_S:
+                    os.unlink(path)
+                continue
+        except OSError:     # gone meanwhile (another bake evicted or renamed it): skip
+            continue
+        total += st.st_size
+        if name != f"{keep}.npz":
+            candidates.append((st.st_mtime_ns, name, st.st_size))
+    removed = []
+    for mtime_ns, name, size in sorted(candidates):
+        if total <= cap:
+            break
+        path = root / name
+        try:
+            if os.stat(path, follow_symlinks=False).st_mtime_ns != mtime_ns:
+                continue    # used (load) or rewritten since the listing: no longer the oldest
+            os.unlink(path)
+        except FileNotFoundError:   # another bake evicted it first: gone all the same
+            total -= size
+            continue
+        except OSError:
+            continue
+        total -= size
+        removed.append(path)
+    return removed
+
+
+def _human(n: int) -> str:
+    for unit, scale in (("GiB", 1 << 30), ("MiB", 1 << 20), ("KiB", 1 << 10)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{n} bytes"

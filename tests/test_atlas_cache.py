@@ -4,7 +4,10 @@ never trusted (a corrupt or stale entry is rebuilt)."""
 
 from __future__ import annotations
 
+import os
+import re
 import threading
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -170,3 +173,244 @@ def test_concurrent_bakes_share_one_whole_entry(cache):
     assert [p.name for p in cache.iterdir()] == [entries(cache)[0].name]   # no temporary left
     key = entries(cache)[0].stem
     assert atlas_cache.load(key, len(mesh.vertices), len(mesh.faces)) is not None
+
+
+# --- the cap: least recently used entries go after a store, nothing else in the folder does ---
+
+def tiny() -> dict:
+    """A worker result that passes `valid` for a mesh of 3 vertices and 1 face."""
+    return {"vmapping": np.arange(3, dtype=np.uint32), "indices": np.array([[0, 1, 2]], np.uint32),
+            "uv": np.array([[0, 0], [1, 0], [0, 1]], np.float32), "size": np.array([8, 8, 1, 0], np.int32)}
+
+
+def key(n: int) -> str:
+    return f"{n:064x}"
+
+
+def put(n: int, mtime: float) -> Path:
+    """Entry `n`, stored (under the default cap) and dated `mtime`."""
+    assert atlas_cache.store(key(n), tiny())
+    path = atlas_cache.entry_path(key(n))
+    os.utime(path, (mtime, mtime))
+    return path
+
+
+def kept(root: Path) -> set[int]:
+    """The entries in `root` (files or not), by number."""
+    return {int(p.stem, 16) for p in root.iterdir() if re.fullmatch(r"[0-9a-f]{64}\.npz", p.name)}
+
+
+@pytest.fixture
+def five(cache, monkeypatch) -> int:
+    """Entries 0..4, dated oldest (0) to newest (4), a day ago; the size of one (all equal)."""
+    monkeypatch.delenv(atlas_cache.MAX_ENV, raising=False)
+    day_ago = time.time() - 86400
+    sizes = {put(n, day_ago + 60 * n).stat().st_size for n in range(5)}
+    (size,) = sizes
+    return size
+
+
+def test_a_store_over_the_cap_removes_the_least_recently_used(cache, five, monkeypatch):
+    monkeypatch.setenv(atlas_cache.MAX_ENV, str(3 * five + five // 2))    # room for 3.5 entries
+    lines = []
+    assert atlas_cache.store(key(9), tiny(), report=lines.append)
+    assert kept(cache) == {3, 4, 9}                 # 6 entries: the 3 oldest went, in age order
+    assert lines == [f"atlas cache: removed 3 least recently used entries to stay under "
+                     f"{(3 * five + five // 2) / 1024:.3g} KiB ({atlas_cache.MAX_ENV})"]
+    assert atlas_cache.store(key(10), tiny())
+    assert kept(cache) == {4, 9, 10}
+
+
+def test_under_the_cap_nothing_is_removed(cache, five, monkeypatch):
+    monkeypatch.setenv(atlas_cache.MAX_ENV, str(6 * five))
+    assert atlas_cache.store(key(9), tiny())
+    assert kept(cache) == {0, 1, 2, 3, 4, 9}
+    monkeypatch.setenv(atlas_cache.MAX_ENV, str(6 * five))     # exactly at the cap: all stay
+    assert atlas_cache.store(key(9), tiny())
+    assert kept(cache) == {0, 1, 2, 3, 4, 9}
+
+
+def test_a_hit_makes_an_entry_the_most_recently_used(cache, five, monkeypatch):
+    before = atlas_cache.entry_path(key(0)).stat().st_mtime
+    assert atlas_cache.load(key(0), 3, 1) is not None           # the oldest, used now
+    assert atlas_cache.entry_path(key(0)).stat().st_mtime > before + 3600
+    assert atlas_cache.load(key(1), 3, 2) is None               # a miss (invalid here) refreshes nothing
+    assert atlas_cache.entry_path(key(1)).stat().st_mtime < before + 3600
+    monkeypatch.setenv(atlas_cache.MAX_ENV, str(3 * five))
+    assert atlas_cache.store(key(9), tiny())
+    assert kept(cache) == {0, 4, 9}
+
+
+def test_the_new_entry_stays_even_alone_over_the_cap(cache, five, monkeypatch):
+    monkeypatch.setenv(atlas_cache.MAX_ENV, "1")
+    assert atlas_cache.store(key(9), tiny())
+    assert kept(cache) == {9}
+    assert atlas_cache.load(key(9), 3, 1) is not None
+
+
+def test_only_entries_are_counted_or_removed(cache, five, monkeypatch, tmp_path):
+    old = time.time() - 2 * atlas_cache.STALE_TEMP_S
+    big = b"x" * (100 * five)
+    others = {"notes.txt": big, f"{key(5)}.npz.bak": big, f"{key(0xabc).upper()}.npz": big,
+              f"{key(7)}.npy": big, f"{key(8)[:-1]}.npz": big, "a.npz": big,
+              f".{key(0)}.abc123_x.npz": b"a writer at work"}
+    for name, data in others.items():
+        (cache / name).write_bytes(data)
+        os.utime(cache / name, (old, old))
+    os.utime(cache / f".{key(0)}.abc123_x.npz")                  # fresh: a live writer's
+    stale = cache / f".{key(1)}.k2j4_9zq.npz"                   # a crashed writer's, 2 h old
+    stale.write_bytes(big)
+    os.utime(stale, (old, old))
+    (cache / f"{key(11)}.npz").mkdir()                          # named like an entry, not a file
+    outside = tmp_path / "elsewhere.npz"
+    outside.write_bytes(big)
+    (cache / f"{key(12)}.npz").symlink_to(outside)              # nor is a link
+    monkeypatch.setenv(atlas_cache.MAX_ENV, str(6 * five))      # the 6 entries fit: nothing else counts
+    assert atlas_cache.store(key(9), tiny())
+    assert kept(cache) - {11, 12} == {0, 1, 2, 3, 4, 9}
+    assert not stale.exists()
+    for name, data in others.items():
+        assert (cache / name).read_bytes() == data, name
+    assert (cache / f"{key(11)}.npz").is_dir() and (cache / f"{key(12)}.npz").is_symlink()
+    monkeypatch.setenv(atlas_cache.MAX_ENV, "1")
+    assert atlas_cache.store(key(9), tiny())
+    assert kept(cache) - {11, 12} == {9}
+    assert outside.read_bytes() == big
+    for name, data in others.items():
+        assert (cache / name).read_bytes() == data, name
+
+
+def test_files_another_bake_removes_or_uses_meanwhile_are_skipped(cache, five, monkeypatch):
+    """Another process, simulated: entry 0 goes between the listing and its stat, entry 1 just
+    before our unlink (it still counts as gone), entry 2 is used (a hit) before we unlink it."""
+    real_stat, real_unlink = os.stat, os.unlink
+    stats = {}
+
+    def stat(path, *args, **kwargs):
+        name = os.path.basename(path)
+        stats[name] = stats.get(name, 0) + 1
+        if name == f"{key(0)}.npz":
+            real_unlink(path)
+        if name == f"{key(2)}.npz" and stats[name] == 2:
+            os.utime(path)
+        return real_stat(path, *args, **kwargs)
+
+    def unlink(path, *args, **kwargs):
+        if os.path.basename(path) == f"{key(1)}.npz":
+            real_unlink(path)
+        return real_unlink(path, *args, **kwargs)
+
+    monkeypatch.setattr(os, "stat", stat)
+    monkeypatch.setattr(os, "unlink", unlink)
+    monkeypatch.setenv(atlas_cache.MAX_ENV, str(3 * five))
+    assert atlas_cache.store(key(9), tiny())                    # 6 entries, room for 3
+    assert kept(cache) == {2, 4, 9}                             # 0, 1 gone; 2 used: 3 went instead
+
+
+def test_an_entry_evicted_while_read_is_read_whole_or_missed(cache, five, monkeypatch):
+    real_load = np.load
+
+    def load_then_evicted(path, *args, **kwargs):
+        d = real_load(path, *args, **kwargs)
+        os.unlink(path)                                         # gone after the open
+        return d
+
+    monkeypatch.setattr(np, "load", load_then_evicted)
+    out = atlas_cache.load(key(0), 3, 1)                        # the open file reads whole
+    assert out is not None and all(np.array_equal(out[k], v) for k, v in tiny().items())
+    assert not atlas_cache.entry_path(key(0)).exists()
+    monkeypatch.setattr(np, "load", real_load)
+    assert atlas_cache.load(key(0), 3, 1) is None               # gone before: a miss
+
+
+def test_the_folder_is_listed_after_a_store_never_on_a_hit(cache, five, monkeypatch):
+    listed, real_listdir = [], os.listdir
+    monkeypatch.setattr(os, "listdir", lambda p: listed.append(p) or real_listdir(p))
+    for n in range(5):
+        assert atlas_cache.load(key(n), 3, 1) is not None
+    assert listed == []
+    assert atlas_cache.store(key(9), tiny())
+    assert listed == [cache]
+
+
+@pytest.mark.parametrize("text, n", [("123456", 123456), ("500M", 500 << 20), ("2G", 2 << 30),
+                                     ("2g", 2 << 30), ("64K", 65536), ("64kb", 65536),
+                                     ("1.5GiB", 3 << 29), (" 3 T ", 3 << 40), ("100B", 100),
+                                     (".5K", 512), ("123456789012345678901", 123456789012345678901)])
+def test_sizes_parse(text, n):
+    assert atlas_cache.parse_size(text) == n
+
+
+@pytest.mark.parametrize("text", ["0", "0M", "0.0", "-1", "abc", "2X", "1e9", "G", "2 GB B", "100iB",
+                                  "0.4", "inf"])
+def test_what_is_no_size(text):
+    assert atlas_cache.parse_size(text) is None
+
+
+def test_the_cap_defaults_to_2_gib_and_a_bad_one_says_so_once(monkeypatch, capsys):
+    monkeypatch.setattr(atlas_cache, "_warned", set())
+    monkeypatch.delenv(atlas_cache.MAX_ENV, raising=False)
+    lines = []
+    assert atlas_cache.max_bytes(lines.append) == atlas_cache.DEFAULT_MAX_BYTES == 2 * 1024**3
+    monkeypatch.setenv(atlas_cache.MAX_ENV, "")
+    assert atlas_cache.max_bytes(lines.append) == 2 << 30
+    monkeypatch.setenv(atlas_cache.MAX_ENV, "750M")
+    assert atlas_cache.max_bytes(lines.append) == 750 << 20
+    assert lines == []
+    for value, why in (("0", "is no cap (to turn the cache off: VISMAP_ATLAS_CACHE=0)"),
+                       ("lots", "is not a size in bytes (e.g. 500M, 2G)")):
+        monkeypatch.setenv(atlas_cache.MAX_ENV, value)
+        for _ in range(3):
+            assert atlas_cache.max_bytes(lines.append) == 2 << 30
+        assert lines == [f"warning: {atlas_cache.MAX_ENV}={value!r} {why}; the atlas cache keeps "
+                         f"its default cap of 2 GiB"]
+        lines.clear()
+    monkeypatch.setenv(atlas_cache.MAX_ENV, "2Q")                # no report: one line on stderr
+    assert atlas_cache.max_bytes() == atlas_cache.max_bytes() == 2 << 30
+    assert capsys.readouterr().err.count(f"{atlas_cache.MAX_ENV}='2Q' is not a size") == 1
+
+
+def test_a_bad_cap_still_caches_and_bounds(cache, five, monkeypatch, capsys):
+    monkeypatch.setattr(atlas_cache, "_warned", set())
+    monkeypatch.setenv(atlas_cache.MAX_ENV, "0")
+    assert atlas_cache.store(key(9), tiny())
+    assert kept(cache) == {0, 1, 2, 3, 4, 9}                    # the default cap: all fit
+    assert "is no cap" in capsys.readouterr().err
+
+
+def test_concurrent_stores_and_loads_stay_bounded_and_never_raise(cache, monkeypatch):
+    monkeypatch.setenv(atlas_cache.MAX_ENV, "1")
+    assert atlas_cache.store(key(0), tiny())
+    size = atlas_cache.entry_path(key(0)).stat().st_size
+    monkeypatch.setenv(atlas_cache.MAX_ENV, str(4 * size))
+    errors, stored = [], []
+
+    def bake(first):
+        try:
+            for n in range(first, first + 40):
+                stored.append(atlas_cache.store(key(n), tiny()))
+                for m in (n, n - 3, n + 500):
+                    out = atlas_cache.load(key(m), 3, 1)
+                    assert out is None or atlas_cache.valid(out, 3, 1)
+        except Exception as exc:   # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=bake, args=(1000 * t,)) for t in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors and all(stored) and len(stored) == 160
+    assert 1 <= len(entries(cache)) <= 4 + 3    # each store ends at the cap, bar the others' new ones
+    assert atlas_cache.store(key(99), tiny())
+    assert 99 in kept(cache) and 1 <= len(entries(cache)) <= 4
+    assert [p for p in cache.iterdir() if p.name.startswith(".")] == []
+
+
+def test_a_bake_under_a_tiny_cap_keeps_its_own_atlas(cache, monkeypatch):
+    monkeypatch.setenv(atlas_cache.MAX_ENV, "1")
+    ensure_uvs(ball(1), "atlas", resolution=32)
+    ensure_uvs(ball(2), "atlas", resolution=32)                 # the first atlas goes
+    assert len(entries(cache)) == 1
+    no_child(monkeypatch)
+    ensure_uvs(ball(2), "atlas", resolution=32)                 # the last one is a hit
