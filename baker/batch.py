@@ -30,7 +30,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
 
-from .bake import BakeSettings, bake_file, bake_mesh, write_result
+from .bake import KEEP_GBUFFER, BakeSettings, bake_file, bake_mesh, write_result
 from .bundle import check_output_folder
 from .costs import COVERAGE_GUESS
 from .errors import UserError
@@ -171,8 +171,13 @@ def _failed(r, exc: Exception, debug: bool) -> None:
 
 
 def _asset_task(path: str, settings: BakeSettings):
-    """One whole asset on a worker thread: its BakeResult (written by the caller)."""
-    return bake_mesh(path, replace(settings, rays=replace(settings.rays, threads=1)), quiet=True)
+    """One whole asset on a worker thread: its BakeResult (written by the caller).  A G-buffer
+    over KEEP_GBUFFER (kept for the tangent frames: 20 bytes a texel) is dropped rather than
+    sent back: the caller's writer rasterises again, as a bake without it does."""
+    result = bake_mesh(path, replace(settings, rays=replace(settings.rays, threads=1)), quiet=True)
+    if result.gbuffer is not None and result.gbuffer.nbytes > KEEP_GBUFFER:
+        result.gbuffer = None
+    return result
 
 
 def _on_cluster(client, todo, settings, force, finish, debug) -> None:
