@@ -27,6 +27,16 @@ VERB_MODULES = (
 )
 
 
+class DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
+    """Help that shows an option's default where it says something: not "(default: None)" for
+    an option whose help already says what happens without it, nor False for a flag."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
+
+
 class OneLineParser(argparse.ArgumentParser):
     """argparse with usage errors on one line (exit 2), like every other vismap user error."""
 

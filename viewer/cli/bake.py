@@ -7,6 +7,8 @@ import contextlib
 import json
 from pathlib import Path
 
+from . import DefaultsHelp
+
 # the baker (trimesh, scipy, Embree, OpenImageIO) is imported by `run`, not by the parser: see
 # tests/test_startup.py
 
@@ -26,7 +28,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "bake", help="bake a mesh's visibility map into a bundle",
         description="Bake the visibility map (V, bent normal B) of a triangle mesh (seed §1-§5).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsHelp)
     p.add_argument("mesh", nargs="?", help="mesh file: OBJ, PLY, STL, OFF, glTF/GLB")
     p.add_argument("-o", "--output", help="bundle folder (default: <mesh stem>.vm/ beside the mesh)")
     add_bake_options(p)

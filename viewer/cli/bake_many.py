@@ -13,6 +13,8 @@ from pathlib import Path
 
 from viewer.cli.bake import ADAPTIVE_CHOICES, DEFAULT_ADAPTIVE_RULE, add_bake_options, cluster_client
 
+from . import DefaultsHelp
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -21,7 +23,7 @@ def register(subparsers) -> None:
                     "DIR/<stem>.vm/ with the same flags; a failed asset is reported in one line "
                     "and the others go on; a table sums up.  Exit 0: all baked, 1: some failed, "
                     "2: bad arguments.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsHelp)
     p.add_argument("meshes", nargs="*", metavar="MESH", help="mesh files or quoted globs")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder of the bundles")
     add_bake_options(p)

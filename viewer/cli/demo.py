@@ -14,6 +14,7 @@ from pathlib import Path
 from baker.errors import UserError
 from scenes.library import DEFAULT_ENVIRONMENT, ENVIRONMENT_NAMES
 
+from . import DefaultsHelp
 from .bake import DEFAULT_WEIGHTING
 from .view import ViewRequest, camera_for, parse_size
 
@@ -27,7 +28,7 @@ def register(subparsers) -> None:
         description="Bake the default face-mask scene under the default environment (cached after "
                     "the first run); open the live viewer when a display is available, else write "
                     "screenshots of a few modes and a turntable GIF.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsHelp)
     d.add_argument("-o", "--output", default="demo-out", help="folder for the headless results")
     d.add_argument("--headless", action="store_true", help="write files even when a display exists")
     d.add_argument("--size", default="640x480", help="frame size WxH of the headless results")

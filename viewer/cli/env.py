@@ -16,6 +16,8 @@ from pathlib import Path
 from baker.errors import UserError
 from baker.shading_models import DEFAULT_ALBEDO, MODELS
 
+from . import DefaultsHelp
+
 # numpy and the baker's numerical modules are imported by the verbs, not by the parser (a fast
 # `vismap --help`, tests/test_startup.py); these two defaults are theirs, restated (and checked
 # equal there)
@@ -39,7 +41,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def register(subparsers) -> None:
-    fmt = argparse.ArgumentDefaultsHelpFormatter
+    fmt = DefaultsHelp
     p = subparsers.add_parser(
         "filter-env", formatter_class=fmt,
         help="cosine-filter an HDR environment into an irradiance map (EXR, SH9 in its header)",

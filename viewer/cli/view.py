@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING
 from baker import shading_models
 from baker.errors import UserError
 
+from . import DefaultsHelp
+
 if TYPE_CHECKING:
     from ..renderer import ViewSettings
 
@@ -33,7 +35,7 @@ FPS_LIMIT = 1000.0
 
 
 def register(subparsers) -> None:
-    fmt = argparse.ArgumentDefaultsHelpFormatter
+    fmt = DefaultsHelp
     p = subparsers.add_parser(
         "view", help="show a bundle lit by an environment (window, or headless frames)",
         description="Shade a baked mesh with its visibility map under a rotating environment "
