@@ -7,7 +7,6 @@ others baked), 2 for bad arguments (nothing baked).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 

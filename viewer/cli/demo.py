@@ -6,7 +6,6 @@ linear EXR and a turntable GIF.  The bundle cache is scenes.library's.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from dataclasses import replace
 from pathlib import Path

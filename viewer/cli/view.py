@@ -7,7 +7,6 @@ loads the scene (viewer.scene), then hands it to viewer.headless and viewer.capt
 
 from __future__ import annotations
 
-import argparse
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
