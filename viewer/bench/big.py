@@ -5,8 +5,8 @@ memory (ru_maxrss) is its own:
            has its own UVs: peak RSS and the time outside the ray stage (goals ≤ 1.2 GB, ≤ 12 s)
   1M       a 1 M-triangle height grid with its own UVs at 400² × 100: time outside the ray
            stage over the ray stage (goal ≤ 1)
-  load     load_mesh of a 10 M-triangle binary PLY (--quick 1 M): seconds and peak RSS
-           (goals ≤ 20 s, ≤ 3 GB)
+  load     load_mesh of a 10 M-triangle binary PLY, OBJ (positions only, and with UVs) and
+           binary STL (--quick 1 M): seconds and peak RSS (goals ≤ 20 s, ≤ 3 GB)
   re-bake  Lucy (../shared/data) at 400² × 100, the atlas cached: whole command over its ray
            stage (goal ≤ 2); skipped without the shared data
 
@@ -59,6 +59,20 @@ def _child(script: str, *args, env=None) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def _command(argv: list[str], bundle: Path, env: dict) -> tuple[float, float]:
+    """(wall seconds of the whole `vismap ARGV` process, its bake.json ray stage seconds)."""
+    import time
+
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, "-c", "import sys; from viewer.cli import main; "
+                           "sys.exit(main(sys.argv[1:]))", *argv], capture_output=True, text=True,
+                          env=dict(os.environ, **env))
+    wall = time.perf_counter() - start
+    if done.returncode != 0:
+        raise RuntimeError(f"bench command failed: {done.stderr.strip()[-400:]}")
+    return wall, json.loads((bundle / "bake.json").read_text())["seconds"]
+
+
 def _sphere_over_plane(folder: Path) -> Path:
     from scenes.analytic import sphere_over_plane
 
@@ -68,7 +82,7 @@ def _sphere_over_plane(folder: Path) -> Path:
 
 
 def run(quick: bool = False) -> list[dict]:
-    from scenes.grid import write_height_grid_ply
+    from scenes.grid import write_height_grid_obj, write_height_grid_ply, write_height_grid_stl
     from scenes.library import shared_data_dir
 
     rows = []
@@ -91,11 +105,17 @@ def run(quick: bool = False) -> list[dict]:
                          "texels": r["texels"], "ray_s": r["rays_s"],
                          "non_ray_s": r["wall"] - r["rays_s"], "peak_bytes": r["peak"]})
 
-        big = write_height_grid_ply(tmp / "grid10m.ply", 1_000_000 if quick else 10_000_000,
-                                    uvs=False)
-        r = _child(_LOAD, big)
-        rows.append({"case": f"load {r['triangles']:,} triangles (PLY)", "load_s": r["wall"],
-                     "peak_bytes": r["peak"]})
+        count = 1_000_000 if quick else 10_000_000
+        for label, name, write in (
+                ("binary PLY", "big.ply", lambda p: write_height_grid_ply(p, count, uvs=False)),
+                ("OBJ, v and f lines", "big.obj", lambda p: write_height_grid_obj(p, count, uvs=False)),
+                ("OBJ with UVs, f a/a b/b c/c", "big.obj", lambda p: write_height_grid_obj(p, count)),
+                ("binary STL", "big.stl", lambda p: write_height_grid_stl(p, count))):
+            big = write(tmp / name)
+            r = _child(_LOAD, big)
+            big.unlink()                        # one 10 M file on disk at a time
+            rows.append({"case": f"load {r['triangles']:,} triangles ({label})",
+                         "load_s": r["wall"], "peak_bytes": r["peak"]})
 
         lucy = shared_data_dir() / "lucy_100k.ply"
         if lucy.is_file() and not quick:
@@ -105,6 +125,13 @@ def run(quick: bool = False) -> list[dict]:
             rows.append({"case": "Lucy re-bake, atlas cached, 400² × 100", "texels": r["texels"],
                          "ray_s": r["rays_s"], "non_ray_s": r["wall"] - r["rays_s"],
                          "peak_bytes": r["peak"]})
+            # the whole `vismap bake` command, interpreter and imports included
+            for flags, label in (((), ""), (("--no-tangent-space",), ", object space only")):
+                wall, rays_s = _command(["bake", str(lucy), "-o", str(tmp / "lucy.vm"),
+                                         "--resolution", "400", "--rays", "100", "--force",
+                                         "--quiet", *flags], tmp / "lucy.vm", cache)
+                rows.append({"case": f"`vismap bake` of Lucy, atlas cached{label} (whole command)",
+                             "ray_s": rays_s, "non_ray_s": wall - rays_s})
     _print(rows)
     return rows
 
