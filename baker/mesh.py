@@ -263,17 +263,23 @@ def load_mesh(path, crease_angle: float = 60.0, uv_set: int = 0) -> Mesh:
     offset = 0
     for v, f, n, uv in parts:
         verts.append(v)
-        faces.append(f + offset)
+        faces.append(f + offset if offset else f)
         norms.append(n)
         uvs.append(uv)
         offset += len(v)
-    vertices = np.concatenate(verts)
-    faces_all = np.concatenate(faces).astype(np.int64)
-    file_normals = np.concatenate(norms) if all(n is not None for n in norms) else None
-    uv_all = np.concatenate(uvs) if all(u is not None for u in uvs) else None
+
+    def joined(arrays):   # one part of a file read here (the usual case): itself, no copy
+        return arrays[0] if len(arrays) == 1 and source is None else np.concatenate(arrays)
+
+    vertices = joined(verts)
+    faces_all = joined(faces).astype(np.int64, copy=False)
+    file_normals = joined(norms) if all(n is not None for n in norms) else None
+    uv_all = joined(uvs) if all(u is not None for u in uvs) else None
     uv_note = None if provenance is None else provenance.uv_note
     if uv_all is None and uv_note is None and any(u is not None for u in uvs):
         uv_note = f"{sum(u is None for u in uvs)} of {len(uvs)} parts have no UVs"
+    # drop the reader's arrays, so that the weld frees them (an STL soup: 1 GB at 10M)
+    parts = verts = faces = norms = uvs = fast = loaded = v = f = n = uv = None
 
     if faces_all.ndim != 2 or faces_all.shape[1] != 3:
         raise UserError(f"{where}: faces are not triangles")
@@ -336,17 +342,24 @@ def _finite32(a: np.ndarray) -> np.ndarray:
 
 def check_coordinates(vertices: np.ndarray, where: str) -> None:
     """UserError unless every position is finite, within ±MAX_COORDINATE (float32 squares of
-    distances overflow near 1.8e19) and the mesh is at least MIN_EXTENT across."""
-    bad = ~_finite32(vertices).all(axis=1)
-    if bad.any():
-        first = int(np.flatnonzero(bad)[0])
-        raise UserError(f"{where}: {int(bad.sum())} vertices are NaN, infinite or beyond "
-                        f"float32's range (the first is vertex {first + 1})")
-    largest = float(np.abs(vertices).max()) if len(vertices) else 0.0
-    if largest > MAX_COORDINATE:
+    distances overflow near 1.8e19) and the mesh is at least MIN_EXTENT across.  The usual
+    case is decided from each column's min and max (no copy of the array); a failing mesh
+    takes the elementwise path that counts its bad vertices."""
+    if len(vertices) == 0:
+        return
+    # per column (a strided 1-D reduction is ~4x numpy's axis-0 one); NaN anywhere: NaN here
+    lo = np.array([vertices[:, k].min() for k in range(vertices.shape[1])])
+    hi = np.array([vertices[:, k].max() for k in range(vertices.shape[1])])
+    largest = float(np.abs(np.concatenate([lo, hi])).max())
+    if not np.isfinite(largest) or largest > MAX_COORDINATE:
+        bad = ~_finite32(vertices).all(axis=1)
+        if bad.any():
+            first = int(np.flatnonzero(bad)[0])
+            raise UserError(f"{where}: {int(bad.sum())} vertices are NaN, infinite or beyond "
+                            f"float32's range (the first is vertex {first + 1})")
         raise UserError(f"{where}: a coordinate is {largest:.3g}, beyond ±{MAX_COORDINATE:g} where "
                         "float32 geometry is meaningless; scale the mesh down")
-    extent = float(np.ptp(vertices, axis=0).max()) if len(vertices) else 0.0
+    extent = float((hi - lo).max())
     if 0 < extent < MIN_EXTENT:
         raise UserError(f"{where}: the mesh is {extent:.3g} across, below {MIN_EXTENT:g} where "
                         "float32 geometry is meaningless; scale the mesh up")

@@ -11,9 +11,13 @@ follow np.unique's byte order.  Every corner's vertex position, UV and normal ar
 bit (tests/test_mesh_ops.py checks it).
 
 How they are faster:
-  * equal rows are found by a 64-bit hash of the rows' bits and one argsort of the hashes
-    (equal hashes are then checked column by column; a collision falls back to an exact
-    lexsort), instead of np.unique on a void view (a byte-wise sort);
+  * equal rows are found by a 64-bit hash of the rows' bits, whose high bits are packed with
+    the row index in one uint64 and sorted by value (numpy's SIMD sort, ~8x an argsort),
+    instead of np.unique on a void view (a byte-wise sort).  Every row is then compared with
+    its group's first row, in file order (cache-friendly: equal rows of a mesh lie near each
+    other); rows of one hash that differ (a collision) are grouped by an exact lexsort of
+    those rows alone.  Mostly distinct rows (a welded mesh) skip the labelling: only the rows
+    sharing a hash are sorted exactly;
   * per-face work (normals, corner angles, areas) runs in blocks of faces on WORKERS threads
     (numpy releases the GIL), so no (m, 3, 3) array of corner positions exists at once;
   * crease normals: a position whose face normals all lie within half the crease angle
@@ -23,9 +27,10 @@ How they are faster:
     bit); only the other positions (creases, cones wider than the angle, zero sums) take
     baker.mesh's pair-by-pair path.  Per-corner normals are stored only for those corners.
 
-Length: about 420 lines, because crease_normals' fast path needs its exact pair path beside it
-(for crease positions) and the output-vertex bookkeeping that keeps baker.mesh's results; each
-helper is used by the functions next to it and nowhere else.
+Length: about 500 lines, because crease_normals' fast path needs its exact pair path beside it
+(for crease positions) and the output-vertex bookkeeping that keeps baker.mesh's results, and
+unique_rows its three paths (many equal rows, few, collisions); each helper is used by the
+functions next to it and nowhere else.
 """
 
 from __future__ import annotations
@@ -39,91 +44,157 @@ BLOCK = 1 << 17               # faces per block of per-face work (~30 MB of temp
 WORKERS = min(os.cpu_count() or 1, 8)     # threads for the blocks (numpy releases the GIL)
 _MIX = np.uint64(0x9E3779B97F4A7C15)
 _MIX2 = np.uint64(0xBF58476D1CE4E5B9)
+_CHUNK = 1 << 18              # rows per chunk of elementwise work on long arrays (cache-sized)
 
 
 # ---------------------------------------------------------------------------- equal rows
 
 def _columns(arrays) -> list[np.ndarray]:
-    """The 64-bit integer columns of the rows (floats as bits, -0.0 as 0.0)."""
-    cols = []
+    """The rows' 64-bit integer matrices, (n, k) each (floats as bits, -0.0 as 0.0)."""
+    mats = []
     for a in arrays:
         a = np.asarray(a)
         if a.ndim == 1:
             a = a[:, None]
         if a.dtype.kind == "f":
             a = np.ascontiguousarray(a, dtype=np.float64)
-            if ((a == 0) & np.signbit(a)).any():
+            if (a.view(np.int64) == np.iinfo(np.int64).min).any():    # the bits of -0.0
                 a = a + 0.0                         # -0.0 + 0.0 is +0.0 (else no copy)
             a = a.view(np.int64)
         else:
             a = a.astype(np.int64, copy=False)
-        cols.extend(a[:, k] for k in range(a.shape[1]))
-    return cols
+        mats.append(a)
+    return mats
 
 
 def _hash(cols: list[np.ndarray]) -> np.ndarray:
+    """A 64-bit hash of the rows (its high bits are what the sort uses: well mixed)."""
     h = np.full(len(cols[0]), 0x243F6A8885A308D3, dtype=np.uint64)
-    for c in cols:
-        h ^= c.view(np.uint64) if c.flags.c_contiguous else np.ascontiguousarray(c).view(np.uint64)
+    for c in cols:                                  # strided columns: no copies
+        h ^= c.view(np.uint64)
         h *= _MIX
         h ^= h >> np.uint64(29)
-        h *= _MIX2
-        h ^= h >> np.uint64(32)
+    h *= _MIX2
+    h ^= h >> np.uint64(32)
     return h
 
 
-def _sorted_groups(cols: list[np.ndarray], hash_fn=_hash) -> tuple[np.ndarray, np.ndarray]:
-    """(order, same): rows in an order where equal rows are adjacent, and same[i] = row
-    order[i + 1] equals row order[i]."""
-    h = hash_fn(cols)
-    order = np.argsort(h)
-    hs = h[order]
-    del h
-    same = hs[1:] == hs[:-1]
-    del hs
-    collided = False                      # rows equal in hash: check them, in chunks
-    for lo in range(0, len(same), 1 << 22):
-        pairs = np.flatnonzero(same[lo:lo + (1 << 22)]) + lo
-        a, b = order[pairs], order[pairs + 1]
-        if any((c[a] != c[b]).any() for c in cols):
-            collided = True
-            break
-    if collided:                      # equal hashes of different rows: sort exactly instead
-        order = np.lexsort(cols[::-1])
-        same = np.ones(len(order) - 1, dtype=bool)
-        for c in cols:
-            cs = c[order]
-            same &= cs[1:] == cs[:-1]
-    return order, same
+def _hash_runs(cols: list[np.ndarray], hash_fn) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(order, starts, same): the rows sorted by hash, ties by row index (the hash's high bits
+    and the row index, packed in one uint64, sorted by value: numpy's SIMD sort, ~8x an
+    argsort); starts: where each run of one hash begins; same[i]: sorted rows i, i+1 share
+    a hash."""
+    n = len(cols[0])
+    bits = max(1, (n - 1).bit_length())
+    mask = np.uint64((1 << bits) - 1)
+    key = np.empty(n, dtype=np.uint64)
+    for lo in range(0, n, _CHUNK):                 # in chunks: the temporaries stay in cache
+        hi = min(lo + _CHUNK, n)
+        part = key[lo:hi]
+        part[:] = hash_fn([c[lo:hi] for c in cols])
+        part &= ~mask
+        part |= np.arange(lo, hi, dtype=np.uint64)
+    key.sort()
+    same = np.empty(max(n - 1, 0), dtype=bool)
+    for lo in range(0, n, _CHUNK):
+        hi = min(lo + _CHUNK, n)
+        np.less_equal(key[lo + 1:hi + 1] ^ key[lo:min(hi, n - 1)], mask, out=same[lo:hi])
+    key &= mask                                     # the row indices, in place
+    return key.view(np.int64), np.flatnonzero(np.r_[True, ~same]), same
 
 
 def unique_rows(*arrays, hash_fn=_hash) -> tuple[np.ndarray, np.ndarray]:
     """(first, inverse) of the rows formed by the arrays side by side (each (n,) or (n, k)):
     first[g] = index of group g's first row, ascending (groups numbered by first
     appearance); inverse[i] = group of row i.  Rows equal bit for bit are one (floats: -0.0
-    counts as 0.0), as baker.mesh._unique_rows, whose groups are numbered in byte order."""
-    cols = _columns(arrays)
+    counts as 0.0), as baker.mesh._unique_rows, whose groups are numbered in byte order.
+
+    Rows of one hash are taken as one group, then every row is compared with its group's
+    first row in file order (equal rows of a mesh lie near each other: cache-friendly
+    gathers); a run of one hash holding different rows (a collision) is split exactly."""
+    mats = _columns(arrays)
+    cols = [m[:, k] for m in mats for k in range(m.shape[1])]
     n = len(cols[0])
     if n == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    order, same = _sorted_groups(cols, hash_fn)
-    if not same.any():                    # all rows distinct: each its own group
+    order, starts, same = _hash_runs(cols, hash_fn)
+    if len(starts) == n:                  # all hashes distinct: each row its own group
         ids = np.arange(n, dtype=np.int64)
         return ids, ids.copy()
-    new = np.empty(n, dtype=bool)
-    new[0] = True
-    np.logical_not(same, out=new[1:])
-    starts = np.flatnonzero(new)
-    first = np.minimum.reduceat(order, starts)          # each group's smallest row index
-    gid = np.cumsum(new, dtype=np.int64 if n >= 2 ** 31 - 1 else np.int32)
-    gid -= 1                                           # group of each sorted row (hash order)
-    del new
-    is_first = np.zeros(n, dtype=bool)
-    is_first[first] = True
-    rank = (np.cumsum(is_first, dtype=np.int64) - 1)[first]       # groups by first appearance
-    inverse = np.empty(n, dtype=np.int64)
-    inverse[order] = rank[gid]
-    return np.flatnonzero(is_first), inverse
+    in_run = np.zeros(n, dtype=bool)                # sorted rows sharing their hash
+    in_run[:-1] = same
+    in_run[1:] |= same
+    del same
+    pos = np.flatnonzero(in_run)
+    del in_run
+    if len(pos) <= n // 8:                          # mostly distinct rows: group those alone
+        return _few_equal(cols, order[pos], n)
+    del pos
+    runs = len(starts)
+    rank, first = _by_first(order[starts], n)       # runs numbered by their first row
+    label = np.empty(n, dtype=np.int64)             # each row's run (by first appearance)
+    label[order] = np.repeat(rank, np.diff(np.r_[starts, n]))
+    del order, starts, rank
+    wrong = np.zeros(n, dtype=bool)                 # rows unequal to their run's first row
+    for lo in range(0, n, _CHUNK):
+        hi = min(lo + _CHUNK, n)
+        rep = first[label[lo:hi]]
+        for m in mats:
+            for k in range(m.shape[1]):
+                wrong[lo:hi] |= m[rep, k] != m[lo:hi, k]
+    if not wrong.any():
+        return first, label
+    bad_run = np.zeros(runs, dtype=bool)            # collisions: split those runs exactly
+    bad_run[label[wrong]] = True
+    rows = np.flatnonzero(bad_run[label])           # ascending
+    sub = [c[rows] for c in cols]
+    lex = np.lexsort([rows] + sub[::-1])            # by row value, ties by row index
+    rows = rows[lex]
+    new = np.r_[True, np.zeros(len(rows) - 1, dtype=bool)]
+    for c in sub:
+        cs = c[lex]
+        new[1:] |= cs[1:] != cs[:-1]
+    label[rows] = runs + np.cumsum(new) - 1
+    first = np.concatenate([first, rows[new]])
+    first[np.flatnonzero(bad_run)] = n              # emptied runs: ranked last, never used
+    rank, first = _by_first(first, n)
+    return first[first < n], rank[label]
+
+
+def _few_equal(cols: list[np.ndarray], rows: np.ndarray, n: int):
+    """unique_rows' (first, inverse) where only `rows` (those sharing a hash) may equal
+    others: they are sorted exactly, the rest are each a group of one."""
+    rows = np.sort(rows)
+    sub = [c[rows] for c in cols]
+    lex = np.lexsort([rows] + sub[::-1])            # by row value, ties by row index
+    rows = rows[lex]
+    new = np.r_[True, np.zeros(len(rows) - 1, dtype=bool)]
+    for c in sub:
+        cs = c[lex]
+        new[1:] |= cs[1:] != cs[:-1]
+    first_of = np.arange(n, dtype=np.int64)         # each row's group's first row
+    first_of[rows] = np.repeat(rows[new], np.diff(np.r_[np.flatnonzero(new), len(rows)]))
+    is_first = first_of == np.arange(n)
+    rank = np.cumsum(is_first, dtype=np.int64)
+    rank -= 1
+    return np.flatnonzero(is_first), rank[first_of]
+
+
+def _by_first(first: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(rank, sorted first) of groups given by their first rows (distinct, ≤ n: n sorts last
+    of all): rank[g] = g's place in ascending first."""
+    g = len(first)
+    bits = max(1, n.bit_length(), (g - 1).bit_length())
+    rank = np.empty(g, dtype=np.int64)
+    if 2 * bits <= 64:                              # sort (first, group) packed: SIMD sort
+        packed = first.astype(np.uint64) << np.uint64(bits)
+        packed |= np.arange(g, dtype=np.uint64)
+        packed.sort()
+        rank[(packed & np.uint64((1 << bits) - 1)).astype(np.intp)] = np.arange(g)
+        return rank, (packed >> np.uint64(bits)).astype(np.int64)
+    by_first = np.argsort(first, kind="stable")
+    rank[by_first] = np.arange(g)
+    return rank, first[by_first].astype(np.int64)
 
 
 # ---------------------------------------------------------------------------- weld, drop
@@ -190,7 +261,7 @@ def face_geometry(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
     angles = np.empty((m, 3))
 
     def work(lo, hi):
-        tri = vertices[faces[lo:hi]]
+        tri = np.take(vertices, faces[lo:hi], axis=0)        # = vertices[faces[lo:hi]], faster
         e01 = tri[:, 1] - tri[:, 0]
         e02 = tri[:, 2] - tri[:, 0]
         e12 = tri[:, 2] - tri[:, 1]
@@ -220,8 +291,9 @@ def degenerate_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     if m:
         used = np.zeros(len(vertices), dtype=bool)
         used[faces.reshape(-1)] = True
-        lo = np.array([vertices[used, k].min() for k in range(3)])
-        hi = np.array([vertices[used, k].max() for k in range(3)])
+        pts = vertices if used.all() else vertices[used]         # no copy when all used
+        lo = np.array([pts[:, k].min() for k in range(3)])
+        hi = np.array([pts[:, k].max() for k in range(3)])
         diag = float(np.linalg.norm(hi - lo))
     else:
         diag = 0.0
@@ -229,7 +301,7 @@ def degenerate_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     tiny = np.empty(m, dtype=bool)
 
     def work(lo_, hi_):
-        tri = vertices[faces[lo_:hi_]]
+        tri = np.take(vertices, faces[lo_:hi_], axis=0)
         double_area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
         tiny[lo_:hi_] = double_area <= limit
 
@@ -306,9 +378,17 @@ def crease_normals(vertices, faces, uvs, crease_angle: float = 60.0):
     # each position's whole angle-weighted sum, in corner order (baker.mesh's order), made
     # unit in place (positions with a zero sum keep a flag: their corners take the exact path)
     pos_normal = np.empty((n_pos, 3))
-    for k in range(3):
+
+    def position_sum(k):                      # the three sums on threads (bincount frees the GIL)
         pos_normal[:, k] = np.bincount(corner_pos, weights=(fn[:, k:k + 1] * w).reshape(-1),
                                        minlength=n_pos)
+
+    if WORKERS > 1 and m > BLOCK:
+        with ThreadPoolExecutor(3) as pool:
+            list(pool.map(position_sum, range(3)))
+    else:
+        for k in range(3):
+            position_sum(k)
     del w                                     # recomputed below for the few faces that need it
     tlen = np.linalg.norm(pos_normal, axis=1)
     ok = tlen > 1e-300

@@ -30,17 +30,23 @@ What is read, and how it matches trimesh (`trimesh.load(..., process=False)`):
     may be two equal ones in trimesh (baker.mesh's weld merges them: the same Mesh).
   * STL: binary (the size matches the count) and ascii with one solid: a triangle soup,
     three vertices per face, as trimesh (binary float32 values, ascii parsed in float64).
-ASCII is parsed in blocks by np.fromstring with a sentinel number after each line, so each
-line's count of values is checked without a Python loop over lines.
+ASCII is parsed in blocks of ~16 MB, each line's count of values checked without a Python loop
+over lines.  OBJ's blocks are read on threads by numpy digit arithmetic (`_fast_floats`,
+`_fast_ints`: decimals of up to 15 digits without exponent, indices without '-'), which frees
+the GIL and gives np.fromstring's values bit for bit; any other block is read by np.fromstring
+with a sentinel number after each line, as before (tests/test_mesh_readers.py compares them).
 
-Length: about 620 lines, because the three formats share the block parser and the
+Length: about 800 lines, because the three formats share the block parsers and the
 triangulation, and each needs its own checks that a file is of the shape read (a wrong mesh
 is worse than the slower reader); split by format, each part would import the shared half.
 """
 
 from __future__ import annotations
 
+import ctypes
+import os
 import re
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +59,7 @@ _UV_NAMES = (("texture_u", "texture_v"), ("u", "v"), ("s", "t"))
 _FLOAT_SENTINEL = -7.0e307                 # a number after each line: its count is checked
 _INT_SENTINEL = -9111111111111111111
 _BLOCK_BYTES = 16 << 20                    # ascii parsed in blocks of about this many bytes
+_WORKERS = min(os.cpu_count() or 1, 4)     # threads parsing blocks (fast paths: no GIL)
 _MAX_RUNS = 20000                          # more blocks of one kind of line: leave it to trimesh
 
 
@@ -93,12 +100,13 @@ def _parse_lines(block: bytes, prefix: bytes, dtype, sentinel, lines: int) -> np
     return rows[:, :-1]
 
 
-def _blocks_of(starts: np.ndarray, ends: np.ndarray, a: int, b: int):
-    """(first byte, end byte, lines) of blocks of about _BLOCK_BYTES covering lines a..b-1."""
+def _blocks_of(starts: np.ndarray, size: int, a: int, b: int):
+    """(first byte, end byte, lines, first line) of blocks of about _BLOCK_BYTES covering
+    lines a..b-1 (line i ends where line i + 1 starts; the last, at `size`)."""
     while a < b:
         c = int(np.searchsorted(starts, starts[a] + _BLOCK_BYTES, side="right"))
         c = min(max(c - 1, a + 1), b)
-        yield int(starts[a]), int(ends[c - 1]), c - a
+        yield int(starts[a]), int(starts[c]) if c < len(starts) else size, c - a, a
         a = c
 
 
@@ -130,6 +138,138 @@ def triangulate(counts: np.ndarray, flat: np.ndarray,
         return tri
     kind = np.where(counts[face_of] == 3, 0, np.where(quad, 1 + k, 3))   # trimesh's grouping
     return tri[np.argsort(kind, kind="stable")]
+
+
+# ---------------------------------------------------------------------------- fast ascii
+
+# Numbers parsed by numpy arithmetic on the bytes (about 4x np.fromstring, which holds the GIL
+# for each number): each digit run of up to 16 digits is read as two 8-byte words whose digits
+# are combined in parallel (SWAR).  A decimal of at most 15 digits and no exponent is the
+# integer of its digits over a power of ten: both exact in float64, so their one rounded
+# quotient is the correctly rounded value, that of strtod and np.fromstring (the fast path
+# of Clinger's algorithm).  Anything else (exponents, '+', longer numbers, other bytes):
+# None, and np.fromstring reads the block as before.
+_FAST = True                               # tests turn it off to compare the two paths
+_SEP, _DIGIT, _DOT, _MINUS, _OTHER = 0, 1, 2, 3, 4
+_CLASS = np.full(256, _OTHER, dtype=np.uint8)
+_CLASS[[32, 9, 13, 10]] = _SEP              # space, tab, CR, LF: fromstring's whitespace here
+_CLASS[48:58] = _DIGIT
+_CLASS[ord(".")] = _DOT
+_CLASS[ord("-")] = _MINUS
+_ZEROS = np.uint64(0x3030303030303030)
+_KEEP = np.array([0] + [((1 << (8 * L)) - 1) << (8 * (8 - L)) for L in range(1, 9)],
+                 dtype=np.uint64)            # the top L bytes of a word (the last L chars)
+_ZKEEP = _KEEP & _ZEROS
+_POW10 = 10.0 ** np.arange(23)
+_IPOW10 = 10 ** np.arange(17, dtype=np.int64)
+
+
+def _words(a: np.ndarray) -> np.ndarray:
+    """Every 8-byte little-endian window of a (8 padding bytes first): w[i] = a[i-8:i]."""
+    pad = np.concatenate([np.full(8, 32, np.uint8), a])
+    return np.ndarray(shape=(len(pad) - 7,), dtype="<u8", buffer=pad, strides=(1,))
+
+
+def _digits8(word: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """Values of the last `length` (0..8) ASCII digits of each word (SWAR)."""
+    w = word & _KEEP[length]
+    w -= _ZKEEP[length]                      # digits 0..9; the bytes not kept stay 0
+    w = (w * np.uint64(10) + (w >> np.uint64(8))) & np.uint64(0x00FF00FF00FF00FF)
+    w = ((w * np.uint64(6553601)) >> np.uint64(16)) & np.uint64(0x0000FFFF0000FFFF)
+    return ((w * np.uint64(42949672960001)) >> np.uint64(32)).astype(np.int64)
+
+
+def _digit_runs(words: np.ndarray, end: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """Values of the digit runs ending before byte `end`, `length` (0..16) digits each."""
+    lo = np.minimum(length, 8)
+    value = _digits8(words[end], lo)
+    long = length > 8
+    if long.any():
+        value[long] += _digits8(words[end[long] - 8], length[long] - 8) * 100_000_000
+    return value
+
+
+def _tokens(a: np.ndarray, cls: np.ndarray):
+    """(start, end) of each maximal run of non-separator bytes (a ends with a separator)."""
+    solid = cls != _SEP
+    edge = np.flatnonzero(solid[1:] != solid[:-1]) + 1
+    if solid[0]:
+        edge = np.r_[0, edge]
+    return edge[0::2], edge[1::2]
+
+
+def _per_line(starts: np.ndarray, line_starts: np.ndarray) -> np.ndarray:
+    """Tokens per line, from the tokens' and the lines' first bytes (the usual case, k on
+    every line, is checked by each line's first and last token alone)."""
+    lines, t = len(line_starts), len(starts)
+    k = t // lines if lines else 0
+    if k and k * lines == t:
+        head = starts[::k]                        # line i's first token, if k on each
+        if (head >= line_starts).all() and (starts[k - 1::k][:-1] < line_starts[1:]).all():
+            return np.full(lines, k)
+    return np.diff(np.r_[np.searchsorted(starts, line_starts), t])
+
+
+def _fast_floats(block: bytes, line_starts: np.ndarray, prefix: bytes) -> np.ndarray | None:
+    """(lines, k) float64 values of lines `prefix` + k decimals, as np.fromstring reads them;
+    None: not of that plain shape (then the slow path decides)."""
+    a = np.frombuffer(block, dtype=np.uint8)
+    if not _FAST or len(a) == 0 or a[-1] != 10 or len(line_starts) == 0 or \
+            int(line_starts[-1]) + len(prefix) >= len(a):
+        return None
+    cls = _CLASS[a]
+    for j, byte in enumerate(prefix):
+        if not (a[line_starts + j] == byte).all():
+            return None
+        cls[line_starts + j] = _SEP
+    if (cls == _OTHER).any():
+        return None
+    start, end = _tokens(a, cls)
+    per = _per_line(start, line_starts)
+    k = int(per[0]) if len(per) else 0
+    if k < 1 or not (per == k).all():
+        return None
+    cls = np.r_[cls, np.uint8(_SEP)]              # so that end + 1 is in range
+    minus = np.flatnonzero(cls == _MINUS)
+    dots = np.flatnonzero(cls == _DOT)
+    if (cls[minus - 1] != _SEP).any() or (cls[minus + 1] != _DIGIT).any() or \
+            (cls[dots - 1] != _DIGIT).any() or (cls[dots + 1] != _DIGIT).any():
+        return None                               # '-' only first, '.' between digits
+    if len(dots) == len(start) and (dots > start).all() and (dots < end).all():
+        dot = dots                                # the usual case: one dot in each number
+    else:
+        tok_of_dot = np.searchsorted(start, dots, side="right") - 1
+        if len(dots) > 1 and not (np.diff(tok_of_dot) > 0).all():
+            return None                           # two dots in one number
+        dot = end.copy()
+        dot[tok_of_dot] = dots
+    negative = cls[start] == _MINUS
+    int_start = start + negative
+    int_len = dot - int_start
+    frac_len = np.maximum(end - dot - 1, 0)
+    if int(int_len.max()) > 15 or int((int_len + frac_len).max()) > 15:
+        return None
+    words = _words(a)
+    whole = _digit_runs(words, dot, int_len)
+    frac = _digit_runs(words, end, frac_len)
+    mantissa = whole * _IPOW10[frac_len] + frac   # < 10**15: exact in float64
+    values = mantissa.astype(np.float64) / _POW10[frac_len]
+    np.negative(values, out=values, where=negative)
+    return values.reshape(-1, k)
+
+
+def _fast_ints(block: bytes, line_starts: np.ndarray):
+    """(values, tokens per line) of a block of face lines already checked to be `f` and
+    corners of digits (no '-'), as np.fromstring reads them; None: a number too long."""
+    a = np.frombuffer(block, dtype=np.uint8)
+    digit = (a >= 48) & (a <= 57)
+    edge = np.flatnonzero(digit[1:] != digit[:-1]) + 1    # a line starts with 'f', ends '\n'
+    start, end = edge[0::2], edge[1::2]
+    length = end - start
+    if len(length) == 0 or int(length.max()) > 16:
+        return None
+    values = _digit_runs(_words(a), end, length)
+    return values, _per_line(start, line_starts)
 
 
 # ---------------------------------------------------------------------------- PLY
@@ -399,10 +539,18 @@ _FACE_FORMATS = {1: "v", 2: "vt", 3: "vtn"}          # values per corner -> form
 def _line_starts(data: bytes) -> np.ndarray:
     """Offsets of every line's first byte (data ends with a newline), found in windows."""
     a = np.frombuffer(data, dtype=np.uint8)
-    parts = [np.zeros(1, dtype=np.int64)]
-    for lo in range(0, len(a), 64 << 20):
-        parts.append(np.flatnonzero(a[lo:lo + (64 << 20)] == 10) + (lo + 1))
-    starts = np.concatenate(parts)
+    window = 16 << 20
+
+    def newlines(lo):
+        return np.flatnonzero(a[lo:lo + window] == 10) + (lo + 1)
+
+    windows = range(0, len(a), window)
+    if len(windows) > 2 and _WORKERS > 1:
+        with ThreadPoolExecutor(_WORKERS) as pool:
+            parts = list(pool.map(newlines, windows))
+    else:
+        parts = [newlines(lo) for lo in windows]
+    starts = np.concatenate([np.zeros(1, dtype=np.int64)] + parts)
     return starts[:-1]                                  # the last newline starts no line
 
 
@@ -423,9 +571,10 @@ def _line_kinds(data: bytes, starts: np.ndarray) -> np.ndarray | None:
     return None if (kind < 0).any() else kind
 
 
-def _face_block(block: bytes, lines: int):
+def _face_block(block: bytes, lines: int, line_starts: np.ndarray | None = None):
     """(format, corner count of each face, (corners, values) ints) of a block of `f` lines
-    whose corners all have one format (v, v/vt, v//vn or v/vt/vn), or None."""
+    whose corners all have one format (v, v/vt, v//vn or v/vt/vn), or None.  line_starts:
+    the lines' first bytes (then, without '-', numpy reads the digits: _fast_ints)."""
     first = block[:block.find(b"\n") + 1]
     groups = first.split()[1:]
     if not groups:
@@ -449,9 +598,19 @@ def _face_block(block: bytes, lines: int):
     per = {"v": 1, "vt": 2, "vn": 2, "vtn": 3}[fmt]
     if fmt in ("vn", "vtn") and block.count(b"//") != (int(corners.sum()) if fmt == "vn" else 0):
         return None
-    mark = b" %d " % _INT_SENTINEL
     if not block.startswith(b"f ") or not block.endswith(b"\n"):
         return None
+    fast = None
+    if _FAST and line_starts is not None and b"-" not in block:
+        fast = _fast_ints(block, line_starts)
+    if fast is not None:
+        values, tokens = fast
+        if fmt == "v":
+            corners = tokens
+        if not np.array_equal(tokens, corners * per) or corners.min() < 3:
+            return None
+        return fmt, corners, values.reshape(-1, per)
+    mark = b" %d " % _INT_SENTINEL
     body = block[2:-1].replace(b"\nf ", mark) + mark
     if slashes:
         body = body.translate(_SLASH_TO_SPACE)
@@ -500,7 +659,6 @@ def read_obj(source):
     kind = _line_kinds(data, starts)
     if kind is None:
         return None
-    ends = np.r_[starts[1:], len(data)]
     face_lines = np.flatnonzero(kind == _F)
     if len(face_lines) == 0:
         return None
@@ -509,7 +667,7 @@ def read_obj(source):
         return None
     materials = set()
     for i in mtl:
-        words = data[starts[i]:ends[i]].split()
+        words = data[starts[i]:int(starts[i + 1]) if i + 1 < len(starts) else len(data)].split()
         if words[0] == b"usemtl":
             if i > face_lines[0]:
                 return None                # materials between faces: trimesh groups by them
@@ -527,23 +685,47 @@ def read_obj(source):
         return None
     rows = {_V: [], _VT: [], _VN: []}
     faces = []
-    for k, a, b in zip(run_kind[keep], run_starts[keep], run_ends[keep]):
-        for lo, hi, lines in _blocks_of(starts, ends, int(a), int(b)):
-            block = data[lo:hi]
-            if k == _F:
-                got = _face_block(block, lines)
-                if got is None:
-                    return None
-                faces.append(got)
-            else:
-                got = _parse_lines(block, _PREFIX[k], np.float64, _FLOAT_SENTINEL, lines)
-                if got is None:
-                    return None
-                rows[k].append(got)
+    tasks = [(int(k), *block) for k, a, b in zip(run_kind[keep], run_starts[keep], run_ends[keep])
+             for block in _blocks_of(starts, len(data), int(a), int(b))]
+
+    def parse(task):
+        k, lo, hi, lines, first = task
+        block = data[lo:hi]
+        line_starts = starts[first:first + lines] - lo
+        if k == _F:
+            return _face_block(block, lines, line_starts)
+        got = _fast_floats(block, line_starts, _PREFIX[k])
+        if got is None:
+            got = _parse_lines(block, _PREFIX[k], np.float64, _FLOAT_SENTINEL, lines)
+        return got
+
+    if len(tasks) > 2 and _WORKERS > 1:      # numpy's digit arithmetic releases the GIL
+        with ThreadPoolExecutor(_WORKERS) as pool:
+            results = list(pool.map(parse, tasks))
+    else:
+        results = [parse(t) for t in tasks]
+    for (k, *_), got in zip(tasks, results):
+        if got is None:
+            return None
+        (faces if k == _F else rows[k]).append(got)
+    del results
     last_vertex_line = np.flatnonzero((kind >= _V) & (kind <= _VN))
     late_vertices = len(last_vertex_line) and last_vertex_line[-1] > face_lines[0]
-    del data, starts, ends, kind
-    return _obj_mesh(rows, faces, late_vertices)
+    del data, starts, kind
+    result = _obj_mesh(rows, faces, late_vertices)
+    if len(tasks) > 2:
+        _trim_heap()
+    return result
+
+
+def _trim_heap() -> None:
+    """Give the heap's free memory back to the system: glibc keeps the parsed blocks' freed
+    memory (up to 1 GB at 10M triangles, mostly in the threads' arenas) for reuse, which
+    the later steps then add to (Dask's workers trim so too); a no-op without glibc."""
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
 
 
 def _obj_mesh(rows, faces, late_vertices):
@@ -555,7 +737,7 @@ def _obj_mesh(rows, faces, late_vertices):
     v = np.ascontiguousarray(np.concatenate(rows[_V])[:, :3])
     vt = np.ascontiguousarray(np.concatenate(rows[_VT])[:, :2]) if rows[_VT] else np.zeros((0, 2))
     vn = np.concatenate(rows[_VN]) if rows[_VN] else np.zeros((0, 3))
-    del rows
+    rows.clear()                           # the parsed blocks (the caller holds the dict)
     fmts = {f[0] for f in faces}
     if len(fmts) != 1:
         return None
@@ -564,8 +746,21 @@ def _obj_mesh(rows, faces, late_vertices):
     mixed_sizes = counts.min() != counts.max()
     sizes = {"v": [len(v)], "vt": [len(v), len(vt)], "vn": [len(v), len(vn)],
              "vtn": [len(v), len(vt), len(vn)]}[fmt]
-    flats = [np.concatenate([f[2][:, j] for f in faces]) for j in range(len(sizes))]   # copies
-    faces.clear()                          # the parsed blocks: freed before the index work
+    ends = np.cumsum([len(f[2]) for f in faces])
+    flats = [np.empty(int(ends[-1]), dtype=np.int64) for _ in sizes]
+
+    def fill(i):                           # each block's columns into place, then freed
+        block, faces[i] = faces[i][2], None
+        for j, flat in enumerate(flats):
+            flat[ends[i] - len(block):ends[i]] = block[:, j]
+
+    if len(faces) > 2 and _WORKERS > 1:
+        with ThreadPoolExecutor(_WORKERS) as pool:
+            list(pool.map(fill, range(len(faces))))
+    else:
+        for i in range(len(faces)):
+            fill(i)
+    faces.clear()
     idx = []
     for flat, count in zip(flats, sizes):
         if late_vertices and (flat < 0).any():

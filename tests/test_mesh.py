@@ -306,3 +306,49 @@ def test_crease_angle_out_of_range(tmp_path):
     p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     with pytest.raises(UserError, match="crease"):
         load_mesh(p, crease_angle=-5)
+
+
+def _check_coordinates_reference(vertices, where):
+    """baker.mesh.check_coordinates before it read only column minima and maxima (the seed's
+    elementwise version): the messages the fast one must give."""
+    from baker.checks import MAX_COORDINATE
+    from baker.mesh import MIN_EXTENT, _finite32
+
+    bad = ~_finite32(vertices).all(axis=1)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        raise UserError(f"{where}: {int(bad.sum())} vertices are NaN, infinite or beyond "
+                        f"float32's range (the first is vertex {first + 1})")
+    largest = float(np.abs(vertices).max()) if len(vertices) else 0.0
+    if largest > MAX_COORDINATE:
+        raise UserError(f"{where}: a coordinate is {largest:.3g}, beyond ±{MAX_COORDINATE:g} where "
+                        "float32 geometry is meaningless; scale the mesh down")
+    extent = float(np.ptp(vertices, axis=0).max()) if len(vertices) else 0.0
+    if 0 < extent < MIN_EXTENT:
+        raise UserError(f"{where}: the mesh is {extent:.3g} across, below {MIN_EXTENT:g} where "
+                        "float32 geometry is meaningless; scale the mesh up")
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_check_coordinates_gives_the_elementwise_messages(seed):
+    """NaN, ±inf, beyond float32 (1e39, 3.4028235e38 and its neighbour that rounds to inf),
+    beyond ±1e18, tiny meshes, -0.0 and empty arrays: the same error (or none) as the
+    elementwise check."""
+    from baker.mesh import check_coordinates
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(0, 30))
+    v = rng.normal(size=(n, 3)) * 10.0 ** int(rng.integers(-25, 3))
+    specials = [np.nan, np.inf, -np.inf, 1e39, -3.4028235e38, 3.4028235677973366e38,
+                2e18, -1e18, 1e18 * (1 + 2 ** -52), -0.0, 1e-300]
+    for _ in range(int(rng.integers(0, 4))):
+        if n:
+            v[rng.integers(0, n), rng.integers(0, 3)] = specials[int(rng.integers(0, len(specials)))]
+    messages = []
+    for check in (_check_coordinates_reference, check_coordinates):
+        try:
+            check(v, "m.obj")
+            messages.append(None)
+        except UserError as exc:
+            messages.append(str(exc))
+    assert messages[0] == messages[1]

@@ -303,3 +303,57 @@ def test_uv_seam_is_no_crease_and_keeps_its_uvs():
     a, b = nn[nf.reshape(-1)], nv[nf.reshape(-1)]
     for c in col:   # both copies of a seam position carry one normal
         assert len(np.unique(a[(b == v[c]).all(axis=1)], axis=0)) == 1
+
+
+def reference_groups(*arrays):
+    """(first, inverse) of unique_rows by its definition, from the seed's byte-wise unique:
+    groups numbered by first row."""
+    cols = [np.asarray(a, dtype=np.float64).reshape(len(a), -1) for a in arrays]
+    ref_first, ref_inverse = M._unique_rows(np.concatenate(cols, axis=1))
+    order = np.argsort(ref_first)
+    rank = np.empty(len(order), dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    return ref_first[order], rank[ref_inverse]
+
+
+@pytest.mark.parametrize("seed", range(10))
+@pytest.mark.parametrize("hash_kind", ["good", "two_bits", "first_column"])
+@pytest.mark.parametrize("duplicates", ["many", "few", "none"])
+def test_unique_rows_equals_the_definition_on_every_path(seed, hash_kind, duplicates):
+    """Dense duplicates (the labelled path), a few (the exact sort of those rows only), none
+    (the early exit); hashes that collide in runs of interleaved different rows (runs split
+    exactly) or along one column: always the groups of the byte-wise unique."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 3000))
+    if duplicates == "many":
+        v = rng.integers(0, 4, (n, 3)).astype(np.float64)
+    elif duplicates == "few":
+        v = rng.normal(size=(n, 3))
+        k = max(1, n // 40)
+        v[rng.integers(0, n, k)] = v[rng.integers(0, n, k)]
+    else:
+        v = rng.normal(size=(n, 3))
+    v[rng.random(n) < 0.1] *= -0.0                       # -0.0 equals 0.0
+    uv = rng.integers(0, 2, (n, 2)).astype(np.float64) * (duplicates == "many")
+    hashes = {"good": O._hash,
+              "two_bits": lambda cols: (cols[0].view(np.uint64) & np.uint64(3)) << np.uint64(62),
+              "first_column": lambda cols: cols[0].view(np.uint64) * np.uint64(0x9E3779B97F4A7C15)}
+    first, inverse = O.unique_rows(v, uv, hash_fn=hashes[hash_kind])
+    want_first, want_inverse = reference_groups(v, uv)
+    assert first.dtype == np.int64 and inverse.dtype == np.int64
+    assert np.array_equal(first, want_first) and np.array_equal(inverse, want_inverse)
+
+
+def test_unique_rows_of_float32_soups_and_int_columns():
+    """An STL-like soup (each position repeated in several triangles, float32 values) and
+    integer columns next to float ones: the byte-wise unique's groups."""
+    rng = np.random.default_rng(7)
+    pos = rng.random((500, 3)).astype(np.float32).astype(np.float64)
+    soup = pos[rng.integers(0, 500, 6000)]
+    first, inverse = O.unique_rows(soup)
+    want = reference_groups(soup)
+    assert np.array_equal(first, want[0]) and np.array_equal(inverse, want[1])
+    ids = rng.integers(0, 3, 6000)
+    first, inverse = O.unique_rows(ids, soup)
+    want = reference_groups(ids, soup)
+    assert np.array_equal(first, want[0]) and np.array_equal(inverse, want[1])

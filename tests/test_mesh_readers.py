@@ -438,3 +438,150 @@ def test_mutated_files_give_trimesh_mesh_none_or_value_error():
         finally:
             shutil.rmtree(folder, ignore_errors=True)
     run()
+
+
+# ---------------------------------------------------------------------------- numpy digit paths
+
+def read_both(data: bytes, monkeypatch):
+    """read_obj of the bytes with the numpy digit parsers and with np.fromstring alone."""
+    from baker import mesh_readers as R
+
+    fast = R.read_obj(data)
+    monkeypatch.setattr(R, "_FAST", False)
+    slow = R.read_obj(data)
+    monkeypatch.setattr(R, "_FAST", True)
+    return fast, slow
+
+
+def bit_equal(a, b):
+    if a is None or b is None:
+        return a is None and b is None
+    return a.dtype == b.dtype and a.shape == b.shape and \
+        np.array_equal(np.ascontiguousarray(a).view(np.uint8), np.ascontiguousarray(b).view(np.uint8))
+
+
+def random_number(rng, clean=False) -> str:
+    """Decimals as exporters write them, and (unless clean) the shapes the digit parser
+    leaves to fromstring."""
+    c = rng.random()
+    x = rng.uniform(-1, 1) * 10.0 ** int(rng.integers(-4, 7))
+    if clean:                                              # at most 15 digits: the fast path
+        return "%.*f" % (int(rng.integers(0, 9)), x) if c < 0.9 else str(int(x))
+    if c < 0.35:
+        return "%.*f" % (int(rng.integers(0, 16)), x)      # up to 15 decimals (some too long)
+    if c < 0.5:
+        return repr(float(np.float32(x)))                  # shortest float32 repr, e-notation too
+    if c < 0.6:
+        return str(int(rng.integers(-100, 100)))
+    if c < 0.65:
+        return rng.choice(["-0.000", "0", "-0", "007.50", "1e3", "+1.5", "1.", ".5"])
+    return "%.17g" % x
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_obj_digit_parsers_equal_fromstring(monkeypatch, seed):
+    """The numpy digit parsers give the np.fromstring path's arrays bit for bit (or both
+    None): random decimals of every length, signs, -0, leading zeros, e-notation, '+', '1.',
+    tabs and runs of spaces, CRLF, no final newline, comments, negative and zero-padded
+    indices, v/vt/vn in each face format, polygons of mixed sizes, vertices with 4 values."""
+    from baker import mesh_readers as R
+
+    rng = np.random.default_rng(seed)
+    clean = seed % 2 == 1
+    nv = int(rng.integers(3, 60))
+    sep = [" ", "  ", "\t", " \t "][seed % 4] if seed % 5 == 0 else " "
+    nl = "\r\n" if seed % 7 == 0 else "\n"
+    width = 4 if seed % 11 == 0 else 3
+    lines = ["# vismap", "o grid"]
+    lines += ["v " + sep.join(random_number(rng, clean) for _ in range(width)) for _ in range(nv)]
+    fmt = ["v", "v/vt", "v//vn", "v/vt/vn"][seed % 4]
+    if "vt" in fmt:
+        lines += ["vt " + sep.join(random_number(rng, clean) for _ in range(2)) for _ in range(nv)]
+    if "vn" in fmt:
+        lines += ["vn " + sep.join(random_number(rng, clean) for _ in range(3)) for _ in range(nv)]
+    if seed % 6 == 0:
+        lines.append("# faces")
+    for _ in range(int(rng.integers(1, 40))):
+        k = 3 if seed % 3 else int(rng.integers(3, 7))
+        idx = rng.integers(1, nv + 1, k)
+        if seed % 13 == 0:
+            idx = np.where(rng.random(k) < 0.5, idx - nv - 1, idx)    # negative indices
+        words = ["%03d" % i if seed % 17 == 0 and i > 0 else str(i) for i in idx]
+        corner = {"v": "{0}", "v/vt": "{0}/{0}", "v//vn": "{0}//{0}", "v/vt/vn": "{0}/{0}/{0}"}
+        lines.append("f " + " ".join(corner[fmt].format(w) for w in words))
+    data = (nl.join(lines) + ("" if seed % 9 == 0 else nl)).encode()
+    taken = []
+    parse = R._fast_floats
+
+
+    def counted(*args):
+        got = parse(*args)
+        if R._FAST:
+            taken.append(got)
+        return got
+
+    monkeypatch.setattr(R, "_fast_floats", counted)
+    fast, slow = read_both(data, monkeypatch)
+    assert (fast is None) == (slow is None)
+    if clean:                                              # the digit parser read the decimals
+        assert taken and all(t is not None for t in taken) and fast is not None
+    if fast is not None:
+        assert all(bit_equal(a, b) for a, b in zip(fast, slow))
+
+
+def test_obj_digit_parser_takes_the_usual_files(monkeypatch):
+    """It is used (not left to fromstring) for the usual shapes, and its decimals equal
+    Python's float() (correctly rounded) on numbers of up to 15 digits."""
+    from baker import mesh_readers as R
+
+    rng = np.random.default_rng(3)
+    x = rng.uniform(-1, 1, (4000, 3)) * 10.0 ** rng.integers(-3, 6, (4000, 1))
+    text = "".join("v %.*f %.6f %.8f\n" % (int(d), a, b, c)
+                   for d, (a, b, c) in zip(rng.integers(0, 9, 4000), x))
+    block = text.encode()
+    starts = np.r_[0, np.flatnonzero(np.frombuffer(block, np.uint8) == 10)[:-1] + 1]
+    got = R._fast_floats(block, starts, b"v ")
+    assert got is not None
+    want = np.array([[float(w) for w in line.split()[1:]] for line in text.splitlines()])
+    assert bit_equal(got, want)
+    faces = b"".join(b"f %d/%d %d/%d %d/%d\n" % tuple(np.repeat(rng.integers(1, 10 ** 7, 3), 2))
+                     for _ in range(500))
+    fstarts = np.r_[0, np.flatnonzero(np.frombuffer(faces, np.uint8) == 10)[:-1] + 1]
+    values, per_line = R._fast_ints(faces, fstarts)
+    assert (per_line == 6).all()
+    assert values.tolist() == [int(w) for w in faces.replace(b"/", b" ").split() if w != b"f"]
+
+
+def test_obj_digit_parsers_in_many_threaded_blocks(tmp_path, monkeypatch):
+    """Blocks parsed on threads (forced tiny blocks) give the one-block, one-thread arrays."""
+    from baker import mesh_readers as R
+    from scenes.grid import write_height_grid_obj
+
+    for uvs in (True, False):
+        p = write_height_grid_obj(tmp_path / f"g{uvs}.obj", 5000, uvs=uvs)
+        whole = R.read_mesh(p)
+        monkeypatch.setattr(R, "_BLOCK_BYTES", 2000)
+        monkeypatch.setattr(R, "_WORKERS", 2)
+        blocks = R.read_mesh(p)
+        monkeypatch.setattr(R, "_WORKERS", 1)
+        monkeypatch.setattr(R, "_FAST", False)
+        slow = R.read_mesh(p)
+        monkeypatch.undo()
+        assert all(bit_equal(a, b) and bit_equal(a, c) for a, b, c in zip(whole, blocks, slow))
+
+
+@pytest.mark.parametrize("uvs", [True, False])
+def test_height_grid_obj_and_stl_writers_read_as_trimesh_reads_them(tmp_path, uvs):
+    """scenes.grid's OBJ (numpy-formatted text) and binary STL writers: trimesh reads the
+    grid back (positions within the 6 decimals written; STL exact float32), and so do these
+    readers, equal to trimesh."""
+    from scenes.grid import height_grid, side_for, write_height_grid_obj, write_height_grid_stl
+
+    v, f, uv = height_grid(side_for(300))
+    obj = write_height_grid_obj(tmp_path / "g.obj", 300, uvs=uvs)
+    got = assert_same(obj, exact_order=True)
+    assert np.abs(got[0] - v).max() <= 5e-7 and np.array_equal(got[1], f)
+    assert (got[3] is None) if not uvs else np.abs(got[3] - uv).max() <= 5e-7
+    stl = write_height_grid_stl(tmp_path / "g.stl", 300)
+    got = assert_same(stl)
+    assert np.array_equal(got[0], v[f].reshape(-1, 3).astype(np.float64))
