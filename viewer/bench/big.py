@@ -144,7 +144,7 @@ def _print(rows: list[dict]) -> None:
         cells = [r["case"], f"{ray:.2f}" if ray is not None else "",
                  f"{non:.2f}" if non is not None else "",
                  f"{non / ray:.2f}" if ray else "", f"{r['load_s']:.2f}" if "load_s" in r else "",
-                 f"{r['peak_bytes'] / 1e6:,.0f}"]
+                 f"{r['peak_bytes'] / 1e6:,.0f}" if "peak_bytes" in r else ""]
         print("| " + " | ".join(cells) + " |")
     print("goals (issue 12): map peak ≤ 1,200 MB and ≤ 12 s outside the rays; 1 M triangles: "
           "ratio ≤ 1; 10 M load ≤ 20 s and ≤ 3,000 MB; Lucy re-bake: whole ≤ 2× the ray stage "
