@@ -1,5 +1,7 @@
 """Benchmark of big bakes (issue 12's goals), each step in a fresh process so that its peak
-memory (ru_maxrss) is its own:
+memory is its own: VmHWM of /proc/self/status, the high-water mark of the child's own address
+space.  Not ru_maxrss: Linux carries the parent's high-water mark into a spawned child (exec
+keeps it in the process's signal struct), so a child of a 1 GB parent "peaks" at 1 GB.
 
   map      an R² × rays bake (4096² × 64; --quick 1024² × 16) of the sphere over a plane, which
            has its own UVs: peak RSS and the time outside the ray stage (goals ≤ 1.2 GB, ≤ 12 s)
@@ -27,8 +29,18 @@ from pathlib import Path
 GOALS = {"map_bytes": 1.2e9, "map_non_ray_s": 12.0, "mesh_ratio": 1.0, "load_s": 20.0,
          "load_bytes": 3e9, "rebake_ratio": 2.0}
 
-_BAKE = r"""
-import json, resource, sys, time
+_PEAK = r"""
+def peak():
+    try:                      # the child's own high-water mark (ru_maxrss inherits the parent's)
+        with open("/proc/self/status") as fh:
+            return next(int(l.split()[1]) * 1024 for l in fh if l.startswith("VmHWM:"))
+    except (OSError, StopIteration):
+        import resource
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+"""
+
+_BAKE = _PEAK + r"""
+import json, sys, time
 from baker.bake import bake_file
 mesh, out, res, rays = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
 tangent_space = len(sys.argv) < 6 or sys.argv[5] != "object-only"
@@ -38,16 +50,16 @@ wall = time.perf_counter() - start
 meta = json.load(open(out + "/bake.json"))
 print(json.dumps({"wall": wall, "rays_s": meta["seconds"], "texels": meta["texels"],
                   "triangles": meta["triangles"],
-                  "peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))
+                  "peak": peak()}))
 """
 
-_LOAD = r"""
-import json, resource, sys, time
+_LOAD = _PEAK + r"""
+import json, sys, time
 from baker.mesh import load_mesh
 start = time.perf_counter()
 mesh = load_mesh(sys.argv[1])
 print(json.dumps({"wall": time.perf_counter() - start, "triangles": len(mesh.faces),
-                  "peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))
+                  "peak": peak()}))
 """
 
 
