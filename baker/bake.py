@@ -154,7 +154,7 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     valid = gbuf.valid
     chart = gbuf.chart if settings.blur > 0 else None
     # the writer's tangent frames need the same triangles and points: a small G-buffer is kept
-    # whole; a big one, when tangent maps are asked for, as GBuffer.for_frames (20 bytes a
+    # whole; a big one, when tangent maps are asked for, as GBuffer.for_frames (24 bytes a
     # texel, made once the ray stage no longer needs the float64 barycentrics)
     kept = gbuf if gbuf.nbytes <= KEEP_GBUFFER else None
     for_frames = gbuf if kept is None and settings.tangent_space else None

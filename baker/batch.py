@@ -172,7 +172,7 @@ def _failed(r, exc: Exception, debug: bool) -> None:
 
 def _asset_task(path: str, settings: BakeSettings):
     """One whole asset on a worker thread: its BakeResult (written by the caller).  A G-buffer
-    over KEEP_GBUFFER (kept for the tangent frames: 20 bytes a texel) is dropped rather than
+    over KEEP_GBUFFER (kept for the tangent frames: 24 bytes a texel) is dropped rather than
     sent back: the caller's writer rasterises again, as a bake without it does."""
     result = bake_mesh(path, replace(settings, rays=replace(settings.rays, threads=1)), quiet=True)
     if result.gbuffer is not None and result.gbuffer.nbytes > KEEP_GBUFFER:

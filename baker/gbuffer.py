@@ -100,13 +100,11 @@ class GBuffer:
         return position, normal, fn[f]
 
     def for_frames(self) -> "GBuffer":
-        """This G-buffer as the writer's tangent frames need it, in 20 bytes per texel (not 32):
-        texels as int32 (when R² fits) and barycentrics as float32, the same arrays otherwise.
-        Float32 barycentrics move a frame by ~1e-7, far below the 16-bit maps' step."""
-        texels = self.texels
-        if self.resolution ** 2 < 2 ** 31:
-            texels = texels.astype(np.int32)
-        return GBuffer(resolution=self.resolution, texels=texels, texel_face=self.texel_face,
+        """This G-buffer as the writer's tangent frames need it: barycentrics as float32 (24
+        bytes per texel, not 32), the same arrays otherwise (so it costs 8 new bytes per texel
+        while the bake still holds the texels, faces and coverage).  Float32 barycentrics move
+        a frame by ~1e-7, far below the 16-bit maps' step."""
+        return GBuffer(resolution=self.resolution, texels=self.texels, texel_face=self.texel_face,
                        texel_barycentric=self.texel_barycentric.astype(np.float32),
                        texel_coverage=self.texel_coverage, mesh=self.mesh,
                        face_normal=self.face_normal, _face_chart=self._face_chart)

@@ -123,7 +123,7 @@ def test_object_space_only_writes_no_tangent_maps(tmp_path):
 
 
 def test_a_big_bake_keeps_a_slim_gbuffer_for_the_frames(tmp_path, monkeypatch):
-    """Over KEEP_GBUFFER the bake hands the writer GBuffer.for_frames (int32 texels, float32
+    """Over KEEP_GBUFFER the bake hands the writer GBuffer.for_frames (float32
     barycentrics) instead of rasterising again: one rasterisation, and the tangent maps of a
     whole kept G-buffer within float32 rounding (PNG codes at most one step apart)."""
     import baker.bake as bake
