@@ -215,24 +215,25 @@ def write_png(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8, colour
         pixels = pixels[:, :, None]
     h, w, c = pixels.shape
     fmt, dtype, top = ("uint16", np.uint16, 65535.0) if bits == 16 else ("uint8", np.uint8, 255.0)
-    data = np.empty((h, w, c), dtype=dtype)
     step = max(1, PNG_BLOCK_VALUES // max(w * c, 1))
-    for y in range(0, h, step):      # float64 as before, a block of rows at a time
-        block = pixels[y:y + step]
-        if scale is not None:
-            block = scale * block
-        if offset is not None:
-            block = block + offset
-        block = np.clip(np.asarray(block, dtype=np.float64), 0.0, 1.0)
-        block *= top
-        data[y:y + step] = np.round(block, out=block)
+
+    def blocks():                    # float64 as before, quantised a block of rows at a time:
+        for y in range(0, h, step):  # no whole-image copy (the 4096² tangent map: 100 MB)
+            block = pixels[y:y + step]
+            if scale is not None:
+                block = scale * block
+            if offset is not None:
+                block = block + offset
+            block = np.clip(np.asarray(block, dtype=np.float64), 0.0, 1.0)
+            block *= top
+            yield y, np.round(block, out=block).astype(dtype)
     spec = oiio.ImageSpec(w, h, c, fmt)
     spec.attribute("oiio:ColorSpace", PNG_COLOUR_TAGS[colour])  # OIIO's PNG writer: chunks from it
     # speed over the last few per cent of size (issue 12): zlib level 1 and the "up" row filter
     # write a 4096² map several times faster than the defaults (6, adaptive) at about the same size
     spec.attribute("png:compressionLevel", PNG_ZLIB_LEVEL)
     spec.attribute("png:filter", PNG_FILTER_UP)
-    _write(path, spec, data)
+    _write(path, spec, blocks)
 
 
 def _write(path: str | os.PathLike, spec: "oiio.ImageSpec", data) -> None:
