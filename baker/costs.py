@@ -185,12 +185,12 @@ def estimate_bake(triangles: int, settings, texels: int | None = None,
     Peak memory = FIXED_BYTES + BYTES_PER_TRIANGLE · triangles + BYTES_PER_TEXEL · resolution²;
     trace time ≥ rays / (RAYS_PER_SECOND_PER_THREAD · threads).  The constants:
 
-    Re-measured after issue 12 (`vismap bench --only big`, ru_maxrss of a fresh process per
-    bake): a 4096² × 64 bake of the sphere over a plane (14.6 M covered texels) peaks at 950 MB
-    object space only and 1,145 MB with the tangent-space maps (the default): ~50 B per texel
-    of R² over FIXED_BYTES, hence 56; a 1 M-triangle grid with its own UVs at 400² peaks at
-    1,304 MB with the tangent maps (MikkTSpace's per-corner arrays), 877 MB without: ~1 KB per
-    triangle.  The new readers load a PLY at ~1.2 µs and an OBJ with UVs at ~2.7 µs per
+    Re-measured after issue 12 (`vismap bench --only big`, the VmHWM of a fresh process per
+    bake): a 4096² × 64 bake of the sphere over a plane (14.6 M covered texels) peaks at 931 MB
+    object space only and 1,133 MB with the tangent-space maps (the default): ~50–60 B per
+    texel of R² over FIXED_BYTES, hence 56 (8192² × 4: 3.2 GB and 4.3 GB); a 1 M-triangle grid
+    with its own UVs at 400² peaks at 1,289 MB with the tangent maps (MikkTSpace's per-corner
+    arrays), 973 MB without: ~1 KB per triangle.  The new readers load a PLY at ~1.2 µs and an OBJ with UVs at ~2.7 µs per
     triangle (3 µs taken); the span rasteriser takes ~0.25 µs and the float32 fill ~0.08 µs per
     texel of R² (C's measurements); the write, tangent maps included, ~1.2 µs per texel at
     4096² (0.5 µs object space only).  The figures below are the first measurements, before
