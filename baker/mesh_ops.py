@@ -146,14 +146,7 @@ def unique_rows(*arrays, hash_fn=_hash) -> tuple[np.ndarray, np.ndarray]:
         return first, label
     bad_run = np.zeros(runs, dtype=bool)            # collisions: split those runs exactly
     bad_run[label[wrong]] = True
-    rows = np.flatnonzero(bad_run[label])           # ascending
-    sub = [c[rows] for c in cols]
-    lex = np.lexsort([rows] + sub[::-1])            # by row value, ties by row index
-    rows = rows[lex]
-    new = np.r_[True, np.zeros(len(rows) - 1, dtype=bool)]
-    for c in sub:
-        cs = c[lex]
-        new[1:] |= cs[1:] != cs[:-1]
+    rows, new = _sorted_exactly(cols, np.flatnonzero(bad_run[label]))
     label[rows] = runs + np.cumsum(new) - 1
     first = np.concatenate([first, rows[new]])
     first[np.flatnonzero(bad_run)] = n              # emptied runs: ranked last, never used
@@ -161,17 +154,22 @@ def unique_rows(*arrays, hash_fn=_hash) -> tuple[np.ndarray, np.ndarray]:
     return first[first < n], rank[label]
 
 
-def _few_equal(cols: list[np.ndarray], rows: np.ndarray, n: int):
-    """unique_rows' (first, inverse) where only `rows` (those sharing a hash) may equal
-    others: they are sorted exactly, the rest are each a group of one."""
-    rows = np.sort(rows)
+def _sorted_exactly(cols: list[np.ndarray], rows: np.ndarray):
+    """(rows ordered by their values, ties by row index; new[i]: row i starts a group of
+    equal rows) for ascending `rows`: the exact sort of the rows a hash cannot tell apart."""
     sub = [c[rows] for c in cols]
     lex = np.lexsort([rows] + sub[::-1])            # by row value, ties by row index
-    rows = rows[lex]
     new = np.r_[True, np.zeros(len(rows) - 1, dtype=bool)]
     for c in sub:
         cs = c[lex]
         new[1:] |= cs[1:] != cs[:-1]
+    return rows[lex], new
+
+
+def _few_equal(cols: list[np.ndarray], rows: np.ndarray, n: int):
+    """unique_rows' (first, inverse) where only `rows` (those sharing a hash) may equal
+    others: they are sorted exactly, the rest are each a group of one."""
+    rows, new = _sorted_exactly(cols, np.sort(rows))
     first_of = np.arange(n, dtype=np.int64)         # each row's group's first row
     first_of[rows] = np.repeat(rows[new], np.diff(np.r_[np.flatnonzero(new), len(rows)]))
     is_first = first_of == np.arange(n)
