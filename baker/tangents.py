@@ -33,7 +33,7 @@ when x is along N) orthogonal to N; MikkTSpace leaves zero or (1, 0, 0) there.  
 in float32) are reproduced; where the cosine is within float32 rounding of -1 the split can
 differ from mikktspace.c's own float32 arithmetic.
 
-Length: about 350 lines, because steps 1–5 are one pipeline over the same arrays, and the
+Length: about 380 lines, because steps 1–5 are one pipeline over the same arrays, and the
 one order-dependent step (3) must follow mikktspace.c exactly to give its answer.
 """
 
