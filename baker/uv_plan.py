@@ -8,13 +8,11 @@ resolution (`overlap_resolution`), vectorised.  baker.atlas builds an atlas when
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
-from .gbuffer import texel_coordinates
+from .gbuffer import ordered_map, texel_coordinates
 from .mesh import Mesh
 from .triangles import TriangleEdges, candidate_pairs, pair_chunks
 
@@ -56,7 +54,9 @@ def plan_uvs(mesh: Mesh, resolution: int | None = None) -> UvPlan:
     if resolution is None:
         # texel centres sample the layout; more triangles need a finer grid to be seen
         resolution = int(np.clip(4 * np.sqrt(len(faces)), 256, 2048))
-    used = uv[np.unique(faces)]
+    is_used = np.zeros(len(uv), dtype=bool)                  # the UVs faces use (a mask,
+    is_used[faces.reshape(-1)] = True                        # not np.unique's sort of 3m)
+    used = uv[is_used]
     eps = 1e-6
     note = None
     if (used < -eps).any() or (used > 1 + eps).any():
@@ -156,41 +156,39 @@ def _clipped_shoelace(p, q, normals, offsets, strict: bool) -> np.ndarray:
 
 
 def _overlap_count(uv: np.ndarray, faces: np.ndarray, R: int) -> int:
-    """Texel centres strictly inside (by more than a tolerance) two or more triangles."""
-    P = texel_coordinates(uv, R)[faces]
-    edges = TriangleEdges.of(P)                              # baker.triangles
-    held = np.abs(edges.area2) > 1e-12                       # zero-area triangles hold no centre
-    if not held.any():
-        return 0
-    A, D, sign = edges.A, edges.D, edges.sign
-    if not held.all():
-        P, A, D, sign = P[held], A[held], D[held], sign[held]
-    # edge functions divided by the edge length: signed distance in texels
-    inv_len = 1.0 / np.sqrt((D ** 2).sum(axis=2))
-    lo, w, n = candidate_pairs(P, R, 0.0)
+    """Texel centres strictly inside (by more than a tolerance) two or more triangles.
 
-    def centres_inside(chunk) -> np.ndarray:
-        t, col, row = chunk
-        rx = col[:, None] - A[t, :, 0]
-        ry = row[:, None] - A[t, :, 1]
-        dist = (D[t, :, 0] * ry - D[t, :, 1] * rx) * (sign[t][:, None] * inv_len[t])
-        inside = (dist > _OVERLAP_TOLERANCE).all(axis=1)
-        return np.bincount((row * R + col)[inside], minlength=R * R).astype(np.int32)
+    Blocks of triangles are counted on every core (gbuffer.ordered_map; integer counts, so the
+    order of the sums does not matter), each from its own small arrays: no per-triangle array
+    of the whole mesh is made."""
+    corners = texel_coordinates(uv, R)                       # per vertex: (n, 2)
+    faces = np.asarray(faces)
 
-    counts = np.zeros(R * R, dtype=np.int32)
-    chunks = pair_chunks(lo, w, n, 1 << 20)
-    with ThreadPoolExecutor(_WORKERS) as pool:       # numpy releases the GIL: every core
-        pending = []
-        for chunk in chunks:                         # at most 2 per worker in flight (memory)
-            pending.append(pool.submit(centres_inside, chunk))
-            if len(pending) >= 2 * _WORKERS:
-                counts += pending.pop(0).result()
-        for done in pending:
-            counts += done.result()
-    return int((counts > 1).sum())
+    def block_counts(first: int) -> np.ndarray:
+        P = corners[faces[first:first + _OVERLAP_BLOCK]]
+        edges = TriangleEdges.of(P)                          # baker.triangles
+        held = np.abs(edges.area2) > 1e-12                   # zero-area triangles hold no centre
+        A, D, sign = edges.A, edges.D, edges.sign
+        if not held.all():
+            P, A, D, sign = P[held], A[held], D[held], sign[held]
+        # edge functions divided by the edge length: signed distance in texels
+        inv_len = 1.0 / np.sqrt((D ** 2).sum(axis=2))
+        counts = np.zeros(R * R, dtype=np.int32)
+        for t, col, row in pair_chunks(*candidate_pairs(P, R, 0.0), 1 << 20):
+            rx = col[:, None] - A[t, :, 0]
+            ry = row[:, None] - A[t, :, 1]
+            dist = (D[t, :, 0] * ry - D[t, :, 1] * rx) * (sign[t][:, None] * inv_len[t])
+            inside = (dist > _OVERLAP_TOLERANCE).all(axis=1)
+            counts += np.bincount((row * R + col)[inside], minlength=R * R).astype(np.int32)
+        return counts
+
+    total = np.zeros(R * R, dtype=np.int32)
+    for counts in ordered_map(block_counts, range(0, len(faces), _OVERLAP_BLOCK)):
+        total += counts
+    return int((total > 1).sum())
 
 
-_WORKERS = min(os.cpu_count() or 1, 8)
+_OVERLAP_BLOCK = 1 << 16        # triangles per block of the overlap test (small arrays: cache)
 
 
 def overlap_resolution(faces: int, bake_resolution: int) -> int:

@@ -117,6 +117,34 @@ def test_one_overlapping_triangle_pair_is_found():
     assert uv_problems(replace(mesh, uvs=uvs)) == "overlapping"
 
 
+def test_overlap_count_does_not_depend_on_blocks_or_threads(monkeypatch):
+    """The overlap test's blocks of triangles (counted on threads) add up to one count: random
+    overlapping triangles, against a brute force over texel centres."""
+    import baker.gbuffer as gbuffer
+    import baker.uv_plan as uv_plan
+
+    rng = np.random.default_rng(8)
+    uv = rng.random((300, 2))
+    faces = rng.integers(0, 300, (150, 3))
+    faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 2] != faces[:, 0])]
+    R = 64
+    c = (np.arange(R) + 0.5) / R
+    centres = np.stack(np.meshgrid(c, 1.0 - c), -1).reshape(-1, 2)
+    tri = uv[faces]
+    edge = lambda a, b: ((b[:, None, 0] - a[:, None, 0]) * (centres[None, :, 1] - a[:, None, 1])
+                         - (b[:, None, 1] - a[:, None, 1]) * (centres[None, :, 0] - a[:, None, 0]))
+    e = np.stack([edge(tri[:, 1], tri[:, 2]), edge(tri[:, 2], tri[:, 0]), edge(tri[:, 0], tri[:, 1])])
+    length = np.stack([np.linalg.norm(tri[:, (k + 2) % 3] - tri[:, (k + 1) % 3], axis=1) for k in range(3)])
+    area = e.sum(axis=0)[:, :1]          # sign of the winding, per triangle (any centre)
+    inside = ((np.sign(area)[None] * e / length[:, :, None] * R) > 1e-3).all(axis=0)
+    want = int((inside.sum(axis=0) > 1).sum())
+    assert want > 0
+    for block, workers in ((1 << 16, 1), (7, 2), (40, 3)):      # whole, and blocks on threads
+        monkeypatch.setattr(uv_plan, "_OVERLAP_BLOCK", block)
+        monkeypatch.setattr(gbuffer, "WORKERS", workers)
+        assert uv_plan._overlap_count(uv, faces, R) == want
+
+
 def test_xatlas_atlas_in_unit_square_without_overlap_and_with_padding():
     mesh = sphere_mesh(2)
     out, source = ensure_uvs(mesh, "atlas", resolution=128, padding=2)
