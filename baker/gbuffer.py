@@ -339,23 +339,15 @@ def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
     if R < 1:
         raise ValueError("resolution must be positive")
     faces = np.asarray(mesh.faces, dtype=np.int64)
-    P = texel_coordinates(mesh.uvs, R)[faces]                     # (m, 3, 2)
-    edges = TriangleEdges.of(P)                                  # baker.triangles
-    flat = np.abs(edges.area2) <= 1e-12
-    A, D = edges.A, edges.D                                      # (m, 3, 2) edge starts, vectors
-    coef_t = edges.by_edge()                                     # (4, 3, m) edge functions
-    len2 = np.maximum(D[..., 0] ** 2 + D[..., 1] ** 2, 1e-300)
+    setup = _TriangleSetup.of(mesh, faces, R)
+    A, D, flat, coef_t, len2 = setup.A, setup.D, setup.flat, setup.coef_t, setup.len2
+    lo, w, rows, windows = setup.lo, setup.w, setup.rows, setup.windows
 
     npix = R * R
     inside_face = np.full(npix, _NONE, dtype=np.int32)   # lowest face whose inside holds the centre
     whole = np.zeros(npix + 1, dtype=np.int32)           # difference array: squares wholly inside
     partial = np.zeros(npix, dtype=np.float32)           # subsampled squares (sums of 1/16: exact)
     band_spans = []                                      # (tri, row, lo, hi): touching, not inside
-
-    extent = corner_extent(P)                                    # (min, max) corner per triangle
-    lo, w, n = candidate_pairs(P, R, 1.0, extent)
-    rows = np.where(w > 0, n // np.maximum(w, 1), 0)
-    windows = _windows(extent, R)
 
     def span_work(chunk):
         """A chunk of spans' intervals and partly covered texels: pure, so chunks run on
@@ -437,7 +429,60 @@ def rasterize(mesh: Mesh, resolution: int) -> GBuffer:
         b[np.arange(len(op)), (edge_b + 2) % 3] = t_b
         bary[j] = b[:, 1:]
     return GBuffer(resolution=R, texels=texels, texel_face=face, texel_barycentric=bary,
-                   texel_coverage=cov, mesh=mesh, face_normal=face_normals(mesh.vertices, faces))
+                   texel_coverage=cov, mesh=mesh, face_normal=setup.face_normal)
+
+
+@dataclass
+class _TriangleSetup:
+    """What the rasteriser needs per triangle (edges, edge functions, candidate boxes, test
+    windows, face normals), computed by blocks of triangles on every core into whole-mesh
+    arrays: each value is a function of its own triangle, so the blocks change no bit, and
+    a block's temporaries stay in cache (at 1 M triangles: 4x less time than whole arrays)."""
+
+    A: np.ndarray            # (m, 3, 2) edge starts
+    D: np.ndarray            # (m, 3, 2) edge vectors
+    flat: np.ndarray         # (m,) zero UV area
+    coef_t: np.ndarray       # (4, 3, m) edge functions (TriangleEdges.by_edge)
+    len2: np.ndarray         # (m, 3) squared edge lengths (≥ 1e-300)
+    lo: np.ndarray           # (m, 2) candidate box origin (triangles.candidate_pairs, pad 1)
+    w: np.ndarray            # (m,) its columns
+    rows: np.ndarray         # (m,) its rows
+    windows: dict            # per test, (4, m) (_windows)
+    face_normal: np.ndarray  # (m, 3) unit geometric normals (baker.mesh.face_normals)
+
+    @classmethod
+    def of(cls, mesh: Mesh, faces: np.ndarray, R: int) -> "_TriangleSetup":
+        m = len(faces)
+        corners = texel_coordinates(mesh.uvs, R)               # per vertex: (n, 2)
+        out = cls(A=np.empty((m, 3, 2)), D=np.empty((m, 3, 2)), flat=np.empty(m, dtype=bool),
+                  coef_t=np.empty((4, 3, m)), len2=np.empty((m, 3)),
+                  lo=np.empty((m, 2), dtype=np.int64), w=np.empty(m, dtype=np.int64),
+                  rows=np.empty(m, dtype=np.int64),
+                  windows={k: np.empty((4, m), dtype=np.int64) for k in ("part", "inside", "full")},
+                  face_normal=np.empty((m, 3)))
+
+        def block(s: int) -> None:                            # disjoint slices: thread-safe
+            e = min(s + _SETUP_BLOCK, m)
+            P = corners[faces[s:e]]                            # (b, 3, 2)
+            edges = TriangleEdges.of(P)                        # baker.triangles
+            out.A[s:e], out.D[s:e] = edges.A, edges.D
+            out.flat[s:e] = np.abs(edges.area2) <= 1e-12
+            out.coef_t[:, :, s:e] = edges.by_edge()
+            out.len2[s:e] = np.maximum(edges.D[..., 0] ** 2 + edges.D[..., 1] ** 2, 1e-300)
+            extent = corner_extent(P)
+            lo, w, n = candidate_pairs(P, R, 1.0, extent)
+            out.lo[s:e], out.w[s:e] = lo, w
+            out.rows[s:e] = np.where(w > 0, n // np.maximum(w, 1), 0)
+            for k, win in _windows(extent, R).items():
+                out.windows[k][:, s:e] = win
+            out.face_normal[s:e] = face_normals(mesh.vertices, faces[s:e])
+
+        for _ in ordered_map(block, range(0, m, _SETUP_BLOCK)):
+            pass
+        return out
+
+
+_SETUP_BLOCK = 1 << 16       # triangles per block of the per-triangle setup
 
 
 def ordered_map(fn, items, workers: int | None = None):

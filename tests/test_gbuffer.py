@@ -240,6 +240,7 @@ def test_result_does_not_depend_on_the_chunk_size(monkeypatch):
     a = rasterize(mesh, 48)
     monkeypatch.setattr(gb, "_PAIR_CHUNK", 97)
     monkeypatch.setattr(gb, "SPAN_CHUNK", 97)
+    monkeypatch.setattr(gb, "_SETUP_BLOCK", 7)
     for workers in (1, 2, 3):                    # chunks on threads, applied in chunk order
         monkeypatch.setattr(gb, "WORKERS", workers)
         b = rasterize(mesh, 48)
