@@ -39,12 +39,12 @@ lazily expanded G-buffer belong together; split, neither reads on its own.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .mesh import Mesh, face_normals
+from .parallel import ordered_map
 from .triangles import TriangleEdges, candidate_pairs, corner_extent, runs
 
 _PAIR_CHUNK = 1 << 15          # spans, or texels of spans, processed at once (bounded memory)
@@ -485,28 +485,6 @@ class _TriangleSetup:
 _SETUP_BLOCK = 1 << 16       # triangles per block of the per-triangle setup
 
 
-def ordered_map(fn, items, workers: int | None = None):
-    """fn over items on `workers` threads (default: every core), results yielded in the items'
-    order with at most 2 per worker in flight (bounded memory); numpy releases the GIL, so
-    chunks of array work run side by side.  One worker: a plain loop."""
-    workers = workers or WORKERS
-    if workers <= 1:
-        yield from map(fn, items)
-        return
-    from collections import deque
-    from concurrent.futures import ThreadPoolExecutor
-
-    with ThreadPoolExecutor(workers, thread_name_prefix="vismap-raster") as pool:
-        pending = deque()
-        for item in items:
-            pending.append(pool.submit(fn, item))
-            if len(pending) >= 2 * workers:
-                yield pending.popleft().result()
-        while pending:
-            yield pending.popleft().result()
-
-
-WORKERS = min(os.cpu_count() or 1, 8)      # threads for the rasteriser's chunks
 SPAN_CHUNK = _PAIR_CHUNK                    # spans a chunk of span_work takes (2¹⁷: fewer
                                             # calls, but 2 threads scale worse; measured)
 

@@ -77,16 +77,16 @@ def corner_tangents(vertices: np.ndarray, normals: np.ndarray, faces: np.ndarray
                   | (P[:, 1] == P[:, 2]).all(1))
     good = ~degenerate
 
-    vos, vot, orient, any_group = _face_derivatives(P, UV)
+    n = N.reshape(3 * m, 3)
+    vos, vot, orient, any_group, s, t, angle = _per_corner(P, UV, n)
     any_group &= good
     solid = good & ~any_group                                   # contributes and seeds groups
 
     link_a, link_b = _corner_links(vid.reshape(m, 3), good)
     group, group_orient = _groups(m, link_a, link_b, solid, any_group, orient)
 
-    n = N.reshape(3 * m, 3)
     tangent = _group_tangents(group, len(group_orient), np.repeat(solid, 3),
-                              np.repeat(any_group, 3), vos, vot, n, _corner_angles(P, n))
+                              np.repeat(any_group, 3), s, t, angle)
     sign = np.full(3 * m, -1.0)                                 # MikkTSpace's default: w = -1
     assigned = group >= 0
     sign[assigned] = np.where(group_orient[group[assigned]], 1.0, -1.0)
@@ -157,16 +157,40 @@ def _face_derivatives(P: np.ndarray, UV: np.ndarray):
     return vos, vot, orient, ~healthy
 
 
-def _group_tangents(group, n_groups, solid, any_corner, vos, vot, n, angle):
+def _per_corner(P: np.ndarray, UV: np.ndarray, n: np.ndarray):
+    """The per-face and per-corner arithmetic, by blocks of faces on every core (baker.parallel:
+    each value depends on its own face only, so the blocks change no bit): per face
+    `_face_derivatives`; per corner dP/ds and dP/dt projected on the normal's plane and
+    normalised (s, t), and the corner angles."""
+    from .parallel import in_blocks
+
+    m = len(P)
+    vos, vot, s, t = (np.empty((k, 3)) for k in (m, m, 3 * m, 3 * m))
+    orient, any_group = np.empty(m, dtype=bool), np.empty(m, dtype=bool)
+    angle = np.empty(3 * m)
+
+    def block(a: int, b: int) -> None:
+        vos[a:b], vot[a:b], orient[a:b], any_group[a:b] = _face_derivatives(P[a:b], UV[a:b])
+        nb = n[3 * a:3 * b]
+        s[3 * a:3 * b] = _normalize_safe(_project(np.repeat(vos[a:b], 3, axis=0), nb))
+        t[3 * a:3 * b] = _normalize_safe(_project(np.repeat(vot[a:b], 3, axis=0), nb))
+        angle[3 * a:3 * b] = _corner_angles(P[a:b], nb)
+
+    in_blocks(block, m, _BLOCK)
+    return vos, vot, orient, any_group, s, t, angle
+
+
+_BLOCK = 1 << 13        # faces per block of _per_corner (temporaries stay in cache; measured)
+
+
+def _group_tangents(group, n_groups, solid, any_corner, s, t, angle):
     """(3m, 3) tangent per corner (zero where none): the angle-weighted sum over its group of
-    dP/ds projected on the vertex normal's plane, normalised (step 5).
+    s (dP/ds projected on the vertex normal's plane, normalised; t: dP/dt), normalised (step 5).
 
     With the 180° threshold a group splits only where two of its projected dP/ds (or dP/dt)
     are opposite (cos = -1 in float32): then each corner sums the members that are not
     opposite to its own triangle's (MikkTSpace's subgroups), pair by pair, for those groups.
     """
-    s = _normalize_safe(_project(np.repeat(vos, 3, axis=0), n))
-    t = _normalize_safe(_project(np.repeat(vot, 3, axis=0), n))
     assigned = group >= 0
     contributes = solid & assigned
     g = group[contributes]

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .gbuffer import ordered_map, texel_coordinates
+from .gbuffer import texel_coordinates
+from .parallel import ordered_map
 from .mesh import Mesh
 from .triangles import TriangleEdges, candidate_pairs, pair_chunks
 
@@ -158,7 +159,7 @@ def _clipped_shoelace(p, q, normals, offsets, strict: bool) -> np.ndarray:
 def _overlap_count(uv: np.ndarray, faces: np.ndarray, R: int) -> int:
     """Texel centres strictly inside (by more than a tolerance) two or more triangles.
 
-    Blocks of triangles are counted on every core (gbuffer.ordered_map; integer counts, so the
+    Blocks of triangles are counted on every core (baker.parallel; integer counts, so the
     order of the sums does not matter), each from its own small arrays: no per-triangle array
     of the whole mesh is made."""
     corners = texel_coordinates(uv, R)                       # per vertex: (n, 2)

@@ -120,7 +120,7 @@ def test_one_overlapping_triangle_pair_is_found():
 def test_overlap_count_does_not_depend_on_blocks_or_threads(monkeypatch):
     """The overlap test's blocks of triangles (counted on threads) add up to one count: random
     overlapping triangles, against a brute force over texel centres."""
-    import baker.gbuffer as gbuffer
+    import baker.parallel as parallel
     import baker.uv_plan as uv_plan
 
     rng = np.random.default_rng(8)
@@ -141,7 +141,7 @@ def test_overlap_count_does_not_depend_on_blocks_or_threads(monkeypatch):
     assert want > 0
     for block, workers in ((1 << 16, 1), (7, 2), (40, 3)):      # whole, and blocks on threads
         monkeypatch.setattr(uv_plan, "_OVERLAP_BLOCK", block)
-        monkeypatch.setattr(gbuffer, "WORKERS", workers)
+        monkeypatch.setattr(parallel, "WORKERS", workers)
         assert uv_plan._overlap_count(uv, faces, R) == want
 
 

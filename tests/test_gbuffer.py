@@ -231,6 +231,7 @@ def test_zero_area_uv_triangle_is_harmless():
 
 def test_result_does_not_depend_on_the_chunk_size(monkeypatch):
     import baker.gbuffer as gb
+    import baker.parallel as parallel
     rng = np.random.default_rng(5)
     # a fan of overlapping, touching and tiny triangles: many ties and many chunks
     uvs = rng.random((60, 2)) * 0.8 + 0.1
@@ -242,7 +243,7 @@ def test_result_does_not_depend_on_the_chunk_size(monkeypatch):
     monkeypatch.setattr(gb, "SPAN_CHUNK", 97)
     monkeypatch.setattr(gb, "_SETUP_BLOCK", 7)
     for workers in (1, 2, 3):                    # chunks on threads, applied in chunk order
-        monkeypatch.setattr(gb, "WORKERS", workers)
+        monkeypatch.setattr(parallel, "WORKERS", workers)
         b = rasterize(mesh, 48)
         for name in ("position", "normal", "geometric_normal", "chart", "face", "coverage", "valid"):
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)

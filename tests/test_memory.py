@@ -12,7 +12,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from baker import gbuffer, sampling
+from baker import parallel, sampling
 from baker.filtering import chart_blur, pull_push_fill
 from baker.gbuffer import rasterize
 from baker.images import read_image, write_png
@@ -49,7 +49,7 @@ def grid_mesh(n=40, lo=0.05, hi=0.95):
 def test_gbuffer_keeps_32_bytes_per_covered_texel_and_rasterises_in_bounded_memory(monkeypatch):
     # one thread: with more, up to 2 chunks per thread are in flight (a fixed allowance), but
     # fewer at the smaller size when it has fewer chunks, which the slope would not cancel
-    monkeypatch.setattr(gbuffer, "WORKERS", 1)
+    monkeypatch.setattr(parallel, "WORKERS", 1)
     mesh = grid_mesh()
     peaks, shares = [], []
     for R in (512, 1024):

@@ -275,3 +275,19 @@ def test_meshes_without_any_tangent_information():
         n32 /= np.linalg.norm(n32, axis=-1, keepdims=True)
         assert np.abs((t[..., :3] * n32).sum(-1)).max() < 1e-12
         assert set(np.unique(t[..., 3])) <= {-1.0, 1.0}
+
+
+def test_blocks_and_threads_change_no_bit(monkeypatch):
+    """The per-corner arithmetic runs by blocks of faces on threads (baker.parallel): any block
+    size and thread count gives the same bits as one block on one thread."""
+    import baker.parallel as parallel
+    import baker.tangents as tangents
+
+    P, N, F, cuv = _sphere()
+    monkeypatch.setattr(parallel, "WORKERS", 1)
+    monkeypatch.setattr(tangents, "_BLOCK", 1 << 30)
+    want = corner_tangents(P, N, F, cuv)
+    for block, workers in ((1, 2), (5, 3), (64, 2)):
+        monkeypatch.setattr(tangents, "_BLOCK", block)
+        monkeypatch.setattr(parallel, "WORKERS", workers)
+        np.testing.assert_array_equal(corner_tangents(P, N, F, cuv), want)
