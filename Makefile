@@ -23,16 +23,25 @@ $(GLTF_VALIDATOR): tests/gltf/package.json tests/gltf/package-lock.json
 
 install: $(STAMP)
 
+# bytecode for vismap's own sources (incremental: ~30 ms when current). Where the environment
+# sets PYTHONDONTWRITEBYTECODE, as these machines do, every command would otherwise compile
+# them again: ~0.07 s of each `vismap` start-up
+COMPILE = $(BIN)/python -m compileall -q baker viewer scenes >/dev/null
+
 demo: $(STAMP)
+	$(COMPILE)
 	$(BIN)/vismap demo
 
 test: $(STAMP) $(GLTF_VALIDATOR)
+	$(COMPILE)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
+	$(COMPILE)
 	$(BIN)/vismap bench
 
 figures: $(STAMP)
+	$(COMPILE)
 	$(BIN)/vismap figures -o docs/figures
 
 clean:
