@@ -81,11 +81,21 @@ def test_a_killed_worker_changes_nothing(cluster, monkeypatch):
     pids = client.run(os.getpid)
     killed = []
 
+    def tiles_by_worker():
+        """Tiles each worker holds finished or is tracing (both lists: a dict merge of the two
+        would keep only one of them per worker)."""
+        held, running = client.has_what(), client.processing()
+        return {w: [k for k in (*held.get(w, ()), *running.get(w, ()))
+                    if str(k).startswith("vismap-tile")] for w in pids}
+
     def kill_one(i):
         if killed:
             return
-        busy = {w: [k for k in keys if str(k).startswith("vismap-tile")]
-                for w, keys in {**client.has_what(), **client.processing()}.items()}
+        deadline = time.time() + 5            # between two of the scheduler's updates a
+        busy = tiles_by_worker()              # worker can show none for a moment
+        while not any(busy.values()) and time.time() < deadline:
+            time.sleep(0.02)
+            busy = tiles_by_worker()
         victim = max(busy, key=lambda w: len(busy[w]))
         killed.append((victim, busy[victim]))
         os.kill(pids[victim], signal.SIGKILL)
