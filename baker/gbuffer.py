@@ -95,8 +95,7 @@ class GBuffer:
             if positions:
                 position[s:e] = np.einsum("kj,kjd->kd", b, self.mesh.vertices[corners])
             ns = np.einsum("kj,kjd->kd", b, self.mesh.normals[corners])
-            length = np.linalg.norm(ns, axis=1, keepdims=True)
-            normal[s:e] = np.where(length > 1e-12, ns / np.maximum(length, 1e-300), fn[f[s:e]])
+            normal[s:e] = unit_shading_normals(ns, fn[f[s:e]])
         return position, normal, fn[f]
 
     def for_frames(self) -> "GBuffer":
@@ -179,6 +178,13 @@ class GBuffer:
     def coverage(self) -> np.ndarray:
         """(R, R) float32 fraction of each texel inside triangles, 0 where empty."""
         return self.full(self.texel_coverage, 0.0)
+
+
+def unit_shading_normals(interpolated: np.ndarray, face_normal: np.ndarray) -> np.ndarray:
+    """Interpolated vertex normals (k, 3) made unit; the face normal where they cancel (length
+    ≤ 1e-12).  The bake's rule, shared by the tangent frames so both see the same N."""
+    length = np.linalg.norm(interpolated, axis=1, keepdims=True)
+    return np.where(length > 1e-12, interpolated / np.maximum(length, 1e-300), face_normal)
 
 
 def texel_coordinates(uvs: np.ndarray, resolution: int) -> np.ndarray:

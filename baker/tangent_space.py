@@ -30,8 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .gbuffer import rasterize
+from .gbuffer import rasterize, unit_shading_normals
 from .mesh import Mesh
+from .tangents import corner_tangents, row_dot
 
 CONVENTIONS = ("opengl", "directx")
 TANGENT_PNG = "bent_normals_tangent.png"
@@ -124,16 +125,14 @@ def _tile_tangent_bent(corner: np.ndarray, face_normal: np.ndarray, f: np.ndarra
     bary[:, 1:] = b12
     bary[:, 0] = 1.0 - bary[:, 1] - bary[:, 2]
     v = np.einsum("kj,kjd->kd", bary, corner[f])                  # (k, 7) interpolated
-    n, t = v[:, :3], v[:, 3:6]
-    length = np.sqrt(_dot(n, n))                                  # GBuffer.geometry's normal
-    n = np.where((length > 1e-12)[:, None], n / np.maximum(length, 1e-300)[:, None], face_normal[f])
+    n, t = unit_shading_normals(v[:, :3], face_normal[f]), v[:, 3:6]   # GBuffer.geometry's N
     tan = _orthonormal_tangent(t, n)
     b = np.asarray(bent, dtype=np.float64)
     y = (b[:, 0] * (n[:, 1] * tan[:, 2] - n[:, 2] * tan[:, 1])
          + b[:, 1] * (n[:, 2] * tan[:, 0] - n[:, 0] * tan[:, 2])
          + b[:, 2] * (n[:, 0] * tan[:, 1] - n[:, 1] * tan[:, 0]))
     y *= np.where(v[:, 6] < 0, -green, green)
-    return np.stack([_dot(b, tan), y, _dot(b, n)], axis=1)
+    return np.stack([row_dot(b, tan), y, row_dot(b, n)], axis=1)
 
 
 def _rasterised(mesh: Mesh, corner_tangents: np.ndarray, resolution: int, gbuffer=None):
@@ -167,23 +166,18 @@ def _frames(g, ct: np.ndarray, start: int, stop: int):
 
 def _orthonormal_tangent(t: np.ndarray, n: np.ndarray) -> np.ndarray:
     """Gram–Schmidt of t against unit n; where t is (nearly) along n, x (or y) instead."""
-    t = t - _dot(t, n)[:, None] * n
-    length = np.sqrt(_dot(t, t))
+    t = t - row_dot(t, n)[:, None] * n
+    length = np.sqrt(row_dot(t, t))
     bad = length <= 1e-9
     if bad.any():
         x = np.zeros((int(bad.sum()), 3))
         along = np.abs(n[bad, 0]) > 0.9
         x[~along, 0] = 1.0
         x[along, 1] = 1.0
-        x -= _dot(x, n[bad])[:, None] * n[bad]
+        x -= row_dot(x, n[bad])[:, None] * n[bad]
         t[bad] = x
-        length[bad] = np.sqrt(_dot(x, x))
+        length[bad] = np.sqrt(row_dot(x, x))
     return t / length[:, None]
-
-
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row dot products of (k, 3) arrays (einsum: several times faster than (a * b).sum(1))."""
-    return np.einsum("ij,ij->i", a, b)
 
 
 def _check_convention(convention: str) -> float:
@@ -265,11 +259,8 @@ def write_tangent_maps(folder: str | os.PathLike, tangent_bent: np.ndarray,
     if tb.dtype not in (np.float32, np.float64):
         tb = tb.astype(np.float32)
     np.clip(tb, -1.0, 1.0, out=tb)
-    png = (folder / TANGENT_PNG, tb)
-    png_args = dict(bits=16, colour="linear", scale=0.5, offset=0.5)
-    future = png_pool.submit(write_png, *png, **png_args) if png_pool is not None else None
-    if future is None:
-        write_png(*png, **png_args)
+    png = dict(path=folder / TANGENT_PNG, pixels=tb, bits=16, colour="linear", scale=0.5, offset=0.5)
+    future = png_pool.submit(write_png, **png) if png_pool is not None else write_png(**png)
     write_exr(folder / TANGENT_EXR, tb, TANGENT_EXR_CHANNELS, {
         "vismap:tangent_space": f"MikkTSpace per-pixel (B = w cross(N, T)), {convention} "
                                 "(y " + ("+v" if convention == "opengl" else "-v") + "); "
@@ -287,7 +278,6 @@ def bundle_tangents(asset: Mesh, bent: np.ndarray, convention: str = "opengl", g
     normalTexture's set, else TEXCOORD_0, else the baked UVs), so an engine that reads mesh.glb's
     TANGENT decodes the map to the bake's object-space bent normals."""
     from .gltf_bundle import frame_uvs, source_tangents
-    from .tangents import corner_tangents
 
     tangents = corner_tangents(asset.vertices, asset.normals, asset.faces, frame_uvs(asset))
     own = source_tangents(asset)

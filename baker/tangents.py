@@ -205,7 +205,7 @@ def _group_tangents(group, n_groups, solid, any_corner, s, t, angle):
     for v in (s, t):
         mean = _normalize_safe(np.stack([np.bincount(g, weights=v[contributes, k],
                                                      minlength=n_groups) for k in range(3)], 1))
-        near = _dot(v[contributes], mean[g]) <= 1e-3
+        near = row_dot(v[contributes], mean[g]) <= 1e-3
         split[g[near]] = True
     if not split.any():
         return tangent
@@ -360,18 +360,19 @@ def _resolve_any(group, group_orient, link_a, link_b, corner_any, orient):
     return group
 
 
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def row_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row dot products of (k, 3) arrays (einsum: several times faster than (a * b).sum(1))."""
     return np.einsum("ij,ij->i", a, b)
 
 
+
 def _length(v: np.ndarray) -> np.ndarray:
-    return np.sqrt(_dot(v, v))
+    return np.sqrt(row_dot(v, v))
 
 
 def _project(v: np.ndarray, n: np.ndarray) -> np.ndarray:
     """v − (v·n) n, with one temporary."""
-    out = n * _dot(v, n)[:, None]
+    out = n * row_dot(v, n)[:, None]
     return np.subtract(v, out, out=out)
 
 
@@ -389,14 +390,14 @@ def _corner_angles(P: np.ndarray, n: np.ndarray) -> np.ndarray:
     p2 = np.roll(P, -1, axis=1).reshape(-1, 3)                  # next corner
     v1 = _normalize_safe(_project(p0 - p1, n))
     v2 = _normalize_safe(_project(p2 - p1, n))
-    return np.arccos(np.clip(_dot(v1, v2), -1.0, 1.0))
+    return np.arccos(np.clip(row_dot(v1, v2), -1.0, 1.0))
 
 
 def _complete(t: np.ndarray, n: np.ndarray) -> np.ndarray:
     """Unit tangents orthogonal to n: t where it is one, else x (or y) made orthogonal."""
     nn = _normalize_safe(n)
     missing = _length(t) < 0.5
-    missing |= np.abs(_dot(t, nn)) > 1e-6
+    missing |= np.abs(row_dot(t, nn)) > 1e-6
     if missing.any():
         k = np.flatnonzero(missing)
         x = np.zeros((len(k), 3))

@@ -8,12 +8,12 @@ of the same mesh).
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import json
 from pathlib import Path
 
 from baker.errors import UserError
+from viewer.cli import DefaultsHelp
 
 SECTIONS = {
     "bake": "viewer.bench.bake",
@@ -27,7 +27,7 @@ SECTIONS = {
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("bench", help="run the benchmarks and print their tables",
-                              formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                              formatter_class=DefaultsHelp)
     p.add_argument("--only", default=",".join(SECTIONS),
                    help="comma-separated sections to run: " + ", ".join(SECTIONS))
     p.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")

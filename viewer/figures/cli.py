@@ -13,7 +13,6 @@ each figure took.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import tempfile
@@ -22,6 +21,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from baker.errors import UserError
+from viewer.cli import DefaultsHelp
 from scenes.library import shared_data_dir
 
 from .work import SIZES, Work
@@ -49,7 +49,7 @@ def register(subparsers) -> None:
                     "the seed's Figures 1-6 (labelled PNGs), the Figure 4 quality table (Markdown and "
                     "JSON), the environment-rotation GIF, the adaptive-sampling heat map and the "
                     "mip-mapping comparison. A few minutes on 2 cores at --size full.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsHelp)
     p.add_argument("-o", "--output", default="docs/figures", help="output folder")
     p.add_argument("--size", default="full", choices=sorted(SIZES),
                    help="full: the seed's sizes; small: tiny resolutions and counts (tests)")
