@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from baker.equirect import direction_from_uv
-from baker.images import write_exr
+from baker.environments.equirect import direction_from_uv
+from baker.common.images import write_exr
 
 SUN_ELEVATION_DEG = 35.0
 SUN_AZIMUTH_DEG = 144.0       #: φ of the sun in the equirect convention (180° = +Z)
@@ -99,7 +99,7 @@ def clear_sky(height: int = 256) -> np.ndarray:
     # sun disc: supersample the pixels whose centre lies within radius + 2 pixels of the sun
     s = sun_direction()
     cos_r = np.cos(np.radians(SUN_RADIUS_DEG))
-    from baker.equirect import pixel_directions
+    from baker.environments.equirect import pixel_directions
     centres = pixel_directions(height)
     margin = np.radians(SUN_RADIUS_DEG) + 3.0 * np.pi / height
     near = np.argwhere(centres @ s > np.cos(margin))

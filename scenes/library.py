@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     import trimesh
 
-# trimesh, the generators and baker.images (OpenImageIO) are imported where they are used, so
+# trimesh, the generators and baker.common.images (OpenImageIO) are imported where they are used, so
 # that `vismap --help` and the parsers that read this module's names start fast
 
 MESH_NAMES = ("face-mask", "open-plane", "floor-wall", "sphere-over-plane")
@@ -103,7 +103,7 @@ def scene_path(name: str) -> Path:
     path = cache_dir() / file_name(name)
     if path.is_file():
         return path
-    from baker.images import atomic_path
+    from baker.common.images import atomic_path
 
     from . import environments
 

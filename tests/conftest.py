@@ -108,7 +108,7 @@ def write_frame_diff(folder: Path, name: str, expected, actual, encoded: bool = 
     are shown sRGB-encoded, both scaled by one factor; encoded=True: values in [0, 1] as they are."""
     from PIL import Image
 
-    from baker.display import linear_to_srgb, to_uint8
+    from baker.common.display import linear_to_srgb, to_uint8
 
     def rgb(a):
         a = np.nan_to_num(np.asarray(a, dtype=np.float64))
@@ -144,7 +144,7 @@ def _scatter(at, values) -> np.ndarray:
 def plane_bake(tmp_path_factory) -> dict:
     """A small real bake of the open plane (16², 8 rays) and a constant environment beside it:
     the hostile-input tests mutate copies of these."""
-    from baker.images import write_exr
+    from baker.common.images import write_exr
     from scenes import library
     from viewer.cli import main
 

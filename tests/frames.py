@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from baker import display
+from baker.common import display
 from viewer import numpy_shading
 
 

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from baker.bundle import read_bundle, sha256_file
-from baker.errors import UserError
-from baker.raytrace import Occluder
-from baker.visibility import Z, RaySettings, visibility_at_points
+from baker.bundle.read import read_bundle
+from baker.common.folders import sha256_file
+from baker.common.errors import UserError
+from baker.rays.raytrace import Occluder
+from baker.rays.visibility import RaySettings, visibility_at_points, Z
 from scenes.library import scene_path
 from viewer.cli import main
 

@@ -7,11 +7,14 @@ import numpy as np
 import pytest
 import trimesh
 
-from baker import atlas as atlas_mod
-from baker.atlas import ensure_uvs, uv_problems
-from baker.errors import UserError
-from baker.gbuffer import chart_ids, rasterize
-from baker.mesh import Mesh, crease_normals
+from baker.uvs import atlas as atlas_mod
+from baker.uvs.atlas import ensure_uvs
+from baker.uvs.plan import uv_problems
+from baker.common.errors import UserError
+from baker.texels.charts import chart_ids
+from baker.texels.rasterizer import rasterize
+from baker.meshes.mesh import Mesh
+from baker.meshes.normals import crease_normals
 
 
 def grid_mesh(n=8, lo=0.05, hi=0.95):
@@ -35,9 +38,9 @@ def sphere_mesh(subdivisions=2):
 
 
 def overlapping_texels(mesh, R=256):
-    """Independent of baker.atlas: texel centres inside two or more triangles (rasterize
+    """Independent of baker.uvs.atlas: texel centres inside two or more triangles (rasterize
     gives each centre one triangle, so count by each triangle on its own)."""
-    from baker.gbuffer import texel_centres_uv
+    from baker.uvs.grid import texel_centres_uv
     c = texel_centres_uv(R).reshape(-1, 2)
     count = np.zeros(len(c), dtype=int)
     P = mesh.uvs[mesh.faces]
@@ -120,8 +123,8 @@ def test_one_overlapping_triangle_pair_is_found():
 def test_overlap_count_does_not_depend_on_blocks_or_threads(monkeypatch):
     """The overlap test's blocks of triangles (counted on threads) add up to one count: random
     overlapping triangles, against a brute force over texel centres."""
-    import baker.parallel as parallel
-    import baker.uv_plan as uv_plan
+    import baker.common.parallel as parallel
+    import baker.uvs.plan as uv_plan
 
     rng = np.random.default_rng(8)
     uv = rng.random((300, 2))
@@ -180,7 +183,7 @@ def test_xatlas_crash_is_retried_then_reported(monkeypatch, tmp_path):
                           "flag = sys.argv[2] + '.tried'\n"
                           "if not os.path.exists(flag):\n"
                           "    open(flag, 'w').close(); os.abort()\n"
-                          "runpy.run_module('baker.xatlas_worker', run_name='__main__')\n")
+                          "runpy.run_module('baker.uvs.xatlas_worker', run_name='__main__')\n")
     monkeypatch.setattr(atlas_mod, "WORKER_COMMAND", (sys.executable, str(crash_once)))
     out, source = ensure_uvs(mesh, "atlas", resolution=64)
     assert source == "xatlas" and uv_problems(out) is None

@@ -1,4 +1,4 @@
-"""The atlas cache (baker.atlas_cache): a re-bake reuses the atlas without starting xatlas and
+"""The atlas cache (baker.uvs.atlas_cache): a re-bake reuses the atlas without starting xatlas and
 gives the same bytes; entries are keyed by what decides the atlas, written atomically, and
 never trusted (a corrupt or stale entry is rebuilt)."""
 
@@ -15,10 +15,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from baker import atlas as atlas_mod
-from baker import atlas_cache
-from baker.atlas import ensure_uvs, uv_problems
-from baker.mesh import Mesh, crease_normals
+from baker.uvs import atlas as atlas_mod
+from baker.uvs import atlas_cache
+from baker.uvs.atlas import ensure_uvs
+from baker.uvs.plan import uv_problems
+from baker.meshes.mesh import Mesh
+from baker.meshes.normals import crease_normals
 from viewer.cli import main
 
 

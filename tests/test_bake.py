@@ -8,13 +8,13 @@ import json
 import numpy as np
 import pytest
 
-from baker import bake as bake_module
-from baker import raytrace
-from baker import tiles as tiles_module
-from baker import visibility
-from baker.bundle import read_bundle, sha256_file
-from baker.errors import UserError
-from baker.filtering import box_mip_chain
+from baker.rays import raytrace
+from baker.rays import tiles as tiles_module
+from baker.rays import visibility
+from baker.bundle.read import read_bundle
+from baker.common.folders import sha256_file
+from baker.common.errors import UserError
+from baker.texels.filtering import box_mip_chain
 from scenes import analytic
 from scenes.library import scene_path
 from viewer.cli import main
@@ -221,7 +221,7 @@ def test_bundle_contents_and_glb_round_trip(tmp_path):
     assert len(mesh.faces) == len(src.faces)
     # kept UVs survive the glb round trip (glTF stores v down; trimesh flips it back)
     np.testing.assert_allclose(np.sort(mesh.visual.uv, axis=0), np.sort(src.visual.uv, axis=0), atol=1e-6)
-    from baker.images import read_image
+    from baker.common.images import read_image
     ao, _ = read_image(b.path / "ao.png")
     np.testing.assert_allclose(ao[..., 0], b.visibility, atol=1 / 65535 + 1e-7)
 
@@ -320,8 +320,8 @@ def test_interrupted_bake_leaves_previous_bundle(tmp_path, monkeypatch):
                  "--resolution", "32", "--rays", "8"]) == 130
     monkeypatch.undo()
     # and interrupted while writing the bundle itself
-    import baker.bundle as bundle_module
-    monkeypatch.setattr(bundle_module, "_write_glb", interrupt)
+    import baker.bundle.write as bundle_write
+    monkeypatch.setattr(bundle_write, "_write_glb", interrupt)
     assert main(["bake", str(scene_path("open-plane")), "-o", str(b.path), "--quiet",
                  "--resolution", "32", "--rays", "8"]) == 130
     after = {f.name: sha256_file(f) for f in b.path.iterdir() if f.is_file()}

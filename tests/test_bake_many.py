@@ -9,9 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from baker import batch
-from baker.bundle import read_bundle, sha256_file
-from baker.errors import UserError
+from baker.pipeline import batch
+from baker.bundle.read import read_bundle
+from baker.common.folders import sha256_file
+from baker.common.errors import UserError
 from scenes.library import scene_path
 from viewer.cli import main
 

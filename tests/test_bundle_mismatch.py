@@ -13,10 +13,12 @@ import numpy as np
 import pytest
 import trimesh
 
-import baker.bundle as bundle_module
-from baker.bundle import mesh_record, read_bundle, sha256_file
-from baker.errors import UserError
-from baker.images import write_exr
+import baker.bundle.spec as bundle_spec
+from baker.bundle.spec import mesh_record
+from baker.bundle.read import read_bundle
+from baker.common.folders import sha256_file
+from baker.common.errors import UserError
+from baker.common.images import write_exr
 from scenes import analytic
 from scenes.library import scene_path
 from viewer.cli import main
@@ -179,7 +181,7 @@ def test_the_command_line_is_one_line_exit_2(mask, tmp_path, capsys):
 def test_the_mesh_is_loaded_only_when_the_hash_differs(mask, monkeypatch):
     def refuse(path):
         raise AssertionError("mesh.glb loaded for a bundle whose hash matches")
-    monkeypatch.setattr(bundle_module, "load_bundle_mesh", refuse)
+    monkeypatch.setattr(bundle_spec, "load_bundle_mesh", refuse)
     assert read_bundle(mask).resolution == 32
 
 

@@ -2,7 +2,7 @@
 mesh.glb's TANGENT) decodes, with nothing but those files, to the bundle's object-space map.
 
 An engine reads mesh.glb's TANGENT and NORMAL, interpolates them per pixel and decodes the map
-with them; here that is baker.tangent_space.texel_frames on the TANGENT read back from the glb.
+with them; here that is baker.texels.tangent_space.texel_frames on the TANGENT read back from the glb.
 """
 
 from __future__ import annotations
@@ -10,13 +10,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baker.bake import bake_file
-from baker.bundle import read_bundle
-from baker.gltf_bundle import load_bundle_tangents
-from baker.images import read_image
-from baker.mesh import Mesh
-from baker.tangent_space import (TANGENT_EXR, TANGENT_PNG, tangent_from_png_pixels, texel_frames,
-                                 to_object_space)
+from baker.pipeline.bake import bake_file
+from baker.bundle.read import read_bundle
+from baker.gltf.readback import load_bundle_tangents
+from baker.common.images import read_image
+from baker.meshes.mesh import Mesh
+from baker.texels.tangent_space import (TANGENT_EXR, TANGENT_PNG, tangent_from_png_pixels, texel_frames, to_object_space)
 from gltf_validation import assert_valid_gltf
 from scenes.analytic import open_plane, sphere_over_plane
 from scenes.gltf_scene import write_scene
@@ -126,8 +125,8 @@ def test_a_big_bake_keeps_a_slim_gbuffer_for_the_frames(tmp_path, monkeypatch):
     """Over KEEP_GBUFFER the bake hands the writer GBuffer.for_frames (float32
     barycentrics) instead of rasterising again: one rasterisation, and the tangent maps of a
     whole kept G-buffer within float32 rounding (PNG codes at most one step apart)."""
-    import baker.bake as bake
-    import baker.tangent_space as tangent_space
+    import baker.pipeline.bake as bake
+    import baker.texels.tangent_space as tangent_space
 
     source = tmp_path / "scene.glb"
     sphere_over_plane().export(source)

@@ -1,4 +1,4 @@
-"""Bakes on a Dask cluster (baker.cluster): a LocalCluster of two worker processes gives the
+"""Bakes on a Dask cluster (baker.rays.cluster): a LocalCluster of two worker processes gives the
 local bake's bytes, also when one worker is killed while tiles run, and resumes from a
 checkpoint; `bake-many --scheduler` bakes whole assets as tasks, a bad file failing alone."""
 
@@ -12,11 +12,11 @@ import time
 import numpy as np
 import pytest
 
-from baker import checkpoint, tiles
-from baker.bake import BakeSettings, bake_mesh
-from baker.bundle import sha256_file
-from baker.images import read_image
-from baker.visibility import RaySettings
+from baker.rays import checkpoint, tiles
+from baker.pipeline.bake import BakeSettings, bake_mesh
+from baker.common.folders import sha256_file
+from baker.common.images import read_image
+from baker.rays.visibility import RaySettings
 from scenes.library import scene_path
 from viewer.cli import main
 
@@ -73,7 +73,7 @@ def test_a_cluster_bake_gives_the_local_bytes(cluster, tmp_path, monkeypatch):
 def test_a_killed_worker_changes_nothing(cluster, monkeypatch):
     """SIGKILL, when the first tile comes back, a worker process that is tracing tiles or holds
     finished ones: they run again elsewhere (Dask's retry) and the maps equal the local bake's."""
-    from baker.cluster import DaskRunner
+    from baker.rays.cluster import DaskRunner
 
     client, _ = cluster
     settings = BakeSettings(resolution=RES, rays=RaySettings(rays=RAYS, seed=2))
@@ -160,8 +160,8 @@ def test_bake_many_on_the_cluster_with_a_bad_file(cluster, tmp_path, capsys):
 
 @pytest.mark.slow
 def test_bake_many_spreads_big_assets_in_tiles(cluster, tmp_path, monkeypatch):
-    """Above TILED_RAYS an asset's tiles go over the workers (the rule of baker.batch)."""
-    from baker import batch
+    """Above TILED_RAYS an asset's tiles go over the workers (the rule of baker.pipeline.batch)."""
+    from baker.pipeline import batch
 
     client, address = cluster
     settings = BakeSettings(resolution=32, rays=RaySettings(rays=8))
@@ -186,7 +186,7 @@ def test_the_cluster_bench_section_is_registered():
 
 
 def test_a_scheduler_that_does_not_answer_is_one_line(tmp_path, monkeypatch, capsys):
-    from baker import cluster as cluster_module
+    from baker.rays import cluster as cluster_module
 
     monkeypatch.setattr(cluster_module, "CONNECT_TIMEOUT_S", 1.0)
     pytest.importorskip("distributed")

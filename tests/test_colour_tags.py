@@ -10,7 +10,7 @@ import struct
 import numpy as np
 import pytest
 
-from baker.images import read_image, write_png
+from baker.common.images import read_image, write_png
 from scenes.library import scene_path
 from viewer.cli import main
 

@@ -1,12 +1,12 @@
-"""baker.cone_irradiance: the bent-cone stack against quadrature, its limits, and its lookup."""
+"""baker.environments.cone_irradiance: the bent-cone stack against quadrature, its limits, and its lookup."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from baker import equirect
-from baker.cone_irradiance import aperture_sin2, cone_lookup, cone_stack
-from baker.irradiance import brute_force_irradiance
+from baker.environments import equirect
+from baker.environments.cone_irradiance import aperture_sin2, cone_lookup, cone_stack
+from baker.environments.irradiance import brute_force_irradiance
 
 
 def test_constant_environment_gives_pi_for_every_aperture():

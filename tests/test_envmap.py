@@ -5,12 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baker import equirect
-from baker.envmap import (angular_direction_from_uv, angular_to_equirect, angular_uv_from_direction,
-                          equirect_to_angular, load_environment)
-from baker.equirect import rotate_environment
-from baker.errors import UserError
-from baker.images import write_exr
+from baker.environments import equirect
+from baker.environments.envmap import (angular_direction_from_uv, angular_to_equirect, angular_uv_from_direction, equirect_to_angular, load_environment)
+from baker.environments.equirect import rotate_environment
+from baker.common.errors import UserError
+from baker.common.images import write_exr
 from viewer.cli import main
 
 
@@ -128,7 +127,7 @@ def test_rotate_environment_convention(rng):
 # --- the filter-env verb ------------------------------------------------------------------------
 
 def test_filter_env_cli(tmp_path, capsys):
-    from baker.irradiance import read_irradiance
+    from baker.environments.irradiance import read_irradiance
 
     write_exr(tmp_path / "env.exr", smooth_env(64))
     out = tmp_path / "irr.exr"
@@ -168,7 +167,7 @@ def test_filter_env_bad_size_is_a_usage_error(tmp_path):
 
 
 def test_filter_env_cli_angular_probe(tmp_path, capsys):
-    from baker.irradiance import irradiance_map, read_irradiance
+    from baker.environments.irradiance import irradiance_map, read_irradiance
 
     img = smooth_env(64)
     write_exr(tmp_path / "probe.exr", equirect_to_angular(img, 256))

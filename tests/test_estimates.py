@@ -9,13 +9,13 @@ import time
 import numpy as np
 import pytest
 
-from baker import costs as bk
-from baker.bake import BakeSettings
-from baker import equirect, irradiance as ir
-from baker.errors import UserError
-from baker.images import write_exr
-from baker.progress import Progress, Stage, duration
-from baker.visibility import RaySettings
+from baker.pipeline import costs as bk
+from baker.pipeline.bake import BakeSettings
+from baker.environments import equirect, irradiance as ir
+from baker.common.errors import UserError
+from baker.common.images import write_exr
+from baker.common.progress import duration, Progress, Stage
+from baker.rays.visibility import RaySettings
 from scenes import library
 from viewer.cli import main
 

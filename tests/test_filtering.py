@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from baker.filtering import box_mip_chain, chart_blur, pull_push_fill
+from baker.texels.filtering import box_mip_chain, chart_blur, pull_push_fill
 
 
 def two_charts(res=40):

@@ -12,8 +12,8 @@ import sys
 import numpy as np
 import pytest
 
-from baker.gltf_draco import DRACO, decompressed_glb
-from baker.mesh import load_mesh
+from baker.gltf.draco import DRACO, decompressed_glb
+from baker.meshes.load import load_mesh
 from scenes.library import scene_path
 from viewer.cli import main
 

@@ -3,8 +3,10 @@
 import numpy as np
 import pytest
 
-from baker.gbuffer import chart_ids, rasterize, texel_centres_uv
-from baker.mesh import Mesh
+from baker.texels.charts import chart_ids
+from baker.texels.rasterizer import rasterize
+from baker.uvs.grid import texel_centres_uv
+from baker.meshes.mesh import Mesh
 
 R = 64
 # an affine map from UV to object space: p = M @ (u, v) + o
@@ -230,8 +232,9 @@ def test_zero_area_uv_triangle_is_harmless():
 
 
 def test_result_does_not_depend_on_the_chunk_size(monkeypatch):
-    import baker.gbuffer as gb
-    import baker.parallel as parallel
+    import baker.common.parallel as parallel
+    import baker.texels.gbuffer as gbuffer
+    import baker.texels.rasterizer as gb
     rng = np.random.default_rng(5)
     # a fan of overlapping, touching and tiny triangles: many ties and many chunks
     uvs = rng.random((60, 2)) * 0.8 + 0.1
@@ -242,6 +245,7 @@ def test_result_does_not_depend_on_the_chunk_size(monkeypatch):
     monkeypatch.setattr(gb, "_PAIR_CHUNK", 97)
     monkeypatch.setattr(gb, "SPAN_CHUNK", 97)
     monkeypatch.setattr(gb, "_SETUP_BLOCK", 7)
+    monkeypatch.setattr(gbuffer, "GEOMETRY_CHUNK", 97)
     for workers in (1, 2, 3):                    # chunks on threads, applied in chunk order
         monkeypatch.setattr(parallel, "WORKERS", workers)
         b = rasterize(mesh, 48)
@@ -259,8 +263,8 @@ def test_result_does_not_depend_on_the_chunk_size(monkeypatch):
 def brute_force(mesh, R):
     """Every (triangle, texel) pair tested one by one (the per-texel definition in the module
     notes, as the seed rasteriser did it): (face (R, R), coverage (R, R), barycentrics (R, R, 3))."""
-    from baker.gbuffer import texel_coordinates
-    from baker.triangles import TriangleEdges
+    from baker.uvs.grid import texel_coordinates
+    from baker.uvs.triangles import TriangleEdges
 
     P = texel_coordinates(mesh.uvs, R)[mesh.faces]
     edges = TriangleEdges.of(P)
@@ -341,12 +345,13 @@ def test_span_rasteriser_equals_every_pair_tested(case):
 
 def test_texel_by_texel_fallback_gives_the_same_intervals():
     """The fallback for spans whose estimated ends miss (rare, so forced here on every span)."""
-    import baker.gbuffer as gb
-    from baker.triangles import TriangleEdges, candidate_pairs, runs
+    import baker.texels.rasterizer as gb
+    from baker.uvs.grid import texel_coordinates
+    from baker.uvs.triangles import candidate_pairs, runs, TriangleEdges
 
     rng = np.random.default_rng(9)
     R = 40
-    P = gb.texel_coordinates(rng.random((60, 2)), R)[rng.integers(0, 60, (40, 3))]
+    P = texel_coordinates(rng.random((60, 2)), R)[rng.integers(0, 60, (40, 3))]
     coef_t = np.ascontiguousarray(TriangleEdges.of(P).coefficients().transpose(2, 1, 0))
     lo, w, n = candidate_pairs(P, R, 1.0)
     tri, row = next(runs(lo[:, 1], np.where(w > 0, n // np.maximum(w, 1), 0), 1 << 20))

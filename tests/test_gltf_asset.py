@@ -11,14 +11,15 @@ import struct
 import numpy as np
 import pytest
 
-from baker.bake import BakeSettings, bake_file, prepare_mesh
-from baker.bundle import read_bundle
-from baker.errors import UserError
-from baker.gbuffer import rasterize
-from baker.gltf_asset import frame_uvs, source_tangents, write_glb
-from baker.gltf_source import triangles_of
-from baker.mesh import load_mesh
-from baker.texels import bundle_mesh, texel_geometry
+from baker.pipeline.bake import BakeSettings, bake_file, prepare_mesh
+from baker.bundle.read import read_bundle
+from baker.common.errors import UserError
+from baker.texels.rasterizer import rasterize
+from baker.gltf.readback import frame_uvs, source_tangents
+from baker.gltf.writer import write_glb
+from baker.gltf.source import triangles_of
+from baker.meshes.load import load_mesh
+from baker.shading.surface import bundle_mesh, texel_geometry
 from gltf_validation import assert_valid_gltf
 from scenes import gltf_scene
 
@@ -301,7 +302,7 @@ def test_a_source_tangent_is_kept_and_exposed(tmp_path):
     ground = mesh.face_primitive == 0
     np.testing.assert_allclose(world[ground].reshape(-1, 4), np.tile([1.0, 0, 0, 1], (3 * ground.sum(), 1)))
     assert np.isnan(world[~ground]).all()
-    from baker.images import write_png                  # any 16-bit grey PNG as the AO
+    from baker.common.images import write_png
     write_png(tmp_path / "ao.png", np.full((8, 8), 0.5), bits=16, colour="linear")
     out = tmp_path / "out.glb"
     write_glb(out, None, tmp_path / "ao.png", asset=mesh, corner_tangents=np.zeros((len(mesh.faces), 3, 4)) + [0, 0, 1, 1])
@@ -348,7 +349,7 @@ def test_non_gltf_source_is_one_named_node(tmp_path):
 
 def test_accessors_decode_stride_normalized_and_sparse():
     """Interleaved normalized shorts with a byteStride, and a sparse accessor over zeros."""
-    from baker.gltf_source import accessor
+    from baker.gltf.source import accessor
 
     values = np.array([[32767, -32768, 0], [16384, 1, -1]], "<i2")
     interleaved = np.zeros((2, 8), np.uint8)                    # 6 bytes of data, 2 of padding
@@ -426,12 +427,12 @@ def test_a_broken_reference_the_bake_did_not_need_falls_back_to_the_baked_mesh(t
 def test_unique_corners_is_unique_rows(agree, sparse, monkeypatch):
     """The corner split's fast path (one key, extras agreeing per key) gives unique_rows' answer
     without calling it, and its fallback calls it."""
-    import baker.mesh_ops
-    from baker.gltf_asset import _unique_corners
-    from baker.mesh_ops import unique_rows
+    import baker.common.rows
+    from baker.gltf.glb import unique_corners as _unique_corners
+    from baker.common.rows import unique_rows
 
     calls = []
-    monkeypatch.setattr(baker.mesh_ops, "unique_rows",
+    monkeypatch.setattr(baker.common.rows, "unique_rows",
                         lambda *c: calls.append(len(c)) or unique_rows(*c))
 
     rng = np.random.default_rng(3 + agree + 2 * sparse)

@@ -14,7 +14,7 @@ pytestmark = pytest.mark.skipif(validator_missing() is not None,
 
 
 def test_a_baked_bundle_mesh_passes(tmp_path):
-    from baker.bake import bake_file
+    from baker.pipeline.bake import bake_file
     from scenes.analytic import sphere_over_plane
 
     src = tmp_path / "scene.glb"

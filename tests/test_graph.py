@@ -1,4 +1,4 @@
-"""baker.graph.connected_components against scipy's (an independent implementation)."""
+"""baker.common.graph.connected_components against scipy's (an independent implementation)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components as scipy_components
 
-from baker.graph import connected_components
+from baker.common.graph import connected_components
 
 
 def _scipy_by_first_node(n, a, b):

@@ -9,8 +9,8 @@ import shutil
 import numpy as np
 import pytest
 
-from baker.errors import UserError
-from baker.images import read_image, write_exr
+from baker.common.errors import UserError
+from baker.common.images import read_image, write_exr
 from viewer.cli import main
 
 
@@ -174,7 +174,7 @@ def test_environment_beyond_float32_range_is_refused(files, tmp_path, capsys):
 
 
 def test_an_irradiance_map_that_overflows_is_an_error_not_a_file():
-    from baker.irradiance import filter_environment, irradiance_map
+    from baker.environments.irradiance import filter_environment, irradiance_map
 
     bright = np.full((8, 16, 3), 3e38, np.float32)
     for method in ("exact", "sh9"):
@@ -185,8 +185,8 @@ def test_an_irradiance_map_that_overflows_is_an_error_not_a_file():
 
 
 def test_a_bake_result_that_is_not_finite_is_an_error():
-    from baker.raytrace import Occluder
-    from baker.visibility import RaySettings, visibility_at_points
+    from baker.rays.raytrace import Occluder
+    from baker.rays.visibility import RaySettings, visibility_at_points
 
     v = np.array([[-1.0, 0, -1], [1, 0, -1], [0, 0, 1]])
     occluder = Occluder(v, np.array([[0, 1, 2]]), threads=1)
@@ -198,7 +198,7 @@ def test_a_bake_result_that_is_not_finite_is_an_error():
 
 @pytest.mark.parametrize("value, needle", [(np.nan, "NaN"), (-1.0, "negative"), (3e38, "beyond")])
 def test_irradiance_file_with_bad_values_is_refused(value, needle, tmp_path):
-    from baker.irradiance import read_irradiance
+    from baker.environments.irradiance import read_irradiance
 
     path = tmp_path / "irr.exr"
     E = np.ones((8, 16, 3), np.float32)
@@ -232,7 +232,7 @@ TEXT_MESHES = {
 
 @pytest.mark.parametrize("kind", list(TEXT_MESHES))
 def test_mesh_with_a_latin1_comment_loads(kind, tmp_path):
-    from baker.mesh import load_mesh
+    from baker.meshes.load import load_mesh
 
     data, faces = TEXT_MESHES[kind]
     path = tmp_path / f"caf\u00e9.{kind.split()[-1]}"
@@ -244,7 +244,7 @@ def test_mesh_with_a_latin1_comment_loads(kind, tmp_path):
 def test_8bit_environment_is_decoded_as_srgb_with_a_warning(suffix, tmp_path, capsys):
     from PIL import Image
 
-    from baker.envmap import load_environment
+    from baker.environments.envmap import load_environment
 
     path = tmp_path / f"sky{suffix}"
     Image.fromarray(np.full((8, 16, 3), 128, np.uint8)).save(path)
@@ -268,7 +268,7 @@ def test_8bit_environment_through_filter_env_warns_and_succeeds(tmp_path, capsys
 
 
 def test_hdr_environment_gives_no_warning(files, capsys):
-    from baker.envmap import load_environment
+    from baker.environments.envmap import load_environment
 
     load_environment(files["env"])
     assert capsys.readouterr().err == ""
@@ -293,7 +293,7 @@ def test_a_frame_buffer_the_gl_cannot_make_is_one_line(files, ctx, monkeypatch):
 
 def test_auto_exposure_stays_in_the_exposure_range():
     from viewer.headless import auto_exposure
-    from viewer.renderer import ViewSettings
+    from viewer.view_data import ViewSettings
 
     class Dim:
         def linear(self, camera, settings):

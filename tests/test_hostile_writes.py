@@ -22,14 +22,19 @@ import numpy as np
 import pytest
 import trimesh
 
-from baker import atlas as atlas_mod
-from baker import bake as bake_module
-from baker import folders, images, shaded_store
+from baker.uvs import atlas as atlas_mod
+from baker.uvs.plan import uv_problems
+from baker.pipeline import bake as bake_module
+from baker.common import folders, images
+from baker.bundle import shaded as shaded_store
 from viewer.cli import UNFINISHED
-from baker.bundle import foreign_entries, is_bundle, read_bundle, sha256_file
-from baker.errors import UserError
-from baker.images import atomic_path, write_exr
-from baker.mesh import Mesh, crease_normals
+from baker.bundle.spec import foreign_entries, is_bundle
+from baker.bundle.read import read_bundle
+from baker.common.folders import sha256_file
+from baker.common.errors import UserError
+from baker.common.images import atomic_path, write_exr
+from baker.meshes.mesh import Mesh
+from baker.meshes.normals import crease_normals
 from scenes.library import scene_path
 from viewer.cli import main
 
@@ -141,7 +146,7 @@ def test_replace_killed_between_the_two_renames_is_recovered(tmp_path, monkeypat
     before = hashes(out)
     proc = run_python(f"""
         import os, sys
-        from baker import folders
+        from baker.common import folders
         from viewer.cli import main
         folders._exchange = lambda a, b: False
         move_aside = folders._move_aside
@@ -185,7 +190,7 @@ def test_absurd_coordinates_still_get_an_atlas_in_time(monkeypatch, scale):
     # xatlas never returned on an icosphere scaled by 1e18 or more: it now works on a unit copy
     monkeypatch.setenv(atlas_mod.TIMEOUT_ENV, "30")
     mesh, source = atlas_mod.ensure_uvs(sphere(scale=scale), "atlas", resolution=64)
-    assert source == "xatlas" and atlas_mod.uv_problems(mesh) is None
+    assert source == "xatlas" and uv_problems(mesh) is None
 
 
 def test_a_hanging_worker_is_stopped_by_the_time_limit(tmp_path, monkeypatch):
@@ -217,14 +222,14 @@ def test_the_worker_dies_with_its_parent(tmp_path, monkeypatch, how):
     `finally` kills the worker and removes the folder, and it exits 143."""
     pid_file = tmp_path / "worker.pid"
     worker = tmp_path / "worker.py"
-    worker.write_text("import os, sys, time\nfrom baker.xatlas_worker import die_with_parent\n"
+    worker.write_text("import os, sys, time\nfrom baker.uvs.xatlas_worker import die_with_parent\n"
                       f"die_with_parent()\nopen({str(pid_file)!r}, 'w').write(str(os.getpid()))\n"
                       "time.sleep(600)\n")
     work = tmp_path / "tmp"
     work.mkdir()
     proc = run_python(f"""
         import sys
-        from baker import atlas
+        from baker.uvs import atlas
         from viewer.cli import main
         atlas.WORKER_COMMAND = (sys.executable, {str(worker)!r})
         sys.exit(main(["bake", {str(scene_path("open-plane"))!r}, "-o", {str(tmp_path / "o.vm")!r},
@@ -323,7 +328,7 @@ def test_sigterm_during_the_trace_leaves_the_old_bundle_and_no_debris(tmp_path):
     flag = tmp_path.with_name(tmp_path.name + "-tracing")   # not beside the bundle
     proc = run_python(f"""
         import sys
-        from baker import tiles
+        from baker.rays import tiles
         from viewer.cli import main
         trace = tiles.visibility_at_points
         def traced(*args, **kwargs):
@@ -409,7 +414,7 @@ def test_malformed_index_entries_are_ignored(tmp_path):
 
 
 def test_file_and_store_probes_find_unwritable_places_before_the_work(tmp_path, monkeypatch):
-    from baker.images import check_writable
+    from baker.common.images import check_writable
 
     check_writable(tmp_path / "new" / "deeper" / "x.exr")         # creatable: fine, nothing left
     assert list(tmp_path.iterdir()) == []
@@ -429,8 +434,8 @@ def test_file_and_store_probes_find_unwritable_places_before_the_work(tmp_path, 
         shaded_store.check_store(out)
 
 
-@pytest.mark.parametrize("stage", ["baker.bake:load_mesh", "baker.atlas:_run_xatlas",
-                                   "baker.bundle:_write_glb"])
+@pytest.mark.parametrize("stage", ["baker.pipeline.bake:load_mesh", "baker.uvs.atlas:_run_xatlas",
+                                   "baker.bundle.write:_write_glb"])
 @pytest.mark.parametrize("how,code,word", [("SIGINT", 130, "interrupted"), ("SIGTERM", 143, "terminated")])
 def test_a_signal_at_each_stage_leaves_the_old_bundle_and_no_debris(tmp_path, stage, how, code, word):
     out = tmp_path / "b.vm"

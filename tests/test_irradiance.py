@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baker import equirect, irradiance as ir, sh9
-from baker.display import luminance
-from baker.errors import UserError
+from baker.environments import equirect, irradiance as ir, sh9
+from baker.common.display import luminance
+from baker.common.errors import UserError
 
 
 def unit(rng, k):
@@ -119,7 +119,7 @@ def test_downsampled_source_against_brute_force(rng):
 @pytest.mark.parametrize("name", ["potsdamer_platz_1k", "rooitou_park_1k", "studio_small_03_1k",
                                   "st_fagans_interior_1k", "grace_latlong_256x128"])
 def test_real_hdris_against_brute_force(shared_data, rng, name):
-    from baker.envmap import load_environment
+    from baker.environments.envmap import load_environment
 
     path = shared_data / f"{name}.hdr"
     if not path.is_file():
@@ -205,7 +205,7 @@ def test_irradiance_file_round_trip(tmp_path):
     np.testing.assert_array_equal(E2, E)
     np.testing.assert_array_equal(sh2, sh)          # JSON of repr floats: exact
     # a foreign 2:1 map without our header: SH9 derived from E
-    from baker.images import write_exr
+    from baker.common.images import write_exr
 
     write_exr(tmp_path / "plain.exr", E)
     _, sh3 = ir.read_irradiance(tmp_path / "plain.exr")

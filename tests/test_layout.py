@@ -1,8 +1,11 @@
-"""The layout's rules, checked on the source: layers, no import cycles, modules of one job.
+"""The layout's rules, checked on the source: layers, stage order, no import cycles, modules of
+one job.
 
-`baker` (the offline library) imports neither `scenes` nor `viewer`; `viewer`'s library modules
-import no application (`viewer.cli`, `viewer.figures`, `viewer.bench`); no module imports
-itself back through others, counting imports inside functions too.
+`baker` (the offline library) imports neither `scenes` nor `viewer`; its stage packages import
+only the stages before them (`STAGES`: mesh input never imports rays, environments never import
+meshes); `viewer`'s library modules import no application (`viewer.cli`, `viewer.figures`,
+`viewer.bench`); no module imports itself back through others, counting imports inside
+functions too; no module is much over 400 lines.
 """
 
 from __future__ import annotations
@@ -17,6 +20,21 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("baker", "viewer", "scenes", "shaders")
 APPLICATIONS = ("viewer.cli", "viewer.figures", "viewer.bench")
 MAX_LINES = 350
+HARD_MAX_LINES = 420
+
+#: baker's stage packages, in pipeline order, and the packages each may import
+STAGES = {
+    "common": set(),
+    "gltf": {"common"},
+    "meshes": {"common", "gltf"},
+    "uvs": {"common", "meshes"},
+    "texels": {"common", "gltf", "meshes", "uvs"},
+    "rays": {"common"},
+    "environments": {"common"},
+    "bundle": {"common", "gltf", "texels"},
+    "shading": {"common", "gltf", "meshes", "uvs", "texels", "rays", "environments", "bundle"},
+    "pipeline": {"common", "gltf", "meshes", "uvs", "texels", "rays", "environments", "bundle"},
+}
 
 
 def module_name(path: Path) -> str:
@@ -71,6 +89,42 @@ def test_baker_imports_nothing_above_it(graph):
     assert bad == []
 
 
+def _stage(name: str) -> str | None:
+    parts = name.split(".")
+    return parts[1] if parts[0] == "baker" and len(parts) > 2 else None
+
+
+def stage_violations(graph) -> list[tuple[str, str]]:
+    out = []
+    for a, b in graph.edges:
+        sa, sb = _stage(a), _stage(b)
+        if sa and sb and sa != sb and sb not in STAGES[sa]:
+            out.append((a, b))
+    return sorted(out)
+
+
+def test_baker_is_its_stage_packages():
+    """Every baker module lives in a stage package (the top holds only the package's map)."""
+    top = sorted(p.name for p in (ROOT / "baker").glob("*.py"))
+    assert top == ["__init__.py"]
+    packages = sorted(p.parent.name for p in (ROOT / "baker").glob("*/__init__.py"))
+    assert packages == sorted(STAGES)
+
+
+def test_stages_import_only_earlier_stages(graph):
+    assert stage_violations(graph) == []
+
+
+def test_stage_packages_say_what_they_hold():
+    """Each stage package's docstring is its map: it names every module of the package."""
+    missing = []
+    for stage in STAGES:
+        doc = ast.get_docstring(ast.parse((ROOT / "baker" / stage / "__init__.py").read_text())) or ""
+        missing += [f"baker.{stage}.{p.stem}" for p in sorted((ROOT / "baker" / stage).glob("*.py"))
+                    if p.stem != "__init__" and p.stem not in doc]
+    assert missing == []
+
+
 def test_library_imports_no_application(graph):
     def is_app(m):
         return any(m == a or m.startswith(a + ".") for a in APPLICATIONS)
@@ -88,11 +142,22 @@ def test_no_import_cycles(graph):
 
 def test_the_graph_sees_imports(graph):
     """Negative control: the checks above would see a real edge and a real cycle."""
-    assert graph.has_edge("baker.bake", "baker.visibility")
+    assert graph.has_edge("baker.pipeline.bake", "baker.rays.visibility")
     assert graph.has_edge("viewer.cli.view", "viewer.scene")       # inside a function
     g = graph.copy()
-    g.add_edge("baker.visibility", "baker.bake")
+    g.add_edge("baker.rays.visibility", "baker.pipeline.bake")
     assert list(nx.simple_cycles(g))
+    g.add_edge("baker.meshes.load", "baker.rays.raytrace")          # mesh input importing rays
+    g.add_edge("baker.environments.irradiance", "baker.meshes.mesh")
+    assert stage_violations(g) == [("baker.environments.irradiance", "baker.meshes.mesh"),
+                                   ("baker.meshes.load", "baker.rays.raytrace"),
+                                   ("baker.rays.visibility", "baker.pipeline.bake")]
+
+
+def test_no_module_is_much_over_400_lines():
+    long = [f"{name} ({path.read_text().count(chr(10))} lines)" for name, path in modules().items()
+            if path.read_text().count("\n") > HARD_MAX_LINES]
+    assert long == []
 
 
 def test_long_modules_say_why():

@@ -6,12 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baker import equirect, shading
-from baker.bundle import read_bundle, write_bundle
-from baker.light_visibility import light_visibility
-from baker.lights import Light, split_environment
-from baker.raytrace import Occluder
-from baker.texels import bundle_mesh, texel_geometry
+from baker.environments import equirect
+from baker.shading import shade as shading
+from baker.bundle.read import read_bundle
+from baker.bundle.write import write_bundle
+from baker.rays.light_visibility import light_visibility
+from baker.environments.lights import Light, split_environment
+from baker.rays.raytrace import Occluder
+from baker.shading.surface import bundle_mesh, texel_geometry
 
 analytic = pytest.importorskip("scenes.analytic")
 R = 64
@@ -27,8 +29,8 @@ def _meta():
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory):
     """A sphere over a plane as a bundle with V = 1, B = N (the lights' term is what is tested)."""
-    from baker.gbuffer import rasterize
-    from baker.mesh import Mesh
+    from baker.texels.rasterizer import rasterize
+    from baker.meshes.mesh import Mesh
 
     tm = analytic.sphere_over_plane(radius=RADIUS, height=HEIGHT, subdivisions=5)
     mesh = Mesh(np.asarray(tm.vertices, float), np.asarray(tm.faces), np.asarray(tm.vertex_normals, float),
@@ -112,8 +114,8 @@ def test_vm_lights_adds_the_shadowed_sun_to_the_residual_vm(scene):
 def test_shade_vm_lights_beats_vm_against_the_reference_under_a_sun(tmp_path):
     """A real bake of the sphere over the plane under a low sun: vm-lights is far closer to the
     ray-traced reference than the seed's VM, whose E(B) cannot know the sun is blocked."""
-    from baker import metrics, reference
-    from baker.bake import bake_file
+    from baker.shading import metrics, reference
+    from baker.pipeline.bake import bake_file
     from scenes.library import scene_path
 
     path = bake_file(scene_path("sphere-over-plane"), tmp_path / "s.vm", resolution=48, rays=64,
@@ -137,7 +139,7 @@ def test_shade_vm_lights_beats_vm_against_the_reference_under_a_sun(tmp_path):
 # --- command line ----------------------------------------------------------------------------------
 
 def _sun_env_file(path, sun=True):
-    from baker.images import write_exr
+    from baker.common.images import write_exr
 
     d = equirect.pixel_directions(64)
     env = np.repeat((0.2 + 0.3 * np.maximum(d[..., 1:2], 0.0)).astype(np.float32), 3, axis=2)
@@ -149,8 +151,8 @@ def _sun_env_file(path, sun=True):
 
 
 def test_filter_env_writes_the_lights_and_the_residual(tmp_path, capsys):
-    from baker.irradiance import read_irradiance
-    from baker.lights import read_lights
+    from baker.environments.irradiance import read_irradiance
+    from baker.environments.lights import read_lights
     from viewer.cli import main
 
     env = _sun_env_file(tmp_path / "sun.exr")
@@ -191,8 +193,8 @@ def test_lights_out_of_range_is_one_line(tmp_path, capsys, flag):
 def test_shade_vm_lights_is_stored_for_the_viewer(scene, tmp_path, capsys):
     import shutil
 
-    from baker import shaded_store
-    from baker.bundle import sha256_file
+    from baker.bundle import shaded as shaded_store
+    from baker.common.folders import sha256_file
     from viewer.cli import main
 
     bundle, _ = scene

@@ -1,12 +1,12 @@
-"""baker.lights: compact lights split off an environment, power conserved, none from soft skies."""
+"""baker.environments.lights: compact lights split off an environment, power conserved, none from soft skies."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from baker import equirect
-from baker.lights import Light, split_environment
+from baker.environments import equirect
+from baker.environments.lights import Light, split_environment
 
 H = 128
 
@@ -106,8 +106,8 @@ def test_light_round_trips_and_rotates_with_the_environment():
 
 
 def test_lights_file_round_trip_and_refusals(tmp_path):
-    from baker.errors import UserError
-    from baker.lights import lights_document, read_lights, write_lights
+    from baker.common.errors import UserError
+    from baker.environments.lights import lights_document, read_lights, write_lights
 
     env, _ = sun_sky([0.2, 0.7, 0.3], 3.0, 300.0)
     split = split_environment(env)

@@ -12,13 +12,14 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from baker import parallel, sampling
-from baker.filtering import chart_blur, pull_push_fill
-from baker.gbuffer import rasterize
-from baker.images import read_image, write_png
-from baker.mesh import Mesh
-from baker.raytrace import Occluder
-from baker.visibility import RaySettings, visibility_at_points
+from baker.common import parallel
+from baker.rays import sampling
+from baker.texels.filtering import chart_blur, pull_push_fill
+from baker.texels.rasterizer import rasterize
+from baker.common.images import read_image, write_png
+from baker.meshes.mesh import Mesh
+from baker.rays.raytrace import Occluder
+from baker.rays.visibility import RaySettings, visibility_at_points
 
 MiB = 1 << 20
 
@@ -143,7 +144,7 @@ def test_png_writer_converts_in_blocks_to_the_same_values(tmp_path, bits):
 
 
 def test_exr_from_planes_is_the_same_file_without_the_interleaved_copy(tmp_path, monkeypatch):
-    import baker.images as images
+    import baker.common.images as images
 
     R = 512
     rng = np.random.default_rng(4)

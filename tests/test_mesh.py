@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from baker.bundle import sha256_file
-from baker.errors import UserError
-from baker.mesh import Mesh, load_mesh, to_trimesh
+from baker.common.folders import sha256_file
+from baker.common.errors import UserError
+from baker.meshes.mesh import Mesh, to_trimesh
+from baker.meshes.load import load_mesh
 
 
 def unit(v):
@@ -287,7 +288,7 @@ def test_all_faces_degenerate(tmp_path):
 
 
 def test_real_head_scan_keeps_its_uvs_and_normals(shared_data):
-    from baker.atlas import uv_problems
+    from baker.uvs.plan import uv_problems
     path = shared_data / "leeperrysmith_head.glb"
     mesh = load_mesh(path)
     assert len(mesh.faces) == 17_684 and mesh.skipped_degenerate == 0
@@ -309,10 +310,10 @@ def test_crease_angle_out_of_range(tmp_path):
 
 
 def _check_coordinates_reference(vertices, where):
-    """baker.mesh.check_coordinates before it read only column minima and maxima (the seed's
+    """baker.meshes.load.check_coordinates before it read only column minima and maxima (the seed's
     elementwise version): the messages the fast one must give."""
-    from baker.checks import MAX_COORDINATE
-    from baker.mesh import MIN_EXTENT, _finite32
+    from baker.common.checks import MAX_COORDINATE
+    from baker.meshes.load import _finite32, MIN_EXTENT
 
     bad = ~_finite32(vertices).all(axis=1)
     if bad.any():
@@ -334,7 +335,7 @@ def test_check_coordinates_gives_the_elementwise_messages(seed):
     """NaN, ±inf, beyond float32 (1e39, 3.4028235e38 and its neighbour that rounds to inf),
     beyond ±1e18, tiny meshes, -0.0 and empty arrays: the same error (or none) as the
     elementwise check."""
-    from baker.mesh import check_coordinates
+    from baker.meshes.load import check_coordinates
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(0, 30))

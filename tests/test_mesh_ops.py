@@ -1,4 +1,4 @@
-"""baker.mesh_ops against the seed's baker.mesh functions (copied below as the reference):
+"""baker.meshes against the seed's baker.meshes.load functions (copied below as the reference):
 the same results bit for bit (crease_normals up to the
 order of its output vertices, compared corner by corner), on random meshes full of repeated
 positions, zero-area faces and seams, on a cube (crease splitting) and a sphere (smoothness)."""
@@ -9,11 +9,16 @@ import numpy as np
 import pytest
 import trimesh
 
-from baker import mesh_ops as O
+from baker.common import rows
+from baker.common.rows import unique_rows
+from baker.meshes import faces as face_blocks
+from baker.meshes.faces import degenerate_faces, face_geometry
+from baker.meshes.normals import crease_normals
+from baker.meshes.weld import drop_unused, weld
 
 
 class M:
-    """The seed's implementations (baker/mesh.py before the switch to baker.mesh_ops), kept
+    """The seed's implementations (baker/mesh.py before the switch to baker.meshes), kept
     here as the reference the fast ones must equal."""
 
     @staticmethod
@@ -178,10 +183,10 @@ def random_mesh(seed, n=40, m=90, levels=3):
 
 
 def assert_crease_equal(v, f, uvs, angle):
-    """crease_normals equal to baker.mesh's: same vertex count, and every face corner has the
+    """crease_normals equal to baker.meshes.load's: same vertex count, and every face corner has the
     same position, normal and UV bit for bit (faces in input order, corners too)."""
     a = M.crease_normals(v, f, uvs, angle)
-    b = O.crease_normals(v, f, uvs, angle)
+    b = crease_normals(v, f, uvs, angle)
     assert len(a[0]) == len(b[0]) and len(a[2]) == len(b[2])
     assert b[1].dtype == np.int64 and b[1].shape == f.shape
     assert np.array_equal(a[0][a[1]], b[0][b[1]])
@@ -204,34 +209,34 @@ def assert_crease_equal(v, f, uvs, angle):
 def test_weld_drop_degenerate_equal_mesh_py_on_random_meshes(seed):
     v, f, n, uv = random_mesh(seed)
     for args in [(v, f, None, None), (v, f, n, None), (v, f, None, uv), (v, f, n, uv)]:
-        for x, y in zip(M.weld(*args), O.weld(*args)):
+        for x, y in zip(M.weld(*args), weld(*args)):
             assert same(x, y)
-    assert same(M.degenerate_faces(v, f), O.degenerate_faces(v, f))
+    assert same(M.degenerate_faces(v, f), degenerate_faces(v, f))
     some = f[: len(f) // 5]                      # most vertices unused
-    for x, y in zip(M._drop_unused(v, some, n, uv), O.drop_unused(v, some, n, uv)):
+    for x, y in zip(M._drop_unused(v, some, n, uv), drop_unused(v, some, n, uv)):
         assert same(x, y)
-    for x, y in zip(M._drop_unused(v, some, None, None), O.drop_unused(v, some, None, None)):
+    for x, y in zip(M._drop_unused(v, some, None, None), drop_unused(v, some, None, None)):
         assert same(x, y)
 
 
 def test_weld_merges_exactly_equal_rows_only():
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 0, 0], [-0.0, 0, 0], [0, 0, 1e-300]], dtype=np.float64)
     f = np.array([[0, 1, 2], [3, 1, 4]])
-    wv, wf, _, _ = O.weld(v, f)
+    wv, wf, _, _ = weld(v, f)
     assert wv.tolist() == [[0, 0, 0], [1, 0, 0], [0, 0, 1e-300]]
     assert wf.tolist() == [[0, 1, 0], [0, 1, 2]]
     uv = np.array([[0, 0], [1, 1], [0, 1], [0, 0], [0, 0]], dtype=np.float64)
-    wv, wf, _, wuv = O.weld(v, f, None, uv)      # the UV seam at vertex 2 stays
+    wv, wf, _, wuv = weld(v, f, None, uv)      # the UV seam at vertex 2 stays
     assert len(wv) == 4 and wf.tolist() == [[0, 1, 2], [0, 1, 3]]
 
 
 def test_a_hash_collision_falls_back_to_an_exact_sort():
     v, f, n, uv = random_mesh(3)
-    want_first, want_inverse = O.unique_rows(v, uv)
+    want_first, want_inverse = unique_rows(v, uv)
     colliding = lambda cols: np.zeros(len(cols[0]), dtype=np.uint64)   # every row collides
-    first, inverse = O.unique_rows(v, uv, hash_fn=colliding)
+    first, inverse = unique_rows(v, uv, hash_fn=colliding)
     assert np.array_equal(first, want_first) and np.array_equal(inverse, want_inverse)
-    # and the groups are those of baker.mesh's byte-wise unique, numbered by first row
+    # and the groups are those of baker.meshes.load's byte-wise unique, numbered by first row
     ref_first, ref_inverse = M._unique_rows(np.concatenate([v, uv], axis=1))
     assert len(ref_first) < len(v) and np.array_equal(np.sort(ref_first), first)
     assert np.array_equal(first[inverse], ref_first[ref_inverse])
@@ -271,14 +276,14 @@ def test_blocks_do_not_change_results(monkeypatch):
     """Per-face work done in blocks of 7 faces equals the one-block result, bit for bit."""
     s = trimesh.creation.icosphere(subdivisions=2)
     v, f = np.asarray(s.vertices) * 3.7, np.asarray(s.faces, dtype=np.int64)
-    whole = O.face_geometry(v, f), O.degenerate_faces(v, f), O.crease_normals(v, f, None, 45.0)
-    monkeypatch.setattr(O, "BLOCK", 7)
-    blocked = O.face_geometry(v, f), O.degenerate_faces(v, f), O.crease_normals(v, f, None, 45.0)
+    whole = face_geometry(v, f), degenerate_faces(v, f), crease_normals(v, f, None, 45.0)
+    monkeypatch.setattr(face_blocks, "BLOCK", 7)
+    blocked = face_geometry(v, f), degenerate_faces(v, f), crease_normals(v, f, None, 45.0)
     assert all(np.array_equal(a, b) for a, b in zip(whole[0], blocked[0]))
     assert np.array_equal(whole[1], blocked[1])
     assert all(np.array_equal(a, b) for a, b in zip(whole[2][:3], blocked[2][:3]))
-    assert np.array_equal(O.face_geometry(v, f)[0], M.face_normals(v, f))
-    assert np.array_equal(O.face_geometry(v, f)[1], M._corner_angles(v[f]))
+    assert np.array_equal(face_geometry(v, f)[0], M.face_normals(v, f))
+    assert np.array_equal(face_geometry(v, f)[1], M._corner_angles(v[f]))
 
 
 def test_uv_seam_is_no_crease_and_keeps_its_uvs():
@@ -335,10 +340,10 @@ def test_unique_rows_equals_the_definition_on_every_path(seed, hash_kind, duplic
         v = rng.normal(size=(n, 3))
     v[rng.random(n) < 0.1] *= -0.0                       # -0.0 equals 0.0
     uv = rng.integers(0, 2, (n, 2)).astype(np.float64) * (duplicates == "many")
-    hashes = {"good": O._hash,
+    hashes = {"good": rows._hash,
               "two_bits": lambda cols: (cols[0].view(np.uint64) & np.uint64(3)) << np.uint64(62),
               "first_column": lambda cols: cols[0].view(np.uint64) * np.uint64(0x9E3779B97F4A7C15)}
-    first, inverse = O.unique_rows(v, uv, hash_fn=hashes[hash_kind])
+    first, inverse = unique_rows(v, uv, hash_fn=hashes[hash_kind])
     want_first, want_inverse = reference_groups(v, uv)
     assert first.dtype == np.int64 and inverse.dtype == np.int64
     assert np.array_equal(first, want_first) and np.array_equal(inverse, want_inverse)
@@ -350,10 +355,10 @@ def test_unique_rows_of_float32_soups_and_int_columns():
     rng = np.random.default_rng(7)
     pos = rng.random((500, 3)).astype(np.float32).astype(np.float64)
     soup = pos[rng.integers(0, 500, 6000)]
-    first, inverse = O.unique_rows(soup)
+    first, inverse = unique_rows(soup)
     want = reference_groups(soup)
     assert np.array_equal(first, want[0]) and np.array_equal(inverse, want[1])
     ids = rng.integers(0, 3, 6000)
-    first, inverse = O.unique_rows(ids, soup)
+    first, inverse = unique_rows(ids, soup)
     want = reference_groups(ids, soup)
     assert np.array_equal(first, want[0]) and np.array_equal(inverse, want[1])

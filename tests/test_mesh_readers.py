@@ -1,4 +1,4 @@
-"""baker.mesh_readers against trimesh (what baker.mesh reads files with today): the same
+"""baker.meshes.readers against trimesh (what baker.meshes.load reads files with today): the same
 arrays on the shared real meshes and on small generated files of every variant read, None
 (trimesh reads it) for every shape not read, ValueError for corrupt files, no allocation from a
 header's counts, and never a mesh that differs from trimesh's."""
@@ -12,14 +12,15 @@ import numpy as np
 import pytest
 import trimesh
 
-from baker import mesh as M
-from baker.mesh_readers import read_mesh, triangulate
+from baker.meshes import load as M
+from baker.meshes.readers import read_mesh
+from baker.meshes.polygons import triangulate
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 
 
 def trimesh_parts(path):
-    """What baker.mesh gets from trimesh for a file: (vertices, faces, normals, uvs)."""
+    """What baker.meshes.load gets from trimesh for a file: (vertices, faces, normals, uvs)."""
     path = Path(path)
     parts = M._parts(M._trimesh_load(path, path.suffix.lower()), str(path))
     assert len(parts) == 1
@@ -309,7 +310,7 @@ def test_obj_shapes_not_read_fall_back(tmp_path, text):
 
 def test_obj_read_in_many_small_blocks(tmp_path, monkeypatch):
     """Blocks of a few lines each give the same mesh as one block."""
-    import baker.mesh_readers as R
+    from baker.meshes import ascii_numbers
     rng = np.random.default_rng(2)
     text = "".join(f"v {a!r} {b!r} {c!r}\n" for a, b, c in rng.normal(size=(40, 3)).tolist())
     text += "".join(f"vt {a!r} {b!r}\n" for a, b in rng.random((40, 2)).tolist())
@@ -318,7 +319,7 @@ def test_obj_read_in_many_small_blocks(tmp_path, monkeypatch):
     p = tmp_path / "m.obj"
     p.write_text(text)
     whole = read_mesh(p)
-    monkeypatch.setattr(R, "_BLOCK_BYTES", 50)
+    monkeypatch.setattr(ascii_numbers, "BLOCK_BYTES", 50)
     assert all(equal(a, b) for a, b in zip(whole, read_mesh(p)))
     assert_same(p, exact_order=False)
 
@@ -444,12 +445,12 @@ def test_mutated_files_give_trimesh_mesh_none_or_value_error():
 
 def read_both(data: bytes, monkeypatch):
     """read_obj of the bytes with the numpy digit parsers and with np.fromstring alone."""
-    from baker import mesh_readers as R
+    from baker.meshes import ascii_numbers, obj
 
-    fast = R.read_obj(data)
-    monkeypatch.setattr(R, "_FAST", False)
-    slow = R.read_obj(data)
-    monkeypatch.setattr(R, "_FAST", True)
+    fast = obj.read_obj(data)
+    monkeypatch.setattr(ascii_numbers, "FAST", False)
+    slow = obj.read_obj(data)
+    monkeypatch.setattr(ascii_numbers, "FAST", True)
     return fast, slow
 
 
@@ -484,7 +485,7 @@ def test_obj_digit_parsers_equal_fromstring(monkeypatch, seed):
     None): random decimals of every length, signs, -0, leading zeros, e-notation, '+', '1.',
     tabs and runs of spaces, CRLF, no final newline, comments, negative and zero-padded
     indices, v/vt/vn in each face format, polygons of mixed sizes, vertices with 4 values."""
-    from baker import mesh_readers as R
+    from baker.meshes import ascii_numbers, obj
 
     rng = np.random.default_rng(seed)
     clean = seed % 2 == 1
@@ -511,16 +512,16 @@ def test_obj_digit_parsers_equal_fromstring(monkeypatch, seed):
         lines.append("f " + " ".join(corner[fmt].format(w) for w in words))
     data = (nl.join(lines) + ("" if seed % 9 == 0 else nl)).encode()
     taken = []
-    parse = R._fast_floats
+    parse = ascii_numbers.fast_floats
 
 
     def counted(*args):
         got = parse(*args)
-        if R._FAST:
+        if ascii_numbers.FAST:
             taken.append(got)
         return got
 
-    monkeypatch.setattr(R, "_fast_floats", counted)
+    monkeypatch.setattr(obj, "fast_floats", counted)
     fast, slow = read_both(data, monkeypatch)
     assert (fast is None) == (slow is None)
     if clean:                                              # the digit parser read the decimals
@@ -532,7 +533,7 @@ def test_obj_digit_parsers_equal_fromstring(monkeypatch, seed):
 def test_obj_digit_parser_takes_the_usual_files(monkeypatch):
     """It is used (not left to fromstring) for the usual shapes, and its decimals equal
     Python's float() (correctly rounded) on numbers of up to 15 digits."""
-    from baker import mesh_readers as R
+    from baker.meshes import ascii_numbers
 
     rng = np.random.default_rng(3)
     x = rng.uniform(-1, 1, (4000, 3)) * 10.0 ** rng.integers(-3, 6, (4000, 1))
@@ -540,32 +541,32 @@ def test_obj_digit_parser_takes_the_usual_files(monkeypatch):
                    for d, (a, b, c) in zip(rng.integers(0, 9, 4000), x))
     block = text.encode()
     starts = np.r_[0, np.flatnonzero(np.frombuffer(block, np.uint8) == 10)[:-1] + 1]
-    got = R._fast_floats(block, starts, b"v ")
+    got = ascii_numbers.fast_floats(block, starts, b"v ")
     assert got is not None
     want = np.array([[float(w) for w in line.split()[1:]] for line in text.splitlines()])
     assert bit_equal(got, want)
     faces = b"".join(b"f %d/%d %d/%d %d/%d\n" % tuple(np.repeat(rng.integers(1, 10 ** 7, 3), 2))
                      for _ in range(500))
     fstarts = np.r_[0, np.flatnonzero(np.frombuffer(faces, np.uint8) == 10)[:-1] + 1]
-    values, per_line = R._fast_ints(faces, fstarts)
+    values, per_line = ascii_numbers.fast_ints(faces, fstarts)
     assert (per_line == 6).all()
     assert values.tolist() == [int(w) for w in faces.replace(b"/", b" ").split() if w != b"f"]
 
 
 def test_obj_digit_parsers_in_many_threaded_blocks(tmp_path, monkeypatch):
     """Blocks parsed on threads (forced tiny blocks) give the one-block, one-thread arrays."""
-    from baker import mesh_readers as R
+    from baker.meshes import ascii_numbers, obj, readers
     from scenes.grid import write_height_grid_obj
 
     for uvs in (True, False):
         p = write_height_grid_obj(tmp_path / f"g{uvs}.obj", 5000, uvs=uvs)
-        whole = R.read_mesh(p)
-        monkeypatch.setattr(R, "_BLOCK_BYTES", 2000)
-        monkeypatch.setattr(R, "_WORKERS", 2)
-        blocks = R.read_mesh(p)
-        monkeypatch.setattr(R, "_WORKERS", 1)
-        monkeypatch.setattr(R, "_FAST", False)
-        slow = R.read_mesh(p)
+        whole = readers.read_mesh(p)
+        monkeypatch.setattr(ascii_numbers, "BLOCK_BYTES", 2000)
+        monkeypatch.setattr(obj, "_WORKERS", 2)
+        blocks = readers.read_mesh(p)
+        monkeypatch.setattr(obj, "_WORKERS", 1)
+        monkeypatch.setattr(ascii_numbers, "FAST", False)
+        slow = readers.read_mesh(p)
         monkeypatch.undo()
         assert all(bit_equal(a, b) and bit_equal(a, c) for a, b, c in zip(whole, blocks, slow))
 

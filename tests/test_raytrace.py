@@ -1,4 +1,4 @@
-"""The Embree wrapper (baker.raytrace.Occluder) against a plain numpy ray–triangle intersector.
+"""The Embree wrapper (baker.rays.raytrace.Occluder) against a plain numpy ray–triangle intersector.
 
 As trimesh checks its ray back ends against each other: random rays against a small random
 mesh (placed far from the origin and scaled, so the wrapper's recentring matters), compared
@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baker import raytrace
-from baker.raytrace import ORIGIN_OFFSET, Occluder
+from baker.rays import raytrace
+from baker.rays.raytrace import ORIGIN_OFFSET, Occluder
 
 MARGIN = 1e-4      # barycentric / parallel-ness margin (float32 has ~1e-7)
 

@@ -20,12 +20,12 @@ import pytest
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
 
-from baker import shaded_store  # noqa: E402
-from baker.bundle import read_bundle  # noqa: E402
-from baker.envmap import MAX_RADIANCE, load_environment  # noqa: E402
-from baker.errors import UserError  # noqa: E402
-from baker.images import write_exr, write_png  # noqa: E402
-from baker.mesh import load_mesh  # noqa: E402
+from baker.bundle import shaded as shaded_store  # noqa: E402
+from baker.bundle.read import read_bundle  # noqa: E402
+from baker.environments.envmap import load_environment, MAX_RADIANCE  # noqa: E402
+from baker.common.errors import UserError  # noqa: E402
+from baker.common.images import write_exr, write_png  # noqa: E402
+from baker.meshes.load import load_mesh  # noqa: E402
 from viewer.cli import main  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning")   # trimesh on NaN input

@@ -9,9 +9,9 @@ import subprocess
 
 import numpy as np
 import pytest
-from scipy import stats
 
-from baker import sampling
+import chi2
+from baker.rays import sampling
 
 SEED_CPP = r"""
 #include <cstdio>
@@ -130,38 +130,22 @@ def test_halton_prefix_is_stable():
 # --- the warps: χ² against the pdf each exports, round trips, known values -----------------
 
 NZ, NPHI = 10, 21          # equal-solid-angle cells: equal steps in z = cos θ and in φ
+GRID = chi2.Grid(NZ, NPHI)  # over the +Z hemisphere (tests/chi2.py)
 
 
 def _cells(dirs: np.ndarray) -> np.ndarray:
     """Counts of directions (..., 3) per (z, φ) cell, (NZ·NPHI,)."""
-    z = dirs[..., 2].ravel()
-    phi = np.mod(np.arctan2(dirs[..., 1], dirs[..., 0]).ravel(), 2 * np.pi)
-    iz = np.minimum((z * NZ).astype(int), NZ - 1)
-    ip = np.minimum((phi / (2 * np.pi) * NPHI).astype(int), NPHI - 1)
-    return np.bincount(iz * NPHI + ip, minlength=NZ * NPHI)
+    return GRID.counts(dirs)
 
 
 def _cell_probabilities(pdf) -> np.ndarray:
     """∫ pdf dω over each cell (dω = dz dφ), by 5×5-point Gauss–Legendre per cell."""
-    x, w = np.polynomial.legendre.leggauss(5)
-    z = (np.arange(NZ)[:, None] + 0.5 + 0.5 * x[None, :]) / NZ                   # (NZ, 5)
-    phi = 2 * np.pi * (np.arange(NPHI)[:, None] + 0.5 + 0.5 * x[None, :]) / NPHI   # (NPHI, 5)
-    zz, pp = z[:, None, :, None], phi[None, :, None, :]
-    r = np.sqrt(1 - zz ** 2)
-    d = np.stack(np.broadcast_arrays(r * np.cos(pp), r * np.sin(pp), zz), axis=-1)
-    weights = np.outer(w, w) * 0.25 * (1 / NZ) * (2 * np.pi / NPHI)
-    return (pdf(d) * weights).sum(axis=(2, 3)).ravel()
+    return GRID.probabilities(pdf)
 
 
 def _chi2_p(counts: np.ndarray, probabilities: np.ndarray) -> float:
     """χ² p-value, cells with expected count < 5 pooled into one (as Mitsuba's χ² test does)."""
-    expected = probabilities * counts.sum()
-    small = expected < 5
-    obs = np.r_[counts[~small], counts[small].sum()] if small.any() else counts
-    exp = np.r_[expected[~small], expected[small].sum()] if small.any() else expected
-    keep = exp > 0
-    assert abs(exp.sum() - obs.sum()) < 1e-6 * obs.sum()
-    return float(stats.chisquare(obs[keep], exp[keep])[1])
+    return chi2.p_value(counts, probabilities, GRID)
 
 
 @pytest.mark.parametrize("weighting", ["uniform", "cosine"])

@@ -7,8 +7,8 @@ import pytest
 import trimesh
 from scipy import ndimage
 
-from baker.equirect import exact_pixel_solid_angles, pixel_directions
-from baker.images import read_image
+from baker.environments.equirect import exact_pixel_solid_angles, pixel_directions
+from baker.common.images import read_image
 from scenes import analytic, environments, facemask, library
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])

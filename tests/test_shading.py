@@ -1,6 +1,6 @@
 """Texture-space shading: vm, no-occlusion and the ray-traced reference, storage, the shade verb.
 
-Bundles are written with baker.bundle.write_bundle from the analytic scenes, with V and B set
+Bundles are written with baker.bundle.write.write_bundle from the analytic scenes, with V and B set
 to their exact values (scenes.analytic), so these tests do not depend on the bake.
 """
 
@@ -11,12 +11,15 @@ import json
 import numpy as np
 import pytest
 
-from baker import equirect, reference, shaded_store, shading
-from baker.bundle import read_bundle, write_bundle
-from baker.errors import UserError
-from baker.images import write_exr
-from baker.irradiance import brute_force_irradiance, irradiance_map
-from baker.texels import texel_geometry
+from baker.environments import equirect
+from baker.shading import reference, shade as shading
+from baker.bundle import shaded as shaded_store
+from baker.bundle.read import read_bundle
+from baker.bundle.write import write_bundle
+from baker.common.errors import UserError
+from baker.common.images import write_exr
+from baker.environments.irradiance import brute_force_irradiance, irradiance_map
+from baker.shading.surface import texel_geometry
 from viewer.cli import main
 
 analytic = pytest.importorskip("scenes.analytic")
@@ -31,8 +34,8 @@ def _meta(weighting):
 
 
 def _geometry(tm):
-    from baker.gbuffer import rasterize
-    from baker.mesh import Mesh
+    from baker.texels.rasterizer import rasterize
+    from baker.meshes.mesh import Mesh
 
     mesh = Mesh(np.asarray(tm.vertices, float), np.asarray(tm.faces), np.asarray(tm.vertex_normals, float),
                 np.asarray(tm.visual.uv, float), "t", "x", 0)
@@ -261,7 +264,7 @@ def test_shade_cli_vm_and_reference(sphere_bundles, env_file, tmp_path, capsys):
     assert main(["shade", str(bundle), str(env_file), "--rotation", "30", "-o", str(out)]) == 0
     assert out.is_file() and out.with_suffix(".png").is_file()
     assert "stored in" in capsys.readouterr().out
-    from baker.envmap import load_environment
+    from baker.environments.envmap import load_environment
 
     sha = load_environment(env_file).sha256
     assert shaded_store.find_shaded(bundle, sha, 30.0, "vm") is not None

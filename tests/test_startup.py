@@ -28,7 +28,7 @@ def loaded_after(code: str) -> list[str]:
 
 def test_the_probe_sees_an_import():
     # negative control: the check does see a heavy import
-    assert "numpy" in loaded_after("import viewer.cli.bake; import baker.bake")
+    assert "numpy" in loaded_after("import viewer.cli.bake; import baker.pipeline.bake")
     assert "trimesh" in loaded_after("import trimesh")
 
 
@@ -45,14 +45,14 @@ def test_a_verbs_help_imports_no_numerical_library(verb):
 
 
 def test_the_bake_reaches_its_first_line_before_trimesh_and_scipy():
-    """baker.bake (what `vismap bake` imports before its estimate line) leaves trimesh, scipy and
+    """baker.pipeline.bake (what `vismap bake` imports before its estimate line) leaves trimesh, scipy and
     xatlas to the stages that use them."""
-    assert set(loaded_after("import baker.bake")).isdisjoint({"trimesh", "scipy", "xatlas", "networkx"})
+    assert set(loaded_after("import baker.pipeline.bake")).isdisjoint({"trimesh", "scipy", "xatlas", "networkx"})
 
 
 def test_the_restated_names_match_their_homes():
-    from baker import irradiance, lights
-    from baker.display import TONEMAPS
+    from baker.environments import irradiance, lights
+    from baker.common.display import TONEMAPS
     from viewer.cli import env, view
     from viewer.numpy_shading import MODES
 

@@ -1,4 +1,4 @@
-"""Tangent-space bent normals (baker.tangent_space): frames, conversions, encodings.
+"""Tangent-space bent normals (baker.texels.tangent_space): frames, conversions, encodings.
 
 The curved mesh is a torus in two UV charts, the second mirrored (w = −1 there), with seams
 around both circles; its bent field leans off the normal by up to ~35°.
@@ -8,14 +8,11 @@ import numpy as np
 import pytest
 
 from surfaces import grid_chart
-from baker.gbuffer import rasterize
-from baker.images import read_image
-from baker.mesh import Mesh
-from baker.tangent_space import (NEUTRAL, TANGENT_EXR, TANGENT_PNG, tangent_exr_pixels,
-                                 tangent_from_png_pixels, tangent_png_pixels,
-                                 tangent_space_bent, texel_frames,
-                                 to_object_space, to_tangent_space, write_tangent_maps)
-from baker.tangents import corner_tangents
+from baker.texels.rasterizer import rasterize
+from baker.common.images import read_image
+from baker.meshes.mesh import Mesh
+from baker.texels.tangent_space import (NEUTRAL, TANGENT_EXR, TANGENT_PNG, tangent_exr_pixels, tangent_from_png_pixels, tangent_png_pixels, tangent_space_bent, texel_frames, to_object_space, to_tangent_space, write_tangent_maps)
+from baker.meshes.tangents import corner_tangents
 
 R = 96
 
@@ -215,7 +212,7 @@ def test_tiled_conversion_is_the_frames_definition(convention, monkeypatch):
     """tangent_space_bent (the bake's fused, tiled, threaded path) gives to_tangent_space of
     texel_frames (the definition) on the torus's mirrored charts, whatever the tile size, and
     the neutral (0, 0, 1) outside the charts."""
-    import baker.tangent_space as ts
+    import baker.texels.tangent_space as ts
 
     mesh = torus()
     frames, ct = frames_of(mesh)

@@ -1,4 +1,4 @@
-"""MikkTSpace corner tangents (baker.tangents) against exact answers and the reference C.
+"""MikkTSpace corner tangents (baker.meshes.tangents) against exact answers and the reference C.
 
 REFERENCE holds what Morten Mikkelsen's mikktspace.c (genTangSpaceDefault, as shipped in
 pymikktspace 0.3.0, built here with Cython < 3 as a one-off oracle, not a dependency) gives
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from surfaces import grid_chart
-from baker.tangents import corner_tangents
+from baker.meshes.tangents import corner_tangents
 
 
 def small_mesh():
@@ -278,10 +278,10 @@ def test_meshes_without_any_tangent_information():
 
 
 def test_blocks_and_threads_change_no_bit(monkeypatch):
-    """The per-corner arithmetic runs by blocks of faces on threads (baker.parallel): any block
+    """The per-corner arithmetic runs by blocks of faces on threads (baker.common.parallel): any block
     size and thread count gives the same bits as one block on one thread."""
-    import baker.parallel as parallel
-    import baker.tangents as tangents
+    import baker.common.parallel as parallel
+    import baker.meshes.tangents as tangents
 
     P, N, F, cuv = _sphere()
     monkeypatch.setattr(parallel, "WORKERS", 1)

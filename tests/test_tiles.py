@@ -1,4 +1,4 @@
-"""The ray stage in tiles (baker.tiles): the maps do not depend on the tile size; an
+"""The ray stage in tiles (baker.rays.tiles): the maps do not depend on the tile size; an
 interrupted bake keeps its finished tiles and the next run goes on from them to the very same
 bytes; a checkpoint of other settings, a corrupt tile or a lock held elsewhere is one line."""
 
@@ -9,11 +9,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from baker import bake as bake_module
-from baker import checkpoint, tiles
-from baker.bake import BakeSettings, bake_mesh
-from baker.bundle import read_bundle, sha256_file
-from baker.visibility import RaySettings
+from baker.pipeline import bake as bake_module
+from baker.rays import checkpoint, tiles
+from baker.pipeline.bake import BakeSettings, bake_mesh
+from baker.bundle.read import read_bundle
+from baker.common.folders import sha256_file
+from baker.rays.visibility import RaySettings
 from scenes.library import scene_path
 from viewer.cli import main
 

@@ -1,4 +1,4 @@
-"""Which UVs a bake uses (baker.uv_plan.plan_uvs / baker.atlas.ensure_uvs): UVs outside [0,1] that do not
+"""Which UVs a bake uses (baker.uvs.plan.plan_uvs / baker.uvs.atlas.ensure_uvs): UVs outside [0,1] that do not
 overlap once each chart moves by whole tiles are kept; a chart straddling the border by a little
 is clipped, with the area said; every time the mesh's UVs are not used, the reason is said."""
 
@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baker.atlas import ensure_uvs
-from baker.uv_plan import CLIP_TOLERANCE, _area_outside, plan_uvs
-from baker.mesh import Mesh
+from baker.uvs.atlas import ensure_uvs
+from baker.uvs.plan import _area_outside, CLIP_TOLERANCE, plan_uvs
+from baker.meshes.mesh import Mesh
 
 
 def grid(n: int = 6, lo=(0.0, 0.0), size=(1.0, 1.0), offset=(0.0, 0.0, 0.0)) -> Mesh:
@@ -121,10 +121,10 @@ def test_the_reason_is_said_whenever_the_uvs_are_not_used():
 
 def test_spot_keeps_its_uvs(shared_data, tmp_path):
     """spot.obj has four of its 3,225 UV coordinates slightly outside [0,1]: kept, clipped."""
-    from baker.bake import bake_file
-    from baker.bundle import read_bundle
-    from baker.mesh import load_mesh
-    from baker.texels import texel_geometry
+    from baker.pipeline.bake import bake_file
+    from baker.bundle.read import read_bundle
+    from baker.meshes.load import load_mesh
+    from baker.shading.surface import texel_geometry
 
     mesh = load_mesh(shared_data / "spot.obj")
     outside = (mesh.uvs < 0) | (mesh.uvs > 1)

@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baker.bake import bake_file
-from baker.images import read_image
+from baker.pipeline.bake import bake_file
+from baker.common.images import read_image
 from scenes.gltf_scene import PAINT_FACTOR, write_scene
 from viewer.cli import main
 
@@ -46,8 +46,8 @@ def test_the_viewer_shows_the_assets_own_colours(scene_bundle, tmp_path):
 
 
 def test_the_textures_sampler_comes_from_the_file(scene_bundle):
-    from baker.bundle import read_bundle
-    from baker.look import CLAMP, NEAREST, Sampler
+    from baker.bundle.read import read_bundle
+    from baker.gltf.look import CLAMP, NEAREST, Sampler
 
     look = read_bundle(scene_bundle).look()
     textured = [m for m in look.materials if m.texture is not None]

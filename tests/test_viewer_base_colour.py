@@ -1,4 +1,4 @@
-"""The viewer shows the asset's base colour (baker.look) times the lighting of each mode.
+"""The viewer shows the asset's base colour (baker.gltf.look) times the lighting of each mode.
 
 A Look built by hand on the wavy sheet: the left half of the faces a factor-only red material,
 the right half a checker texture whose base-colour UVs differ from the baked ones (u twice over:
@@ -17,14 +17,14 @@ import numpy as np
 import pytest
 
 from frames import assert_frame_matches
-from baker.errors import UserError
-from baker.gbuffer import texel_centres_uv
-from baker.look import Look, MaterialLook, plain_look
-from baker.shading_models import DEFAULT_ALBEDO
+from baker.common.errors import UserError
+from baker.uvs.grid import texel_centres_uv
+from baker.gltf.look import Look, MaterialLook, plain_look
+from baker.common.shading_models import DEFAULT_ALBEDO
 from viewer import numpy_shading, synthetic
 from viewer.camera import Camera
 from viewer.headless import HeadlessViewer
-from viewer.renderer import SceneData, ViewSettings, map_albedo
+from viewer.view_data import SceneData, ViewSettings, map_albedo
 from viewer.scene import white_environment
 
 pytestmark = pytest.mark.gl
@@ -65,7 +65,7 @@ def sheet_look(mesh, double_sided: bool = False) -> Look:
 
 
 def scene_data(mesh, look, env=None, vm=None) -> SceneData:
-    from baker.irradiance import irradiance_map
+    from baker.environments.irradiance import irradiance_map
 
     vis, bent = synthetic.smooth_vm(64) if vm is None else vm
     if env is None:
@@ -288,7 +288,7 @@ def test_load_scene_takes_the_look_and_refuses_one_that_does_not_fit(tmp_path, s
     mesh_faces = len(load_scene(bundle).data.faces)
     scene = load_scene(bundle)
     assert scene.data.look is not None and len(scene.data.look.material) == mesh_faces
-    from baker.bundle import read_bundle
+    from baker.bundle.read import read_bundle
 
     mesh = read_bundle(bundle).mesh()
     look = sheet_look(mesh)
@@ -304,8 +304,8 @@ def test_load_scene_takes_the_look_and_refuses_one_that_does_not_fit(tmp_path, s
 
 
 def test_view_command_shows_the_bundles_colours_unless_albedo_is_given(tmp_path, sheet, monkeypatch):
-    from baker.bundle import Bundle
-    from baker.images import read_image
+    from baker.bundle.spec import Bundle
+    from baker.common.images import read_image
     from viewer.cli import main
 
     bundle = synthetic.write_synthetic_bundle(tmp_path / "b", mesh=sheet, resolution=32)
@@ -330,7 +330,7 @@ def test_the_textures_glTF_sampler_is_honoured(ctx, mag, wrap, frame_artifacts):
     """A 2 × 2 texture over base-colour UVs from −0.5 to 1.5 on a quad facing the camera: with
     the asset's sampler (NEAREST / LINEAR, CLAMP_TO_EDGE / REPEAT) the frame equals the numpy
     lookup; NEAREST shows only the four texel colours, CLAMP the edge texels beyond [0, 1]."""
-    from baker.look import CLAMP, LINEAR, NEAREST, REPEAT, Sampler
+    from baker.gltf.look import CLAMP, LINEAR, NEAREST, REPEAT, Sampler
 
     quad = facing_quad()
     texels = np.array([[[0.9, 0.1, 0.1, 1], [0.1, 0.9, 0.1, 1]],

@@ -1,6 +1,6 @@
 """The baker–viewer boundary on a real bundle: the face mask (256², 16 rays) in the interior.
 
-baker.shading evaluates the seed's model in texture space, (ρ/π)·V·E(R_y(−α) B), and stores
+baker.shading.shade evaluates the seed's model in texture space, (ρ/π)·V·E(R_y(−α) B), and stores
 it in the bundle; the viewer's `vm` mode evaluates the same per fragment, from the VM texture
 and the irradiance map, and its `shaded` mode shows the stored map.  Both frames must agree,
 which holds only if the two sides read the maps the same way up (row 0 = top = v = 1, the
@@ -25,14 +25,15 @@ import math
 import numpy as np
 import pytest
 
-from baker import shaded_store, shading
-from baker.bundle import read_bundle
-from baker.envmap import load_environment
-from baker.images import write_exr
-from baker.irradiance import irradiance_map
+from baker.bundle import shaded as shaded_store
+from baker.shading import shade as shading
+from baker.bundle.read import read_bundle
+from baker.environments.envmap import load_environment
+from baker.common.images import write_exr
+from baker.environments.irradiance import irradiance_map
 from viewer import headless
 from viewer import scene as scenes
-from viewer.renderer import ViewSettings
+from viewer.view_data import ViewSettings
 
 pytestmark = pytest.mark.gl
 ALPHA_DEG = 70.0
@@ -44,7 +45,7 @@ TOLERANCE = 0.01   # mean relative difference over mesh pixels
 @pytest.fixture(scope="module")
 def real(tmp_path_factory):
     """A baked face-mask bundle, the interior as an EXR, its exact irradiance, and stored vm maps."""
-    from baker.bake import bake_file
+    from baker.pipeline.bake import bake_file
     from scenes.environments import PROFILES
     from scenes.library import scene_path
 

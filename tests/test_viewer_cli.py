@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pytest
 
-from baker.images import read_image, write_exr
+from baker.common.images import read_image, write_exr
 from viewer import synthetic
 from viewer.cli import main
 
@@ -145,8 +145,8 @@ def test_bad_input_one_line_exit_2(files, case, capsys, tmp_path, monkeypatch):
 
 
 def test_reference_mode_uses_the_stored_map_and_lists_others(files, tmp_path, capsys):
-    from baker import shaded_store
-    from baker.bundle import sha256_file
+    from baker.bundle import shaded as shaded_store
+    from baker.common.folders import sha256_file
 
     bundle = tmp_path / "with-maps.vm"
     shutil.copytree(files["bundle"], bundle)
@@ -249,7 +249,7 @@ def test_pre_rotated_irradiance_is_refused(files, tmp_path, capsys):
 
 
 def test_foreign_irradiance_exr_is_accepted(files, tmp_path):
-    from baker.irradiance import irradiance_map
+    from baker.environments.irradiance import irradiance_map
 
     foreign = tmp_path / "foreign.exr"
     E = irradiance_map(synthetic.sky(16))

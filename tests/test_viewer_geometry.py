@@ -17,7 +17,7 @@ from viewer import synthetic
 from viewer.camera import Camera, default_camera
 from viewer.headless import HeadlessViewer
 from viewer.scene import white_environment
-from viewer.renderer import SceneData, ViewSettings
+from viewer.view_data import SceneData, ViewSettings
 
 pytestmark = pytest.mark.gl
 SIZE = (128, 96)

@@ -19,11 +19,11 @@ import math
 import numpy as np
 import pytest
 
-from baker.irradiance import irradiance_map
+from baker.environments.irradiance import irradiance_map
 from viewer import numpy_shading, synthetic
 from viewer.camera import Camera
 from viewer.headless import HeadlessViewer
-from viewer.renderer import SceneData, ViewSettings
+from viewer.view_data import SceneData, ViewSettings
 
 pytestmark = pytest.mark.gl
 RADIUS, CENTRE = 0.5, np.array([0.0, 1.0, 0.0])         # scenes.analytic.sphere_over_plane's
@@ -241,7 +241,7 @@ def test_four_lights_and_no_lights(ctx, frame_artifacts):
 
 
 def test_numpy_twin_of_vm_lights():
-    from baker.lights import Light
+    from baker.environments.lights import Light
 
     rng = np.random.default_rng(2)
     n = rng.normal(size=(50, 3))
@@ -260,9 +260,9 @@ def test_numpy_twin_of_vm_lights():
 
 
 def test_load_scene_prepares_lights_only_for_vm_lights(ctx, tmp_path):
-    """load_scene splits the environment (baker.lights) for vm-lights, and otherwise leaves the
+    """load_scene splits the environment (baker.environments.lights) for vm-lights, and otherwise leaves the
     split to the first vm-lights frame; the white environment has no light and E_res = π."""
-    from baker.images import write_exr
+    from baker.common.images import write_exr
     from viewer import scene as scenes
 
     bundle = synthetic.write_synthetic_bundle(tmp_path / "b", resolution=16)
@@ -365,9 +365,9 @@ def test_light_frames_hold_the_mesh_inside_their_tiles():
 def mask_under_sun(ctx, tmp_path_factory):
     """The face mask baked cosine-weighted, under the procedural clear sky (one sun: 78 % of the
     power), its vm-lights map made in texture space by the baker (ray-traced shadows, bent cone)."""
-    from baker import shading
-    from baker.bake import bake_file
-    from baker.bundle import read_bundle
+    from baker.shading import shade as shading
+    from baker.pipeline.bake import bake_file
+    from baker.bundle.read import read_bundle
     from scenes.library import scene_path
     from viewer import scene as scenes
 

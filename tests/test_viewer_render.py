@@ -1,9 +1,9 @@
 """The viewer's frames (headless EGL, llvmpipe) against the same models evaluated in numpy.
 
 The mesh shader's GBUFFER variant writes the interpolated uv and normal of every pixel to two
-more attachments; numpy then evaluates each mode (viewer.numpy_shading, on baker.equirect) at a
+more attachments; numpy then evaluates each mode (viewer.numpy_shading, on baker.environments.equirect) at a
 few hundred of those pixels and the frame must agree: linear radiance to a small relative
-error, the display image (baker.display) within two 8-bit steps.  A failing comparison leaves
+error, the display image (baker.common.display) within two 8-bit steps.  A failing comparison leaves
 the expected, actual and difference images behind (conftest's `frame_artifacts`).
 """
 
@@ -15,15 +15,16 @@ import numpy as np
 import pytest
 
 from frames import assert_frame_matches
-from baker import display, equirect
-from baker.gbuffer import texel_centres_uv
-from baker.irradiance import irradiance_map
+from baker.common import display
+from baker.environments import equirect
+from baker.uvs.grid import texel_centres_uv
+from baker.environments.irradiance import irradiance_map
 from viewer import numpy_shading
 from viewer import synthetic
 from viewer.camera import Camera, default_camera
 from viewer.headless import HeadlessViewer
 from viewer.scene import white_environment
-from viewer.renderer import SceneData, ViewSettings
+from viewer.view_data import SceneData, ViewSettings
 
 pytestmark = pytest.mark.gl
 SIZE = (96, 96)
@@ -250,7 +251,7 @@ def test_mipmaps_remove_aliasing_of_a_minified_checkerboard(ctx, frame_artifacts
 
 
 def test_no_background_bleeding_at_chart_seams(ctx):
-    from baker.filtering import pull_push_fill
+    from baker.texels.filtering import pull_push_fill
 
     r = 128
     uv = texel_centres_uv(r)

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from baker import display, equirect
+from baker.common import display
+from baker.environments import equirect
 from viewer import numpy_shading
 from viewer import shaders
 

@@ -13,10 +13,10 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from baker.errors import UserError
+from baker.common.errors import UserError
 from viewer import capture
 from viewer.camera import Camera
-from viewer.renderer import ViewSettings
+from viewer.view_data import ViewSettings
 
 CAMERA = Camera(eye=(0.0, 0.0, 3.0), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov_y=40.0)
 

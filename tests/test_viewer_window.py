@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from baker.images import write_exr
+from baker.common.images import write_exr
 from viewer import synthetic
 
 pytestmark = pytest.mark.window

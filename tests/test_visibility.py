@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from baker import raytrace
-from baker import visibility
-from baker.raytrace import Occluder
-from baker.visibility import RaySettings, visibility_at_points
+from baker.rays import raytrace
+from baker.rays import visibility
+from baker.rays.raytrace import Occluder
+from baker.rays.visibility import RaySettings, visibility_at_points
 
 UP = np.array([0.0, 1.0, 0.0])
 

@@ -14,10 +14,11 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from baker.bundle import (BUNDLE_VERSION, CHANNEL_MEANINGS, VISIBILITY_CHANNELS, read_bundle,
-                          write_bundle)
-from baker.errors import UserError
-from baker.images import read_image, write_exr
+from baker.bundle.spec import BUNDLE_VERSION, CHANNEL_MEANINGS, VISIBILITY_CHANNELS
+from baker.bundle.read import read_bundle
+from baker.bundle.write import write_bundle
+from baker.common.errors import UserError
+from baker.common.images import read_image, write_exr
 from scenes.library import scene_path
 from viewer.cli import main
 

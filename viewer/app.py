@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from baker.errors import UserError
-from baker.shading_models import DEFAULT_ALBEDO
+from baker.common.errors import UserError
+from baker.common.shading_models import DEFAULT_ALBEDO
 
 from . import context as glcontext
 from .numpy_shading import LIGHT_MODES, MODES
@@ -238,7 +238,7 @@ class App:
 
     def screenshot(self) -> Path:
         """Write the current frame (tone-mapped sRGB, no overlay) as a PNG; returns its path."""
-        from baker.images import write_png
+        from baker.common.images import write_png
 
         self._ensure_target()
         self.renderer.render(self.target, self.camera, self.settings)

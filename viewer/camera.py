@@ -98,7 +98,7 @@ def framing_camera(vertices: np.ndarray, fov_y: float = 35.0, eye=None, target=N
 
     Raises UserError when eye and target coincide or up is parallel to the view (or zero).
     """
-    from baker.errors import UserError
+    from baker.common.errors import UserError
 
     cam = default_camera(vertices, fov_y=fov_y)
     cam = replace(cam, eye=eye or cam.eye, target=target or cam.target, up=up or cam.up)

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from baker.errors import UserError
-from baker.images import atomic_path, write_exr, write_png
+from baker.common.errors import UserError
+from baker.common.images import atomic_path, write_exr, write_png
 
 from .camera import Camera
-from .renderer import ViewSettings
+from .view_data import ViewSettings
 
 SCREENSHOT_FORMATS = (".png", ".exr")
 TURNTABLE_FORMATS = (".gif", ".mp4")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 
-from baker.errors import UserError
+from baker.common.errors import UserError
 
 GL_REQUIRED = 330
 SYSTEM_PACKAGES = "libegl1 and libgl1-mesa-dri (Debian/Ubuntu: apt-get install libegl1 libgl1-mesa-dri)"

@@ -9,14 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from baker.checks import EXPOSURE_LIMIT
-from baker.display import exposure_for_key, luminance, luminance_statistic
-from baker.errors import UserError
+from baker.common.checks import EXPOSURE_LIMIT
+from baker.common.display import exposure_for_key, luminance, luminance_statistic
+from baker.common.errors import UserError
 
 from . import context as glcontext
 from .camera import Camera, bounding_sphere, default_camera
 from .framebuffers import FrameTarget
-from .renderer import Renderer, SceneData, ViewSettings
+from .renderer import Renderer
+from .view_data import SceneData, ViewSettings
 
 
 def check_size(ctx, size: tuple[int, int]) -> None:
@@ -75,7 +76,7 @@ def auto_exposure(viewer, camera: Camera, settings: ViewSettings,
                   angles=(0.0, 90.0, 180.0, 270.0), key: float = 0.3) -> float:
     """An exposure (EV) that maps the median luminance on the mesh to `key` before the tone map,
     at the brightest of a few environment rotations (so a turntable never blows out); 0 when
-    nothing is lit (baker.display's key rule).  viewer: anything with `linear(camera,
+    nothing is lit (baker.common.display's key rule).  viewer: anything with `linear(camera,
     settings)` (HeadlessViewer, App).  Clamped to ±EXPOSURE_LIMIT, like --exposure."""
     medians = []
     for angle in angles:

@@ -2,13 +2,13 @@
 table of the numbers the GLSL selects by.
 
 Everything follows DESIGN.md ("Shading models", "Colour") and baker/equirect.py; the GLSL
-twins live in shaders/mesh.frag.glsl (`shade`) and shaders/tonemap.glsl (baker.display's
+twins live in shaders/mesh.frag.glsl (`shade`) and shaders/tonemap.glsl (baker.common.display's
 `tonemap`, `linear_to_srgb`).  The shaders name modes and tone maps only (MODE_VM,
 TONEMAP_ACES, ...): `GLSL_CONSTANTS` gives those names their numbers, from MODE_INDEX and
 TONEMAP_INDEX (and the size of the light arrays, MAX_SHADOWED_LIGHTS), and viewer.shaders
 injects them into every shader as #defines.
 
-The asset's base colour (baker.look: factor × texture at the base-colour UVs × vertex colour,
+The asset's base colour (baker.gltf.look: factor × texture at the base-colour UVs × vertex colour,
 all linear; `base_colour`) replaces the grey albedo ρ in every radiance mode, as the GLSL's
 BASE_COLOUR variant does; textures are looked up as the viewer holds them (`uploaded_texture`:
 RGBA16F, GL_LINEAR, REPEAT).
@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from baker import equirect
-from baker.display import TONEMAPS
+from baker.environments import equirect
+from baker.common.display import TONEMAPS
 
 # Viewer modes.  "shaded" shows the texture-space map of the baker's `vm` model that
 # `vismap shade` stored in the bundle (viewer.scene.SHADED_MODELS), "reference" the stored
 # ray-traced one; "vm-lights" is the VM on the residual of the environment plus its compact
-# lights (baker.lights), each shadowed in real time by a shadow map (viewer.shadows);
+# lights (baker.environments.lights), each shadowed in real time by a shadow map (viewer.shadows);
 # "flat" (a fixed directional light, no maps) is for the figures only.  New modes are appended,
 # so the numbers (and the window's keys 1..N) of the others stay.
 MODES = ("vm", "ao", "no-occlusion", "reference", "shaded", "visibility", "bent", "vm-lights")
@@ -53,7 +53,7 @@ def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarra
     re-normalised), interpolated normals N (..., 3); irradiance: (h, w, 3) equirect E; alpha:
     environment rotation in radians; shaded: (..., 3) texture-space radiance for the map modes.
 
-    vm-lights: irradiance is the residual's E_res, lights the baker.lights.Light list and
+    vm-lights: irradiance is the residual's E_res, lights the baker.environments.lights.Light list and
     light_visibility (..., len(lights)) each light's visible fraction (default 1: numpy has no
     shadow maps, the caller gives what it knows):
     (ρ/π)·[V·E_res(B) + Σ_l P_l·max(0, N·R_y(α) d_l)·vis_l]; with `cone` (the residual's
@@ -73,8 +73,8 @@ def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarra
         e = equirect.sample_bilinear(irradiance, equirect.environment_lookup_direction(b, alpha))
         return albedo / np.pi * v * e
     if mode == "vm-lights":
-        if cone is not None:   # the bent cone (baker.cone_irradiance) for a cosine-weighted VM
-            from baker.cone_irradiance import cone_lookup
+        if cone is not None:   # the bent cone (baker.environments.cone_irradiance) for a cosine-weighted VM
+            from baker.environments.cone_irradiance import cone_lookup
 
             e = cone_lookup(cone, v[..., 0], b, alpha)
         else:
@@ -113,7 +113,7 @@ def bilinear_texture(image_top_first: np.ndarray, uv: np.ndarray) -> np.ndarray:
 
     The viewer uploads such maps flipped, so GL's t = v addresses row (1 − v)·R from the top.
     """
-    from baker.bilinear import bilinear
+    from baker.common.bilinear import bilinear
 
     img = np.asarray(image_top_first, dtype=np.float64)[::-1]
     h, w = img.shape[:2]
@@ -121,11 +121,11 @@ def bilinear_texture(image_top_first: np.ndarray, uv: np.ndarray) -> np.ndarray:
 
 
 def sampled_texture(image_top_first: np.ndarray, uv: np.ndarray, sampler=None) -> np.ndarray:
-    """A base-colour texture looked up as the GL does with its glTF sampler (baker.look.Sampler;
+    """A base-colour texture looked up as the GL does with its glTF sampler (baker.gltf.look.Sampler;
     None: linear, repeat): GL_NEAREST or GL_LINEAR magnification, REPEAT or CLAMP_TO_EDGE per
     axis (mirrored repeat is drawn as repeat, as the viewer does), no minification."""
-    from baker.bilinear import bilinear
-    from baker.look import CLAMP, NEAREST, Sampler
+    from baker.common.bilinear import bilinear
+    from baker.gltf.look import CLAMP, NEAREST, Sampler
 
     sampler = sampler or Sampler()
     img = np.asarray(image_top_first, dtype=np.float64)[::-1]      # row 0 = v 0
@@ -148,7 +148,7 @@ def sampled_texture(image_top_first: np.ndarray, uv: np.ndarray, sampler=None) -
 
 def uploaded_texture(texture: np.ndarray) -> np.ndarray:
     """A base-colour texture (H, W, 4) as the viewer holds it: RGBA16F, linear. Half floats keep
-    the linear values that baker.look decoded (8-bit sRGB, 16-bit and float sources alike) to
+    the linear values that baker.gltf.look decoded (8-bit sRGB, 16-bit and float sources alike) to
     a relative 2⁻¹¹, at half the memory of RGBA32F, and filter and mip-map in linear."""
     return np.ascontiguousarray(np.asarray(texture, dtype=np.float32).astype(np.float16))
 

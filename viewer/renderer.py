@@ -7,17 +7,17 @@ changes: the fragment shader does one VM fetch and one irradiance lookup (vm-lig
 residual's irradiance, plus the lights' shadow-map lookups; the maps, viewer.shadows, are
 re-rendered only when the environment's rotation changes).
 
-Colour: the reflectance is the asset's base colour (SceneData.look, baker.look: factor ×
+Colour: the reflectance is the asset's base colour (SceneData.look, baker.gltf.look: factor ×
 texture × vertex colour, linear; the mesh shader's BASE_COLOUR variant, one draw per material,
 back faces culled for single-sided materials as glTF asks) when ViewSettings.albedo is None,
 and a uniform grey otherwise.  A look of one untextured grey material without vertex colours
-(baker.look.plain_look, a mesh without materials) is drawn as the seed drew every mesh: the
+(baker.gltf.look.plain_look, a mesh without materials) is drawn as the seed drew every mesh: the
 grey variant, one draw, both sides, so those frames are unchanged bit for bit.  Base-colour
 textures are uploaded once as RGBA16F with mipmaps (numpy_shading.uploaded_texture), REPEAT.
 
 Texture orientation: maps from the bundle, and base-colour textures, have row 0 at the top
 (v = 1) and are uploaded flipped so that GL's t = v; equirect maps have row 0 at +Y (v = 0) and
-are uploaded as they are, so that t = v samples row v·H exactly as baker.equirect.sample_bilinear does.
+are uploaded as they are, so that t = v samples row v·H exactly as baker.environments.equirect.sample_bilinear does.
 
 Length: one Renderer holds one scene's GL resources (maps, environment, lights, materials) and
 draws them; its parts share the buffers and the per-frame state, so they stay in one module.
@@ -26,120 +26,17 @@ draws them; its parts share the buffers and the per-frame state, so they stay in
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from baker.errors import UserError
-from baker.look import CLAMP, NEAREST, Look, Sampler
-from baker.shading_models import DEFAULT_ALBEDO
+from baker.gltf.look import CLAMP, NEAREST, Look, Sampler
 
 from . import numpy_shading, shaders
 from .camera import Camera, gl_bytes
 from .framebuffers import FrameTarget
-
+from .view_data import SceneData, ViewSettings, check_look, uniform_grey
 
 VM_DTYPE = "f4"   # the VM texture: "f4" RGBA32F or "f2" RGBA16F (on llvmpipe 16F passes the tests but draws ~4 % slower)
-
-
-@dataclass(frozen=True)
-class ViewSettings:
-    """What a frame shows. mode: one of viewer.numpy_shading.MODE_INDEX ("shaded": the stored
-    baker `vm` map); env_rotation in degrees; albedo: a uniform grey ρ that overrides the
-    asset's colours, or None to show its base colour (SceneData.look; the stored maps of
-    'reference' and 'shaded' must then be those of albedo 1, see `map_albedo`); exposure in EV
-    (radiance × 2^EV); tonemap: one of baker.display.TONEMAPS."""
-
-    mode: str = "vm"
-    env_rotation: float = 0.0
-    albedo: float | None = DEFAULT_ALBEDO
-    exposure: float = 0.0
-    tonemap: str = "aces"
-    mipmaps: bool = True
-    background: bool = True
-    anisotropy: float = 16.0   # maximum anisotropic filtering ratio with mipmaps (1: off); clamped to the GL's
-
-    def but(self, **changes) -> "ViewSettings":
-        return replace(self, **changes)
-
-
-@dataclass
-class SceneData:
-    """Everything a Renderer uploads.
-
-    vertices, normals: (n, 3) float32 object space; uv: (n, 2) float32 GL v-up; faces: (m, 3)
-    uint32; vm: (R, R, 4) float32 V, B.xyz with row 0 at the top; environment: (H, 2H, 3)
-    float32 radiance, row 0 at +Y; irradiance: (h, 2h, 3) float32 E(n), same layout;
-    shaded: {mode: (R, R, 3) float32 radiance, row 0 at the top} for the modes that show a
-    stored texture-space map: 'reference' (ray traced) and 'shaded' (the baker's vm model).
-    lights: the environment's compact lights (baker.lights.Light, at most
-    numpy_shading.MAX_SHADOWED_LIGHTS) and residual_irradiance the residual's E (layout of
-    `irradiance`), for the vm-lights mode; None: no split (residual = environment, no lights).
-    residual_cone: the residual's bent-cone stack (baker.cone_irradiance, (K, h, 2h, 3)), which
-    vm-lights reads instead of residual_irradiance for a cosine-weighted VM; None: not used.
-    split: set by viewer.scene.load_scene so that the split is made only when a light mode is
-    first drawn (the window's keys switch modes); other modes never pay for it.
-    look: the asset's base colours (baker.look.Look, indexed like vertices and faces); None:
-    grey (baker.look.plain_look).
-    """
-
-    vertices: np.ndarray
-    normals: np.ndarray
-    uv: np.ndarray
-    faces: np.ndarray
-    vm: np.ndarray
-    environment: np.ndarray
-    irradiance: np.ndarray
-    shaded: dict = field(default_factory=dict)
-    lights: list = field(default_factory=list)
-    residual_irradiance: np.ndarray | None = None
-    residual_cone: np.ndarray | None = None
-    split: object = None   # None, or a function () -> (lights, residual_irradiance, cone) run on first need
-    look: Look | None = None
-
-
-def uniform_grey(look: Look | None) -> float | None:
-    """The grey ρ of a look that is one untextured grey material without vertex colours
-    (plain_look; None: DEFAULT_ALBEDO), or None for a look with colours of its own."""
-    if look is None:
-        return DEFAULT_ALBEDO
-    if len(look.materials) != 1:
-        return None
-    material = look.materials[0]
-    r, g, b = (float(x) for x in material.base_colour[:3])
-    if material.texture is not None or not r == g == b or not np.all(look.vertex_colour[:, :3] == 1.0):
-        return None
-    return r
-
-
-def check_look(look, vertex_count: int, face_count: int) -> None:
-    """UserError unless `look` fits a mesh of these counts (one material per face, one UV and
-    colour per vertex, textures (H, W, 4))."""
-    material = np.asarray(look.material)
-    problem = None
-    if material.shape != (face_count,):
-        problem = f"{material.shape[0] if material.ndim else 0} face materials for {face_count} faces"
-    elif face_count and (material.min() < 0 or material.max() >= len(look.materials)):
-        problem = f"a face material outside the {len(look.materials)} materials"
-    elif np.shape(look.colour_uv) != (vertex_count, 2) or np.shape(look.vertex_colour) != (vertex_count, 4):
-        problem = f"base-colour UVs or vertex colours not one per vertex ({vertex_count})"
-    else:
-        for m in look.materials:
-            if m.texture is not None and (np.ndim(m.texture) != 3 or np.shape(m.texture)[2] != 4
-                                          or min(np.shape(m.texture)[:2]) < 1):
-                problem = f"material {m.name!r}: texture of shape {np.shape(m.texture)}, not (H, W, 4)"
-    if problem:
-        raise UserError(f"the bundle's materials do not fit its mesh: {problem} (bake it again)")
-
-
-def map_albedo(look: Look | None, albedo: float | None) -> float:
-    """The albedo at which the stored 'reference' and 'shaded' maps are fetched for a frame
-    (radiance is linear in ρ): the override, the look's uniform grey, or 1 (the shader then
-    multiplies by the base colour)."""
-    if albedo is not None:
-        return albedo
-    grey = uniform_grey(look)
-    return 1.0 if grey is None else grey
 
 
 class Renderer:
@@ -204,7 +101,7 @@ class Renderer:
     def _base_texture(self, image: np.ndarray, sampler=None):
         """A base-colour texture (H, W, 4) linear, row 0 at the top: RGBA16F (halved until the
         GL takes it), flipped so that t = v, with mipmaps; wrapped and magnified as its glTF
-        `sampler` says (baker.look.Sampler; mirrored repeat is drawn as repeat)."""
+        `sampler` says (baker.gltf.look.Sampler; mirrored repeat is drawn as repeat)."""
         img = np.asarray(image, dtype=np.float32)
         limit = int(self.ctx.info.get("GL_MAX_TEXTURE_SIZE", 4096))
         while max(img.shape[:2]) > limit:   # a 2×2 box average per halving (odd edges dropped)
@@ -231,7 +128,7 @@ class Renderer:
         img = np.asarray(image, dtype=np.float32)[:, :, :3]
         limit = int(self.ctx.info.get("GL_MAX_TEXTURE_SIZE", 4096))
         if img.shape[1] > limit:  # solid-angle area average down to what the GL takes
-            from baker.equirect import area_downsample
+            from baker.environments.equirect import area_downsample
 
             img = area_downsample(img, limit // 2).astype(np.float32)
         img = np.ascontiguousarray(img)

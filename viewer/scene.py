@@ -1,10 +1,10 @@
 """Scenes for the viewer: a bundle and an environment (file or white) loaded into a SceneData.
 
 `load_scene` reads the files and checks that they belong together (an irradiance map filtered
-from this environment, at rotation 0), and the asset's base colours (`Bundle.look`, baker.look)
+from this environment, at rotation 0), and the asset's base colours (`Bundle.look`, baker.gltf.look)
 for the renderer to show; `shaded_map` finds a texture-space map that
 `vismap shade` stored in the bundle for the modes that show one; `add_lights` splits the
-environment into its compact lights and a residual (baker.lights) for the vm-lights mode:
+environment into its compact lights and a residual (baker.environments.lights) for the vm-lights mode:
 load_scene does it when asked for that mode, and otherwise leaves the SceneData a `split` to
 run when that mode is first drawn (the window's keys).
 """
@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from baker.errors import UserError
+from baker.common.errors import UserError
 
 from .numpy_shading import LIGHT_MODES, MAX_SHADOWED_LIGHTS
-from .renderer import SceneData, check_look, map_albedo
+from .view_data import SceneData, check_look, map_albedo
 
 WHITE_HEIGHT = 16
 
@@ -55,8 +55,8 @@ def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = 
     """Read a bundle and an environment (None: white) into a LoadedScene; UserError on bad input.
     mode: the view mode, so that what it needs beyond the rest is prepared (vm-lights: the
     split, `add_lights`); other modes cost nothing more.  look: the base colours to show
-    (baker.look.Look for the bundle mesh's vertices and faces); None: the bundle's own."""
-    from baker.bundle import read_bundle
+    (baker.gltf.look.Look for the bundle mesh's vertices and faces); None: the bundle's own."""
+    from baker.bundle.read import read_bundle
 
     bundle = read_bundle(bundle_path)
     vertices, normals, uv, faces = mesh_arrays(bundle.mesh())  # UserError for a corrupt mesh.glb
@@ -70,8 +70,8 @@ def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = 
         environment, irradiance = white_environment()
         sha, label = None, "white (L = 1)"
     else:
-        from baker.envmap import load_environment
-        from baker.irradiance import irradiance_map, read_irradiance
+        from baker.environments.envmap import load_environment
+        from baker.environments.irradiance import irradiance_map, read_irradiance
 
         env = load_environment(env_path, mapping=mapping)
         environment, sha, label = env.radiance, env.sha256, Path(env_path).name
@@ -83,7 +83,7 @@ def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = 
     data = SceneData(vertices=vertices, normals=normals, uv=uv, faces=faces, vm=vm,
                      environment=environment, irradiance=irradiance, look=look)
     scene = LoadedScene(data=data, bundle_path=Path(bundle_path), env_sha256=sha, env_label=label)
-    from baker.shading import uses_cone
+    from baker.shading.shade import uses_cone
 
     white = sha is None
     cone = uses_cone(bundle)
@@ -96,16 +96,16 @@ def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = 
 
 def split_lights(environment: np.ndarray, white: bool = False, cone: bool = False):
     """(lights, residual irradiance, residual cone stack or None) of an environment for
-    vm-lights: baker.shading.residual_lighting with at most MAX_SHADOWED_LIGHTS lights, as
+    vm-lights: baker.shading.shade.residual_lighting with at most MAX_SHADOWED_LIGHTS lights, as
     `vismap shade --model vm-lights` computes it; `cone` for a cosine-weighted VM
-    (baker.shading.uses_cone).  white: the L = 1 environment, no lights and E_res = π exactly
+    (baker.shading.shade.uses_cone).  white: the L = 1 environment, no lights and E_res = π exactly
     (every cone layer too)."""
     if white:
-        from baker.cone_irradiance import cone_stack
+        from baker.environments.cone_irradiance import cone_stack
 
         env, E = white_environment()
         return [], E, (cone_stack(env) if cone else None)
-    from baker.shading import residual_lighting
+    from baker.shading.shade import residual_lighting
 
     return residual_lighting(environment, MAX_SHADOWED_LIGHTS, cone)
 
@@ -125,7 +125,7 @@ def check_irradiance_matches(irradiance_path, env_path, env_sha256: str) -> None
     uses it: its header (from `vismap filter-env`), when present, must name the same
     environment and no rotation (the viewer rotates at lookup; a pre-rotated map would turn
     twice).  A foreign EXR without our header is accepted as it is."""
-    from baker.irradiance import irradiance_attributes
+    from baker.environments.irradiance import irradiance_attributes
 
     attrs = irradiance_attributes(irradiance_path)  # UserError for a missing or unreadable file
     stored_sha = attrs.get("environment_sha256")
@@ -153,10 +153,10 @@ SHADED_MODELS = {"reference": "reference", "shaded": "vm"}
 
 def shaded_map(scene: LoadedScene, mode: str, rotation_deg: float, albedo: float | None) -> np.ndarray:
     """The stored texture-space radiance map of `mode` for this environment, rotation and
-    albedo (baker.shaded_store rescales the stored map, radiance being linear in ρ), or UserError
+    albedo (baker.bundle.shaded rescales the stored map, radiance being linear in ρ), or UserError
     listing what the bundle holds.  albedo None: the map the renderer multiplies by the asset's
-    base colour (renderer.map_albedo: albedo 1, or the grey of a look without colours)."""
-    from baker.shaded_store import describe_shaded, find_shaded
+    base colour (view_data.map_albedo: albedo 1, or the grey of a look without colours)."""
+    from baker.bundle.shaded import describe_shaded, find_shaded
 
     albedo = map_albedo(scene.data.look, albedo)
     model_name = SHADED_MODELS[mode]

@@ -27,7 +27,7 @@ import re
 import weakref
 from dataclasses import dataclass
 
-from baker.errors import UserError
+from baker.common.errors import UserError
 
 from .numpy_shading import GLSL_CONSTANTS
 

@@ -3,7 +3,7 @@
 `wavy_sheet` is a height field facing +Z with UVs from its (x, y) parameters; `smooth_vm`
 a visibility map with slowly varying V and B; `sky` a low-frequency coloured environment that
 changes with azimuth (so rotation shows); `sun_sky` a dim constant sky with small bright
-discs and their lights, already split (baker.lights.Light, residual = the sky).
+discs and their lights, already split (baker.environments.lights.Light, residual = the sky).
 `write_synthetic_bundle` writes them as a bundle.
 """
 
@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from baker import equirect
-from baker.gbuffer import texel_centres_uv
+from baker.environments import equirect
+from baker.uvs.grid import texel_centres_uv
 
 
 def wavy_sheet(n: int = 48, amplitude: float = 0.25):
@@ -65,7 +65,7 @@ def sun_sky(directions, powers, radius_deg: float = 0.5, sky: float = 0.2, heigh
     (frame of the unrotated map) and RGB power, a disc of the pixels within max(radius, 1.5
     pixels) of it holding that power exactly; residual = the sky; each Light has the given
     direction, power and angular radius (radians of `radius_deg`)."""
-    from baker.lights import Light
+    from baker.environments.lights import Light
 
     d = equirect.pixel_directions(height)
     omega = equirect.exact_pixel_solid_angles(height)
@@ -93,7 +93,7 @@ def synthetic_meta(resolution: int) -> dict:
 
 def write_synthetic_bundle(out: str | Path, mesh=None, visibility=None, bent=None, resolution: int = 64) -> Path:
     """A bundle of `mesh` (default: wavy_sheet) with V and B (default: smooth_vm)."""
-    from baker.bundle import write_bundle
+    from baker.bundle.write import write_bundle
 
     mesh = wavy_sheet() if mesh is None else mesh
     if visibility is None:

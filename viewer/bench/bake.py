@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from baker import sampling
-from baker.bake import BakeSettings, bake_mesh, prepare_mesh
-from baker.gbuffer import rasterize
-from baker.raytrace import CHUNK_RAYS, Occluder
-from baker.visibility import RaySettings, block_rays, visibility_at_points
+from baker.rays import sampling
+from baker.pipeline.bake import BakeSettings, bake_mesh, prepare_mesh
+from baker.texels.rasterizer import rasterize
+from baker.rays.raytrace import CHUNK_RAYS, Occluder
+from baker.rays.visibility import block_rays, RaySettings, visibility_at_points
 from scenes.library import shared_data_dir
 
 SEED_SECONDS = 300.0  # seed §1: 400×400, 100 rays, "about 5 minutes" on a 1 GHz Pentium III

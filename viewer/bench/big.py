@@ -41,7 +41,7 @@ def peak():
 
 _BAKE = _PEAK + r"""
 import json, sys, time
-from baker.bake import bake_file
+from baker.pipeline.bake import bake_file
 mesh, out, res, rays = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
 tangent_space = len(sys.argv) < 6 or sys.argv[5] != "object-only"
 start = time.perf_counter()
@@ -55,7 +55,7 @@ print(json.dumps({"wall": wall, "rays_s": meta["seconds"], "texels": meta["texel
 
 _LOAD = _PEAK + r"""
 import json, sys, time
-from baker.mesh import load_mesh
+from baker.meshes.load import load_mesh
 start = time.perf_counter()
 mesh = load_mesh(sys.argv[1])
 print(json.dumps({"wall": time.perf_counter() - start, "triangles": len(mesh.faces),

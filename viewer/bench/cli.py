@@ -12,7 +12,7 @@ import importlib
 import json
 from pathlib import Path
 
-from baker.errors import UserError
+from baker.common.errors import UserError
 from viewer.cli import DefaultsHelp
 
 SECTIONS = {

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from baker.bake import BakeSettings, bake_mesh
-from baker.tiles import LocalRunner
-from baker.visibility import RaySettings
+from baker.pipeline.bake import BakeSettings, bake_mesh
+from baker.rays.tiles import LocalRunner
+from baker.rays.visibility import RaySettings
 from viewer.bench.bake import machine, meshes
 
 TILE_TEXELS = 4096
@@ -23,7 +23,7 @@ def run(quick: bool = False) -> list[dict]:
     """Print the scaling table and return its rows."""
     from distributed import Client, LocalCluster
 
-    from baker.cluster import DaskRunner
+    from baker.rays.cluster import DaskRunner
 
     resolution, rays, repeats = (128, 32, 2) if quick else (400, 100, 3)
     path = meshes(True)[0]

@@ -31,7 +31,7 @@ def _best_of(fn, repeats: int) -> tuple[float, object]:
 
 
 def _environment(quick: bool):
-    from baker.envmap import load_environment
+    from baker.environments.envmap import load_environment
 
     path = SHARED_DATA / "rooitou_park_1k.hdr"
     if path.is_file():
@@ -44,9 +44,11 @@ def _environment(quick: bool):
 
 def _bundle(folder: Path, resolution: int):
     """A bundle with a real mesh's texel layout (V = 1, B = N: enough for timing)."""
-    from baker.bundle import read_bundle, write_bundle
-    from baker.gbuffer import rasterize
-    from baker.mesh import Mesh, load_mesh, to_trimesh
+    from baker.bundle.read import read_bundle
+    from baker.bundle.write import write_bundle
+    from baker.texels.rasterizer import rasterize
+    from baker.meshes.mesh import Mesh, to_trimesh
+    from baker.meshes.load import load_mesh
 
     path = SHARED_DATA / "leeperrysmith_head.glb"
     if path.is_file():
@@ -69,14 +71,14 @@ def _bundle(folder: Path, resolution: int):
 
 
 def run(quick: bool = False) -> list[dict]:
-    from baker import reference, shading
-    from baker.cone_irradiance import cone_stack
-    from baker.light_visibility import DEFAULT_LIGHT_RAYS
-    from baker.lights import split_environment
-    from baker.shading_models import DEFAULT_SAMPLES
-    from baker.texels import texel_geometry
-    from baker.irradiance import irradiance_map
-    from baker.sh9 import sh9_project
+    from baker.shading import reference, shade as shading
+    from baker.environments.cone_irradiance import cone_stack
+    from baker.rays.light_visibility import DEFAULT_LIGHT_RAYS
+    from baker.environments.lights import split_environment
+    from baker.common.shading_models import DEFAULT_SAMPLES
+    from baker.shading.surface import texel_geometry
+    from baker.environments.irradiance import irradiance_map
+    from baker.environments.sh9 import sh9_project
 
     repeats = 1 if quick else 3
     L, env_name = _environment(quick)

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from baker.errors import UserError
+from baker.common.errors import UserError
 
 SIZE = (1280, 720)
 #: (label, ViewSettings changes); "flat" is the baseline: N·L of a fixed light, no textures
@@ -31,8 +31,8 @@ BENCH_LIGHTS = (((0.8, 0.5, 0.6), (8.0, 7.5, 7.0), 0.5), ((-0.6, 0.6, 0.5), (2.0
 
 
 def bench_lights(count: int) -> list:
-    """The first `count` of BENCH_LIGHTS as baker.lights.Light."""
-    from baker.lights import Light
+    """The first `count` of BENCH_LIGHTS as baker.environments.lights.Light."""
+    from baker.environments.lights import Light
 
     out = []
     for direction, power, radius in BENCH_LIGHTS[:count]:
@@ -50,7 +50,7 @@ def face_mask_scene():
     from .. import synthetic
     from ..cli.bake import DEFAULT_WEIGHTING
     from ..cli.demo import DEMO_RAYS, DEMO_RESOLUTION
-    from ..renderer import SceneData
+    from ..view_data import SceneData
 
     env = library.scene_path(library.DEFAULT_ENVIRONMENT)
     bundle = library.bundle_cache_path(library.DEFAULT_MESH, DEMO_RESOLUTION, DEMO_RAYS, DEFAULT_WEIGHTING)
@@ -63,8 +63,8 @@ def face_mask_scene():
 
     mesh = trimesh.load(library.scene_path(library.DEFAULT_MESH), force="mesh", process=False)
     vis, bent = synthetic.smooth_vm(DEMO_RESOLUTION)
-    from baker.envmap import load_environment
-    from baker.irradiance import irradiance_map
+    from baker.environments.envmap import load_environment
+    from baker.environments.irradiance import irradiance_map
 
     radiance = load_environment(env).radiance
     vertices, normals, uv, faces = scenes.mesh_arrays(mesh)
@@ -95,7 +95,7 @@ def run(quick: bool = False) -> list[dict]:
     other processes on a shared machine (llvmpipe runs on the CPU) biases no case.
     quick: 2 rounds of 3 frames, no MSAA; else 5 rounds of 6 frames, MSAA off and 4×."""
     from ..headless import HeadlessViewer
-    from ..renderer import ViewSettings
+    from ..view_data import ViewSettings
 
     data, source = face_mask_scene()
     rounds, frames = (2, 3) if quick else (5, 6)

@@ -14,7 +14,7 @@ import importlib
 import signal
 import sys
 
-from baker.errors import UserError
+from baker.common.errors import UserError
 
 VERB_MODULES = (
     "viewer.cli.bake",     # vismap bake

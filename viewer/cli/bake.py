@@ -1,4 +1,4 @@
-"""`vismap bake MESH`: a thin command line over baker.bake (BakeSettings → bundle)."""
+"""`vismap bake MESH`: a thin command line over baker.pipeline.bake (BakeSettings → bundle)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from . import DefaultsHelp
 # "Quality").  The library (RaySettings) keeps the seed's uniform; `--weighting uniform` is the seed.
 DEFAULT_WEIGHTING = "cosine"
 
-# `--adaptive RULE` (baker.visibility.ADAPTIVE_RULES, spelled here so the parser needs no baker
+# `--adaptive RULE` (baker.rays.visibility.ADAPTIVE_RULES, spelled here so the parser needs no baker
 # import).  `--adaptive` alone is the seed's rule: the "error" rule (issue 12) saved no rays at
 # equal V error on the face mask, Lucy or the bunny on a plane (`vismap bench`).
 ADAPTIVE_CHOICES = ("seed", "error")
@@ -98,7 +98,7 @@ def add_bake_options(p) -> None:
 
 def __getattr__(name: str):
     if name == "bake_file":       # re-exported, imported on first use
-        from baker.bake import bake_file
+        from baker.pipeline.bake import bake_file
 
         return bake_file
     raise AttributeError(name)
@@ -106,8 +106,8 @@ def __getattr__(name: str):
 
 def settings_from_args(args):
     """The flags as BakeSettings (BakeSettings.validate checks every value, naming its flag)."""
-    from baker.bake import BakeSettings
-    from baker.visibility import RaySettings
+    from baker.pipeline.bake import BakeSettings
+    from baker.rays.visibility import RaySettings
 
     rays = RaySettings(rays=args.rays, weighting=args.weighting, seed=args.seed,
                        adaptive=args.adaptive is not None, rule=args.adaptive or "seed",
@@ -124,7 +124,7 @@ def settings_from_args(args):
 def resolve_mesh_and_rule(args) -> None:
     """`--adaptive` takes an optional RULE, so in `vismap bake --adaptive head.glb` argparse
     hands the mesh to --adaptive: give it back.  UserError for an unknown rule or no mesh."""
-    from baker.errors import UserError
+    from baker.common.errors import UserError
 
     if args.adaptive is not None and args.adaptive not in ADAPTIVE_CHOICES:
         if args.mesh is not None:
@@ -141,8 +141,8 @@ def cluster_client(address: str | None, quiet: bool):
     if not address:
         yield None
         return
-    from baker.cluster import connect, workers_threads
-    from baker.progress import info
+    from baker.rays.cluster import connect, workers_threads
+    from baker.common.progress import info
 
     client = connect(address)
     try:
@@ -160,14 +160,14 @@ def cluster_runner(address: str | None, quiet: bool):
         if client is None:
             yield None
         else:
-            from baker.cluster import DaskRunner
+            from baker.rays.cluster import DaskRunner
 
             yield DaskRunner(client)
 
 
 def run(args) -> int:
-    from baker.bake import bake_file, default_output
-    from baker.progress import info
+    from baker.pipeline.bake import bake_file, default_output
+    from baker.common.progress import info
 
     resolve_mesh_and_rule(args)
     settings = settings_from_args(args)

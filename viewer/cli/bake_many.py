@@ -1,5 +1,5 @@
 """`vismap bake-many MESH... -o DIR [--scheduler ADDRESS]`: many assets, the bake flags applied
-to all (baker.batch says the rules: names, tiles or whole tasks on a cluster, failures).
+to all (baker.pipeline.batch says the rules: names, tiles or whole tasks on a cluster, failures).
 
 Exit status: 0 when every asset was baked, 1 when some failed (each said in one line, the
 others baked), 2 for bad arguments (nothing baked).
@@ -32,7 +32,7 @@ def register(subparsers) -> None:
 def resolve_meshes_and_rule(args) -> None:
     """`--adaptive` takes an optional RULE, so `--adaptive a.glb b.glb` hands a.glb to it: give
     it back (as `vismap bake` does)."""
-    from baker.errors import UserError
+    from baker.common.errors import UserError
 
     if args.adaptive is not None and args.adaptive not in ADAPTIVE_CHOICES:
         args.meshes.insert(0, args.adaptive)
@@ -42,8 +42,8 @@ def resolve_meshes_and_rule(args) -> None:
 
 
 def run(args) -> int:
-    from baker import batch
-    from baker.errors import UserError
+    from baker.pipeline import batch
+    from baker.common.errors import UserError
     from viewer.cli.bake import settings_from_args
 
     resolve_meshes_and_rule(args)

@@ -10,7 +10,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from baker.errors import UserError
+from baker.common.errors import UserError
 from scenes.library import DEFAULT_ENVIRONMENT, ENVIRONMENT_NAMES
 
 from . import DefaultsHelp
@@ -41,8 +41,8 @@ def register(subparsers) -> None:
 def demo_bundle(quiet: bool = False) -> Path:
     """The face mask's bundle, baked once (resolution 400, 100 rays, the CLI's weighting) into
     the bundle cache."""
-    from baker.bake import bake_file
-    from baker.bundle import read_bundle
+    from baker.pipeline.bake import bake_file
+    from baker.bundle.read import read_bundle
     from scenes import library
 
     mesh = library.scene_path(library.DEFAULT_MESH)
@@ -65,7 +65,7 @@ def run_demo(args) -> int:
 
     from .. import capture, headless
     from .. import context as glcontext
-    from ..renderer import ViewSettings
+    from ..view_data import ViewSettings
     from ..scene import load_scene
 
     size = parse_size(args.size)

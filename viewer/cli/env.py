@@ -2,7 +2,7 @@
 `vismap shade` (texture-space diffuse shading of a bundle: vm, no-occlusion, reference,
 vm-lights; `--compare` against the reference).
 
-A thin layer over baker.envmap, baker.irradiance and baker.shading; bad input raises
+A thin layer over baker.environments.envmap, baker.environments.irradiance and baker.shading.shade; bad input raises
 UserError (one line, exit 2).
 """
 
@@ -13,16 +13,16 @@ import json
 import math
 from pathlib import Path
 
-from baker.errors import UserError
-from baker.shading_models import DEFAULT_ALBEDO, MODELS
+from baker.common.errors import UserError
+from baker.common.shading_models import DEFAULT_ALBEDO, MODELS
 
 from . import DefaultsHelp
 
 # numpy and the baker's numerical modules are imported by the verbs, not by the parser (a fast
 # `vismap --help`, tests/test_startup.py); these two defaults are theirs, restated (and checked
 # equal there)
-DEFAULT_SIZE = (128, 64)      # baker.irradiance.DEFAULT_SIZE
-DEFAULT_MAX_LIGHTS = 4        # baker.lights.DEFAULT_MAX_LIGHTS
+DEFAULT_SIZE = (128, 64)      # baker.environments.irradiance.DEFAULT_SIZE
+DEFAULT_MAX_LIGHTS = 4        # baker.environments.lights.DEFAULT_MAX_LIGHTS
 
 SIZE_LIMIT = 4096
 SOURCE_HEIGHT_LIMIT = 8192
@@ -105,13 +105,12 @@ def register(subparsers) -> None:
 def run_filter_env(args) -> int:
     import numpy as np
 
-    from baker.checks import check_number, check_rotation
-    from baker.envmap import load_environment
-    from baker.images import check_writable
-    from baker.progress import Progress, info
-    from baker.irradiance import (REPORT_MAX_REFERENCE_HEIGHT, filter_environment, filtering_errors,
-                                  write_irradiance)
-    from baker.images import srgb_preview, write_png
+    from baker.common.checks import check_number, check_rotation
+    from baker.environments.envmap import load_environment
+    from baker.common.images import check_writable
+    from baker.common.progress import info, Progress
+    from baker.environments.irradiance import (filter_environment, filtering_errors, REPORT_MAX_REFERENCE_HEIGHT, write_irradiance)
+    from baker.common.images import srgb_preview, write_png
 
     quiet = args.quiet or args.json
     rotation = check_rotation(args.rotation, "--rotation")
@@ -164,9 +163,9 @@ def lights_paths(irradiance_path) -> tuple[Path, Path]:
 
 def _split_lights(env, out: Path, args, rotation: float, quiet: bool) -> dict:
     """filter-env --lights: split, filter the residual, write both files and report."""
-    from baker.irradiance import filter_environment, write_irradiance
-    from baker.lights import Light, lights_document, split_environment, write_lights
-    from baker.progress import Progress, info
+    from baker.environments.irradiance import filter_environment, write_irradiance
+    from baker.environments.lights import Light, lights_document, split_environment, write_lights
+    from baker.common.progress import info, Progress
 
     alpha = math.radians(rotation)
     split = split_environment(env.radiance, args.lights)
@@ -208,14 +207,16 @@ def _check_comparable(bundle, other) -> None:
 def run_shade(args) -> int:
     import numpy as np
 
-    from baker.bundle import read_bundle
-    from baker.checks import SEED_MAX, THREADS_MAX, check_number, check_rotation
-    from baker.images import check_writable
-    from baker.progress import Progress, info
-    from baker.envmap import load_environment
-    from baker.irradiance import irradiance_map
-    from baker import metrics, shaded_store, shading, shading_models
-    from baker.texels import texel_geometry
+    from baker.bundle.read import read_bundle
+    from baker.common.checks import check_number, check_rotation, SEED_MAX, THREADS_MAX
+    from baker.common.images import check_writable
+    from baker.common.progress import info, Progress
+    from baker.environments.envmap import load_environment
+    from baker.environments.irradiance import irradiance_map
+    from baker.shading import metrics, shade as shading
+    from baker.bundle import shaded as shaded_store
+    from baker.common import shading_models
+    from baker.shading.surface import texel_geometry
 
     quiet = args.quiet or args.json
     rotation = check_rotation(args.rotation, "--rotation")

@@ -13,18 +13,18 @@ from pathlib import Path
 
 from typing import TYPE_CHECKING
 
-from baker import shading_models
-from baker.errors import UserError
+from baker.common import shading_models
+from baker.common.errors import UserError
 
 from . import DefaultsHelp
 
 if TYPE_CHECKING:
-    from ..renderer import ViewSettings
+    from ..view_data import ViewSettings
 
 # numpy and the viewer are imported by the verb, not by the parser (a fast `vismap --help`,
 # tests/test_startup.py); the names its help lists are restated here, checked equal there
 MODES = ("vm", "ao", "no-occlusion", "reference", "shaded", "visibility", "bent", "vm-lights")  # numpy_shading's
-TONEMAPS = ("none", "aces", "reinhard")   # baker.display.TONEMAPS
+TONEMAPS = ("none", "aces", "reinhard")   # baker.common.display.TONEMAPS
 
 FOV_RANGE = (1.0, 179.0)       # degrees
 SIZE_LIMIT = 8192              # pixels per side of a frame
@@ -106,7 +106,7 @@ class ViewRequest:
 
 
 def parse_vec3(text: str | None, flag: str):
-    from baker.checks import MAX_COORDINATE
+    from baker.common.checks import MAX_COORDINATE
 
     if text is None:
         return None
@@ -123,7 +123,7 @@ def parse_vec3(text: str | None, flag: str):
 
 
 def check_albedo(albedo: float) -> None:
-    """UserError unless ρ is finite and 0 ≤ ρ ≤ 1: baker.shading's rule, worded for the flag."""
+    """UserError unless ρ is finite and 0 ≤ ρ ≤ 1: baker.shading.shade's rule, worded for the flag."""
     try:
         shading_models.check_albedo(albedo)
     except UserError:
@@ -131,9 +131,9 @@ def check_albedo(albedo: float) -> None:
 
 
 def request_from_args(args) -> ViewRequest:
-    from baker.checks import EXPOSURE_LIMIT, check_number, check_rotation
+    from baker.common.checks import check_number, check_rotation, EXPOSURE_LIMIT
 
-    from ..renderer import ViewSettings
+    from ..view_data import ViewSettings
 
     if args.mode not in MODES:
         raise UserError(f"unknown mode {args.mode!r} (choose {', '.join(MODES)})")
@@ -190,7 +190,7 @@ def camera_for(request: ViewRequest, vertices):
 
 
 def check_outputs(request: ViewRequest) -> None:
-    from baker.checks import check_number
+    from baker.common.checks import check_number
 
     from ..capture import SCREENSHOT_FORMATS, check_frames, check_turntable_path
 

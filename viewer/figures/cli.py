@@ -20,7 +20,7 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-from baker.errors import UserError
+from baker.common.errors import UserError
 from viewer.cli import DefaultsHelp
 from scenes.library import shared_data_dir
 
@@ -119,7 +119,7 @@ def run(args) -> int:
             work.release()
     manifest["seconds_last_run"] = round(time.perf_counter() - start, 1)
     manifest["last_run_figures"] = only + (["real"] if args.real else [])
-    from baker.images import atomic_path
+    from baker.common.images import atomic_path
 
     with atomic_path(out / MANIFEST) as tmp:
         tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")

@@ -11,7 +11,7 @@ import numpy as np
 from . import layout as lay
 from . import plots
 from .layout import Cell
-from ..renderer import ViewSettings
+from ..view_data import ViewSettings
 
 
 def animation(work, out: Path) -> dict:
@@ -42,8 +42,8 @@ def animation(work, out: Path) -> dict:
 
 
 def adaptive(work, out: Path) -> dict:
-    from baker.bake import BakeSettings, bake_mesh
-    from baker.visibility import RaySettings
+    from baker.pipeline.bake import BakeSettings, bake_mesh
+    from baker.rays.visibility import RaySettings
 
     s = work.sizes
     res = s.adaptive_resolution

@@ -10,13 +10,13 @@ from pathlib import Path
 
 import numpy as np
 
-from baker.images import atomic_path
+from baker.common.images import atomic_path
 
 from . import layout as lay
 from . import quality
 from .layout import Cell
 from .seed import env_thumb, quality_envs
-from ..renderer import ViewSettings
+from ..view_data import ViewSettings
 
 ENV_LABELS = {"overcast": "overcast\n(low frequency,\nlow range)",
               "clear-sky": "clear sky\n(sun 10⁴ × sky)",
@@ -44,7 +44,7 @@ def figure4(work, out: Path) -> dict:
     # pictures: each model rendered by the viewer at the image rotation
     rows, labels = [], []
     for q in results:
-        from baker.equirect import rotate_environment
+        from baker.environments.equirect import rotate_environment
 
         radiance = rotate_environment(work.environments[q.name][0], math.radians(s.image_rotation))
         env = env_thumb(radiance, s.env_width * 3 // 4, lay.key_exposure(radiance))
@@ -65,7 +65,7 @@ def figure4(work, out: Path) -> dict:
                           "exposure; under each, its relative RMSE and bias against the reference at that "
                           f"rotation. Averaged over rotations {', '.join(f'{r:g}°' for r in s.rotations)} "
                           "(relative RMSE and bias in texture space, texels with surface):"] + table
-                         + ["VM + lights: the environment's compact lights (baker.lights) split off with ray-"
+                         + ["VM + lights: the environment's compact lights (baker.environments.lights) split off with ray-"
                             "traced soft shadows, the VM on the residual. Reference: ray-traced direct "
                             "lighting ∫L·Vis·max(0, N·ω)dω, environment and cosine sampling combined by MIS; "
                             "its noise from two independent halves. See figure4-quality.md for the "
@@ -114,8 +114,8 @@ def _model_frames(work, uniform, cosine, q) -> dict:
 
 
 def real_table(work, out: Path, data_dir: Path) -> dict | None:
-    from baker.envmap import load_environment
-    from baker.irradiance import irradiance_map
+    from baker.environments.envmap import load_environment
+    from baker.environments.irradiance import irradiance_map
 
     hdrs = sorted(data_dir.glob("*.hdr")) if data_dir.is_dir() else []
     if not hdrs:

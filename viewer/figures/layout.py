@@ -3,7 +3,7 @@ colour maps.
 
 Everything here takes numpy arrays or PIL images and knows nothing of bakes or GL: the
 figure pipeline (viewer.figures) renders and measures, this module lays out and writes.
-Tone maps and the sRGB encoding are baker.display's.
+Tone maps and the sRGB encoding are baker.common.display's.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from baker.display import exposure_for_key, luminance, luminance_statistic, to_uint8
-from baker.images import atomic_path
+from baker.common.display import exposure_for_key, luminance, luminance_statistic, to_uint8
+from baker.common.images import atomic_path
 
 BACKGROUND = (255, 255, 255)
 INK = (20, 20, 20)
@@ -57,7 +57,7 @@ def clean(text: str, f=None) -> str:
 # --- exposure and data pictures ---------------------------------------------------------------
 
 def key_exposure(rgb: np.ndarray, mask: np.ndarray | None = None, key: float = 0.25) -> float:
-    """The figures' exposure rule (baker.display's key rule): the EV that maps the median of
+    """The figures' exposure rule (baker.common.display's key rule): the EV that maps the median of
     the positive luminance of linear RGB (over mask) to `key` before the tone map."""
     lum = luminance(np.asarray(rgb, dtype=np.float64)[..., :3])
     return exposure_for_key(luminance_statistic(lum, "median", mask, positive_only=True), key)

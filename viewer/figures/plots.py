@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from baker.shading_models import DEFAULT_ALBEDO
+from baker.common.shading_models import DEFAULT_ALBEDO
 
 from .layout import INK, MUTED, clean, font
 
@@ -34,7 +34,7 @@ def point_light_radiance(viewer, camera, light: np.ndarray, albedo: float = DEFA
     """Lambertian radiance (ρ/π)·I·max(0, N·l)/d² per pixel of a G-buffer HeadlessViewer (no
     shadows: "diffusely shaded with a point light"), and the mesh mask.  N: the interpolated
     shading normal the viewer's fragment shader sees."""
-    from ..renderer import ViewSettings
+    from ..view_data import ViewSettings
 
     viewer.linear(camera, ViewSettings(mode="ao", albedo=1.0, background=False))
     uv, normal = viewer.target.read_gbuffer()

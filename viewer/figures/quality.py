@@ -2,12 +2,12 @@
 
 For one mesh baked twice at the same resolution (the seed's uniform VM and a cosine-weighted
 VM) and one environment, every model is evaluated in texture space over the texels with
-surface (baker.texels.texel_geometry's mask), at several environment rotations, against the
-ray-traced reference (baker.reference.shade_reference, which reports its own noise):
+surface (baker.shading.surface.texel_geometry's mask), at several environment rotations, against the
+ray-traced reference (baker.shading.reference.shade_reference, which reports its own noise):
 
     relative RMSE  sqrt(Σ (X − R)² / Σ R²)      bias  (Σ X − Σ R) / Σ R
 
-(baker.metrics.ErrorSums) over texels and colour channels at each rotation (`per_rotation`),
+(baker.shading.metrics.ErrorSums) over texels and colour channels at each rotation (`per_rotation`),
 then averaged over the rotations (`pooled`: the mean of the per-rotation values, so that a
 dim, back-lit rotation counts as much as a bright one).  One rotation of a sunny sky can
 favour either model (a sun in front of the mask hardly casts a shadow on it, one behind it
@@ -24,10 +24,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from baker import reference, shading
-from baker.metrics import ErrorSums
-from baker.shading_models import DEFAULT_ALBEDO
-from baker.texels import texel_geometry
+from baker.shading import reference, shade as shading
+from baker.shading.metrics import ErrorSums
+from baker.common.shading_models import DEFAULT_ALBEDO
+from baker.shading.surface import texel_geometry
 
 MODELS = ("no-occlusion", "vm-uniform", "vm-cosine", "vm-lights-uniform", "vm-lights-cosine")
 MODEL_LABELS = {"no-occlusion": "no occlusion", "vm-uniform": "uniform VM (seed)",
@@ -47,7 +47,7 @@ class EnvironmentQuality:
     samples: int
     texels: int
     seconds: float
-    lights: list = field(default_factory=list)    # baker.lights.Light split off the environment
+    lights: list = field(default_factory=list)    # baker.environments.lights.Light split off the environment
     maps: dict = field(default_factory=dict)
     mask: np.ndarray | None = None
 

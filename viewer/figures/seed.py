@@ -8,12 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from baker.display import display, luminance_statistic, scale_for_key, to_uint8
+from baker.common.display import display, luminance_statistic, scale_for_key, to_uint8
 
 from . import layout as lay
 from . import plots
 from .layout import Cell
-from ..renderer import ViewSettings
+from ..view_data import ViewSettings
 
 SHORT_LABELS = {"overcast": "overcast (low frequency, low range)", "clear-sky": "clear sky (sun 10⁴ × sky)",
                 "interior": "interior (small bright lights)"}
@@ -133,14 +133,14 @@ def _stack(images):
 
 
 def env_thumb(radiance: np.ndarray, width: int, exposure: float) -> np.ndarray:
-    from baker.equirect import area_downsample
+    from baker.environments.equirect import area_downsample
 
     small = area_downsample(radiance, max(width // 2, 1)).astype(np.float32)
     return to_uint8(display(small, exposure))
 
 
 def figure3(work, out: Path) -> dict:
-    from baker import shading
+    from baker.shading import shade as shading
 
     s = work.sizes
     b = work.main_bundle
@@ -187,7 +187,7 @@ def quality_envs():
 
 
 def figure5(work, out: Path) -> dict:
-    from baker import sampling
+    from baker.rays import sampling
 
     size = 300 if work.sizes.name == "full" else 120
     cells = []

@@ -63,8 +63,8 @@ class Work:
         return scene_path("face-mask")
 
     def bake(self, name: str, resolution: int, rays: int, weighting: str = "uniform"):
-        from baker.bake import bake_file
-        from baker.bundle import read_bundle
+        from baker.pipeline.bake import bake_file
+        from baker.bundle.read import read_bundle
 
         self.log(f"baking the face mask: {resolution}×{resolution}, {rays} rays, {weighting}")
         path = bake_file(self.mesh_path, self.tmp / f"{name}.vm", resolution=resolution, rays=rays,
@@ -90,8 +90,8 @@ class Work:
         """name → (radiance (H, 2H, 3), exact irradiance map E)."""
         import numpy as np
 
-        from baker.envmap import load_environment
-        from baker.irradiance import irradiance_map
+        from baker.environments.envmap import load_environment
+        from baker.environments.irradiance import irradiance_map
         from scenes.library import scene_path
 
         envs = {}
@@ -114,7 +114,7 @@ class Work:
         import numpy as np
 
         from ..scene import mesh_arrays, white_environment
-        from ..renderer import SceneData
+        from ..view_data import SceneData
 
         vertices, normals, uv, faces = mesh_arrays(bundle.mesh())
         radiance, E = white_environment() if env is None else self.environments[env]

@@ -1,0 +1,94 @@
+"""Reading a bundle back: its version, its files, its maps checked, and that map and mesh
+belong together (a mesh.glb that is not the one baked: bundle.mismatch says what changed)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..common.errors import UserError
+from ..common.folders import sha256_file
+from ..common.images import read_image
+from .mismatch import mesh_mismatch
+from .spec import _LAYOUTS, BUNDLE_FILES, READ_VERSIONS, REQUIRED_KEYS, Bundle
+
+
+def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:
+    """Read and validate a bundle: its version, its files, and that map and mesh belong together."""
+    path = Path(path)
+    if not path.is_dir():
+        raise UserError(f"{path}: no such bundle folder")
+    meta_path = path / "bake.json"
+    if not meta_path.is_file():
+        raise UserError(f"{path}: not a vismap bundle (no bake.json)")
+    try:
+        meta = json.loads(meta_path.read_text(), parse_constant=_no_constant)
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{meta_path}: unreadable bake.json ({exc})") from None
+    except RecursionError:
+        raise UserError(f"{meta_path}: unreadable bake.json (nested too deeply)") from None
+    if not isinstance(meta, dict):
+        raise UserError(f"{meta_path}: not a bake record (expected a JSON object)")
+    version = meta.get("version")
+    if version not in READ_VERSIONS or isinstance(version, bool):
+        raise UserError(f"{path}: bundle version {version!r}, this vismap reads versions "
+                        f"{', '.join(map(str, READ_VERSIONS))}; bake it again")
+    missing = [k for k in REQUIRED_KEYS if k not in meta]
+    if missing:
+        raise UserError(f"{meta_path}: missing keys {', '.join(missing)}")
+    res = meta["resolution"]
+    if not isinstance(res, int) or isinstance(res, bool) or res < 1:
+        raise UserError(f"{meta_path}: resolution {res!r} is not a positive integer")
+    for name in BUNDLE_FILES:
+        if not (path / name).is_file():
+            raise UserError(f"{path}: bundle is missing {name}")
+    if check_mesh:
+        digest = sha256_file(path / "mesh.glb")
+        if digest != meta["bundle_mesh_sha256"]:
+            raise UserError(mesh_mismatch(path, meta, digest))
+    exr = path / "visibility.exr"
+    pixels, attrs = read_image(exr)
+    if attrs.get("vismap:version") != version:
+        raise UserError(f"{exr}: wrong or missing vismap:version (bake.json says {version})")
+    v_names, b_names, c_name = _LAYOUTS[version]
+    names = attrs["channelnames"]
+    try:
+        v_index = [names.index(c) for c in v_names]
+        b_index = [names.index(c) for c in b_names]
+        c_index = names.index(c_name)
+    except ValueError:
+        expected = ", ".join(v_names + b_names + (c_name,))
+        raise UserError(f"{exr}: channels {', '.join(names)}, expected {expected}") from None
+    if pixels.shape[:2] != (res, res):
+        raise UserError(f"{exr}: size {pixels.shape[1]}×{pixels.shape[0]}, bake.json says {res}")
+    v = pixels[:, :, v_index[0]]
+    if any(not np.array_equal(pixels[:, :, i], v, equal_nan=True) for i in v_index[1:]):
+        raise UserError(f"{exr}: channels {', '.join(v_names)} differ, they all hold V "
+                        "(an edited map; bake it again)")
+    bundle = Bundle(path=path, meta=meta, visibility=v, bent=pixels[:, :, b_index],
+                    coverage=pixels[:, :, c_index] > 0.5)
+    _check_maps(exr, pixels[:, :, v_index[:1] + b_index + [c_index]], bundle)
+    return bundle
+
+
+def _no_constant(name: str):
+    """json.loads hook: NaN and Infinity are not JSON (vismap writes with allow_nan=False)."""
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def _check_maps(where: Path, channels: np.ndarray, bundle: Bundle) -> None:
+    """UserError unless the maps are finite, V in [0, 1] and B unit length where covered."""
+    if not np.isfinite(channels).all():
+        raise UserError(f"{where}: holds NaN or infinite values (a corrupt map; bake it again)")
+    if not bundle.coverage.any():
+        raise UserError(f"{where}: no texel is covered (a corrupt map; bake it again)")
+    v = bundle.visibility
+    if v.min() < -1e-6 or v.max() > 1 + 1e-6:
+        raise UserError(f"{where}: visibility outside [0, 1] (a corrupt map; bake it again)")
+    length = np.linalg.norm(bundle.bent[bundle.coverage], axis=-1)
+    if np.abs(length - 1).max() > 1e-3:
+        raise UserError(f"{where}: bent normals are not unit vectors (zero or scaled: "
+                        "a corrupt map; bake it again)")

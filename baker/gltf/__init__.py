@@ -1,0 +1,9 @@
+"""glTF: the source asset read whole, and the bundle's mesh.glb written and read back.
+
+    source    a glTF/GLB document, its buffers and every triangle primitive instance
+    draco     KHR_draco_mesh_compression decoded into plain accessors (DracoPy)
+    glb       the binary side of writing: buffer views, accessors, the GLB container
+    writer    mesh.glb: the source asset kept whole plus the occlusion texture and TANGENT
+    readback  mesh.glb read back: the flattened mesh the maps belong to, its tangents, its look
+    look      materials, base colours, textures and vertex colours as the viewer shows them
+"""

@@ -1,0 +1,6 @@
+"""The whole jobs, over every stage.
+
+    bake   one mesh file → one bundle (estimate, load, UVs, rasterise, rays, filter, write)
+    batch  bake-many: many meshes, here or on a Dask cluster
+    costs  what a bake will cost (rays, time, peak memory), said before the work
+"""

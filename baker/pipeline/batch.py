@@ -1,0 +1,223 @@
+"""Many bakes in one command (`vismap bake-many MESH... -o DIR`): here, or on a Dask cluster.
+
+* Inputs: paths and (quoted) globs, expanded here (`**` recurses), in the order given, each
+  file once.  A glob that matches nothing is a bad argument; a path that is not a readable
+  mesh is a failed asset like any other.
+* Outputs: `DIR/<stem>.vm/`.  Stems that collide (`chair/model.glb`, `table/model.glb`) are
+  told apart by their folder, `DIR/chair_model.vm/`, `DIR/table_model.vm/`, and where that
+  still collides by a number, `-2`, `-3`, in the order given: the name depends only on the
+  list of inputs, never on which bake finishes first.
+* Local (no client): one asset after another, each over all threads (baker.pipeline.bake.bake_file,
+  with its checkpoint and resume).
+* On a cluster, the rule: an asset whose ray count is about TILED_RAYS or more (estimated from
+  the settings before loading: COVERAGE_GUESS · R² · rays, minutes of one machine) is baked as
+  `vismap bake --scheduler` bakes one, its tiles spread over the workers (and checkpointed),
+  one such asset after another; every smaller asset is one task that bakes it whole on one
+  worker thread (load, atlas, rasterise, trace, fill), whose result this process writes.
+  Workers read the mesh files themselves, so they must see them at the same (absolute) paths.
+* A failed asset (a UserError, an unreadable file, an error of a library) is one line and the
+  others go on.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Callable
+
+from .bake import KEEP_GBUFFER, BakeSettings, bake_file, bake_mesh, write_result
+from ..bundle.write import check_output_folder
+from .costs import COVERAGE_GUESS
+from ..common.errors import UserError
+
+TILED_RAYS = 1 << 30        # ≈ 1.1e9 rays: half a minute or more of a 2-core machine
+_GLOB_CHARS = set("*?[")
+
+
+@dataclass
+class AssetResult:
+    """One asset of a bake-many: where it went and how it ended."""
+
+    source: str                 # the path as found
+    out: Path
+    ok: bool = False
+    message: str = ""
+    triangles: int | None = None
+    texels: int | None = None
+    seconds: float | None = None
+
+
+def expand_inputs(items: list[str]) -> list[Path]:
+    """Paths and globs → the files, in order, each once; UserError for a glob matching nothing
+    or no input at all."""
+    found, seen = [], set()
+    for item in items:
+        if not Path(item).exists() and _GLOB_CHARS & set(item):
+            matches = sorted(glob.glob(item, recursive=True))
+            matches = [m for m in matches if Path(m).is_file()]
+            if not matches:
+                raise UserError(f"{item!r} matches no file")
+        else:
+            matches = [item]
+        for m in matches:
+            key = Path(m).resolve()
+            if key not in seen:
+                seen.add(key)
+                found.append(Path(m))
+    if not found:
+        raise UserError("no mesh given (vismap bake-many MESH... -o DIR)")
+    return found
+
+
+def output_names(paths: list[Path], out_dir: Path) -> list[Path]:
+    """DIR/<stem>.vm per path, colliding stems told apart (see the module docstring)."""
+    stems = [p.stem for p in paths]
+    counts = Counter(s.lower() for s in stems)
+    names = [f"{p.resolve().parent.name}_{p.stem}" if counts[p.stem.lower()] > 1 else p.stem
+             for p in paths]
+    taken: Counter = Counter()
+    unique = []
+    for name in names:
+        taken[name.lower()] += 1
+        n = taken[name.lower()]
+        unique.append(name if n == 1 else f"{name}-{n}")
+    # a numbered name may meet a plain one ("a-2" given as a stem): number on until free
+    seen: set[str] = set()
+    final = []
+    for name in unique:
+        candidate, n = name, 1
+        while candidate.lower() in seen:
+            n += 1
+            candidate = f"{name}-{n}"
+        seen.add(candidate.lower())
+        final.append(out_dir / f"{candidate}.vm")
+    return final
+
+
+def tiled(settings: BakeSettings) -> bool:
+    """Whether an asset of these settings is spread over the cluster in tiles (the rule above)."""
+    return COVERAGE_GUESS * settings.resolution ** 2 * settings.rays.rays >= TILED_RAYS
+
+
+def _describe(exc: BaseException) -> str:
+    if isinstance(exc, UserError):
+        return str(exc)
+    if isinstance(exc, OSError):
+        where = f"{exc.filename}: " if exc.filename else ""
+        return f"{where}{exc.strerror or exc}"
+    return f"unexpected {type(exc).__name__}: {exc}"
+
+
+def _record(result: AssetResult, meta: dict) -> None:
+    result.ok = True
+    result.triangles, result.texels = meta.get("triangles"), meta.get("texels")
+    result.seconds = meta.get("total_seconds")
+
+
+def bake_many(paths: list[Path], out_dir: Path, settings: BakeSettings, force: bool = False,
+              client=None, resume: bool = True, report: Callable[[AssetResult, int, int], None] | None = None,
+              debug: bool = False) -> list[AssetResult]:
+    """Bake every path into out_dir (see the module docstring); report(result, done, total) as
+    each asset ends.  Never raises for one asset's failure (debug=True: unexpected errors do)."""
+    settings.validate()
+    outs = output_names(paths, out_dir)
+    results = [AssetResult(str(p), o) for p, o in zip(paths, outs)]
+    total, done = len(results), 0
+
+    def finish(r: AssetResult) -> None:
+        nonlocal done
+        done += 1
+        if report is not None:
+            report(r, done, total)
+
+    todo = []
+    for p, r in zip(paths, results):
+        try:
+            check_output_folder(r.out, force)
+            todo.append((p, r))
+        except UserError as exc:
+            r.message = str(exc)
+            finish(r)
+    if client is None or tiled(settings):
+        runner = None
+        if client is not None:
+            from ..rays.cluster import DaskRunner
+
+            runner = DaskRunner(client)
+        for p, r in todo:
+            start = time.perf_counter()
+            try:
+                bake_file(p, r.out, settings, force=force, quiet=True, runner=runner, resume=resume)
+                _record(r, json.loads((r.out / "bake.json").read_text()))
+            except Exception as exc:     # one asset's failure: said, and the others go on
+                _failed(r, exc, debug)
+                r.seconds = round(time.perf_counter() - start, 3)
+            finish(r)
+        return results
+    _on_cluster(client, todo, settings, force, finish, debug)
+    return results
+
+
+def _failed(r, exc: Exception, debug: bool) -> None:
+    """Record why asset `r` failed; with --debug an unexpected error is raised instead."""
+    if debug and not isinstance(exc, (UserError, OSError)):
+        raise exc
+    r.message = _describe(exc)
+
+
+def _asset_task(path: str, settings: BakeSettings):
+    """One whole asset on a worker thread: its BakeResult (written by the caller).  A G-buffer
+    over KEEP_GBUFFER (kept for the tangent frames: 24 bytes a texel) is dropped rather than
+    sent back: the caller's writer rasterises again, as a bake without it does."""
+    result = bake_mesh(path, replace(settings, rays=replace(settings.rays, threads=1)), quiet=True)
+    if result.gbuffer is not None and result.gbuffer.nbytes > KEEP_GBUFFER:
+        result.gbuffer = None
+    return result
+
+
+def _on_cluster(client, todo, settings, force, finish, debug) -> None:
+    """Every asset of `todo` one task; each result written here as it comes."""
+    from distributed import as_completed
+
+    pending = {}
+    for p, r in todo:
+        fut = client.submit(_asset_task, str(Path(p).resolve()), settings, pure=False)
+        pending[fut.key] = (fut, r)
+    try:
+        for fut in as_completed([f for f, _ in pending.values()], loop=client.loop):
+            _, r = pending.pop(fut.key)
+            try:
+                result = fut.result()
+                write_result(r.out, result, settings, force=force)
+                _record(r, result.meta)
+            except Exception as exc:     # one asset's failure: said, and the others go on
+                _failed(r, exc, debug)
+            fut.release()
+            finish(r)
+    finally:
+        if pending:
+            client.cancel([f for f, _ in pending.values()])
+
+
+def summary_table(results: list[AssetResult]) -> str:
+    """The end-of-run table: asset, triangles, texels, seconds, status."""
+    lines = ["| asset | bundle | triangles | texels | seconds | status |", "|---|---|---:|---:|---:|---|"]
+    for r in results:
+        num = lambda v, fmt: "—" if v is None else format(v, fmt)
+        status = "ok" if r.ok else f"failed: {r.message}"
+        lines.append(f"| {r.source} | {r.out.name} | {num(r.triangles, ',')} | {num(r.texels, ',')} | "
+                     f"{num(r.seconds, '.2f')} | {status} |")
+    ok = sum(r.ok for r in results)
+    lines.append(f"\n{ok} of {len(results)} baked" + (f", {len(results) - ok} failed" if ok < len(results) else ""))
+    return "\n".join(lines)
+
+
+def print_failure(r: AssetResult) -> None:
+    """One line on stderr for a failed asset."""
+    message = r.message.removeprefix(f"{r.source}: ")
+    print(f"vismap bake-many: {r.source}: failed: {message}", file=sys.stderr, flush=True)

@@ -1,0 +1,266 @@
+"""Visibility per surface point (seed §1, §3, §4, §5): V = visible fraction, B = mean visible direction.
+
+`visibility_at_points` is the kernel: for k surface points with shading and geometric normals it
+casts the seed's Halton rays (through baker.rays.sampling) against an Occluder, in bounded blocks of
+texels spread over threads, and returns V, B and the rays spent per point.  Each block is
+generated (its texels' offsets drawn for it alone: baker.rays.sampling.texel_offsets_at, never the
+map's whole table), traced and reduced inside one worker, so memory is O(block) beyond the
+(k,) results and the numpy work runs in parallel with Embree (both release the GIL).
+
+A direction below the geometric surface (d · N_g ≤ 0, possible when the shading normal differs
+from the face normal) counts as occluded without being traced.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import sampling
+from ..common.checks import check_finite_array, check_number, SEED_MAX, THREADS_MAX
+from ..common.errors import UserError
+from .raytrace import Occluder
+
+# Rays per worker block: bounds memory (≈ 40 bytes per ray in flight) whatever texels × rays.
+BLOCK_RAYS = 1 << 17
+
+# Adaptive stopping rules: the seed's "no change in consecutive batches", or the estimate's error.
+ADAPTIVE_RULES = ("seed", "error")
+Z = 1.96  # the Agresti–Coull interval's z (95 %)
+
+
+@dataclass(frozen=True)
+class RaySettings:
+    """How rays are cast per texel.
+
+    rays: the count per texel (fixed), or the cap (adaptive).  Adaptive: batches of `batch`
+    rays continue the Halton sequence, and `rule` says when a texel stops:
+
+    - "seed" (seed §4): after `patience` consecutive batches that change V by at most
+      `tolerance` and B by at most `angle_tolerance` degrees.
+    - "error": once the estimate's own uncertainty is small, with at least `min_rays` rays: the
+      Agresti–Coull standard error of V, √(p̃(1−p̃)/ñ) with ñ = n + z², p̃ = (k + z²/2)/ñ,
+      z = 1.96, is at most `v_error`, and (unless ao_only) the angular standard error of the
+      mean visible direction, √((1 − R̄²)/(k R̄²)) from the resultant length R̄ of the k visible
+      unit directions, is at most `b_error` degrees, or k·B's error weighs little: that angle
+      times V is at most `b_error` too (a texel that sees almost nothing).
+    """
+
+    rays: int = 100
+    weighting: str = "uniform"
+    seed: int = 0
+    adaptive: bool = False
+    batch: int = 16
+    patience: int = 2
+    tolerance: float = 0.01
+    angle_tolerance: float = 2.0
+    rule: str = "seed"
+    v_error: float = 0.02
+    b_error: float = 6.0
+    min_rays: int = 32
+    ao_only: bool = False
+    max_distance: float | None = None
+    threads: int | None = None
+
+    def validate(self) -> None:
+        """UserError (naming the `vismap bake` flag) for a value out of range or not finite."""
+        if self.weighting not in sampling.WEIGHTINGS:
+            raise UserError(f"unknown --weighting {self.weighting!r} "
+                            f"(choose {' or '.join(sampling.WEIGHTINGS)})")
+        check_number(self.rays, "--rays", 1)
+        check_number(self.seed, "--seed", 0, SEED_MAX)
+        check_number(self.batch, "--batch", 1)
+        check_number(self.patience, "--patience", 1)
+        check_number(self.tolerance, "--tolerance", 0, 1)
+        check_number(self.angle_tolerance, "--angle-tolerance", 0, 180)
+        if self.rule not in ADAPTIVE_RULES:
+            raise UserError(f"unknown --adaptive rule {self.rule!r} "
+                            f"(choose {' or '.join(ADAPTIVE_RULES)})")
+        check_number(self.v_error, "--v-error", 0, 1)
+        check_number(self.b_error, "--b-error", 0, 180)
+        check_number(self.min_rays, "--min-rays", 1)
+        if self.max_distance is not None:
+            check_number(self.max_distance, "--max-distance", 0, lo_open=True)
+        if self.threads is not None:
+            check_number(self.threads, "--threads", 1, THREADS_MAX)
+
+
+@dataclass
+class PointVisibility:
+    """Per point: visibility (k,) float32, bent (k, 3) float32 unit (N where ao_only or no ray
+    escapes), rays (k,) int32 rays cast."""
+
+    visibility: np.ndarray
+    bent: np.ndarray
+    rays: np.ndarray
+
+
+def block_rays(occluder: Occluder, settings: RaySettings, points: np.ndarray, offsets: np.ndarray,
+               position: np.ndarray, normal: np.ndarray, geo_normal: np.ndarray):
+    """The rays of a block of k points for Halton points (s, 2).
+
+    Returns (world (k, s, 3) float32 directions, above (k, s) bool: above the geometric
+    surface, origins (k, 3) float32 offset along N_g, in the occluder's local frame).
+    """
+    world, above = sampling.world_directions(points, offsets, settings.weighting, normal, geo_normal)
+    return world, above, occluder.to_local(occluder.offset_origins(position, geo_normal))
+
+
+def _trace_block(occluder: Occluder, settings: RaySettings, points: np.ndarray, texels: np.ndarray,
+                 position: np.ndarray, normal: np.ndarray,
+                 geo_normal: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Cast the given Halton points' rays for a block of points (their texel indices `texels`,
+    whose offsets are drawn here: baker.rays.sampling.texel_offsets_at).
+
+    Returns (visible count (k,), sum of visible world directions (k, 3) or None when ao_only).
+    Rays below the geometric surface are traced with the rest (cheaper than compacting them
+    out) and then counted as occluded.
+    """
+    offsets = sampling.texel_offsets_at(texels, settings.seed)
+    position = np.asarray(position, dtype=np.float64)
+    normal = np.asarray(normal, dtype=np.float64)
+    geo_normal = np.asarray(geo_normal, dtype=np.float64)
+    world, above, origins = block_rays(occluder, settings, points, offsets, position, normal,
+                                       geo_normal)
+    k, s = above.shape
+    hit = occluder.occluded_local(np.repeat(origins, s, axis=0), world.reshape(-1, 3),
+                                  settings.max_distance, threads=1)
+    visible = above & ~hit.reshape(k, s)
+    counts = np.count_nonzero(visible, axis=1)
+    if settings.ao_only:
+        return counts, None
+    return counts, np.matmul(visible.astype(np.float32)[:, None, :], world)[:, 0, :].astype(np.float64)
+
+
+def _normalised(world: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """Bent normals from summed visible directions; N where nothing escaped."""
+    length = np.linalg.norm(world, axis=1, keepdims=True)
+    return np.where(length > 1e-12, world / np.maximum(length, 1e-300), normal)
+
+
+def visibility_at_points(occluder: Occluder, position: np.ndarray, normal: np.ndarray,
+                         geo_normal: np.ndarray, point_ids: np.ndarray, settings: RaySettings,
+                         offset_count: int, progress=None) -> PointVisibility:
+    """V and B at k points (object space; normals unit (k, 3), any float dtype).
+
+    point_ids (k,) int: each point's texel index into the per-texel offset table of
+    `offset_count` rows, so results do not depend on which points are baked together.
+
+    Memory beyond the inputs and the (k,) results: one block of rays per thread, and for a
+    fixed ray count nothing else (each block's V and B are final); adaptive bakes keep running
+    sums, 36 bytes per point.
+    """
+    settings.validate()
+    k = len(position)
+    point_ids = np.asarray(point_ids, dtype=np.int64)
+    if k and (point_ids.min() < 0 or point_ids.max() >= offset_count):
+        raise ValueError("point_ids must index the offset table of offset_count rows")
+    total = settings.rays
+    points = sampling.halton_2d(total)
+    threads = settings.threads or occluder.threads
+    vis = np.zeros(k, dtype=np.float32)
+    bent = np.zeros((k, 3), dtype=np.float32)
+    if not settings.adaptive:
+        per_block = max(1, BLOCK_RAYS // total)
+        blocks = [slice(i, min(i + per_block, k)) for i in range(0, k, per_block)]
+
+        def work(ids):
+            counts, dsum = _trace_block(occluder, settings, points, point_ids[ids], position[ids],
+                                        normal[ids], geo_normal[ids])
+            vis[ids] = (counts / total).astype(np.float32)
+            n = np.asarray(normal[ids], dtype=np.float64)
+            bent[ids] = n if dsum is None else _normalised(dsum, n)
+            return ids.stop - ids.start
+
+        with ThreadPoolExecutor(max(threads, 1)) as pool:
+            for done in pool.map(work, blocks):
+                if progress is not None:
+                    progress.advance(done * total)
+        rays = np.full(k, total, dtype=np.int32)
+    else:
+        vis, bent, rays = _adaptive(occluder, position, normal, geo_normal, point_ids, settings,
+                                    points, threads, progress)
+    check_finite_array(vis, "the baked visibility V")
+    check_finite_array(bent, "the baked bent normals B")
+    return PointVisibility(vis, bent, rays)
+
+
+def _adaptive(occluder, position, normal, geo_normal, point_ids, settings, points, threads,
+              progress):
+    """Batches of rays continuing the Halton sequence until each point's rule stops it."""
+    k = len(position)
+    total = settings.rays
+    vis_count = np.zeros(k, dtype=np.int64)
+    direction_sum = np.zeros((k, 3), dtype=np.float64)
+    rays = np.zeros(k, dtype=np.int32)
+    step = settings.batch
+    active = np.arange(k)
+    stable = np.zeros(k, dtype=np.int32)
+    prev_v = np.zeros(k)
+    prev_b = np.zeros((k, 3))
+    start = 0
+    with ThreadPoolExecutor(max(threads, 1)) as pool:
+        while active.size and start < total:
+            count = min(step, total - start)
+            per_block = max(1, BLOCK_RAYS // count)
+            blocks = [active[i:i + per_block] for i in range(0, active.size, per_block)]
+
+            def work(ids, start=start, count=count):
+                return _trace_block(occluder, settings, points[start:start + count], point_ids[ids],
+                                    position[ids], normal[ids], geo_normal[ids])
+
+            for ids, (counts, dsum) in zip(blocks, pool.map(work, blocks)):
+                vis_count[ids] += counts
+                if dsum is not None:
+                    direction_sum[ids] += dsum
+                if progress is not None:
+                    progress.advance(ids.size * count)
+            rays[active] += count
+            start += count
+            if settings.rule == "error":
+                active = _uncertain(active, vis_count, direction_sum, rays, settings)
+            else:
+                active = _still_active(active, vis_count, direction_sum, rays, stable, prev_v, prev_b,
+                                       settings, first=(start == count))
+    vis = (vis_count / np.maximum(rays, 1)).astype(np.float32)
+    normal = np.asarray(normal, dtype=np.float64)
+    bent = normal if settings.ao_only else _normalised(direction_sum, normal)
+    return vis, bent.astype(np.float32), rays
+
+
+def _still_active(active, vis_count, direction_sum, rays, stable, prev_v, prev_b, settings, first):
+    """Seed §4: count consecutive batches that changed neither V nor B significantly."""
+    v = vis_count[active] / rays[active]
+    s = direction_sum[active]
+    length = np.linalg.norm(s, axis=1, keepdims=True)
+    b = np.where(length > 0, s / np.maximum(length, 1e-300), 0.0)
+    if first:
+        calm = np.zeros(active.size, dtype=bool)
+    else:
+        calm = np.abs(v - prev_v[active]) <= settings.tolerance
+        if not settings.ao_only:
+            cos_change = np.sum(b * prev_b[active], axis=1)
+            both_empty = (length[:, 0] == 0) & (np.linalg.norm(prev_b[active], axis=1) == 0)
+            calm &= (cos_change >= np.cos(np.radians(settings.angle_tolerance))) | both_empty
+    stable[active] = np.where(calm, stable[active] + 1, 0)
+    prev_v[active] = v
+    prev_b[active] = b
+    return active[stable[active] < settings.patience]
+
+
+def _uncertain(active, vis_count, direction_sum, rays, settings):
+    """The "error" rule: the texels whose V or B is still uncertain (see RaySettings)."""
+    n = rays[active].astype(np.float64)
+    k = vis_count[active].astype(np.float64)
+    n_t = n + Z * Z
+    p_t = (k + Z * Z / 2) / n_t
+    done = (n >= settings.min_rays) & (np.sqrt(p_t * (1 - p_t) / n_t) <= settings.v_error)
+    if not settings.ao_only:
+        length = np.linalg.norm(direction_sum[active], axis=1)
+        r_bar = np.minimum(length / np.maximum(k, 1), 1.0)
+        spread = np.sqrt(np.maximum(1 - r_bar * r_bar, 0) / np.maximum(k * r_bar * r_bar, 1e-300))
+        angle = np.degrees(np.where(k > 0, spread, np.pi))
+        done &= np.minimum(angle, angle * k / n) <= settings.b_error
+    return active[~done]

@@ -1,0 +1,181 @@
+"""Diffuse shading in texture space: the seed's diffuse shaded map, its comparisons, one entry.
+
+Every map here is (R, R, 3) float32 linear RADIANCE of a Lambertian surface of albedo ρ,
+before exposure and tone mapping, with row 0 at the top of the texture (baker.bundle) —
+exactly the shading models of DESIGN.md (baker.common.shading_models names them):
+
+* "vm" (seed §1, Figure 3 row 3):  (ρ/π) · V · E_α(B), one bilinear lookup of the cosine-filtered
+  map per texel (E_α(n) = E(R_y(−α) n), baker.environments.equirect.sample_bilinear: GL_LINEAR, REPEAT in
+  u, CLAMP_TO_EDGE in v).  Computed for every texel: the bundle's V and B are gutter-filled,
+  so the shaded map is mip-safe too.  A `--weighting cosine` bundle gives V_cos · E(B_cos).
+* "no-occlusion":  (ρ/π) · E_α(N), N the shading normal re-rasterised from the bundle's mesh
+  (baker.shading.surface), gutters filled by pull-push.
+* "reference":  the ray-traced direct lighting of baker.shading.reference.
+* "vm-lights":  the seed's VM on the environment's residual plus its compact lights with soft
+  shadows (baker.environments.lights splits them off; baker.rays.light_visibility traces them):
+      (ρ/π) · [ V · E_res,α(B)  +  Σ_l P_l · max(0, N · l_α) · vis_l ],   l_α = R_y(α) d_l.
+  For a cosine-weighted bundle E_res(B) is read through the bent cone of aperture sin²θ = V
+  (baker.environments.cone_irradiance).  The lights' term is computed on surface texels and gutter-filled;
+  the VM term everywhere.
+`shade` makes any of them; baker.bundle.shaded keeps them in the bundle.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..environments import equirect
+from ..bundle.spec import Bundle
+from ..environments.cone_irradiance import cone_lookup, cone_stack
+from ..common.errors import UserError
+from ..common.images import srgb_preview, write_exr, write_png
+from ..environments.irradiance import DEFAULT_SIZE, irradiance_map
+from ..rays.light_visibility import DEFAULT_LIGHT_RAYS, light_visibility
+from ..environments.lights import DEFAULT_MAX_LIGHTS, Light, split_environment
+from ..rays.raytrace import Occluder
+from .reference import shade_reference
+from ..bundle.shaded import normalise_rotation
+from ..common.shading_models import check_albedo, DEFAULT_ALBEDO, DEFAULT_SAMPLES, MODELS
+from .surface import bundle_mesh, fill_gutters, texel_geometry
+
+_LIGHT_BLOCK_TEXELS = 2048     # texels per visibility batch (fixed: results do not depend on it)
+
+
+def shade_vm_texels(visibility: np.ndarray, bent: np.ndarray, E: np.ndarray,
+                    rotation: float = 0.0, albedo: float = DEFAULT_ALBEDO) -> np.ndarray:
+    """(ρ/π) · V · E(R_y(−α) B): V (...), B (..., 3) unit, E an equirect irradiance map."""
+    lookup = equirect.environment_lookup_direction(bent, rotation) if rotation else bent
+    e = equirect.sample_bilinear(np.asarray(E, dtype=np.float32), lookup)
+    return ((albedo / np.pi) * np.asarray(visibility)[..., None] * e).astype(np.float32)
+
+
+def shade_vm(bundle: Bundle, E: np.ndarray, rotation: float = 0.0,
+             albedo: float = DEFAULT_ALBEDO) -> np.ndarray:
+    """The diffuse shaded map (R, R, 3) float32 of the bundle's VM under irradiance map E."""
+    return shade_vm_texels(bundle.visibility, bundle.bent, E, rotation, albedo)
+
+
+def shade_no_occlusion(bundle: Bundle, E: np.ndarray, rotation: float = 0.0,
+                       albedo: float = DEFAULT_ALBEDO) -> np.ndarray:
+    """(ρ/π) · E(R_y(−α) N) per texel (R, R, 3) float32, gutters filled."""
+    geo = texel_geometry(bundle)
+    rgb = np.zeros(geo.mask.shape + (3,), dtype=np.float32)
+    rgb[geo.mask] = shade_vm_texels(np.ones(int(geo.mask.sum())), geo.normal[geo.mask], E,
+                                    rotation, albedo)
+    return fill_gutters(rgb, geo.mask)
+
+
+@dataclass
+class Shaded:
+    """A shaded map and how it was made (`info` goes into the index and the EXR header)."""
+
+    rgb: np.ndarray
+    model: str
+    info: dict
+
+
+def shade(bundle: Bundle, radiance: np.ndarray, model: str, rotation_deg: float = 0.0,
+          albedo: float = DEFAULT_ALBEDO, samples: int = DEFAULT_SAMPLES, seed: int = 0,
+          threads: int | None = None, E: np.ndarray | None = None, progress=None,
+          max_lights: int = DEFAULT_MAX_LIGHTS) -> Shaded:
+    """Shade `bundle` under the environment `radiance` (equirect, full resolution) by `model`.
+
+    E: the environment's exact irradiance map (irradiance_map defaults) when already computed
+    (vm, no-occlusion); max_lights: vm-lights' most lights split off the environment.
+    """
+    if model not in MODELS:
+        raise UserError(f"unknown shading model {model!r} (choose {', '.join(MODELS)})")
+    check_albedo(albedo)
+    alpha = np.radians(float(rotation_deg))
+    start = time.perf_counter()
+    info = {"model": model, "albedo": float(albedo), "rotation_deg": normalise_rotation(rotation_deg),
+            "weighting": bundle.meta.get("weighting")}
+    if model == "reference":
+        result = shade_reference(bundle, radiance, alpha, albedo, samples, seed, threads, progress)
+        info.update(samples=result.samples, seed=int(seed), noise=result.noise, rays=result.rays)
+        rgb = result.rgb
+    elif model == "vm-lights":
+        lights, E_res, cone = residual_lighting(radiance, max_lights, uses_cone(bundle))
+        rgb = shade_vm_lights(bundle, E_res, lights, alpha, albedo, seed=seed, threads=threads,
+                              cone=cone)
+        info.update(irradiance=("bent-cone stack of the residual" if cone is not None else
+                                "exact {}x{} of the residual".format(*DEFAULT_SIZE)),
+                    lights=[light.as_dict() for light in lights], light_rays=DEFAULT_LIGHT_RAYS)
+    else:
+        if E is None:
+            E = irradiance_map(radiance)
+            info.update(irradiance="exact {}x{}".format(*DEFAULT_SIZE))
+        else:
+            info.update(irradiance=f"given {E.shape[1]}x{E.shape[0]}")
+        rgb = (shade_vm if model == "vm" else shade_no_occlusion)(bundle, E, alpha, albedo)
+    info["seconds"] = round(time.perf_counter() - start, 4)
+    return Shaded(rgb=rgb, model=model, info=info)
+
+
+def uses_cone(bundle: Bundle) -> bool:
+    """Whether vm-lights reads the residual through the bent cone (baker.environments.cone_irradiance): for
+    cosine-weighted bundles, where it measurably helps."""
+    return bundle.meta.get("weighting") == "cosine"
+
+
+def residual_lighting(radiance: np.ndarray, max_lights: int = DEFAULT_MAX_LIGHTS,
+                      cone: bool = False) -> tuple[list[Light], np.ndarray, np.ndarray | None]:
+    """What vm-lights reads of an environment: (its compact lights, the residual's exact
+    irradiance map, the residual's bent-cone stack when `cone`, else None)."""
+    split = split_environment(radiance, max_lights)
+    residual = split.residual
+    return split.lights, irradiance_map(residual), (cone_stack(residual) if cone else None)
+
+
+def shade_vm_lights(bundle: Bundle, E_residual: np.ndarray, lights: list[Light],
+                    rotation: float = 0.0, albedo: float = DEFAULT_ALBEDO,
+                    rays: int = DEFAULT_LIGHT_RAYS, seed: int = 0,
+                    threads: int | None = None, cone: np.ndarray | None = None) -> np.ndarray:
+    """The vm-lights map (R, R, 3) float32: see the module docstring; rotation α in radians.
+
+    cone: the residual's baker.environments.cone_irradiance stack; used for a cosine-weighted bundle
+    (`uses_cone`) instead of E_residual.
+    """
+    if cone is not None and uses_cone(bundle):
+        e = cone_lookup(cone, bundle.visibility, bundle.bent, rotation)
+        rgb = ((albedo / np.pi) * bundle.visibility[..., None] * e).astype(np.float32)
+    else:
+        rgb = shade_vm_texels(bundle.visibility, bundle.bent, E_residual, rotation, albedo)
+    if not lights:
+        return rgb
+    geo = texel_geometry(bundle)
+    texels = np.flatnonzero(geo.mask.reshape(-1))
+    position = geo.position.reshape(-1, 3)[texels]
+    normal = geo.normal.reshape(-1, 3)[texels]
+    geo_normal = geo.geometric_normal.reshape(-1, 3)[texels]
+    mesh = bundle_mesh(bundle)
+    occluder = Occluder(mesh.vertices, mesh.faces, threads=threads)
+    direct = np.zeros((len(texels), 3))
+    for k, light in enumerate(lights):
+        l_world = light.world_direction(rotation)
+        facing = np.maximum(normal @ l_world, 0.0)
+        vis = np.zeros(len(texels))
+        lit = np.flatnonzero(facing > 0.0)
+        for s in range(0, len(lit), _LIGHT_BLOCK_TEXELS):
+            block = lit[s:s + _LIGHT_BLOCK_TEXELS]
+            vis[block] = light_visibility(occluder, position[block], geo_normal[block], l_world,
+                                          light.angular_radius, rays, seed=(int(seed), k, s))
+        direct += (facing * vis)[:, None] * np.asarray(light.power)[None, :]
+    term = np.zeros(geo.mask.shape + (3,), dtype=np.float32)
+    term.reshape(-1, 3)[texels] = (albedo / np.pi) * direct
+    return rgb + fill_gutters(term, geo.mask)
+
+
+def write_shaded_outputs(path, rgb: np.ndarray, info: dict, mask: np.ndarray | None = None) -> tuple[Path, Path]:
+    """Write OUT.exr (linear radiance, info in the header) and OUT.png (tone-mapped) atomically."""
+    path = Path(path)
+    write_exr(path, rgb, ("R", "G", "B"), {"vismap:kind": "shaded",
+                                           "vismap:entry": json.dumps(info, sort_keys=True)})
+    png = path.with_suffix(".png")
+    write_png(png, srgb_preview(rgb, mask))
+    return path, png
