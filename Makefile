@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed-stamp
 
-.PHONY: demo test bench figures install clean
+.PHONY: demo test test-fast bench figures install clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -32,9 +32,15 @@ demo: $(STAMP)
 	$(COMPILE)
 	$(BIN)/vismap demo
 
+# the full suite (the README's test command; CI runs it), with the 20 slowest tests reported
 test: $(STAMP) $(GLTF_VALIDATOR)
 	$(COMPILE)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=20
+
+# the edit loop: everything but the tests marked slow
+test-fast: $(STAMP) $(GLTF_VALIDATOR)
+	$(COMPILE)
+	$(BIN)/python -m pytest -q -m "not slow" --durations=20
 
 bench: $(STAMP)
 	$(COMPILE)

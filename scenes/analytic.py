@@ -1,4 +1,4 @@
-"""Meshes with exact answers, for the baker's analytic tests (DESIGN.md, "How we know it works").
+"""Meshes with exact answers, for the baker's analytic tests (docs/testing.md, "How we know it works").
 
 Every mesh is a single `trimesh.Trimesh` (built with process=False, so nothing is merged or
 reordered) carrying UVs in [0, 1]² as `TextureVisuals(uv=...)` (OpenGL convention, v up), with
@@ -7,7 +7,7 @@ the front), and smooth vertex normals. Each mesh's `metadata["uv_regions"]` name
 rectangles (u0, v0, u1, v1) of its parts, so tests can pick the texels they check.
 
 Notation: V is the visible fraction of the hemisphere about N, under uniform or cosine weighting
-of directions; B is the normalised mean unoccluded direction (DESIGN.md, "VM texel").
+of directions; B is the normalised mean unoccluded direction (docs/conventions.md, "VM texel").
 
 * `open_plane`: V = 1 and B = N = +Y everywhere, for both weightings.
 * `floor_and_wall`: at the foot of an infinitely large wall, uniform V = ½ and B at 45° between

@@ -1,4 +1,4 @@
-"""A small multi-object glTF scene for the tests of keeping the source asset (issue 10).
+"""A small multi-object glTF scene for the tests of keeping the source asset (baker.gltf.writer).
 
 Written with pygltflib (not with vismap's own writer, so the tests compare two writers):
 

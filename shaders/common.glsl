@@ -1,5 +1,5 @@
 #version 330 core
-// Shared conventions (DESIGN.md, "Conventions"; baker/equirect.py is the reference).
+// Shared conventions (docs/conventions.md; baker/environments/equirect.py is the reference).
 
 const float PI = 3.14159265358979;
 

@@ -1,5 +1,5 @@
 #version 330 core
-// Diffuse shading of the mesh; MODE (a #define) picks the model (DESIGN.md, "Shading models").
+// Diffuse shading of the mesh; MODE (a #define) picks the model (docs/conventions.md, "Shading models").
 // Output: linear radiance before exposure and tone map, alpha 1 (colour modes: the value).
 // The reflectance RHO is the uniform grey `albedo`, or with BASE_COLOUR the asset's linear base
 // colour: the material's factor x its texture at the base-colour UVs x the vertex colour.

@@ -1,4 +1,4 @@
-"""Adaptive stopping rules by name (issue 12): `--adaptive seed` is the seed's rule exactly,
+"""Adaptive stopping rules by name: `--adaptive seed` is the seed's rule exactly,
 `--adaptive error` stops on the estimate's own standard errors, and bake.json says which."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""What a run costs, said up front (issue 11, item 6): estimates, refusals, progress with ETA,
+"""What a run costs, said up front: estimates, refusals, progress with ETA,
 and the filter's fast path for any output width."""
 
 from __future__ import annotations
@@ -99,7 +99,7 @@ def test_estimate_model():
     e = bk.estimate_bake(10, s, texels=1234)
     assert e.rays == 123400 and e.texels_exact
     assert e.trace_seconds == pytest.approx(123400 / (2 * bk.RAYS_PER_SECOND_PER_THREAD))
-    # 20 M triangles (issue 11) need ~19 GB: refused where less is available
+    # 20 M triangles need ~19 GB: refused where less is available
     e = bk.estimate_bake(20_000_000, s)
     assert e.peak_bytes > 19e9
 

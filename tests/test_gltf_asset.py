@@ -1,4 +1,4 @@
-"""The bundle's mesh.glb is the source asset plus the occlusion texture (issue 10, "Keep the
+"""The bundle's mesh.glb is the source asset plus the occlusion texture ("Keep the
 source"): a multi-object glTF scene (scenes.gltf_scene) baked and read back.  The output is read
 with pygltflib and numpy, not with vismap's reader, and every mesh.glb passes the glTF-Validator."""
 

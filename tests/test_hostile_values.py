@@ -1,4 +1,4 @@
-"""Hostile numbers and files (issue 11, items 3, 7, 8): one line naming the problem and exit 2,
+"""Hostile numbers and files: one line naming the problem and exit 2,
 never a traceback and never a corrupted output with exit 0."""
 
 from __future__ import annotations

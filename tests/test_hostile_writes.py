@@ -1,4 +1,4 @@
-"""Nothing lost, nothing hangs (issue 11, items 1, 2, 4, 5, 9): vismap replaces only its own
+"""Nothing lost, nothing hangs: vismap replaces only its own
 bundles, and never leaves one only under a temporary name; child processes have a time limit
 and die with their parent; write failures are one line, found before the work where they can
 be; SIGTERM cleans up like Ctrl-C; stale temporary folders go, live ones stay; a shaded index

@@ -1,4 +1,4 @@
-"""Memory of the per-texel stages (issue 12): bounded by what they keep, not by R² float64 maps.
+"""Memory of the per-texel stages: bounded by what they keep, not by R² float64 maps.
 
 Peaks are numpy's own allocations (tracemalloc traces them), measured on each stage alone;
 the bounds are the stage's documented storage plus a fixed allowance for bounded chunks, far

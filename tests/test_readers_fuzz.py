@@ -1,4 +1,4 @@
-"""Property-based tests of every reader of outside bytes (issue 11, "Tests"): meshes
+"""Property-based tests of every reader of outside bytes: meshes
 (OBJ/PLY/STL/OFF/glTF/GLB), environments (EXR/HDR/PNG), a bundle's bake.json and its
 shaded/index.json.  Each generated input either gives a valid result or a UserError (one line,
 exit 2 in the CLI) — never another exception — within a time bound (hypothesis deadline) and

@@ -21,7 +21,8 @@ from baker.common.errors import UserError
 from baker.uvs.grid import texel_centres_uv
 from baker.gltf.look import Look, MaterialLook, plain_look
 from baker.common.shading_models import DEFAULT_ALBEDO
-from viewer import numpy_shading, synthetic
+from scenes import synthetic
+from viewer import numpy_shading
 from viewer.camera import Camera
 from viewer.headless import HeadlessViewer
 from viewer.view_data import SceneData, ViewSettings, map_albedo

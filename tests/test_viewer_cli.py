@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from baker.common.images import read_image, write_exr
-from viewer import synthetic
+from scenes import synthetic
 from viewer.cli import main
 
 pytestmark = pytest.mark.gl

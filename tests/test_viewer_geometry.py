@@ -13,7 +13,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from viewer import synthetic
+from scenes import synthetic
 from viewer.camera import Camera, default_camera
 from viewer.headless import HeadlessViewer
 from viewer.scene import white_environment

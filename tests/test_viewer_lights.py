@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 from baker.environments.irradiance import irradiance_map
-from viewer import numpy_shading, synthetic
+from scenes import synthetic
+from viewer import numpy_shading
 from viewer.camera import Camera
 from viewer.headless import HeadlessViewer
 from viewer.view_data import SceneData, ViewSettings

@@ -20,7 +20,7 @@ from baker.environments import equirect
 from baker.uvs.grid import texel_centres_uv
 from baker.environments.irradiance import irradiance_map
 from viewer import numpy_shading
-from viewer import synthetic
+from scenes import synthetic
 from viewer.camera import Camera, default_camera
 from viewer.headless import HeadlessViewer
 from viewer.scene import white_environment

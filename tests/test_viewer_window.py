@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from baker.common.images import write_exr
-from viewer import synthetic
+from scenes import synthetic
 
 pytestmark = pytest.mark.window
 

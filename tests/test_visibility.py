@@ -1,4 +1,4 @@
-"""V and B per point against exact answers on analytic scenes (DESIGN.md, "How we know it works").
+"""V and B per point against exact answers on analytic scenes (docs/testing.md, "How we know it works").
 
 Tolerances come from the ray count: a binomial standard error √(V(1−V)/n) per point (the
 Halton estimate does better, so 5 of them is generous), √k smaller for a mean over k points.

@@ -1,7 +1,8 @@
 """The viewer's shading maths in numpy, the reference its GLSL is tested against, and the one
 table of the numbers the GLSL selects by.
 
-Everything follows DESIGN.md ("Shading models", "Colour") and baker/equirect.py; the GLSL
+Everything follows docs/conventions.md ("Shading models", "Colour") and
+baker/environments/equirect.py; the GLSL
 twins live in shaders/mesh.frag.glsl (`shade`) and shaders/tonemap.glsl (baker.common.display's
 `tonemap`, `linear_to_srgb`).  The shaders name modes and tone maps only (MODE_VM,
 TONEMAP_ACES, ...): `GLSL_CONSTANTS` gives those names their numbers, from MODE_INDEX and

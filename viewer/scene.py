@@ -36,7 +36,7 @@ class LoadedScene:
 
 
 def white_environment() -> tuple[np.ndarray, np.ndarray]:
-    """L = 1 everywhere and its exact irradiance E = π (DESIGN.md: a constant L = 1 gives π)."""
+    """L = 1 everywhere and its exact irradiance E = π (docs/conventions.md, "Irradiance": a constant L = 1 gives π)."""
     env = np.ones((WHITE_HEIGHT, 2 * WHITE_HEIGHT, 3), np.float32)
     return env, np.full_like(env, np.pi)
 

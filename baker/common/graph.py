@@ -1,7 +1,7 @@
 """Connected components of an undirected graph given as edge arrays, in numpy: the fans of
 MikkTSpace's groups (baker.meshes.tangents), the UV charts of a mesh (baker.texels.charts.chart_ids,
 baker.uvs.plan).  scipy.sparse.csgraph would do it too, but importing it costs a bake about
-0.2–0.4 s, more than the components themselves at a million faces (issue 12: start-up).
+0.2–0.4 s, more than the components themselves at a million faces (start-up).
 
 Hook and compress (Shiloach–Vishkin): every node points to a node of no larger index in its
 component; each round hooks the root of the larger label of every edge still between two

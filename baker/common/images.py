@@ -229,7 +229,7 @@ def write_png(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8, colour
             yield y, np.round(block, out=block).astype(dtype)
     spec = oiio.ImageSpec(w, h, c, fmt)
     spec.attribute("oiio:ColorSpace", PNG_COLOUR_TAGS[colour])  # OIIO's PNG writer: chunks from it
-    # speed over the last few per cent of size (issue 12): zlib level 1 and the "up" row filter
+    # speed over the last few per cent of size: zlib level 1 and the "up" row filter
     # write a 4096² map several times faster than the defaults (6, adaptive) at about the same size
     spec.attribute("png:compressionLevel", PNG_ZLIB_LEVEL)
     spec.attribute("png:filter", PNG_FILTER_UP)

@@ -1,6 +1,6 @@
 """The texture-space shading models by name, and the defaults every part shares.
 
-DESIGN.md, "Shading models": "vm" (ρ/π)·V·E(B), "no-occlusion" (ρ/π)·E(N) and "reference"
+docs/conventions.md, "Shading models": "vm" (ρ/π)·V·E(B), "no-occlusion" (ρ/π)·E(N) and "reference"
 (ρ/π)∫L·Vis·max(0, N·ω)dω; and "vm-lights", the VM on the environment's residual plus its
 compact lights with ray-traced soft shadows (baker.shading.shade).  The baker (baker.shading.shade, baker.shading.reference, baker.bundle.shaded),
 the command line and the viewer take their albedo default and check from here.

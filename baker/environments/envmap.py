@@ -1,6 +1,6 @@
 """HDR environments: load equirect maps and angular light probes as linear float RGB.
 
-Every environment in vismap is an equirect map (DESIGN.md, "Conventions"): (H, W, 3) float32
+Every environment in vismap is an equirect map (docs/conventions.md): (H, W, 3) float32
 linear RGB, W = 2H, row 0 at +Y, the image centre looking along +Z.  Angular light probes
 (Debevec's "angular map", `mapping="angular"`) are converted to that on load.
 

@@ -1,4 +1,4 @@
-"""What a bake will cost, said before the work (issue 11, item 6): rays, time and peak memory
+"""What a bake will cost, said before the work: rays, time and peak memory
 from measured rates of this code, and the refusal of what cannot fit in memory or exceeds the
 ray budget (one line, exit 2 in the CLI).  baker.pipeline.bake calls `estimate_bake(...).check()` before
 loading (triangles guessed from the file's size), after loading (exact triangles) and after
@@ -185,7 +185,7 @@ def estimate_bake(triangles: int, settings, texels: int | None = None,
     Peak memory = FIXED_BYTES + BYTES_PER_TRIANGLE · triangles + BYTES_PER_TEXEL · resolution²;
     trace time ≥ rays / (RAYS_PER_SECOND_PER_THREAD · threads).  The constants:
 
-    Re-measured after issue 12 (`vismap bench --only big`, the VmHWM of a fresh process per
+    Measured by `vismap bench --only big` (the VmHWM of a fresh process per
     bake): a 4096² × 64 bake of the sphere over a plane (14.6 M covered texels) peaks at 931 MB
     object space only and 1,133 MB with the tangent-space maps (the default): ~50–60 B per
     texel of R² over FIXED_BYTES, hence 56 (8192² × 4: 3.2 GB and 4.3 GB); a 1 M-triangle grid
@@ -193,8 +193,8 @@ def estimate_bake(triangles: int, settings, texels: int | None = None,
     arrays), 973 MB without: ~1 KB per triangle.  The new readers load a PLY at ~1.2 µs and an OBJ with UVs at ~2.7 µs per
     triangle (3 µs taken); the span rasteriser takes ~0.25 µs and the float32 fill ~0.08 µs per
     texel of R² (C's measurements); the write, tangent maps included, ~1.2 µs per texel at
-    4096² (0.5 µs object space only).  The figures below are the first measurements, before
-    issue 12, kept for how they were made.
+    4096² (0.5 µs object space only).  The figures below are older measurements of the loader
+    and the maps (docs/design-notes.md has both), kept for how they were made.
 
     Measured on this code (Python 3.11, numpy 2, trimesh 4, embreex; 2 cores, x86-64, 23 GB) with
     resource.getrusage(RUSAGE_SELF).ru_maxrss: a fresh process imports vismap, notes its RSS, runs
@@ -203,7 +203,7 @@ def estimate_bake(triangles: int, settings, texels: int | None = None,
     * Triangles: UV'd grid planes as OBJ and GLB, resolution 16, 1 ray.  80 k / 320 k / 1.28 M
       triangles peaked at 401 / 628 / 1502 MB (OBJ) and 387 / 617 / 1516 MB (GLB): a slope of
       910–940 B per triangle (the loader dominates: trimesh's parse, weld, crease normals, the
-      float32 copies; issue 11 saw ~1 KB at 10 M) and an intercept of ~300 MB (lazy imports,
+      float32 copies; ~1 KB at 10 M) and an intercept of ~300 MB (lazy imports,
       embree's scene).  Loading took 1.5 / 5.5 / 18.7 s (OBJ), 1.4 / 3.9 / 13.4 s (GLB).
     * Texels: a 5 k-triangle plane covering the whole map, 1 ray, resolutions 256 / 512 / 1024 /
       2048: peaks 87 / 192 / 464 / 1328 MB, slopes 544 (256→512), 355 (512→1024) and 281

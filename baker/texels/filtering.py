@@ -47,7 +47,7 @@ def chart_blur(values: np.ndarray, chart: np.ndarray, sigma: float) -> np.ndarra
     kernel = gaussian_kernel(sigma).astype(dtype)
     radius = len(kernel) // 2
     out = values.copy()
-    from scipy import ndimage    # on use: a fast start (issue 12)
+    from scipy import ndimage    # on use: a fast start
 
     labels = chart + 1  # scipy's labels: 0 is background
     for index, box in enumerate(ndimage.find_objects(labels)):

@@ -1,4 +1,4 @@
-"""Bake benchmarks (issue 2): rays per second against raw Embree on the same rays, the seed's
+"""Bake benchmarks: rays per second against raw Embree on the same rays, the seed's
 5-minute figure, peak memory, AO-only vs full VM, adaptive vs fixed rays at equal error.
 
 Ratios are measured within one run, so a shared, noisy machine still gives fair comparisons.
@@ -288,7 +288,7 @@ def _print_fixed(fixed: list[dict], label: str, cell) -> None:
 
 
 def error_rule_tables(quick: bool) -> list[dict]:
-    """Print the "error" rule's tables (issue 12: rays saved and time at equal V RMSE)."""
+    """Print the "error" rule's tables (rays saved and time at equal V RMSE)."""
     import tempfile
 
     cases = [(meshes(True)[0], 128 if quick else 400)]

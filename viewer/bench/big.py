@@ -1,4 +1,4 @@
-"""Benchmark of big bakes (issue 12's goals), each step in a fresh process so that its peak
+"""Benchmark of big bakes against their goals (docs/benchmarks.md), each step in a fresh process so that its peak
 memory is its own: VmHWM of /proc/self/status, the high-water mark of the child's own address
 space.  Not ru_maxrss: Linux carries the parent's high-water mark into a spawned child (exec
 keeps it in the process's signal struct), so a child of a 1 GB parent "peaks" at 1 GB.
@@ -158,6 +158,6 @@ def _print(rows: list[dict]) -> None:
                  f"{non / ray:.2f}" if ray else "", f"{r['load_s']:.2f}" if "load_s" in r else "",
                  f"{r['peak_bytes'] / 1e6:,.0f}" if "peak_bytes" in r else ""]
         print("| " + " | ".join(cells) + " |")
-    print("goals (issue 12): map peak ≤ 1,200 MB and ≤ 12 s outside the rays; 1 M triangles: "
+    print("goals: map peak ≤ 1,200 MB and ≤ 12 s outside the rays; 1 M triangles: "
           "ratio ≤ 1; 10 M load ≤ 20 s and ≤ 3,000 MB; Lucy re-bake: whole ≤ 2× the ray stage "
           "(ratio ≤ 1)")

@@ -1,4 +1,4 @@
-"""Cluster benchmark (issue 12): the same bake's ray stage on a Dask LocalCluster of 1 and of 2
+"""Cluster benchmark: the same bake's ray stage on a Dask LocalCluster of 1 and of 2
 single-thread worker processes, and locally on 1 and 2 threads, as ratios within one run.
 
 Both clusters are started and warmed (their workers import the baker and build their Occluder

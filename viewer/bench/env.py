@@ -1,4 +1,4 @@
-"""Benchmark of the environment side (issue 3): SH9 projection, exact irradiance, the diffuse
+"""Benchmark of the environment side: SH9 projection, exact irradiance, the diffuse
 shaded map and the ray-traced reference, each with the seed's figure where it has one.
 
 `run(quick=False) -> list[dict]` prints a table and returns its rows; `vismap bench` calls it.

@@ -1,6 +1,6 @@
 """Viewer benchmark: frame time of `vm` shading at 1280×720 on the face mask against a
-flat-shaded draw of the same mesh in the same run (DESIGN.md, "How we know it works"), and of
-`vm-lights` with 1, 2 and 4 shadowed lights against `vm` (issue 9: goal ≤ 2× with 4 lights):
+flat-shaded draw of the same mesh in the same run (docs/testing.md, "How we know it works"), and of
+`vm-lights` with 1, 2 and 4 shadowed lights against `vm` (goal: ≤ 2× with 4 lights):
 with the camera moving (the shadow maps are kept) and with the environment turning every frame
 (all maps rebuilt each frame).
 
@@ -47,7 +47,7 @@ def face_mask_scene():
     from scenes import library
 
     from .. import scene as scenes
-    from .. import synthetic
+    from scenes import synthetic
     from ..cli.bake import DEFAULT_WEIGHTING
     from ..cli.demo import DEMO_RAYS, DEMO_RESOLUTION
     from ..view_data import SceneData
