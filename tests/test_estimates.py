@@ -191,6 +191,7 @@ def test_column_resample_keeps_power():
         np.testing.assert_allclose(out.mean(axis=1), src.mean(axis=1), rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_4096_map_from_512_env_in_seconds():
     rng = np.random.default_rng(5)
     L = (rng.random((256, 512, 3)) ** 8 * 10).astype(np.float32)
@@ -213,6 +214,7 @@ def test_direct_path_is_bounded():
         ir._exact_direct(np.broadcast_to(np.ones(1), (4096, 8192, 3)), np.zeros((1 << 20, 3)))
 
 
+@pytest.mark.slow
 def test_filter_env_4096_cli_with_progress(tmp_path, capsys):
     rng = np.random.default_rng(1)
     env = tmp_path / "env.exr"

@@ -79,6 +79,7 @@ def test_geometry_of_a_tile_is_a_slice_of_the_whole():
     assert (g.position.reshape(-1, 3)[~g.valid.reshape(-1)] == 0).all()
 
 
+@pytest.mark.slow
 def test_ray_stage_holds_no_offset_table_and_no_per_ray_array_beyond_blocks():
     """A texel index far into a huge map costs nothing: offsets are drawn per block."""
     plane = grid_mesh(8)
