@@ -85,7 +85,7 @@ def test_unknown_rule_is_refused(tmp_path, capsys):
 def test_error_rule_stops_where_the_standard_errors_are_small(rng):
     p = points(rng)
     res = run(p, rays=512, adaptive=True, rule="error", batch=16, v_error=0.04, b_error=20.0,
-              min_rays=32)
+              min_rays=32, weighting="uniform")
     assert res.rays.max() <= 512 and res.rays.min() >= 32 and np.all(res.rays % 16 == 0)
     # unoccluded texels stop at 32 rays: V's Agresti–Coull s.e. is 0.038 there, and B's angular
     # one √((1 − R̄²)/(n R̄²)) with R̄ ≈ 1/2 (uniform over the hemisphere) about 17.5°

@@ -219,6 +219,28 @@ def test_weld_drop_degenerate_equal_mesh_py_on_random_meshes(seed):
         assert same(x, y)
 
 
+def test_drop_unused_cuts_any_number_of_attributes_and_the_readers_use_it():
+    """drop_unused takes any per-vertex attributes (the OBJ reader's UV and normal picks, None
+    kept); the PLY reader with UVs drops unused vertices through it (as trimesh does)."""
+    from baker.meshes.ply import read_ply
+
+    v = np.arange(15, dtype=np.float64).reshape(5, 3)
+    f = np.array([[4, 0, 2]])
+    picks = np.array([10, 11, 12, 13, 14])
+    got = drop_unused(v, f, picks, None, picks[:, None])
+    assert [x.tolist() if x is not None else None for x in got] == \
+        [v[[0, 2, 4]].tolist(), [[2, 0, 1]], [10, 12, 14], None, [[10], [12], [14]]]
+    full = np.array([[0, 1, 2], [2, 3, 4]])
+    assert all(x is y for x, y in zip(drop_unused(v, full, picks), (v, full, picks)))
+    ply = b"".join([b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n",
+                    b"property float z\nproperty float s\nproperty float t\nelement face 1\n",
+                    b"property list uchar int vertex_indices\nend_header\n",
+                    b"0 0 0 0 0\n1 0 0 1 0\n9 9 9 .5 .5\n0 1 0 0 1\n3 0 1 3\n"])
+    vertices, faces, normals, uvs = read_ply(ply)
+    assert vertices.tolist() == [[0, 0, 0], [1, 0, 0], [0, 1, 0]] and faces.tolist() == [[0, 1, 2]]
+    assert normals is None and uvs.tolist() == [[0, 0], [1, 0], [0, 1]]
+
+
 def test_weld_merges_exactly_equal_rows_only():
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 0, 0], [-0.0, 0, 0], [0, 0, 1e-300]], dtype=np.float64)
     f = np.array([[0, 1, 2], [3, 1, 4]])

@@ -336,6 +336,34 @@ def test_texel_geometry_rejects_foreign_mesh(tmp_path):
         texel_geometry(read_bundle(path))
 
 
+def test_surface_texels_gather_the_mask_and_put_results_back(tmp_path):
+    """surface_texels: texel_geometry's mask in row-major order, gathered; to_map puts (k, 3)
+    values back with the gutters filled; bundle_occluder is the bundle mesh's Embree scene."""
+    import trimesh
+
+    from baker.shading.surface import bundle_occluder, surface_texels
+
+    quad = trimesh.Trimesh(vertices=[[0, 0, 0], [1, 0, 0], [1, 0, -1], [0, 0, -1]],
+                           faces=[[0, 1, 2], [0, 2, 3]], process=False)
+    quad.visual = trimesh.visual.TextureVisuals(uv=np.array([[0, 0], [0.5, 0], [0.5, 0.5], [0, 0.5]]))
+    mask = _geometry(quad).valid                              # a corner of the map
+    bundle = read_bundle(write_bundle(tmp_path / "corner.vm", quad, np.ones((R, R), np.float32),
+                                      np.tile(np.float32([0, 1, 0]), (R, R, 1)), mask, _meta("uniform")))
+    geo, surface = texel_geometry(bundle), surface_texels(bundle)
+    assert (~geo.mask).any() and np.array_equal(surface.mask, geo.mask)
+    assert np.array_equal(surface.index, np.flatnonzero(geo.mask))
+    for name in ("position", "normal", "geometric_normal"):
+        assert np.array_equal(getattr(surface, name), getattr(geo, name)[geo.mask]), name
+    values = np.arange(3 * len(surface.index), dtype=np.float32).reshape(-1, 3)
+    rgb = surface.to_map(values)
+    assert rgb.dtype == np.float32 and np.array_equal(rgb[geo.mask], values)
+    assert np.isfinite(rgb).all() and (rgb[~geo.mask] > 0).all()       # gutters filled
+    occluder = bundle_occluder(bundle, threads=1)
+    above = surface.position[:2] + [0.0, 1.0, 0.0]
+    down = np.tile([0.0, -1.0, 0.0], (2, 1))
+    assert occluder.occluded(above, down).all() and not occluder.occluded(above, -down).any()
+
+
 @pytest.mark.slow
 def test_bench_env_quick(capsys):
     from viewer.bench import env as bench_env

@@ -50,15 +50,70 @@ def test_the_bake_reaches_its_first_line_before_trimesh_and_scipy():
     assert set(loaded_after("import baker.pipeline.bake")).isdisjoint({"trimesh", "scipy", "xatlas", "networkx"})
 
 
+def parser_flag(verb: str, flag: str):
+    """The argparse action of `vismap VERB FLAG`."""
+    import argparse
+
+    from viewer.cli import build_parser
+
+    verbs = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return next(a for a in verbs.choices[verb]._actions if flag in a.option_strings)
+
+
+def default_of(function, name: str):
+    import inspect
+
+    return inspect.signature(function).parameters[name].default
+
+
 def test_the_restated_names_match_their_homes():
-    from baker.environments import irradiance, lights
-    from baker.common.display import TONEMAPS
+    """What the parser spells itself (because its home imports numpy) equals that home: the bake
+    tables' ranges and choices, and every verb's defaults and choice lists that have a home.
+    The bake's own defaults are the settings' (tests/test_settings_tables.py)."""
+    from dataclasses import fields
+
+    from baker.common import checks, display, shading_models
+    from baker.environments import envmap, irradiance, lights
+    from baker.pipeline import settings as bake_settings
+    from baker.rays import sampling, settings as ray_settings
+    from baker.shading import shade
+    from baker.texels import filtering
+    from viewer import capture, camera
     from viewer.cli import env, view
     from viewer.numpy_shading import MODES
+    from viewer.view_data import ViewSettings
+
+    assert ray_settings.WEIGHTINGS == sampling.WEIGHTINGS
+    assert (ray_settings.SEED_MAX, ray_settings.THREADS_MAX) == (checks.SEED_MAX, checks.THREADS_MAX)
+    assert bake_settings.BLUR_MAX == filtering.BLUR_MAX
+    for verb in ("bake", "bake-many"):
+        assert parser_flag(verb, "--weighting").choices == sampling.WEIGHTINGS
 
     assert env.DEFAULT_SIZE == irradiance.DEFAULT_SIZE
     assert env.DEFAULT_MAX_LIGHTS == lights.DEFAULT_MAX_LIGHTS
-    assert view.MODES == MODES and view.TONEMAPS == TONEMAPS
+    assert parser_flag("filter-env", "--size").default == irradiance.DEFAULT_SIZE
+    assert parser_flag("filter-env", "--method").choices == irradiance.METHODS
+    assert parser_flag("filter-env", "--method").default == default_of(irradiance.filter_environment, "method")
+    assert parser_flag("filter-env", "--source-height").default == irradiance.DEFAULT_SOURCE_HEIGHT
+    for verb in ("filter-env", "shade"):
+        assert parser_flag(verb, "--lights").default == lights.DEFAULT_MAX_LIGHTS
+        assert parser_flag(verb, "--mapping").choices == envmap.MAPPINGS
+    for verb in ("filter-env", "shade", "view"):
+        assert parser_flag(verb, "--mapping").default == default_of(envmap.load_environment, "mapping")
+    assert parser_flag("shade", "--model").choices == shading_models.MODELS
+    for flag, name in (("--albedo", "albedo"), ("--samples", "samples"), ("--seed", "seed"),
+                       ("--lights", "max_lights")):
+        assert parser_flag("shade", flag).default == default_of(shade.shade, name), flag
+
+    assert view.MODES == MODES and view.TONEMAPS == display.TONEMAPS
+    view_settings = {f.name: f.default for f in fields(ViewSettings)}
+    for flag, name in (("--mode", "mode"), ("--tonemap", "tonemap"), ("--env-rotation", "env_rotation"),
+                       ("--anisotropy", "anisotropy")):
+        assert parser_flag("view", flag).default == view_settings[name], flag
+    assert parser_flag("view", "--fov").default == default_of(camera.framing_camera, "fov_y")
+    assert parser_flag("view", "--fps").default == default_of(capture.write_turntable, "fps")
+    for verb in ("view", "demo"):
+        assert parser_flag(verb, "--frames").default == default_of(capture.write_turntable, "frames")
 
 
 def test_the_startup_bench_section_is_registered():

@@ -74,7 +74,7 @@ def test_foot_of_wall_uniform_half_and_45_degrees(rng):
     mesh = trimesh.util.concatenate([wall, base])
     k, n = 400, 128
     p = np.column_stack([rng.uniform(0.01, 0.05, k), np.zeros(k), rng.uniform(-1, 1, k)])
-    _, res = run(mesh, p, UP, rays=n)
+    _, res = run(mesh, p, UP, rays=n, weighting="uniform")
     # the finite wall lets through directions over its top/sides: < 0.001 of the hemisphere here
     tol_mean = 5 * sd(0.5, n, k) + 1e-3
     assert abs(res.visibility.mean() - 0.5) < tol_mean
@@ -142,7 +142,7 @@ def test_directions_below_geometric_surface_count_as_occluded(rng):
     n_tilt = np.array([np.sin(gamma), np.cos(gamma), 0.0])
     k, n = 200, 256
     p = points_on_floor(k, rng, 5.0)
-    _, res = run(floor(), p, n_tilt, geo_normal=UP, rays=n)
+    _, res = run(floor(), p, n_tilt, geo_normal=UP, rays=n, weighting="uniform")
     expected = 1 - gamma / np.pi
     assert abs(res.visibility.mean() - expected) < 5 * sd(expected, n, k)
 

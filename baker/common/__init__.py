@@ -4,6 +4,8 @@
     checks          numbers checked where they enter (flags, settings, files)
     images          image files through OpenImageIO, written atomically
     folders         folders written whole (a bundle), locks, sha256 of files
+    locks           folder locks (flock, never waited for): live writers told from dead ones
+    children        child processes killed when the call that started them is left
     progress        progress lines on stderr (a terminal only, not --quiet)
     parallel        array work in blocks on every core
     graph           connected components of edge arrays

@@ -1,7 +1,7 @@
 """Folders written whole (a bundle): built in a locked temporary folder beside the target,
 then swapped in, so that a reader or an interrupted run sees the old folder or the new one.
 
-- `temp_folder(target)`: `.NAME.tmp-XXXX` beside it, flock-ed (on the folder itself) while
+- `temp_folder(target)`: `.NAME.tmp-XXXX` beside it, flock-ed (baker.common.locks) while
   it is written, removed on the way out, whatever happens.
 - `swap_in(new, target)`: one atomic exchange (Linux renameat2 RENAME_EXCHANGE); where that
   is missing, two renames with the old folder kept as `.NAME.old-XXXX` in between, which
@@ -16,7 +16,6 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import errno
-import fcntl
 import glob
 import hashlib
 import os
@@ -29,6 +28,7 @@ from typing import Iterator
 
 from .errors import UserError
 from .images import current_umask, nearest_folder, write_error
+from .locks import try_lock, unlock
 
 STALE_AFTER_S = 10.0   # an unlocked temporary folder this old has no writer (it locks at once)
 
@@ -53,17 +53,6 @@ def probe_writable(target: Path) -> None:
         raise UserError(f"{target}: cannot write in {parent} ({exc.strerror or exc})") from None
 
 
-def _try_lock(folder: Path) -> int | None:
-    """An open descriptor of `folder` holding its exclusive flock, or None when it is held."""
-    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        os.close(fd)
-        return None
-    return fd
-
-
 @contextlib.contextmanager
 def temp_folder(target: Path) -> Iterator[Path]:
     """A locked, empty temporary folder beside `target` (ordinary permissions); removed on exit
@@ -85,12 +74,12 @@ def locked_temp_dir(prefix: str, parent: str | os.PathLike | None = None) -> Ite
     tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
     fd = None
     try:
-        fd = _try_lock(tmp)
+        fd = try_lock(tmp)
         yield tmp
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
         if fd is not None:
-            os.close(fd)
+            unlock(fd)
 
 
 def remove_stale(target: Path) -> list[Path]:
@@ -112,7 +101,7 @@ def remove_stale_in(parent: str | os.PathLike, prefix: str) -> list[Path]:
             if not folder.is_dir() or folder.is_symlink() \
                     or time.time() - folder.lstat().st_mtime < STALE_AFTER_S:
                 continue
-            fd = _try_lock(folder)
+            fd = try_lock(folder)
         except OSError:
             continue
         if fd is None:
@@ -121,7 +110,7 @@ def remove_stale_in(parent: str | os.PathLike, prefix: str) -> list[Path]:
             shutil.rmtree(folder, ignore_errors=True)
             removed.append(folder)
         finally:
-            os.close(fd)
+            unlock(fd)
     return removed
 
 

@@ -1,5 +1,6 @@
 """HDR environments and what is computed from them (never from meshes).
 
+    defaults         the defaults the command line shows too (map size, lights): no numpy
     equirect         the lat-long mapping, row angles and edges, exact pixel solid angles
     envmap           load equirect maps and angular probes as linear RGB
     sh9              nine-coefficient spherical harmonics and SH9 irradiance

@@ -52,14 +52,11 @@ def cone_stack(radiance: np.ndarray, count: int = APERTURES, height: int = STACK
     sw, channels = src.shape[1], src.shape[2]
     width = 2 * height
     f = sw // width
-    theta_o = np.pi * (np.arange(height) + 0.5) / height
-    theta_s = np.pi * (np.arange(sh) + 0.5) / sh
-    omega = equirect.exact_pixel_solid_angles(sh, sw)[:, 0]
-    cos_dphi = np.cos(2.0 * np.pi * (np.arange(sw) + 0.5 * (f - 1)) / sw)
+    omega = equirect.row_solid_angles(sh, sw)
+    cos_dphi = equirect.azimuth_cosines(sw, f, 1)          # the source's grid: p = f, q = 1
     spectrum = np.fft.rfft(src * omega[:, None, None], axis=1)            # (sh, nf, c)
-    a = np.cos(theta_o)[:, None, None] * np.cos(theta_s)[None, :, None]
-    b = np.sin(theta_o)[:, None, None] * np.sin(theta_s)[None, :, None]
-    cosine = a + b * cos_dphi[None, None, :]                               # (h, sh, sw) n·ω
+    a, b = equirect.dot_terms(equirect.row_angles(height), equirect.row_angles(sh))
+    cosine = a[..., None] + b[..., None] * cos_dphi[None, None, :]        # (h, sh, sw) n·ω
     cos_min = np.sqrt(np.maximum(0.0, 1.0 - aperture_sin2(count)))
     stack = np.empty((count, height, width, channels))
     for k in range(count):

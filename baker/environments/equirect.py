@@ -11,9 +11,15 @@ makes a constant environment give E = π to rounding at any resolution.
 Environment rotation by α about +Y: radiance arriving from world direction d is
 L_env(R_y(−α) d), with R_y(α) = [[cos α, 0, sin α], [0, 1, 0], [−sin α, 0, cos α]].
 
+Rows: `row_angles` (θ of the centres), `row_edges` and `row_edge_cosines` (θ and cos θ of the
+H + 1 edges), `row_solid_angles` (Ω_j); `dot_terms` and `azimuth_cosines` are n·ω between
+pixel centres by rows and column offsets, what the FFT convolutions (baker.environments.irradiance,
+cone_irradiance) are built on.
+
 Resampling of whole maps lives here too: `area_downsample` (solid-angle-exact box filter to a
-smaller map) and `rotate_environment` (rotation about +Y as a column shift); single lookups
-go through `sample_bilinear` (baker.common.bilinear, REPEAT in u, CLAMP in v).
+smaller map, its columns by `column_weights`) and `rotate_environment` (rotation about +Y as a
+column shift); single lookups go through `sample_bilinear` (baker.common.bilinear, REPEAT in
+u, CLAMP in v).
 """
 
 from __future__ import annotations
@@ -56,12 +62,57 @@ def pixel_directions(height: int, width: int | None = None) -> np.ndarray:
     return direction_from_uv(u[None, :], v[:, None])
 
 
+# --- rows: their angles, edges and solid angles, and n·ω by rows ------------------------------
+
+def row_angles(height: int) -> np.ndarray:
+    """θ_j = π (j + ½) / H of the pixel-centre rows, (H,) float64 (the FFT paths' row angles).
+
+    `pixel_directions` reaches θ through v = (j + ½) / H, θ = π·v instead: the same angle with
+    another rounding in about a third of the rows.  Each keeps its own, for the same bits.
+    """
+    return np.pi * (np.arange(height) + 0.5) / height
+
+
+def row_edges(height: int) -> np.ndarray:
+    """θ = π j / H at the H + 1 row edges, (H + 1,) float64: 0 (+Y) first, π last."""
+    return np.pi * np.arange(height + 1) / height
+
+
+def row_edge_cosines(height: int) -> np.ndarray:
+    """cos θ at the H + 1 row edges, (H + 1,) float64: the rows run down in cos θ, 1 to −1."""
+    return np.cos(row_edges(height))
+
+
+def row_solid_angles(height: int, width: int | None = None) -> np.ndarray:
+    """Ω_j = (2π/W)(cos θ_top − cos θ_bottom), each row's exact pixel solid angle, (H,) float64."""
+    width = 2 * height if width is None else width
+    cos_edges = row_edge_cosines(height)
+    return (2.0 * np.pi / width) * (cos_edges[:-1] - cos_edges[1:])
+
+
 def exact_pixel_solid_angles(height: int, width: int | None = None) -> np.ndarray:
     """Exact solid angle of each equirect pixel, (H, W) float64; sums to 4π to rounding."""
     width = 2 * height if width is None else width
-    edges = np.pi * np.arange(height + 1) / height
-    row = (2.0 * np.pi / width) * (np.cos(edges[:-1]) - np.cos(edges[1:]))
-    return np.repeat(row[:, None], width, axis=1)
+    return np.repeat(row_solid_angles(height, width)[:, None], width, axis=1)
+
+
+def dot_terms(theta_n: np.ndarray, theta_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b), each (len θ_n, len θ_w), with n·ω = a + b cos(φ_n − φ_ω) for directions at polar
+    angles θ_n and θ_ω: a = cos θ_n cos θ_ω, b = sin θ_n sin θ_ω (from d(θ, φ))."""
+    a = np.cos(theta_n)[:, None] * np.cos(theta_w)[None, :]
+    b = np.sin(theta_n)[:, None] * np.sin(theta_w)[None, :]
+    return a, b
+
+
+def azimuth_cosines(grid: int, p: int, q: int, rotation: float = 0.0) -> np.ndarray:
+    """cos(φ_i + α − φ_I) at t = p·i − q·I = 0 … grid − 1, (grid,) float64.
+
+    On a common grid of `grid` azimuths where output column i is sample p·i and source column I
+    sample q·I (grid = p·W_out = q·W_src), the pixel centres differ by φ_i − φ_I =
+    2π (t + (p − q)/2) / grid; α rotates the lookup.
+    """
+    t = np.arange(grid)
+    return np.cos(2.0 * np.pi * (t + 0.5 * (p - q)) / grid + rotation)
 
 
 def rotation_y(alpha: float) -> np.ndarray:
@@ -95,6 +146,14 @@ def _overlap(edges_out: np.ndarray, edges_in: np.ndarray, antiderivative) -> np.
     return antiderivative(hi) - antiderivative(lo)
 
 
+def column_weights(width: int, source_width: int) -> np.ndarray:
+    """(width, source_width) weights of the exact overlaps in u, each row summing to 1: the area
+    average of a map's columns to `width` (a whole-multiple upsampling replicates pixels)."""
+    cols = _overlap(np.arange(width + 1) / width, np.arange(source_width + 1) / source_width,
+                    lambda t: t)
+    return cols / cols.sum(axis=1, keepdims=True)
+
+
 def area_downsample(radiance: np.ndarray, height: int, chunk_rows: int = 256) -> np.ndarray:
     """Solid-angle-weighted area average of an (H, W, C) equirect map to (height, 2·height, C).
 
@@ -108,11 +167,9 @@ def area_downsample(radiance: np.ndarray, height: int, chunk_rows: int = 256) ->
         return np.asarray(radiance, dtype=np.float64)
     width = 2 * height
     # Rows: measure sin θ dθ (antiderivative −cos θ); columns: measure dφ.
-    rows = _overlap(np.pi * np.arange(height + 1) / height, np.pi * np.arange(h + 1) / h,
-                    lambda t: -np.cos(t))
-    cols = _overlap(np.arange(width + 1) / width, np.arange(w + 1) / w, lambda t: t)
+    rows = _overlap(row_edges(height), row_edges(h), lambda t: -np.cos(t))
     rows /= rows.sum(axis=1, keepdims=True)
-    cols /= cols.sum(axis=1, keepdims=True)
+    cols = column_weights(width, w)
     out = np.zeros((height, width, radiance.shape[2]))
     for i0 in range(0, h, chunk_rows):
         band = np.asarray(radiance[i0:i0 + chunk_rows], dtype=np.float64)

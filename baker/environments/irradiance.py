@@ -33,13 +33,13 @@ import numpy as np
 from . import equirect
 from ..common.checks import check_finite_array
 from .envmap import MAX_RADIANCE
+from .defaults import DEFAULT_SIZE
 from ..common.errors import UserError
 from ..common.images import read_image, write_exr
 from .sh9 import (SH9_BAND_FACTORS, SH9_BASIS_DOC, sh9_irradiance, sh9_irradiance_coefficients,
                   sh9_project, sh9_rotate_y)
 
 METHODS = ("exact", "sh9")
-DEFAULT_SIZE = (128, 64)
 DEFAULT_SOURCE_HEIGHT = 128
 REPORT_MAX_SOURCE_HEIGHT = 1024
 REPORT_MAX_REFERENCE_HEIGHT = 512   # the report's reference grid: twice the output, at most this
@@ -85,8 +85,7 @@ def _column_resample(src: np.ndarray, width: int) -> np.ndarray:
     w = src.shape[1]
     if w == width:
         return src
-    cols = equirect._overlap(np.arange(width + 1) / width, np.arange(w + 1) / w, lambda t: t)
-    return np.einsum("bj,ijc->ibc", cols / cols.sum(axis=1, keepdims=True), src, optimize=True)
+    return np.einsum("bj,ijc->ibc", equirect.column_weights(width, w), src, optimize=True)
 
 
 def fft_source_width(source_width: int, width: int) -> int:
@@ -117,11 +116,9 @@ def _exact_fft(src: np.ndarray, height: int, width: int, rotation: float,
     sh, sw, c = src.shape
     M = math.lcm(sw, width)
     p, q = M // width, M // sw
-    theta_o = np.pi * (np.arange(height) + 0.5) / height
-    theta_s = np.pi * (np.arange(sh) + 0.5) / sh
-    omega = equirect.exact_pixel_solid_angles(sh, sw)[:, 0]
-    t = np.arange(M)
-    cos_dphi = np.cos(2.0 * np.pi * (t + 0.5 * (p - q)) / M + rotation)  # (M,)
+    theta_o, theta_s = equirect.row_angles(height), equirect.row_angles(sh)
+    omega = equirect.row_solid_angles(sh, sw)
+    cos_dphi = equirect.azimuth_cosines(M, p, q, rotation)                 # (M,)
     # the source weighted by Ω with a channel of ones (the normalisation Σ k Ω, which depends on
     # i mod q when q > 1), its W_s-point spectrum repeated to the M-point rfft's frequencies
     weighted = np.concatenate([src, np.ones((sh, sw, 1))], axis=2) * omega[:, None, None]
@@ -132,8 +129,7 @@ def _exact_fft(src: np.ndarray, height: int, width: int, rotation: float,
     rows = max(1, max_elements // (sh * M))
     for j0 in range(0, half, rows):
         jj = np.arange(j0, min(j0 + rows, half))
-        a = np.cos(theta_o[jj])[:, None] * np.cos(theta_s)[None, :]
-        b = np.sin(theta_o[jj])[:, None] * np.sin(theta_s)[None, :]
+        a, b = equirect.dot_terms(theta_o[jj], theta_s)
         # the clamp acts only where a − b < 0 < a + b; elsewhere g is 0 (a + b ≤ 0) or
         # a + b cos(·), whose rfft is a·M at k = 0 and (b·M/2)·e^{iψ} at k = 1, exactly
         clamped = np.flatnonzero(((a - b < 0) & (a + b > 0)).any(axis=0))

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-DEFAULT_MAX_LIGHTS = 4
+from .defaults import DEFAULT_MAX_LIGHTS
 
 
 @dataclass(frozen=True)

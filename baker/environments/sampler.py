@@ -41,9 +41,8 @@ class EnvironmentSampler:
         total = weight.sum()
         cdf = np.cumsum(weight) / total
         cdf[-1] = 1.0
-        edges = np.cos(np.pi * np.arange(h + 1) / h)
         lit = radiance.reshape(-1, 3).max(axis=1) > 0.0
-        return cls(radiance, lit, cdf, weight / total / omega, edges)
+        return cls(radiance, lit, cdf, weight / total / omega, equirect.row_edge_cosines(h))
 
     @property
     def shape(self) -> tuple[int, int]:

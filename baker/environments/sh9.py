@@ -48,9 +48,9 @@ def _sh9_pixel_integrals(height: int, width: int):
     (coefficient, row name, column name) with ∫_pixel(j,i) Y_k dω = Σ coef·rows[r][j]·cols[c][i].
     With d = (sin θ sin φ, cos θ, −sin θ cos φ) and dω = sin θ dθ dφ.
     """
-    te = np.pi * np.arange(height + 1) / height
+    te = equirect.row_edges(height)
     pe = 2.0 * np.pi * np.arange(width + 1) / width
-    s, c = np.sin(te), np.cos(te)
+    s, c = np.sin(te), equirect.row_edge_cosines(height)
     d = np.diff
     rows = {
         "1": -d(c),                                  # ∫ sin θ

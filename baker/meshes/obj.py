@@ -24,6 +24,7 @@ import numpy as np
 from . import ascii_numbers
 from .ascii_numbers import FLOAT_SENTINEL, INT_SENTINEL, blocks_of, fast_floats, fast_ints, parse_lines
 from .polygons import triangulate
+from .weld import drop_unused
 
 _WORKERS = min(os.cpu_count() or 1, 4)     # threads parsing blocks (fast paths: no GIL)
 _MAX_RUNS = 20000                          # more blocks of one kind of line: leave it to trimesh
@@ -274,12 +275,7 @@ def _obj_mesh(rows, faces, late_vertices):
     del flats
     fv = idx[0]
     if fmt == "v":
-        used = np.zeros(len(v), dtype=bool)
-        used[fv.reshape(-1)] = True
-        if used.all():
-            return v, fv, None, None
-        remap = np.cumsum(used) - 1
-        return v[used], remap[fv], None, None
+        return (*drop_unused(v, fv), None, None)
     # one vertex per distinct (v, vt, vn) the corners use, ordered by (v, vt, vn)
     attrs = idx[1:]
     consistent = True
@@ -290,10 +286,7 @@ def _obj_mesh(rows, faces, late_vertices):
         per_vertex.append(of_v)
         consistent = consistent and bool((of_v[fv] == a).all())
     if consistent:                         # no position with two UVs/normals: keep v's order
-        used = np.zeros(len(v), dtype=bool)
-        used[fv.reshape(-1)] = True
-        picks = [p[used] for p in per_vertex]
-        faces_out = fv if used.all() else (np.cumsum(used) - 1)[fv]
+        vertices, faces_out, *picks = drop_unused(v, fv, *per_vertex)
     else:
         if float(np.prod(np.array(sizes, dtype=np.float64))) >= 2.0 ** 62:
             return None
@@ -306,8 +299,7 @@ def _obj_mesh(rows, faces, late_vertices):
         for size in sizes[:0:-1]:
             uniq, r = np.divmod(uniq, size)
             picks.insert(0, r)
-        used = uniq
-    vertices = v[used]
+        vertices = v[uniq]
     uvs = normals = None
     if fmt in ("vt", "vtn"):
         uvs = vt[picks[0]]

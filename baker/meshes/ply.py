@@ -22,6 +22,7 @@ import numpy as np
 
 from .ascii_numbers import INT_SENTINEL, lines_with_sentinel, nth_newline
 from .polygons import triangulate
+from .weld import drop_unused
 
 
 _PLY_TYPES = {"char": "i1", "uchar": "u1", "short": "i2", "ushort": "u2", "int": "i4",
@@ -94,13 +95,7 @@ def _ply_result(columns, faces):
     if faces.size and (faces.min() < 0 or faces.max() >= len(vertices)):
         return None                        # trimesh says which face is wrong
     if uvs is not None:                    # trimesh keeps the used vertices only (see above)
-        used = np.zeros(len(vertices), dtype=bool)
-        used[faces.reshape(-1)] = True
-        if not used.all():
-            remap = np.cumsum(used) - 1
-            faces = remap[faces]
-            vertices, uvs = vertices[used], uvs[used]
-            normals = None if normals is None else normals[used]
+        return drop_unused(vertices, faces, normals, uvs)
     return vertices, faces, normals, uvs
 
 

@@ -21,12 +21,14 @@ def weld(vertices, faces, normals=None, uvs=None):
             None if uvs is None else uvs[first])
 
 
-def drop_unused(vertices, faces, normals, uvs):
-    """Remove vertices no face uses (faces renumbered, order kept).  = baker.meshes.load._drop_unused."""
+def drop_unused(vertices, faces, *attributes):
+    """(vertices, faces, *attributes) without the vertices no face uses: faces renumbered, the
+    order kept, each per-vertex attribute (normals, UVs; None stays None) cut alike.  Everything
+    is returned as given when every vertex is used.  The one home of this rule: baker.meshes.load
+    and the PLY and OBJ readers call it."""
     used = np.zeros(len(vertices), dtype=bool)
     used[faces.reshape(-1)] = True
     if used.all():
-        return vertices, faces, normals, uvs
+        return (vertices, faces, *attributes)
     remap = np.cumsum(used, dtype=np.int64) - 1
-    return (vertices[used], remap[faces], None if normals is None else normals[used],
-            None if uvs is None else uvs[used])
+    return (vertices[used], remap[faces], *(None if a is None else a[used] for a in attributes))

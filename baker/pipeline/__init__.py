@@ -1,6 +1,7 @@
 """The whole jobs, over every stage.
 
-    bake   one mesh file → one bundle (estimate, load, UVs, rasterise, rays, filter, write)
-    batch  bake-many: many meshes, here or on a Dask cluster
-    costs  what a bake will cost (rays, time, peak memory), said before the work
+    bake      one mesh file → one bundle (estimate, load, UVs, rasterise, rays, filter, write)
+    batch     bake-many: many meshes, here or on a Dask cluster
+    costs     what a bake will cost (rays, time, peak memory), said before the work
+    settings  the bake's options beyond the rays as one table (flag, default, range, help)
 """

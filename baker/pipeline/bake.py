@@ -1,4 +1,4 @@
-"""The whole bake: mesh file → bundle (DESIGN.md, "Data flow").
+"""The whole bake: mesh file → bundle (README.md, "How it works").
 
 load (baker.meshes.load) → UVs (baker.uvs.atlas) → texel G-buffer (baker.texels.gbuffer) → V and B per covered
 texel, in tiles traced here or on a Dask cluster and kept as they finish (baker.rays.tiles,
@@ -23,42 +23,41 @@ from ..rays import tiles
 from ..uvs.atlas import ensure_uvs
 from ..bundle.write import check_output_folder, write_bundle
 from ..rays.checkpoint import Checkpoint, checkpoint_folder
-from ..common.checks import check_number
 from .costs import (ATLAS_SECONDS_PER_TRIANGLE, FILTER_SECONDS_PER_TEXEL, LOAD_SECONDS_PER_TRIANGLE,
                     RASTER_SECONDS_PER_TEXEL, WRITE_SECONDS_PER_TEXEL, estimate_bake, guess_triangles)
 from ..common.errors import UserError
-from ..texels.filtering import BLUR_MAX, chart_blur, pull_push_fill
+from ..texels.filtering import chart_blur, pull_push_fill
 from ..texels.rasterizer import rasterize
 from ..meshes.mesh import Mesh, to_trimesh
 from ..meshes.load import load_mesh
 from ..common.progress import enabled, info, Stage
 from ..rays.tiles import LocalRunner, run_tiles, TileJob
+from ..rays.settings import check_option
 from ..rays.visibility import RaySettings
+from .settings import BAKE, BAKE_OPTIONS
 
-RESOLUTION_RANGE = (8, 8192)
 KEEP_GBUFFER = 64 << 20             # bytes of G-buffer a finished bake keeps for the writer
-RAYS_RANGE = (1, 65536)
+RAYS_RANGE = (1, 65536)             # rays per texel a bake casts (RaySettings.rays)
 
 
 @dataclass(frozen=True)
 class BakeSettings:
-    """Everything a bake depends on (the CLI fills it; tests build it directly)."""
+    """Everything a bake depends on (the CLI fills it; tests build it directly).  The defaults,
+    ranges and choices are baker.pipeline.settings.BAKE_OPTIONS' (the rays': RaySettings')."""
 
-    resolution: int = 400
+    resolution: int = BAKE["resolution"].default
     rays: RaySettings = field(default_factory=RaySettings)
-    blur: float = 0.0
-    uv: str = "auto"
-    crease_angle: float = 60.0
-    padding: int = 2
-    uv_set: int = 0        # which of the source's UV sets (TEXCOORD_n) a kept-UV bake uses
-    normal_convention: str = "opengl"   # green of bent_normals_tangent.*: "opengl" or "directx"
-    tangent_space: bool = True          # write bent_normals_tangent.* and mesh.glb's TANGENT
+    blur: float = BAKE["blur"].default
+    uv: str = BAKE["uv"].default
+    crease_angle: float = BAKE["crease_angle"].default
+    padding: int = BAKE["padding"].default
+    uv_set: int = BAKE["uv_set"].default          # the source's UV set (TEXCOORD_n) a kept-UV bake uses
+    normal_convention: str = BAKE["normal_convention"].default   # green of bent_normals_tangent.*
+    tangent_space: bool = BAKE["tangent_space"].default   # bent_normals_tangent.*, mesh.glb's TANGENT
 
     def validate(self) -> None:
         """UserError (naming the `vismap bake` flag) for any value out of range or not finite."""
-        lo, hi = RESOLUTION_RANGE
-        if not lo <= self.resolution <= hi:
-            raise UserError(f"resolution {self.resolution} out of range [{lo}, {hi}]")
+        check_option(BAKE["resolution"], self.resolution)
         lo, hi = RAYS_RANGE
         if not lo <= self.rays.rays <= hi:
             raise UserError(f"ray count {self.rays.rays} out of range [{lo}, {hi}]")
@@ -66,14 +65,9 @@ class BakeSettings:
         r = self.rays
         if r.adaptive and not r.batch <= r.rays:
             raise UserError(f"batch {r.batch} must be between 1 and the ray count {r.rays}")
-        check_number(self.blur, "--blur", 0, BLUR_MAX)
-        check_number(self.crease_angle, "--crease-angle", 0, 180)
-        if not isinstance(self.uv_set, int) or isinstance(self.uv_set, bool) or not 0 <= self.uv_set <= 7:
-            raise UserError(f"--uv-set {self.uv_set!r}: a UV set number from 0 to 7")
-        if self.normal_convention not in ("opengl", "directx"):
-            raise UserError(f"--normal-convention {self.normal_convention!r}: opengl or directx")
-        if self.uv not in ("auto", "keep", "atlas"):
-            raise UserError(f"unknown --uv mode {self.uv!r}")
+        for option in BAKE_OPTIONS:
+            if option.field != "resolution":      # checked first, above
+                check_option(option, getattr(self, option.field))
 
 
 @dataclass
@@ -286,17 +280,16 @@ def bake_file(mesh_path: str | Path, out: str | Path | None = None, settings: Ba
               tile_texels: int | None = None, **ray_options) -> Path:
     """Bake `mesh_path` into a bundle at `out` (default `<stem>.vm/` beside it); returns its path.
 
-    Convenience for callers: `bake_file(path, out, resolution=400, rays=100)` — keyword
-    `resolution` and `blur` go to BakeSettings, the rest (rays, weighting, seed, ...) to RaySettings.
+    Convenience for callers: `bake_file(path, out, resolution=400, rays=100)` — keywords that
+    are BakeSettings fields (resolution, blur, uv, ...) go to it, the rest (rays, weighting,
+    seed, ...) to RaySettings; their defaults are `vismap bake`'s, so both make the same bundle.
     runner: where the tiles are traced (bake_mesh).  The finished tiles are kept in
     `.NAME.partial/` beside `out` (baker.rays.tiles) while the bake runs; an interrupted bake of the
     same output with the same settings goes on from them (resume=False: they are discarded
     first); a finished bake removes them.
     """
     if settings is None:
-        top = {k: ray_options.pop(k) for k in ("resolution", "blur", "uv", "crease_angle", "uv_set",
-                                             "normal_convention", "tangent_space")
-               if k in ray_options}
+        top = {k: ray_options.pop(k) for k in list(ray_options) if k in BAKE}
         settings = BakeSettings(rays=RaySettings(**ray_options), **top)
     out = Path(out) if out is not None else default_output(mesh_path)
     check_output_folder(out, force)

@@ -4,7 +4,8 @@
 `tile-NNNNNN.npz` per finished tile, each written atomically (baker.common.images.atomic_path: a file
 is whole or absent, whatever interrupts it, Ctrl-C or SIGTERM included), under the key of
 everything the tiles' results depend on (baker.rays.tiles.TileJob.key: the mesh, the covered texels,
-the ray settings, the tile layout, the code).  The folder is flock-ed while a bake uses it.
+the ray settings, the tile layout, the code).  The folder is flock-ed (baker.common.locks)
+while a bake uses it.
 
 * The next bake of the same output with the same key reads the tiles back and traces only the
   others.  Resuming is automatic: a tile read back is the tile traced again, bit for bit, so
@@ -20,7 +21,6 @@ the ray settings, the tile layout, the code).  The folder is flock-ed while a ba
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import json
 import os
 import re
@@ -32,6 +32,7 @@ import numpy as np
 
 from ..common.errors import UserError
 from ..common.images import atomic_path
+from ..common.locks import try_lock, unlock
 from .visibility import PointVisibility
 
 _TILE_NAME = re.compile(r"tile-(\d{6})\.npz")
@@ -62,15 +63,12 @@ class Checkpoint:
         cannot be made."""
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
-            fd = os.open(self.folder, os.O_RDONLY | os.O_DIRECTORY)
+            fd = try_lock(self.folder)
         except OSError as exc:
             self.report(f"checkpoint {self.folder}: cannot create it ({exc.strerror or exc}); "
                         "this bake keeps no finished tiles")
             return False
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
+        if fd is None:
             self.report(f"checkpoint {self.folder}: another bake of this output is using it; "
                         "this one keeps no finished tiles")
             return False
@@ -79,7 +77,7 @@ class Checkpoint:
 
     def close(self) -> None:
         if self._fd is not None:
-            os.close(self._fd)
+            unlock(self._fd)
             self._fd = None
         self.active = False
 

@@ -19,22 +19,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import sampling
-from ..common.checks import check_finite_array, check_number, SEED_MAX, THREADS_MAX
-from ..common.errors import UserError
+from ..common.checks import check_finite_array
 from .raytrace import Occluder
+from .settings import RAY, RAY_OPTIONS, check_option
 
 # Rays per worker block: bounds memory (≈ 40 bytes per ray in flight) whatever texels × rays.
 BLOCK_RAYS = 1 << 17
 
-# Adaptive stopping rules: the seed's "no change in consecutive batches", or the estimate's error.
-ADAPTIVE_RULES = ("seed", "error")
 Z = 1.96  # the Agresti–Coull interval's z (95 %)
 
 
 @dataclass(frozen=True)
 class RaySettings:
-    """How rays are cast per texel.
+    """How rays are cast per texel (defaults, ranges and flags: baker.rays.settings.RAY_OPTIONS).
 
+    weighting: "cosine" (the default, measured better) or "uniform" (the seed's).
     rays: the count per texel (fixed), or the cap (adaptive).  Adaptive: batches of `batch`
     rays continue the Halton sequence, and `rule` says when a texel stops:
 
@@ -48,43 +47,27 @@ class RaySettings:
       times V is at most `b_error` too (a texel that sees almost nothing).
     """
 
-    rays: int = 100
-    weighting: str = "uniform"
-    seed: int = 0
-    adaptive: bool = False
-    batch: int = 16
-    patience: int = 2
-    tolerance: float = 0.01
-    angle_tolerance: float = 2.0
-    rule: str = "seed"
-    v_error: float = 0.02
-    b_error: float = 6.0
-    min_rays: int = 32
-    ao_only: bool = False
-    max_distance: float | None = None
-    threads: int | None = None
+    rays: int = RAY["rays"].default
+    weighting: str = RAY["weighting"].default
+    seed: int = RAY["seed"].default
+    adaptive: bool = RAY["adaptive"].default
+    batch: int = RAY["batch"].default
+    patience: int = RAY["patience"].default
+    tolerance: float = RAY["tolerance"].default
+    angle_tolerance: float = RAY["angle_tolerance"].default
+    rule: str = RAY["rule"].default
+    v_error: float = RAY["v_error"].default
+    b_error: float = RAY["b_error"].default
+    min_rays: int = RAY["min_rays"].default
+    ao_only: bool = RAY["ao_only"].default
+    max_distance: float | None = RAY["max_distance"].default
+    threads: int | None = RAY["threads"].default
 
     def validate(self) -> None:
-        """UserError (naming the `vismap bake` flag) for a value out of range or not finite."""
-        if self.weighting not in sampling.WEIGHTINGS:
-            raise UserError(f"unknown --weighting {self.weighting!r} "
-                            f"(choose {' or '.join(sampling.WEIGHTINGS)})")
-        check_number(self.rays, "--rays", 1)
-        check_number(self.seed, "--seed", 0, SEED_MAX)
-        check_number(self.batch, "--batch", 1)
-        check_number(self.patience, "--patience", 1)
-        check_number(self.tolerance, "--tolerance", 0, 1)
-        check_number(self.angle_tolerance, "--angle-tolerance", 0, 180)
-        if self.rule not in ADAPTIVE_RULES:
-            raise UserError(f"unknown --adaptive rule {self.rule!r} "
-                            f"(choose {' or '.join(ADAPTIVE_RULES)})")
-        check_number(self.v_error, "--v-error", 0, 1)
-        check_number(self.b_error, "--b-error", 0, 180)
-        check_number(self.min_rays, "--min-rays", 1)
-        if self.max_distance is not None:
-            check_number(self.max_distance, "--max-distance", 0, lo_open=True)
-        if self.threads is not None:
-            check_number(self.threads, "--threads", 1, THREADS_MAX)
+        """UserError (naming the `vismap bake` flag) for a value out of range or not finite:
+        the ranges and choices of baker.rays.settings.RAY_OPTIONS."""
+        for option in RAY_OPTIONS:
+            check_option(option, getattr(self, option.field))
 
 
 @dataclass

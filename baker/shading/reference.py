@@ -21,9 +21,9 @@ from ..environments import equirect
 from ..rays import sampling
 from ..bundle.spec import Bundle
 from ..environments.sampler import EnvironmentSampler
-from ..rays.raytrace import default_threads, Occluder
+from ..rays.raytrace import default_threads
 from ..common.shading_models import DEFAULT_ALBEDO, DEFAULT_SAMPLES
-from .surface import bundle_mesh, fill_gutters, texel_geometry
+from .surface import bundle_occluder, surface_texels
 
 _BLOCK_TEXELS = 1024           # texels per batch (fixed: results do not depend on threads)
 
@@ -95,23 +95,20 @@ def shade_reference(bundle: Bundle, radiance: np.ndarray, rotation: float = 0.0,
     """
     samples = max(4, int(-(-int(samples) // 4) * 4))
     per = samples // 4
-    geo = texel_geometry(bundle)
-    mesh = bundle_mesh(bundle)
-    occluder = Occluder(mesh.vertices, mesh.faces, threads=1)
+    surface = surface_texels(bundle)
+    occluder = bundle_occluder(bundle, threads=1)
     sampler = EnvironmentSampler.build(radiance)
-    texels = np.flatnonzero(geo.mask.reshape(-1))
-    pos = geo.position.reshape(-1, 3)[texels]
-    nrm = geo.normal.reshape(-1, 3)[texels]
-    gnm = geo.geometric_normal.reshape(-1, 3)[texels]
-    halves = [np.zeros((len(texels), 3)), np.zeros((len(texels), 3))]
-    blocks = list(range(0, len(texels), _BLOCK_TEXELS))
+    count = len(surface.index)
+    pos, nrm, gnm = surface.position, surface.normal, surface.geometric_normal
+    halves = [np.zeros((count, 3)), np.zeros((count, 3))]
+    blocks = list(range(0, count, _BLOCK_TEXELS))
     rays = [0] * len(blocks)
     lock = threading.Lock()
     start = time.perf_counter()
 
     def work(bi: int) -> None:
         s = blocks[bi]
-        e = min(s + _BLOCK_TEXELS, len(texels))
+        e = min(s + _BLOCK_TEXELS, count)
         for half in (0, 1):
             rng = np.random.default_rng([int(seed), bi, half])
             est, n = _reference_block(occluder, sampler, pos[s:e], nrm[s:e], gnm[s:e], rotation,
@@ -132,10 +129,8 @@ def shade_reference(bundle: Bundle, radiance: np.ndarray, rotation: float = 0.0,
     scale = albedo / np.pi
     a, b = halves[0] * scale, halves[1] * scale
     mean = 0.5 * (a + b)
-    rgb = np.zeros(geo.mask.shape + (3,), dtype=np.float32)
-    rgb.reshape(-1, 3)[texels] = mean
-    rms = float(np.sqrt(np.mean(mean ** 2))) if len(texels) else 0.0
+    rms = float(np.sqrt(np.mean(mean ** 2))) if count else 0.0
     noise = float(np.sqrt(np.mean((a - b) ** 2)) / 2.0 / rms) if rms > 0 else 0.0
-    return ReferenceResult(rgb=fill_gutters(rgb, geo.mask), halves=(a, b), mask=geo.mask,
+    return ReferenceResult(rgb=surface.to_map(mean), halves=(a, b), mask=surface.mask,
                            noise=noise, samples=samples, rays=int(sum(rays)),
                            seconds=time.perf_counter() - start)

@@ -37,13 +37,17 @@ from ..common.images import srgb_preview, write_exr, write_png
 from ..environments.irradiance import DEFAULT_SIZE, irradiance_map
 from ..rays.light_visibility import DEFAULT_LIGHT_RAYS, light_visibility
 from ..environments.lights import DEFAULT_MAX_LIGHTS, Light, split_environment
-from ..rays.raytrace import Occluder
 from .reference import shade_reference
 from ..bundle.shaded import normalise_rotation
 from ..common.shading_models import check_albedo, DEFAULT_ALBEDO, DEFAULT_SAMPLES, MODELS
-from .surface import bundle_mesh, fill_gutters, texel_geometry
+from .surface import bundle_occluder, surface_texels
 
 _LIGHT_BLOCK_TEXELS = 2048     # texels per visibility batch (fixed: results do not depend on it)
+
+
+def _vm_radiance(visibility: np.ndarray, e: np.ndarray, albedo: float) -> np.ndarray:
+    """(ρ/π) · V · e, (..., 3) float32: the seed's model once the irradiance e is looked up."""
+    return ((albedo / np.pi) * np.asarray(visibility)[..., None] * e).astype(np.float32)
 
 
 def shade_vm_texels(visibility: np.ndarray, bent: np.ndarray, E: np.ndarray,
@@ -51,7 +55,7 @@ def shade_vm_texels(visibility: np.ndarray, bent: np.ndarray, E: np.ndarray,
     """(ρ/π) · V · E(R_y(−α) B): V (...), B (..., 3) unit, E an equirect irradiance map."""
     lookup = equirect.environment_lookup_direction(bent, rotation) if rotation else bent
     e = equirect.sample_bilinear(np.asarray(E, dtype=np.float32), lookup)
-    return ((albedo / np.pi) * np.asarray(visibility)[..., None] * e).astype(np.float32)
+    return _vm_radiance(visibility, e, albedo)
 
 
 def shade_vm(bundle: Bundle, E: np.ndarray, rotation: float = 0.0,
@@ -63,11 +67,9 @@ def shade_vm(bundle: Bundle, E: np.ndarray, rotation: float = 0.0,
 def shade_no_occlusion(bundle: Bundle, E: np.ndarray, rotation: float = 0.0,
                        albedo: float = DEFAULT_ALBEDO) -> np.ndarray:
     """(ρ/π) · E(R_y(−α) N) per texel (R, R, 3) float32, gutters filled."""
-    geo = texel_geometry(bundle)
-    rgb = np.zeros(geo.mask.shape + (3,), dtype=np.float32)
-    rgb[geo.mask] = shade_vm_texels(np.ones(int(geo.mask.sum())), geo.normal[geo.mask], E,
-                                    rotation, albedo)
-    return fill_gutters(rgb, geo.mask)
+    surface = surface_texels(bundle)
+    return surface.to_map(shade_vm_texels(np.ones(len(surface.index)), surface.normal, E,
+                                          rotation, albedo))
 
 
 @dataclass
@@ -143,32 +145,26 @@ def shade_vm_lights(bundle: Bundle, E_residual: np.ndarray, lights: list[Light],
     """
     if cone is not None and uses_cone(bundle):
         e = cone_lookup(cone, bundle.visibility, bundle.bent, rotation)
-        rgb = ((albedo / np.pi) * bundle.visibility[..., None] * e).astype(np.float32)
+        rgb = _vm_radiance(bundle.visibility, e, albedo)
     else:
         rgb = shade_vm_texels(bundle.visibility, bundle.bent, E_residual, rotation, albedo)
     if not lights:
         return rgb
-    geo = texel_geometry(bundle)
-    texels = np.flatnonzero(geo.mask.reshape(-1))
-    position = geo.position.reshape(-1, 3)[texels]
-    normal = geo.normal.reshape(-1, 3)[texels]
-    geo_normal = geo.geometric_normal.reshape(-1, 3)[texels]
-    mesh = bundle_mesh(bundle)
-    occluder = Occluder(mesh.vertices, mesh.faces, threads=threads)
-    direct = np.zeros((len(texels), 3))
+    surface = surface_texels(bundle)
+    occluder = bundle_occluder(bundle, threads)
+    direct = np.zeros((len(surface.index), 3))
     for k, light in enumerate(lights):
         l_world = light.world_direction(rotation)
-        facing = np.maximum(normal @ l_world, 0.0)
-        vis = np.zeros(len(texels))
+        facing = np.maximum(surface.normal @ l_world, 0.0)
+        vis = np.zeros(len(surface.index))
         lit = np.flatnonzero(facing > 0.0)
         for s in range(0, len(lit), _LIGHT_BLOCK_TEXELS):
             block = lit[s:s + _LIGHT_BLOCK_TEXELS]
-            vis[block] = light_visibility(occluder, position[block], geo_normal[block], l_world,
+            vis[block] = light_visibility(occluder, surface.position[block],
+                                          surface.geometric_normal[block], l_world,
                                           light.angular_radius, rays, seed=(int(seed), k, s))
         direct += (facing * vis)[:, None] * np.asarray(light.power)[None, :]
-    term = np.zeros(geo.mask.shape + (3,), dtype=np.float32)
-    term.reshape(-1, 3)[texels] = (albedo / np.pi) * direct
-    return rgb + fill_gutters(term, geo.mask)
+    return rgb + surface.to_map((albedo / np.pi) * direct)
 
 
 def write_shaded_outputs(path, rgb: np.ndarray, info: dict, mask: np.ndarray | None = None) -> tuple[Path, Path]:

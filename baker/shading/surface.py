@@ -2,7 +2,9 @@
 
 The bake rasterises exactly the float32 mesh that mesh.glb stores, so re-rasterising the
 bundle's mesh finds the baked texels; `texel_geometry` checks that and caches the result on
-the Bundle object.  `fill_gutters` fills texels without surface by pull-push, like the VM.
+the Bundle object.  `surface_texels` gathers the texels with surface for ray tracing (and puts
+their results back, gutters filled by pull-push like the VM); `bundle_occluder` is the Embree
+scene of the bundle's mesh they are traced against.
 """
 
 from __future__ import annotations
@@ -68,6 +70,42 @@ def texel_geometry(bundle: Bundle) -> TexelGeometry:
                                           geometric_normal=gbuf.geometric_normal,
                                           mask=gbuf.valid & covered)
     return bundle.texel_geometry
+
+
+@dataclass
+class SurfaceTexels:
+    """The texels with surface, row-major: flat indices into the (R, R) map and their position,
+    shading normal and geometric normal, (k, 3) float64 each."""
+
+    mask: np.ndarray
+    index: np.ndarray
+    position: np.ndarray
+    normal: np.ndarray
+    geometric_normal: np.ndarray
+
+    def to_map(self, values: np.ndarray) -> np.ndarray:
+        """values (k, 3) at these texels as an (R, R, 3) float32 map, gutters filled."""
+        rgb = np.zeros(self.mask.shape + (3,), dtype=np.float32)
+        rgb.reshape(-1, 3)[self.index] = values
+        return fill_gutters(rgb, self.mask)
+
+
+def surface_texels(bundle: Bundle) -> SurfaceTexels:
+    """The bundle's texels with surface (`texel_geometry`'s mask) and their geometry, gathered."""
+    geo = texel_geometry(bundle)
+    index = np.flatnonzero(geo.mask.reshape(-1))
+    return SurfaceTexels(mask=geo.mask, index=index,
+                         position=geo.position.reshape(-1, 3)[index],
+                         normal=geo.normal.reshape(-1, 3)[index],
+                         geometric_normal=geo.geometric_normal.reshape(-1, 3)[index])
+
+
+def bundle_occluder(bundle: Bundle, threads: int | None = None):
+    """The Embree scene (baker.rays.raytrace.Occluder) of the bundle's mesh, `threads` per query."""
+    from ..rays.raytrace import Occluder       # Embree only where rays are traced
+
+    mesh = bundle_mesh(bundle)
+    return Occluder(mesh.vertices, mesh.faces, threads=threads)
 
 
 def fill_gutters(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:

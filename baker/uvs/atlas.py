@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 
 from . import atlas_cache
-from ..common import folders
+from ..common import children, folders
 from ..common.errors import UserError
 from ..meshes.mesh import Mesh
 from .plan import overlap_resolution, plan_uvs
@@ -90,20 +90,16 @@ def child_timeout(faces: int) -> float:
 def run_child(command: list[str], timeout: float) -> tuple[int | None, str]:
     """Run a child process to its end or for at most `timeout` seconds: (exit status or None
     when it ran out of time, stderr).  It is killed whenever this call does not return
-    normally (Ctrl-C, SIGTERM), and dies with this process (baker.uvs.xatlas_worker sets
-    PR_SET_PDEATHSIG from $VISMAP_PARENT_PID)."""
+    normally (Ctrl-C, SIGTERM: baker.common.children), and dies with this process
+    (baker.uvs.xatlas_worker sets PR_SET_PDEATHSIG from $VISMAP_PARENT_PID)."""
     env = dict(os.environ, **{PARENT_ENV: str(os.getpid())})
-    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True, env=env)
-    try:
-        _, err = proc.communicate(timeout=timeout)
+    with children.child(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                        text=True, env=env) as proc:
+        try:
+            _, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return None, ""
         return proc.returncode, err
-    except subprocess.TimeoutExpired:
-        return None, ""
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
 
 
 # what the worker is told besides the mesh, and what decides its result: part of the cache key

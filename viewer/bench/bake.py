@@ -78,10 +78,10 @@ def raw_embree_rate(mesh, geometry, texels, resolution, settings: RaySettings) -
 
 def bench_mesh(path: Path, resolution: int, rays: int) -> dict:
     """Full bake, raw Embree on the same rays, AO-only, peak memory, for one mesh."""
-    settings = BakeSettings(resolution=resolution, rays=RaySettings(rays=rays))
+    settings = BakeSettings(resolution=resolution, rays=RaySettings(rays=rays, weighting="uniform"))
     full = bake_mesh(path, settings)
     # the re-bakes reuse the baked mesh: loading and the atlas are timed once, in `full`
-    ao = bake_mesh(path, BakeSettings(resolution=resolution, rays=RaySettings(rays=rays, ao_only=True)),
+    ao = bake_mesh(path, BakeSettings(resolution=resolution, rays=RaySettings(rays=rays, weighting="uniform", ao_only=True)),
                    prepared=full.baked)
     # memory in a run of its own: tracing every allocation slows numpy down by a third
     tracemalloc.start()
@@ -118,7 +118,7 @@ def adaptive_vs_fixed(path: Path, resolution: int = 400, sample: int = 3000,
     args = (position[pick], normal[pick], geo[pick], texels[pick])
 
     def run(**kw):
-        return visibility_at_points(occ, *args, RaySettings(**kw), resolution * resolution)
+        return visibility_at_points(occ, *args, RaySettings(**{"weighting": "uniform", **kw}), resolution * resolution)
 
     ref = run(rays=reference_rays)
 
@@ -195,11 +195,11 @@ def error_rule_vs_fixed(path: Path, resolution: int = 128, sample: int = 3000,
         best, res = float("inf"), None
         for _ in range(repeats):
             t = time.perf_counter()
-            res = visibility_at_points(occ, *args, RaySettings(**kw), resolution * resolution)
+            res = visibility_at_points(occ, *args, RaySettings(**{"weighting": "uniform", **kw}), resolution * resolution)
             best = min(best, time.perf_counter() - t)
         return res, best
 
-    ref = visibility_at_points(occ, *args, RaySettings(rays=reference_rays, seed=seed + 1),
+    ref = visibility_at_points(occ, *args, RaySettings(rays=reference_rays, seed=seed + 1, weighting="uniform"),
                                resolution * resolution)
 
     def errors(res):

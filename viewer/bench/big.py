@@ -45,7 +45,8 @@ from baker.pipeline.bake import bake_file
 mesh, out, res, rays = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
 tangent_space = len(sys.argv) < 6 or sys.argv[5] != "object-only"
 start = time.perf_counter()
-bake_file(mesh, out, resolution=res, rays=rays, force=True, tangent_space=tangent_space)
+bake_file(mesh, out, resolution=res, rays=rays, weighting="uniform", force=True,
+          tangent_space=tangent_space)
 wall = time.perf_counter() - start
 meta = json.load(open(out + "/bake.json"))
 print(json.dumps({"wall": wall, "rays_s": meta["seconds"], "texels": meta["texels"],

@@ -27,7 +27,7 @@ def run(quick: bool = False) -> list[dict]:
 
     resolution, rays, repeats = (128, 32, 2) if quick else (400, 100, 3)
     path = meshes(True)[0]
-    settings = BakeSettings(resolution=resolution, rays=RaySettings(rays=rays))
+    settings = BakeSettings(resolution=resolution, rays=RaySettings(rays=rays, weighting="uniform"))
     reference = bake_mesh(path, settings)
     prepared = reference.baked
     runners = [("local threads", 1, 1, LocalRunner(1)), ("local threads", 1, 2, LocalRunner(2))]

@@ -16,6 +16,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from baker.common.children import child
+
 GOAL_SECONDS = 0.3     # issue 12: `vismap --help` and the first line of any verb
 
 
@@ -30,17 +32,12 @@ def _vismap() -> list[str]:
 def first_line_seconds(command: list[str], timeout: float = 120.0) -> float:
     """Seconds from starting `command` to its first line on stdout or stderr (or its exit)."""
     start = time.perf_counter()
-    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            env=dict(os.environ, PYTHONUNBUFFERED="1"))
-    try:
+    with child(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+               env=dict(os.environ, PYTHONUNBUFFERED="1")) as proc:   # killed if we stop early
         proc.stdout.readline()
         seconds = time.perf_counter() - start
         proc.communicate(timeout=timeout)
         return seconds
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
 
 
 def _best(command: list[str], repeats: int) -> float:

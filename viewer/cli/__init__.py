@@ -1,4 +1,4 @@
-"""The `vismap` program: one parser, one verb per stage (DESIGN.md, "Command line").
+"""The `vismap` program: one parser, one verb per stage (docs/command-line.md).
 
 Each verb lives in its own module exposing `register(subparsers)`; that function adds a
 sub-parser whose `func` default is `run(args) -> int`. A UserError (or an OSError nothing turned
@@ -35,6 +35,13 @@ class DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
         if action.default is None or action.default is False:
             return action.help
         return super()._get_help_string(action)
+
+
+def parse_wxh(text: str) -> tuple[int, int]:
+    """"WIDTHxHEIGHT" (x or X) as two ints; ValueError when it is not that.  The one parser of
+    `--size`: each verb words its own errors and limits."""
+    w, h = (int(v) for v in text.lower().split("x"))
+    return w, h
 
 
 class OneLineParser(argparse.ArgumentParser):

@@ -7,21 +7,24 @@ import contextlib
 import json
 from pathlib import Path
 
+from baker.pipeline.settings import BAKE, BAKE_OPTIONS
+from baker.rays.settings import ADAPTIVE_RULES, RAY, RAY_OPTIONS
+
 from . import DefaultsHelp
 
 # the baker (trimesh, scipy, Embree, OpenImageIO) is imported by `run`, not by the parser: see
-# tests/test_startup.py
+# tests/test_startup.py.  The flags are built from the settings' tables (baker.rays.settings,
+# baker.pipeline.settings), so their defaults, ranges and choices are the library's own.
 
-# The command line's weighting: cosine, chosen from the Figure 4 tables (lower error than the
-# seed's uniform weighting on every environment but one, with or without lights; README,
-# "Quality").  The library (RaySettings) keeps the seed's uniform; `--weighting uniform` is the seed.
-DEFAULT_WEIGHTING = "cosine"
+DEFAULT_WEIGHTING = RAY["weighting"].default
 
-# `--adaptive RULE` (baker.rays.visibility.ADAPTIVE_RULES, spelled here so the parser needs no baker
-# import).  `--adaptive` alone is the seed's rule: the "error" rule (issue 12) saved no rays at
-# equal V error on the face mask, Lucy or the bunny on a plane (`vismap bench`).
-ADAPTIVE_CHOICES = ("seed", "error")
-DEFAULT_ADAPTIVE_RULE = "seed"
+# the settings' flags in the order `--help` lists them: the bake's and the rays' interleaved
+# (`rule` is the RULE of --adaptive; padding has no flag)
+FLAG_ORDER = ("resolution", "rays", "weighting", "seed", "adaptive", "batch", "patience",
+              "tolerance", "angle_tolerance", "v_error", "b_error", "min_rays", "ao_only", "blur",
+              "max_distance", "threads", "uv", "normal_convention", "tangent_space", "uv_set",
+              "crease_angle")
+OPTIONS = {**BAKE, **RAY}
 
 
 def register(subparsers) -> None:
@@ -37,52 +40,8 @@ def register(subparsers) -> None:
 
 def add_bake_options(p) -> None:
     """The flags of one bake (shared by `vismap bake` and `vismap bake-many`)."""
-    p.add_argument("--resolution", type=int, default=400, help="square map size in texels")
-    p.add_argument("--rays", type=int, default=100, help="rays per texel (the cap when --adaptive)")
-    p.add_argument("--weighting", choices=("uniform", "cosine"), default=DEFAULT_WEIGHTING,
-                   help="ray distribution over the hemisphere: cosine (z = √ξ₂; measured better) or uniform (the seed)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the per-texel Halton offsets (0 to 2^32 - 1)")
-    p.add_argument("--adaptive", nargs="?", const=DEFAULT_ADAPTIVE_RULE, default=None, metavar="RULE",
-                   help="adaptive iterations, stopping by RULE: seed (seed §4: V and B stop changing "
-                        "for --patience batches) or error (the Agresti–Coull standard error of V "
-                        "≤ --v-error and the angular standard error of B ≤ --b-error); alone: "
-                        f"{DEFAULT_ADAPTIVE_RULE} (the error rule measured no cheaper at equal V "
-                        "error: `vismap bench`)")
-    p.add_argument("--batch", type=int, default=16, help="rays per adaptive iteration")
-    p.add_argument("--patience", type=int, default=2,
-                   help="consecutive calm iterations before a texel stops")
-    p.add_argument("--tolerance", type=float, default=0.01,
-                   help="largest change of V that counts as calm")
-    p.add_argument("--angle-tolerance", type=float, default=2.0,
-                   help="largest change of B (degrees) that counts as calm")
-    p.add_argument("--v-error", type=float, default=0.02,
-                   help="--adaptive error: standard error of V at which a texel stops")
-    p.add_argument("--b-error", type=float, default=6.0,
-                   help="--adaptive error: angular standard error of B (degrees) at which a texel stops")
-    p.add_argument("--min-rays", type=int, default=32,
-                   help="--adaptive error: rays a texel casts before it may stop")
-    p.add_argument("--ao-only", action="store_true",
-                   help="ambient occlusion only (seed §5): no direction work; B is stored as N")
-    p.add_argument("--blur", type=float, default=0.0, metavar="SIGMA",
-                   help="chart-aware Gaussian blur in texels (0: off; at most 64)")
-    p.add_argument("--max-distance", type=float, default=None,
-                   help="occluders farther than this (object units) are ignored (default: unlimited)")
-    p.add_argument("--threads", type=int, default=None, help="worker threads (default: all cores)")
-    p.add_argument("--uv", choices=("auto", "keep", "atlas"), default="auto",
-                   help="keep the mesh's UVs, build an xatlas atlas, or keep them when valid")
-    p.add_argument("--normal-convention", choices=("opengl", "directx"), default="opengl",
-                   help="green channel of bent_normals_tangent.*: opengl (+Y up: glTF, Blender, "
-                        "Unity) or directx (flipped: Unreal)")
-    p.add_argument("--no-tangent-space", dest="tangent_space", action="store_false",
-                   default=argparse.SUPPRESS,
-                   help="object space only: no bent_normals_tangent.* and no TANGENT in mesh.glb "
-                        "(MikkTSpace and the conversion cost ~8 s per million triangles, ~15 s "
-                        "at 4096²); without it both are written")
-    p.add_argument("--uv-set", type=int, default=0, metavar="N",
-                   help="the source's UV set (glTF TEXCOORD_N) to bake into when its UVs are kept")
-    p.add_argument("--crease-angle", type=float, default=60.0,
-                   help="normals are split where faces meet at more than this (degrees), "
-                        "when the file has none")
+    for name in FLAG_ORDER:
+        add_option(p, OPTIONS[name])
     p.add_argument("--force", action="store_true",
                    help="replace an incomplete bundle (its files without bake.json); a folder "
                         "holding anything vismap did not write is never replaced")
@@ -94,6 +53,24 @@ def add_bake_options(p) -> None:
     p.add_argument("--no-resume", action="store_true",
                    help="discard the finished tiles an interrupted bake of the same output kept "
                         "(.NAME.partial/ beside it) instead of going on from them")
+
+
+def add_option(p, option) -> None:
+    """The argparse flag of one settings Option: `--adaptive [RULE]`, a switch for a bool (its
+    --no- flag for one that defaults to True), else a value of the option's type."""
+    if option.field == "adaptive":
+        p.add_argument(option.flag, nargs="?", const=RAY["rule"].default, default=None,
+                       metavar=option.metavar, help=option.help)
+    elif option.type is bool and option.default:
+        # SUPPRESS: no "(default: True)" in the help; settings_from_args reads an absent flag as the default
+        p.add_argument(option.flag, dest=option.field, action="store_false",
+                       default=argparse.SUPPRESS, help=option.help)
+    elif option.type is bool:
+        p.add_argument(option.flag, dest=option.field, action="store_true", help=option.help)
+    else:   # a choice is matched as typed, a number converted by its type
+        p.add_argument(option.flag, dest=option.field, type=None if option.choices else option.type,
+                       choices=option.choices, default=option.default, metavar=option.metavar,
+                       help=option.help)
 
 
 def __getattr__(name: str):
@@ -109,16 +86,13 @@ def settings_from_args(args):
     from baker.pipeline.bake import BakeSettings
     from baker.rays.visibility import RaySettings
 
-    rays = RaySettings(rays=args.rays, weighting=args.weighting, seed=args.seed,
-                       adaptive=args.adaptive is not None, rule=args.adaptive or "seed",
-                       batch=args.batch, patience=args.patience,
-                       tolerance=args.tolerance, angle_tolerance=args.angle_tolerance,
-                       v_error=args.v_error, b_error=args.b_error, min_rays=args.min_rays,
-                       ao_only=args.ao_only, max_distance=args.max_distance, threads=args.threads)
-    return BakeSettings(resolution=args.resolution, rays=rays, blur=args.blur, uv=args.uv,
-                        crease_angle=args.crease_angle, uv_set=args.uv_set,
-                        normal_convention=args.normal_convention,
-                        tangent_space=getattr(args, "tangent_space", True))
+    def values(options) -> dict:   # a flag absent from args (--no-tangent-space not given): the default
+        return {o.field: getattr(args, o.field, o.default) for o in options
+                if o.flag and o.field not in ("adaptive", "rule")}
+
+    rays = RaySettings(**values(RAY_OPTIONS), adaptive=args.adaptive is not None,
+                       rule=args.adaptive or RAY["rule"].default)
+    return BakeSettings(rays=rays, **values(BAKE_OPTIONS))
 
 
 def resolve_mesh_and_rule(args) -> None:
@@ -126,11 +100,11 @@ def resolve_mesh_and_rule(args) -> None:
     hands the mesh to --adaptive: give it back.  UserError for an unknown rule or no mesh."""
     from baker.common.errors import UserError
 
-    if args.adaptive is not None and args.adaptive not in ADAPTIVE_CHOICES:
+    if args.adaptive is not None and args.adaptive not in ADAPTIVE_RULES:
         if args.mesh is not None:
             raise UserError(f"--adaptive {args.adaptive!r}: unknown rule "
-                            f"(choose {' or '.join(ADAPTIVE_CHOICES)})")
-        args.mesh, args.adaptive = args.adaptive, DEFAULT_ADAPTIVE_RULE
+                            f"(choose {' or '.join(ADAPTIVE_RULES)})")
+        args.mesh, args.adaptive = args.adaptive, RAY["rule"].default
     if args.mesh is None:
         raise UserError("a mesh file is required (vismap bake MESH)")
 

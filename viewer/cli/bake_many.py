@@ -10,7 +10,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from viewer.cli.bake import ADAPTIVE_CHOICES, DEFAULT_ADAPTIVE_RULE, add_bake_options, cluster_client
+from baker.rays.settings import ADAPTIVE_RULES, RAY
+from viewer.cli.bake import add_bake_options, cluster_client
 
 from . import DefaultsHelp
 
@@ -34,9 +35,9 @@ def resolve_meshes_and_rule(args) -> None:
     it back (as `vismap bake` does)."""
     from baker.common.errors import UserError
 
-    if args.adaptive is not None and args.adaptive not in ADAPTIVE_CHOICES:
+    if args.adaptive is not None and args.adaptive not in ADAPTIVE_RULES:
         args.meshes.insert(0, args.adaptive)
-        args.adaptive = DEFAULT_ADAPTIVE_RULE
+        args.adaptive = RAY["rule"].default
     if not args.meshes:
         raise UserError("no mesh given (vismap bake-many MESH... -o DIR)")
 

@@ -15,7 +15,8 @@ from scenes.library import DEFAULT_ENVIRONMENT, ENVIRONMENT_NAMES
 
 from . import DefaultsHelp
 from .bake import DEFAULT_WEIGHTING
-from .view import ViewRequest, camera_for, parse_size
+from .view import (DEFAULT_FOV, DEFAULT_FPS, DEFAULT_FRAMES, DEFAULT_MSAA, ViewRequest, camera_for,
+                   parse_size)
 
 DEMO_MODES = ("vm", "vm-lights", "ao", "no-occlusion", "visibility", "bent")
 DEMO_RESOLUTION, DEMO_RAYS = 400, 100
@@ -31,7 +32,7 @@ def register(subparsers) -> None:
     d.add_argument("-o", "--output", default="demo-out", help="folder for the headless results")
     d.add_argument("--headless", action="store_true", help="write files even when a display exists")
     d.add_argument("--size", default="640x480", help="frame size WxH of the headless results")
-    d.add_argument("--frames", type=int, default=36, help="turntable frames (1 to 3600)")
+    d.add_argument("--frames", type=int, default=DEFAULT_FRAMES, help="turntable frames (1 to 3600)")
     d.add_argument("--environment", default=None,
                    help=f"named environment ({', '.join(ENVIRONMENT_NAMES)}); default: {DEFAULT_ENVIRONMENT}")
     d.add_argument("--quiet", action="store_true", help="no progress")
@@ -39,7 +40,7 @@ def register(subparsers) -> None:
 
 
 def demo_bundle(quiet: bool = False) -> Path:
-    """The face mask's bundle, baked once (resolution 400, 100 rays, the CLI's weighting) into
+    """The face mask's bundle, baked once (resolution 400, 100 rays, the default weighting) into
     the bundle cache."""
     from baker.pipeline.bake import bake_file
     from baker.bundle.read import read_bundle
@@ -77,9 +78,10 @@ def run_demo(args) -> int:
     env = library.scene_path(env_name)
     scene = load_scene(bundle, env)
     base = dict(bundle=str(bundle), env=str(env), irradiance=None, mapping="equirect",
-                settings=ViewSettings(albedo=None), size=size, eye=None, target=None, up=None, fov=35.0,
-                msaa=4, screenshot=None, turntable=None, frames=args.frames, fps=15.0,
-                headless=True, auto_rotate=True, auto_exposure=True)
+                settings=ViewSettings(albedo=None), size=size, eye=None, target=None, up=None,
+                fov=DEFAULT_FOV, msaa=DEFAULT_MSAA, screenshot=None, turntable=None,
+                frames=args.frames, fps=DEFAULT_FPS, headless=True, auto_rotate=True,
+                auto_exposure=True)
     if not args.headless and glcontext.display_available():
         from .. import app
 
@@ -87,7 +89,7 @@ def run_demo(args) -> int:
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     request = ViewRequest(**base)
-    viewer = headless.HeadlessViewer(scene.data, size=size, samples=4)
+    viewer = headless.HeadlessViewer(scene.data, size=size, samples=request.msaa)
     try:
         camera = camera_for(request, scene.data.vertices)
         request = replace(request, settings=request.settings.but(

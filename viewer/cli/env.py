@@ -14,15 +14,17 @@ import math
 from pathlib import Path
 
 from baker.common.errors import UserError
-from baker.common.shading_models import DEFAULT_ALBEDO, MODELS
+from baker.common.shading_models import DEFAULT_ALBEDO, DEFAULT_SAMPLES, MODELS
+from baker.environments.defaults import DEFAULT_MAX_LIGHTS, DEFAULT_SIZE
 
-from . import DefaultsHelp
+from . import DefaultsHelp, parse_wxh
 
 # numpy and the baker's numerical modules are imported by the verbs, not by the parser (a fast
-# `vismap --help`, tests/test_startup.py); these two defaults are theirs, restated (and checked
-# equal there)
-DEFAULT_SIZE = (128, 64)      # baker.environments.irradiance.DEFAULT_SIZE
-DEFAULT_MAX_LIGHTS = 4        # baker.environments.lights.DEFAULT_MAX_LIGHTS
+# `vismap --help`, tests/test_startup.py); these names are theirs, restated (and checked equal
+# to the parser's there)
+METHODS = ("exact", "sh9")             # baker.environments.irradiance.METHODS
+DEFAULT_SOURCE_HEIGHT = 128            # baker.environments.irradiance.DEFAULT_SOURCE_HEIGHT
+MAPPINGS = ("equirect", "angular")     # baker.environments.envmap.MAPPINGS
 
 SIZE_LIMIT = 4096
 SOURCE_HEIGHT_LIMIT = 8192
@@ -32,7 +34,7 @@ LIGHTS_LIMIT = 16
 
 def _size(text: str) -> tuple[int, int]:
     try:
-        w, h = (int(x) for x in text.lower().split("x"))
+        w, h = parse_wxh(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"size {text!r} is not WIDTHxHEIGHT (e.g. 128x64)") from None
     if h < 1 or w != 2 * h or w > SIZE_LIMIT:
@@ -51,12 +53,12 @@ def register(subparsers) -> None:
     p.add_argument("env", help="environment (.hdr/.exr; equirect 2:1, or an angular probe)")
     p.add_argument("-o", "--output", help="output EXR (default: <env stem>-irradiance.exr here)")
     p.add_argument("--size", type=_size, default=DEFAULT_SIZE, metavar="WxH", help="output size")
-    p.add_argument("--method", choices=("exact", "sh9"), default="exact", help="filtering method")
+    p.add_argument("--method", choices=METHODS, default="exact", help="filtering method")
     p.add_argument("--rotation", type=float, default=0.0, metavar="DEG",
                    help="rotate the environment about +Y by this many degrees first")
-    p.add_argument("--mapping", choices=("equirect", "angular"), default="equirect",
+    p.add_argument("--mapping", choices=MAPPINGS, default="equirect",
                    help="the input's mapping (angular: Debevec light probe)")
-    p.add_argument("--source-height", type=int, default=128, metavar="ROWS",
+    p.add_argument("--source-height", type=int, default=DEFAULT_SOURCE_HEIGHT, metavar="ROWS",
                    help="exact method: area-average the environment to this many rows first")
     p.add_argument("--lights", type=int, default=DEFAULT_MAX_LIGHTS, metavar="K",
                    help="split off at most K compact lights (sun, lamps): OUT.lights.json and the "
@@ -85,10 +87,11 @@ def register(subparsers) -> None:
                    help="environment rotation about +Y, degrees")
     s.add_argument("--albedo", type=float, default=DEFAULT_ALBEDO, help="diffuse albedo ρ (radiance = ρ/π · ...)")
     s.add_argument("-o", "--output", help="also write the map here (EXR, plus a PNG beside it)")
-    s.add_argument("--samples", type=int, default=256, help="reference: samples per texel (4 to 4096)")
+    s.add_argument("--samples", type=int, default=DEFAULT_SAMPLES,
+                   help=f"reference: samples per texel (4 to {SAMPLES_LIMIT})")
     s.add_argument("--seed", type=int, default=0, help="reference: random seed (0 to 2^32 - 1)")
     s.add_argument("--threads", type=int, default=None, help="reference: threads (None: all cores)")
-    s.add_argument("--mapping", choices=("equirect", "angular"), default="equirect",
+    s.add_argument("--mapping", choices=MAPPINGS, default="equirect",
                    help="the environment's mapping")
     s.add_argument("--compare", action="store_true",
                    help="compare vm, no-occlusion and vm-lights (and --compare-bundle VMs) against the reference")

@@ -16,15 +16,23 @@ from typing import TYPE_CHECKING
 from baker.common import shading_models
 from baker.common.errors import UserError
 
-from . import DefaultsHelp
+from . import DefaultsHelp, parse_wxh
+from .env import MAPPINGS
 
 if TYPE_CHECKING:
     from ..view_data import ViewSettings
 
 # numpy and the viewer are imported by the verb, not by the parser (a fast `vismap --help`,
-# tests/test_startup.py); the names its help lists are restated here, checked equal there
+# tests/test_startup.py); the names its help lists are restated here, and they and the flags'
+# defaults are checked equal to their homes' there
 MODES = ("vm", "ao", "no-occlusion", "reference", "shaded", "visibility", "bent", "vm-lights")  # numpy_shading's
 TONEMAPS = ("none", "aces", "reinhard")   # baker.common.display.TONEMAPS
+
+# the camera and frames of a view, `vismap demo`'s too
+DEFAULT_FOV = 35.0             # degrees
+DEFAULT_MSAA = 4
+DEFAULT_FRAMES = 36            # a turntable's
+DEFAULT_FPS = 15.0
 
 FOV_RANGE = (1.0, 179.0)       # degrees
 SIZE_LIMIT = 8192              # pixels per side of a frame
@@ -49,14 +57,14 @@ def add_view_arguments(p) -> None:
     p.add_argument("--env", help="HDR environment (.hdr/.exr); omitted: a white environment, L = 1")
     p.add_argument("--irradiance", help="precomputed irradiance EXR (from `vismap filter-env`) "
                                         "instead of filtering --env on load")
-    p.add_argument("--mapping", default="equirect", help="environment mapping: equirect or angular")
+    p.add_argument("--mapping", default="equirect", help=f"environment mapping: {' or '.join(MAPPINGS)}")
     p.add_argument("--headless", action="store_true", help="no window: render through EGL")
     p.add_argument("--screenshot", metavar="OUT.png|OUT.exr",
                    help="write one frame: PNG tone-mapped sRGB, EXR linear radiance with alpha")
     p.add_argument("--turntable", metavar="OUT.gif|OUT.mp4",
                    help="write the environment turning a full circle")
-    p.add_argument("--frames", type=int, default=36, help="turntable frames (1 to 3600)")
-    p.add_argument("--fps", type=float, default=15.0, help="turntable frame rate")
+    p.add_argument("--frames", type=int, default=DEFAULT_FRAMES, help="turntable frames (1 to 3600)")
+    p.add_argument("--fps", type=float, default=DEFAULT_FPS, help="turntable frame rate")
     p.add_argument("--mode", default="vm", help=f"shading: {', '.join(MODES)} (reference and shaded show "
                                                  "maps stored by `vismap shade`: ray traced, and its vm model)")
     p.add_argument("--size", default="960x720", metavar="WxH",
@@ -64,7 +72,7 @@ def add_view_arguments(p) -> None:
     p.add_argument("--eye", metavar="X,Y,Z", help="camera position; omitted: framing the mesh")
     p.add_argument("--target", metavar="X,Y,Z", help="point looked at; omitted: the mesh's centre")
     p.add_argument("--up", metavar="X,Y,Z", help="camera up; omitted: +Y")
-    p.add_argument("--fov", type=float, default=35.0, help="vertical field of view, degrees (1 to 179)")
+    p.add_argument("--fov", type=float, default=DEFAULT_FOV, help="vertical field of view, degrees (1 to 179)")
     p.add_argument("--env-rotation", type=float, default=0.0, help="environment rotation about +Y, degrees")
     p.add_argument("--albedo", type=float, default=None,
                    help="show a uniform grey diffuse albedo rho (0 to 1) instead of the asset's base "
@@ -79,7 +87,7 @@ def add_view_arguments(p) -> None:
     p.add_argument("--anisotropy", type=float, default=16.0,
                    help="anisotropic filtering of the VM with mipmaps (1: off; clamped to the GL's maximum)")
     p.add_argument("--no-background", action="store_true", help="black background instead of the environment")
-    p.add_argument("--msaa", type=int, default=4, help="multisample count (0: off)")
+    p.add_argument("--msaa", type=int, default=DEFAULT_MSAA, help="multisample count (0: off)")
     p.add_argument("--auto-rotate", action="store_true", help="window: start with the environment turning")
 
 
@@ -171,7 +179,7 @@ def request_from_args(args) -> ViewRequest:
 
 def parse_size(text: str) -> tuple[int, int]:
     try:
-        w, h = (int(v) for v in text.lower().split("x"))
+        w, h = parse_wxh(text)
     except ValueError:
         raise UserError(f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 1280x720") from None
     if w <= 0 or h <= 0:

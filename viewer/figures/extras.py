@@ -49,7 +49,7 @@ def adaptive(work, out: Path) -> dict:
     res = s.adaptive_resolution
 
     def bake(**kw):
-        return bake_mesh(work.mesh_path, BakeSettings(resolution=res, rays=RaySettings(threads=work.threads, **kw)))
+        return bake_mesh(work.mesh_path, BakeSettings(resolution=res, rays=RaySettings(threads=work.threads, weighting="uniform", **kw)))
 
     work.log(f"  reference: {s.adaptive_reference} rays per texel (another seed), {res}×{res}")
     ref = bake(rays=s.adaptive_reference, seed=1)  # full VM: the error of B too
