@@ -1,6 +1,6 @@
 """vismap baker: offline visibility maps (Neulander) and cosine-filtered environments.
 
-The packages in pipeline order (a package imports only those above it; tests/test_layout.py):
+The packages in pipeline order (a package imports only those above it; tests/system/test_layout.py):
 
     common/        helpers every stage shares: errors, number checks, image files, folders
                    written whole, progress, array work in blocks, the shading models' names

@@ -1,6 +1,6 @@
 """χ² goodness-of-fit harness for direction samplers (after Mitsuba's chi2.py), shared by the
-hemisphere warps (tests/test_sampling.py) and the environment sampler
-(tests/test_environment_sampler.py).
+hemisphere warps (tests/baker/rays/test_sampling.py) and the environment sampler
+(tests/baker/environments/test_environment_sampler.py).
 
 Directions are binned on a grid of cells of equal solid angle: equal steps in cos θ and in φ
 about a pole, over the hemisphere about the pole or over the whole sphere.  The counts are

@@ -160,7 +160,7 @@ def plane_bake(tmp_path_factory) -> dict:
 @pytest.fixture(autouse=True)
 def _no_atlas_cache(monkeypatch):
     """xatlas runs in every test (the tests of its child process count on it); the atlas
-    cache's own tests (tests/test_atlas_cache.py) turn it back on in a folder of their own."""
+    cache's own tests (tests/baker/uvs/test_atlas_cache.py) turn it back on in a folder of their own."""
     monkeypatch.setenv("VISMAP_ATLAS_CACHE", "0")
 
 

@@ -1,7 +1,7 @@
 """The golden outputs: a few small bakes, environments, texture-space shades and headless frames
 made through the command line, whose bytes are kept in `tests/golden/` with their SHA-256.
 
-`tests/test_golden.py` makes them again and requires the same bytes, so that a change of layout,
+`tests/system/test_golden.py` makes them again and requires the same bytes, so that a change of layout,
 a refactor or a dependency update that moves a single bit of a result is seen. Regenerate only
 on purpose, when a result is meant to change:
 

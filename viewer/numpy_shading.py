@@ -22,13 +22,10 @@ import numpy as np
 from baker.environments import equirect
 from baker.common.display import TONEMAPS
 
-# Viewer modes.  "shaded" shows the texture-space map of the baker's `vm` model that
-# `vismap shade` stored in the bundle (viewer.scene.SHADED_MODELS), "reference" the stored
-# ray-traced one; "vm-lights" is the VM on the residual of the environment plus its compact
-# lights (baker.environments.lights), each shadowed in real time by a shadow map (viewer.shadows);
-# "flat" (a fixed directional light, no maps) is for the figures only.  New modes are appended,
-# so the numbers (and the window's keys 1..N) of the others stay.
-MODES = ("vm", "ao", "no-occlusion", "reference", "shaded", "visibility", "bent", "vm-lights")
+from .modes import MODES
+
+# Viewer modes (viewer.modes) by number; "flat" (a fixed directional light, no maps) is for the
+# figures only.
 MODE_INDEX = {name: i for i, name in enumerate(MODES)} | {"flat": len(MODES)}
 COLOUR_MODES = ("visibility", "bent")       # shown as values, not as radiance
 LIGHT_MODES = ("vm-lights",)                # modes that use the split environment's lights

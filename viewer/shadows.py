@@ -25,7 +25,7 @@ filters them (PCSS):
   minus a slope-scaled bias of SLOPE_BIAS_TEXELS texels × the plane's depth slope and a
   constant CONSTANT_BIAS (of the depth range) for the depth texture's rounding.  The tiles are
   rendered with a small glPolygonOffset as a margin; a factor of 1.5 already detaches contact
-  shadows by about 1.5 texels (tests/test_viewer_lights.py's contact test sees it).
+  shadows by about 1.5 texels (tests/viewer/test_viewer_lights.py's contact test sees it).
 
 Cost on llvmpipe: it runs both sides of a branch under a lane mask, and a loop's body at least
 once, so early-outs save nothing; a frame pays the 13 taps of every light at every pixel of the

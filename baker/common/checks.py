@@ -12,12 +12,11 @@ import math
 import numpy as np
 
 from .errors import UserError
+from .names import SEED_MAX, THREADS_MAX  # noqa: F401  (checked here; their home is names)
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 ROTATION_LIMIT = 1e6   # degrees: float32 keeps them to 0.06°
-SEED_MAX = 2**32 - 1   # random seeds (--seed)
 MAX_COORDINATE = 1e18  # |x| beyond this: float32 squared distances overflow (shaders, Embree)
-THREADS_MAX = 1024     # worker threads (--threads)
 EXPOSURE_LIMIT = 32.0  # EV: radiance × 2^±32 stays finite in float32 (radiance ≤ 1e20)
 
 

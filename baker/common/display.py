@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from .names import TONEMAPS  # noqa: F401  (display.TONEMAPS: the tone maps by number)
+
 # Rec. 709 / sRGB luminance of linear RGB.
 LUMINANCE_WEIGHTS = (0.2126, 0.7152, 0.0722)
 
 # Named tone maps, in the order of their numbers in the GLSL (viewer.numpy_shading.TONEMAP_INDEX).
-TONEMAPS = ("none", "aces", "reinhard")
 
 
 def luminance(rgb: np.ndarray) -> np.ndarray:

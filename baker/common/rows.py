@@ -7,7 +7,7 @@ np.unique on a void view (a byte-wise sort).  Every row is then compared with it
 row, in file order (cache-friendly: equal rows of a mesh lie near each other); rows of one hash
 that differ (a collision) are grouped by an exact lexsort of those rows alone.  Mostly distinct
 rows (a welded mesh) skip the labelling: only the rows sharing a hash are sorted exactly.
-Same groups as np.unique over the rows' bytes (tests/test_mesh_ops.py keeps that reference).
+Same groups as np.unique over the rows' bytes (tests/baker/meshes/test_mesh_ops.py keeps that reference).
 """
 
 from __future__ import annotations

@@ -34,8 +34,8 @@ from ..common.display import srgb_to_linear
 from ..common.folders import sha256_file
 from ..common.errors import UserError
 from ..common.images import read_image
+from .defaults import MAPPINGS
 
-MAPPINGS = ("equirect", "angular")
 MAX_RADIANCE = 1e20   # the sun is about 1e9; beyond this E = pi L and exposure overflow float32
 FLOAT_FORMATS = ("half", "float", "double")
 

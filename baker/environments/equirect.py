@@ -1,4 +1,4 @@
-"""Equirect (lat-long) conventions shared by baker, viewer and tests (DESIGN.md, "Conventions").
+"""Equirect (lat-long) conventions shared by baker, viewer and tests (docs/conventions.md, "Equirect maps").
 
 H×W maps with W = 2H, row 0 at the top (+Y). For row j, column i:
     θ = π (j + ½) / H  (polar angle from +Y),   φ = 2π (i + ½) / W,

@@ -1,4 +1,4 @@
-"""Cosine-filtered environments: E(n) = ∫ L(ω) max(0, n·ω) dω (DESIGN.md, "Irradiance").
+"""Cosine-filtered environments: E(n) = ∫ L(ω) max(0, n·ω) dω (docs/conventions.md, "Irradiance").
 
 Two methods:
 
@@ -18,7 +18,7 @@ Two methods:
 This module assembles the maps, the error report and the irradiance EXR files; the SH9
 projection lives in baker.environments.sh9 and the equirect resampling (area_downsample) in baker.environments.equirect.
 
-Rotation (DESIGN.md): the environment rotated by α gives E_α(n) = E(R_y(−α) n); every function
+Rotation (docs/conventions.md): the environment rotated by α gives E_α(n) = E(R_y(−α) n); every function
 here that takes `rotation` rotates the lookup directions, never resamples the map.
 """
 
@@ -33,14 +33,12 @@ import numpy as np
 from . import equirect
 from ..common.checks import check_finite_array
 from .envmap import MAX_RADIANCE
-from .defaults import DEFAULT_SIZE
+from .defaults import DEFAULT_SIZE, DEFAULT_SOURCE_HEIGHT, METHODS
 from ..common.errors import UserError
 from ..common.images import read_image, write_exr
 from .sh9 import (SH9_BAND_FACTORS, SH9_BASIS_DOC, sh9_irradiance, sh9_irradiance_coefficients,
                   sh9_project, sh9_rotate_y)
 
-METHODS = ("exact", "sh9")
-DEFAULT_SOURCE_HEIGHT = 128
 REPORT_MAX_SOURCE_HEIGHT = 1024
 REPORT_MAX_REFERENCE_HEIGHT = 512   # the report's reference grid: twice the output, at most this
 LCM_FACTOR = 4            # the FFT grid lcm(W_src, W_out) may be this many times the wider one

@@ -3,7 +3,7 @@ degenerate faces.
 
 Blocks of BLOCK faces on WORKERS threads (numpy releases the GIL), so no (m, 3, 3) array of
 corner positions exists at once; each result is equal bit for bit to the plain whole-array
-formula (tests/test_mesh_ops.py keeps it as the reference).
+formula (tests/baker/meshes/test_mesh_ops.py keeps it as the reference).
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ pair of faces within the crease angle, so each of its corners gets that whole su
 once, by bincount, in corner order); only the other positions (creases, cones wider than the
 angle, zero sums) take the pair-by-pair path (`_pair_sums`), which sums in the same order.
 Per-corner normals are stored only for those corners.  Every corner's position, UV and normal
-equal the plain pair-by-pair algorithm's bit for bit (tests/test_mesh_ops.py keeps it); the new
+equal the plain pair-by-pair algorithm's bit for bit (tests/baker/meshes/test_mesh_ops.py keeps it); the new
 vertices are ordered by (input vertex, first face corner that uses it).
 """
 

@@ -35,19 +35,24 @@ _UV_NAMES = (("texture_u", "texture_v"), ("u", "v"), ("s", "t"))
 def _ply_header(data: bytes):
     if not data.startswith(b"ply"):
         return None
-    end = data.find(b"end_header")
-    if end < 0:
+    end = data.find(b"\nend_header") + 1      # on a line of its own, as trimesh reads it
+    if end <= 0:
         return None
     nl = data.find(b"\n", end)
     if nl < 0 or data[end + 10:nl].strip():
         return None
-    lines = data[:end].decode("latin-1").splitlines()
+    try:                              # as trimesh reads it: a header that is not UTF-8 is not read
+        lines = data[:end].decode("utf-8").splitlines()
+    except UnicodeDecodeError:
+        return None
     if not lines or lines[0].strip() != "ply":
         return None
     fmt, elements = None, []
     for raw in lines[1:]:
         words = raw.split()
-        if not words or words[0] in ("comment", "obj_info"):
+        if not words:                 # a blank header line: trimesh cannot read it, so neither do we
+            return None
+        if words[0] in ("comment", "obj_info"):
             continue
         if words[0] == "format" and len(words) == 3 and fmt is None:
             fmt = words[1]

@@ -6,7 +6,7 @@ file's vertex normals or None, UVs or None).
 take (then trimesh reads it): anything unusual falls back rather than risk a wrong mesh.  A file
 that is plainly corrupt (a binary PLY whose header does not match its size) raises ValueError
 with the reason.  One module per format (meshes.obj, meshes.ply, meshes.stl), the ascii number
-parsers they share in meshes.ascii_numbers; tests/test_mesh_readers.py compares them with trimesh.
+parsers they share in meshes.ascii_numbers; tests/baker/meshes/test_mesh_readers.py compares them with trimesh.
 """
 
 from __future__ import annotations

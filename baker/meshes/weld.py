@@ -1,6 +1,6 @@
 """Welding: vertices exactly equal in every attribute merged, and vertices no face uses dropped
 (the file's vertex order kept; equal bit for bit to np.unique over the rows' bytes, with groups
-numbered by first appearance: tests/test_mesh_ops.py keeps that reference)."""
+numbered by first appearance: tests/baker/meshes/test_mesh_ops.py keeps that reference)."""
 
 from __future__ import annotations
 

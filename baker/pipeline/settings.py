@@ -3,14 +3,13 @@
 
 BakeSettings (baker.pipeline.bake) takes its defaults and its checks from here and
 viewer.cli.bake builds its flags from it.  No numerical library is imported here: the command
-line reads the table to build `vismap bake --help` (tests/test_startup.py).
+line reads the table to build `vismap bake --help` (tests/system/test_startup.py).
 """
 
 from __future__ import annotations
 
+from ..common.names import BLUR_MAX
 from ..rays.settings import Option
-
-BLUR_MAX = 64.0   # texels: baker.texels.filtering.BLUR_MAX, restated (tests/test_startup.py)
 
 # In the order BakeSettings.validate checks them (the resolution first, then the rays, then the rest).
 BAKE_OPTIONS = (

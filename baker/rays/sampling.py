@@ -25,7 +25,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-WEIGHTINGS = ("uniform", "cosine")
+from .settings import WEIGHTINGS  # noqa: F401  (the weightings' one home: the bake's options table)
 
 _F32 = np.float32
 

@@ -4,7 +4,7 @@ default, range or choices, and help.
 RaySettings (baker.rays.visibility) takes its defaults and its checks from here and
 viewer.cli.bake builds its flags from it, so that a default, a range or a choice list lives in
 one place.  No numerical library is imported here: the command line reads the table to build
-`vismap bake --help` (tests/test_startup.py).
+`vismap bake --help` (tests/system/test_startup.py).
 """
 
 from __future__ import annotations
@@ -12,11 +12,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..common.errors import UserError
+from ..common.names import SEED_MAX, THREADS_MAX
 
-# restated from modules that import numpy (tests/test_startup.py checks them equal)
-WEIGHTINGS = ("uniform", "cosine")   # baker.rays.sampling.WEIGHTINGS
-SEED_MAX = 2**32 - 1                 # baker.common.checks.SEED_MAX
-THREADS_MAX = 1024                   # baker.common.checks.THREADS_MAX
+WEIGHTINGS = ("uniform", "cosine")   # the hemisphere warps (baker.rays.sampling.WARPS)
 
 # Adaptive stopping rules: the seed's "no change in consecutive batches", or the estimate's error.
 # `--adaptive` alone is the seed's rule: the "error" rule saved no rays at equal V

@@ -2,7 +2,7 @@
 
 Every map here is (R, R, 3) float32 linear RADIANCE of a Lambertian surface of albedo ρ,
 before exposure and tone mapping, with row 0 at the top of the texture (baker.bundle) —
-exactly the shading models of DESIGN.md (baker.common.shading_models names them):
+exactly the shading models of docs/conventions.md (baker.common.shading_models names them):
 
 * "vm" (seed §1, Figure 3 row 3):  (ρ/π) · V · E_α(B), one bilinear lookup of the cosine-filtered
   map per texel (E_α(n) = E(R_y(−α) n), baker.environments.equirect.sample_bilinear: GL_LINEAR, REPEAT in

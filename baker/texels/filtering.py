@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..common.checks import check_number
+from ..common.names import BLUR_MAX
 
-BLUR_MAX = 64.0   # texels
 
 
 def gaussian_kernel(sigma: float) -> np.ndarray:

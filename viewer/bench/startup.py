@@ -1,9 +1,9 @@
-"""Benchmark of start-up (issue 12): `vismap --help`, a verb's --help, and the first line of
+"""Benchmark of start-up: `vismap --help`, a verb's --help, and the first line of
 `vismap bake`, each in a fresh process, as a ratio to `python -c pass` measured in the same run.
 
 `run(quick=False) -> list[dict]` prints a table and returns its rows; `vismap bench` calls it.
 Each figure is the best of a few runs (the least disturbed by a noisy machine).  The parser
-imports no numerical library (tests/test_startup.py checks that, not these times); the bake's
+imports no numerical library (tests/system/test_startup.py checks that, not these times); the bake's
 first line still waits for the baker's imports (trimesh, scipy, Embree, OpenImageIO).
 """
 
@@ -18,7 +18,7 @@ from pathlib import Path
 
 from baker.common.children import child
 
-GOAL_SECONDS = 0.3     # issue 12: `vismap --help` and the first line of any verb
+GOAL_SECONDS = 0.3     # the goal for `vismap --help` and the first line of any verb
 
 
 def _vismap() -> list[str]:

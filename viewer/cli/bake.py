@@ -13,7 +13,7 @@ from baker.rays.settings import ADAPTIVE_RULES, RAY, RAY_OPTIONS
 from . import DefaultsHelp
 
 # the baker (trimesh, scipy, Embree, OpenImageIO) is imported by `run`, not by the parser: see
-# tests/test_startup.py.  The flags are built from the settings' tables (baker.rays.settings,
+# tests/system/test_startup.py.  The flags are built from the settings' tables (baker.rays.settings,
 # baker.pipeline.settings), so their defaults, ranges and choices are the library's own.
 
 DEFAULT_WEIGHTING = RAY["weighting"].default

@@ -15,16 +15,14 @@ from pathlib import Path
 
 from baker.common.errors import UserError
 from baker.common.shading_models import DEFAULT_ALBEDO, DEFAULT_SAMPLES, MODELS
-from baker.environments.defaults import DEFAULT_MAX_LIGHTS, DEFAULT_SIZE
+from baker.environments.defaults import (DEFAULT_MAX_LIGHTS, DEFAULT_SIZE, DEFAULT_SOURCE_HEIGHT, MAPPINGS,
+                                         METHODS)
 
 from . import DefaultsHelp, parse_wxh
 
 # numpy and the baker's numerical modules are imported by the verbs, not by the parser (a fast
-# `vismap --help`, tests/test_startup.py); these names are theirs, restated (and checked equal
-# to the parser's there)
-METHODS = ("exact", "sh9")             # baker.environments.irradiance.METHODS
-DEFAULT_SOURCE_HEIGHT = 128            # baker.environments.irradiance.DEFAULT_SOURCE_HEIGHT
-MAPPINGS = ("equirect", "angular")     # baker.environments.envmap.MAPPINGS
+# `vismap --help`, tests/system/test_startup.py): the names and defaults the parser shows come from
+# baker.environments.defaults, which has no numpy
 
 SIZE_LIMIT = 4096
 SOURCE_HEIGHT_LIMIT = 8192

@@ -13,20 +13,19 @@ from pathlib import Path
 
 from typing import TYPE_CHECKING
 
+# numpy and the viewer are imported by the verb, not by the parser (a fast `vismap --help`,
+# tests/system/test_startup.py): the names its help lists come from modules without numpy, and the
+# flags' defaults are checked equal to their homes' there
 from baker.common import shading_models
 from baker.common.errors import UserError
+from baker.common.names import TONEMAPS
+from baker.environments.defaults import MAPPINGS
 
+from ..modes import MODES
 from . import DefaultsHelp, parse_wxh
-from .env import MAPPINGS
 
 if TYPE_CHECKING:
     from ..view_data import ViewSettings
-
-# numpy and the viewer are imported by the verb, not by the parser (a fast `vismap --help`,
-# tests/test_startup.py); the names its help lists are restated here, and they and the flags'
-# defaults are checked equal to their homes' there
-MODES = ("vm", "ao", "no-occlusion", "reference", "shaded", "visibility", "bent", "vm-lights")  # numpy_shading's
-TONEMAPS = ("none", "aces", "reinhard")   # baker.common.display.TONEMAPS
 
 # the camera and frames of a view, `vismap demo`'s too
 DEFAULT_FOV = 35.0             # degrees

@@ -14,7 +14,7 @@ import pytest
 
 from baker.common.locks import try_lock, unlock
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def test_a_second_locker_is_refused_until_the_first_lets_go(tmp_path):

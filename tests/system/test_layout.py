@@ -11,12 +11,13 @@ functions too; no module is much over 400 lines.
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import networkx as nx
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("baker", "viewer", "scenes", "shaders")
 APPLICATIONS = ("viewer.cli", "viewer.figures", "viewer.bench")
 MAX_LINES = 350
@@ -158,6 +159,19 @@ def test_no_module_is_much_over_400_lines():
     long = [f"{name} ({path.read_text().count(chr(10))} lines)" for name, path in modules().items()
             if path.read_text().count("\n") > HARD_MAX_LINES]
     assert long == []
+
+
+def test_the_code_cites_only_the_repository():
+    """Docstrings and comments cite docs/ (a clone has no ../shared/DESIGN.md), and say what is,
+    not which issue it came from (that history is git's)."""
+    pattern = re.compile(r"DESIGN\.md|\bissues? [0-9]+")
+    sources = [p for pkg in PACKAGES + ("tests",) for p in sorted((ROOT / pkg).rglob("*"))
+               if p.suffix in (".py", ".glsl") and "node_modules" not in p.parts]
+    found = [f"{p.relative_to(ROOT)}:{i}" for p in sources
+             for i, line in enumerate(p.read_text().splitlines(), 1)
+             if pattern.search(line) and p.name != "test_layout.py"]
+    assert found == []
+    assert pattern.search("as DESIGN.md says") and pattern.search("(issue 12)")   # the pattern sees them
 
 
 def test_long_modules_say_why():

@@ -13,10 +13,11 @@ import pytest
 import trimesh
 
 from baker.meshes import load as M
+from scenes.library import shared_data_dir
 from baker.meshes.readers import read_mesh
 from baker.meshes.polygons import triangulate
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+DATA = shared_data_dir()
 
 
 def trimesh_parts(path):

@@ -106,7 +106,7 @@ def test_window_opens_renders_screenshots_and_closes(xvfb, tmp_path):
     write_exr(env, synthetic.sky(16))
     shots = tmp_path / "shots"
     shots.mkdir()
-    repo = Path(__file__).resolve().parents[1]
+    repo = Path(__file__).resolve().parents[2]
     run_env = dict(os.environ, DISPLAY=xvfb, PYTHONPATH=str(repo))
     run_env.pop("WAYLAND_DISPLAY", None)
     proc = subprocess.run([sys.executable, "-c", SCRIPT, str(bundle), str(env), str(shots)],

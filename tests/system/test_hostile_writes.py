@@ -38,7 +38,7 @@ from baker.meshes.normals import crease_normals
 from scenes.library import scene_path
 from viewer.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SMALL = ["--resolution", "16", "--rays", "4", "--quiet"]
 
 

@@ -1,4 +1,4 @@
-"""Start-up (issue 12): building the `vismap` parser imports no numerical library, and the bake
+"""Start-up: building the `vismap` parser imports no numerical library, and the bake
 reaches its first line before trimesh and scipy.  What is checked is what gets imported (in a
 fresh interpreter), never a time: these machines are noisy; `vismap bench --only startup`
 reports the times."""
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 HEAVY = ("trimesh", "scipy", "embreex", "OpenImageIO", "moderngl", "PIL", "xatlas", "networkx",
          "numpy", "glfw", "imageio")
 
@@ -69,7 +69,7 @@ def default_of(function, name: str):
 def test_the_restated_names_match_their_homes():
     """What the parser spells itself (because its home imports numpy) equals that home: the bake
     tables' ranges and choices, and every verb's defaults and choice lists that have a home.
-    The bake's own defaults are the settings' (tests/test_settings_tables.py)."""
+    The bake's own defaults are the settings' (tests/baker/pipeline/test_settings_tables.py)."""
     from dataclasses import fields
 
     from baker.common import checks, display, shading_models
@@ -83,14 +83,16 @@ def test_the_restated_names_match_their_homes():
     from viewer.numpy_shading import MODES
     from viewer.view_data import ViewSettings
 
-    assert ray_settings.WEIGHTINGS == sampling.WEIGHTINGS
+    # one home each (baker.common.names, baker.environments.defaults, viewer.modes): the same objects
+    assert ray_settings.WEIGHTINGS is sampling.WEIGHTINGS
     assert (ray_settings.SEED_MAX, ray_settings.THREADS_MAX) == (checks.SEED_MAX, checks.THREADS_MAX)
-    assert bake_settings.BLUR_MAX == filtering.BLUR_MAX
+    assert bake_settings.BLUR_MAX is filtering.BLUR_MAX
     for verb in ("bake", "bake-many"):
         assert parser_flag(verb, "--weighting").choices == sampling.WEIGHTINGS
 
-    assert env.DEFAULT_SIZE == irradiance.DEFAULT_SIZE
+    assert env.DEFAULT_SIZE is irradiance.DEFAULT_SIZE
     assert env.DEFAULT_MAX_LIGHTS == lights.DEFAULT_MAX_LIGHTS
+    assert env.METHODS is irradiance.METHODS and env.MAPPINGS is envmap.MAPPINGS
     assert parser_flag("filter-env", "--size").default == irradiance.DEFAULT_SIZE
     assert parser_flag("filter-env", "--method").choices == irradiance.METHODS
     assert parser_flag("filter-env", "--method").default == default_of(irradiance.filter_environment, "method")
@@ -105,7 +107,7 @@ def test_the_restated_names_match_their_homes():
                        ("--lights", "max_lights")):
         assert parser_flag("shade", flag).default == default_of(shade.shade, name), flag
 
-    assert view.MODES == MODES and view.TONEMAPS == display.TONEMAPS
+    assert view.MODES is MODES and view.TONEMAPS is display.TONEMAPS
     view_settings = {f.name: f.default for f in fields(ViewSettings)}
     for flag, name in (("--mode", "mode"), ("--tonemap", "tonemap"), ("--env-rotation", "env_rotation"),
                        ("--anisotropy", "anisotropy")):

@@ -1,4 +1,4 @@
-"""`vismap bake-many` here (no cluster: tests/test_cluster.py): every asset into DIR/<stem>.vm
+"""`vismap bake-many` here (no cluster: tests/baker/rays/test_cluster.py): every asset into DIR/<stem>.vm
 with the same flags and the same bytes as `vismap bake`, colliding stems told apart, a bad file
 failing alone (exit 1), bad arguments refused before any work (exit 2)."""
 
