@@ -109,21 +109,23 @@ def floor_and_wall(floor: float = 1.0, wall_height: float = 10.0, wall_width: fl
 
 
 def _polygon_integrals(p: np.ndarray, corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For points p (n, 3) and a planar convex polygon (k, 3): its solid angle (n,) and the vector
-    integral ∫ ω dω over it (n, 3) (Lambert: ½ Σ Θ_i n̂_i), oriented towards the polygon."""
-    r = corners[None, :, :] - p[:, None, :]
+    """For points p (n, 3) and a planar convex polygon (k, 3), or one per point (n, k, 3): its
+    solid angle (n,) and the vector integral ∫ ω dω over it (n, 3) (Lambert: ½ Σ Θ_i n̂_i),
+    oriented towards the polygon."""
+    corners = np.broadcast_to(corners, (len(p),) + corners.shape[-2:])
+    r = corners - p[:, None, :]
     r = r / np.linalg.norm(r, axis=-1, keepdims=True)
     r_next = np.roll(r, -1, axis=1)
     cross = np.cross(r, r_next)
     theta = np.arctan2(np.linalg.norm(cross, axis=-1), np.einsum("nki,nki->nk", r, r_next))
     nhat = cross / np.linalg.norm(cross, axis=-1, keepdims=True)
     vec = 0.5 * np.einsum("nk,nki->ni", theta, nhat)
-    centre = corners.mean(axis=0)[None] - p
+    centre = corners.mean(axis=1) - p
     sign = np.sign(np.einsum("ni,ni->n", vec, centre))[:, None]
     vec = vec * sign
     # solid angle: fan of triangles, Van Oosterom–Strackee
     omega = np.zeros(len(p))
-    for k in range(1, corners.shape[0] - 1):
+    for k in range(1, corners.shape[1] - 1):
         a, b, c = r[:, 0], r[:, k], r[:, k + 1]
         num = np.einsum("ni,ni->n", a, np.cross(b, c))
         den = 1 + np.einsum("ni,ni->n", a, b) + np.einsum("ni,ni->n", b, c) + np.einsum("ni,ni->n", c, a)
@@ -133,16 +135,22 @@ def _polygon_integrals(p: np.ndarray, corners: np.ndarray) -> tuple[np.ndarray, 
 
 def floor_and_wall_expected(points, wall_height: float = 10.0, wall_width: float = 20.0,
                             weighting: str = "uniform") -> tuple[np.ndarray, np.ndarray | None]:
-    """Exact (V, B) at floor points (n, 3) (x > 0, y = 0) of `floor_and_wall`.
+    """Exact (V, B) at points (n, 3) on or just above the floor (x > 0, 0 ≤ y < wall_height) of
+    `floor_and_wall`, over each point's upper hemisphere (about +Y).
 
     uniform: V = 1 − Ω/2π, B ∝ π·Y − ∫_wall ω dω.  cosine: V = 1 − (Y·∫_wall ω dω)/π, and B is
     returned as None (it needs the wall's second moment; at the foot of an infinite wall it is
-    atan(2/π) from +Y towards +X). Valid for the whole floor: the wall lies entirely in each
-    floor point's upper hemisphere, and nothing else occludes.
+    atan(2/π) from +Y towards +X).  The wall counts from the point's height up (the part below is
+    under its horizon), so ray origins raised by an offset, even right at the crease, are exact
+    too; nothing else occludes.
     """
     p = np.atleast_2d(np.asarray(points, dtype=np.float64))
     hw = wall_width / 2.0
-    corners = np.array([[0, 0, hw], [0, 0, -hw], [0, wall_height, -hw], [0, wall_height, hw]], float)
+    y0 = np.clip(p[:, 1], 0.0, wall_height)
+    corners = np.zeros((len(p), 4, 3))
+    corners[:, :, 2] = [hw, -hw, -hw, hw]
+    corners[:, :2, 1] = y0[:, None]
+    corners[:, 2:, 1] = wall_height
     omega, vec = _polygon_integrals(p, corners)
     if weighting == "uniform":
         v = 1.0 - omega / (2 * np.pi)

@@ -16,6 +16,7 @@ uniform sampler2D shaded_map;     // a stored texture-space map: the baker's ref
 uniform float albedo;
 uniform float env_angle;          // alpha, radians
 uniform vec3 flat_light;
+uniform int two_sided;            // 1: a double-sided material, whose back faces shade with -N
 
 in vec3 v_normal;
 in vec2 v_uv;
@@ -60,6 +61,9 @@ vec4 visibility_and_bent(vec3 n) {
 
 void main() {
     vec3 n = normalize(v_normal);
+    if (two_sided == 1 && !gl_FrontFacing) {
+        n = -n;                   // glTF's doubleSided: the back face's normal is reversed
+    }
     vec3 c;
 #ifdef BASE_COLOUR
     vec3 rho = base_factor.rgb * texture(base_map, v_colour_uv).rgb * v_colour;

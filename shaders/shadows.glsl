@@ -17,6 +17,18 @@ uniform vec4 shadow_params[MAX_SHADOWED_LIGHTS];
 uniform vec2 shadow_texel;                        // 1 / atlas size
 uniform vec2 shadow_bias;                         // (constant, of the depth range; slope, texels)
 uniform float shadow_normal_offset;               // texels along the geometric normal, × sin(n, l)
+// The triangles, for the shadow terminator offset (terminator.glsl): per face in draw order
+// (gl_PrimitiveID + shadow_face_offset) its corners' vertex numbers and 1 where it is smooth;
+// per vertex one texel, the position's float bits and the unit normal as two 16-bit octahedral
+// coordinates (viewer/shadows.py, `octahedral`); row-major in rows of 2^shadow_data_shift texels
+// (shifts and masks: llvmpipe has no vector integer division).  Four fetches a fragment.
+uniform usampler2D shadow_faces;
+uniform usampler2D shadow_vertices;
+uniform int shadow_data_shift;
+uniform int shadow_face_offset;
+uniform int shadow_terminator;                    // 0: the lookups start from the flat triangle
+
+#include "terminator.glsl"
 
 // Taps uniform over the unit disc (Vogel's spiral: radius sqrt((i + 1/2) / n), angle i times the
 // golden angle), turned per pixel.
@@ -38,7 +50,8 @@ const vec2 PCF_DISC[8] = vec2[8](vec2(0.250000, 0.000000), vec2(-0.319290, 0.292
 #define SHADOW_LIGHTS_UNIFORM
 #endif
 
-// Visible fraction of light k from the world point p, geometric normal g_n (any sign).
+// Visible fraction of light k from the world point p, receiver normal g_n (any sign): the
+// triangle's, or on a smooth face the shading normal at the point moved by the terminator offset.
 float light_visibility(int k, vec3 p, vec3 g_n, mat2 spin) {
     mat4 m = shadow_matrix[k];
     // normal offset at grazing light only: the receiver moved off its surface by up to
@@ -94,10 +107,44 @@ float above_surface(float e, float sin_r) {
     return (acos(-t) + t * sqrt(1.0 - t * t)) / PI;
 }
 
-// Sum over the lights of P_l max(0, n.l) vis_l at the world point p (shading normal n).
+ivec2 data_texel(int i) {
+    return ivec2(i & ((1 << shadow_data_shift) - 1), i >> shadow_data_shift);
+}
+
+void triangle_corner(uint v, out vec3 position, out vec3 normal) {
+    uvec4 t = texelFetch(shadow_vertices, data_texel(int(v)), 0);
+    position = uintBitsToFloat(t.xyz);
+    // octahedral: (x, y) signed 16-bit in the low and high halves, then the lower hemisphere folded
+    vec2 e = vec2(float(int(t.w << 16u) >> 16), float(int(t.w) >> 16)) / 32767.0;
+    vec3 n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
+    float fold = max(-n.z, 0.0);
+    n.xy += vec2(n.x >= 0.0 ? -fold : fold, n.y >= 0.0 ? -fold : fold);
+    normal = normalize(n);
+}
+
+// Where the shadow lookups of the fragment at p start (q) and whether that is on the curved
+// surface: the terminator offset on a smooth face (terminator.glsl), else p itself.
+bool shadow_start(vec3 p, out vec3 q) {
+    uvec4 face = texelFetch(shadow_faces, data_texel(gl_PrimitiveID + shadow_face_offset), 0);
+    vec3 P0, P1, P2, N0, N1, N2;
+    triangle_corner(face.x, P0, N0);
+    triangle_corner(face.y, P1, N1);
+    triangle_corner(face.z, P2, N2);
+    vec3 moved;
+    bool curved = terminator_point(p, triangle_weights(p, P0, P1, P2), P0, P1, P2, N0, N1, N2, moved)
+                  && face.w != 0u && shadow_terminator != 0;
+    q = curved ? moved : p;
+    return curved;
+}
+
+// Sum over the lights of P_l max(0, n.l) vis_l at the world point p (shading normal n).  On a
+// smooth face the lookups start from the curved surface (shadow_start) and its plane is the
+// shading normal's, as in the baker (baker/rays/light_visibility.py); elsewhere the triangle's.
 vec3 shadowed_lights(vec3 n, vec3 p) {
     vec3 g_n = cross(dFdx(p), dFdy(p));  // the triangle's own plane: exact within a triangle
     if (dot(g_n, g_n) < 1e-30) g_n = n;
+    vec3 q;
+    bool curved = shadow_start(p, q);
     // per-pixel turn of the tap pattern (a direction from two hashes of the pixel, interleaved
     // gradient noise; no trigonometry): noise rather than banding
     vec2 h = fract(52.9829189 * fract(vec2(dot(gl_FragCoord.xy, vec2(0.06711056, 0.00583715)),
@@ -105,11 +152,13 @@ vec3 shadowed_lights(vec3 n, vec3 p) {
     vec2 r = dot(h, h) > 1e-8 ? normalize(h) : vec2(1.0, 0.0);
     mat2 spin = mat2(r.x, r.y, -r.y, r.x);
     vec3 g = normalize(dot(g_n, n) < 0.0 ? -g_n : g_n);   // the geometric normal, on n's side
+    vec3 receiver = curved ? n : g_n;
+    vec3 horizon = curved ? n : g;
     vec3 sum = vec3(0.0);
     for (int k = 0; k < SHADOW_LIGHTS; ++k) {
         float cosine = max(dot(n, light_dir[k]), 0.0);
-        sum += light_power[k] * (cosine * light_visibility(k, p, g_n, spin)
-                                 * above_surface(dot(g, light_dir[k]), light_sin_radius[k]));
+        sum += light_power[k] * (cosine * light_visibility(k, q, receiver, spin)
+                                 * above_surface(dot(horizon, light_dir[k]), light_sin_radius[k]));
     }
     return sum;
 }

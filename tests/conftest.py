@@ -183,8 +183,13 @@ def pytest_sessionfinish(session, exitstatus):
         return
     by_digest = {}
     for glb in sorted(Path(base).rglob("mesh.glb")):
+        record = glb.parent / "bake.json"
+        # only regular files, not followed through links: the hostile-input tests leave named
+        # pipes and links to devices behind, which would block or flood this scan
+        if any(f.is_symlink() or not f.is_file() for f in (glb, record)):
+            continue
         try:
-            meta = json.loads((glb.parent / "bake.json").read_text())
+            meta = json.loads(record.read_text())
             digest = hashlib.sha256(glb.read_bytes()).hexdigest()
         except (OSError, ValueError, RecursionError):   # the hostile-input tests' bake.json files
             continue

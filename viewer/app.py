@@ -81,10 +81,19 @@ class App:
         self._last = time.perf_counter()
         self._fps, self._frames, self._fps_clock = 0.0, 0, self._last
         self.frames_drawn = 0
+        # what the ao mode shows the user did not choose (viewer.scene.shown_settings): the tone
+        # map until --tonemap or T picks one; the exposure relative to the one the window picks
+        # itself for the radiance modes (none picked: --exposure, a number or 'auto', wins)
+        self.shaded_model = getattr(request, "shaded_model", "vm")
+        self.tonemap_chosen = bool(getattr(request, "tonemap_given", False))
+        self.exposure_base = None
         if request.auto_exposure:
             from .headless import auto_exposure
 
-            self.settings = self.settings.but(exposure=auto_exposure(self, self.camera, self.settings))
+            picked = not getattr(request, "exposure_given", False)
+            start = self.settings.but(mode="vm") if picked and self.settings.mode == "ao" else self.settings
+            self.settings = self.settings.but(exposure=auto_exposure(self, self.camera, start))
+            self.exposure_base = self.settings.exposure if picked else None
         self._last = self._fps_clock = time.perf_counter()  # time starts with the first frame
         glfw.set_key_callback(self.window, self.on_key)
         glfw.set_mouse_button_callback(self.window, self.on_mouse_button)
@@ -112,9 +121,10 @@ class App:
             self.settings = self.settings.but(background=not self.settings.background)
         elif key == glfw.KEY_M:
             self.settings = self.settings.but(mipmaps=not self.settings.mipmaps)
-        elif key == glfw.KEY_T:
-            i = TONEMAP_CYCLE.index(self.settings.tonemap)
+        elif key == glfw.KEY_T:   # the next after the one shown (the ao mode's own, until chosen)
+            i = TONEMAP_CYCLE.index(self.shown().tonemap)
             self.settings = self.settings.but(tonemap=TONEMAP_CYCLE[(i + 1) % len(TONEMAP_CYCLE)])
+            self.tonemap_chosen = True
         elif key in (glfw.KEY_S, glfw.KEY_F12):
             self.screenshot()
         elif key == glfw.KEY_H:
@@ -126,11 +136,13 @@ class App:
         from . import scene as scenes
 
         if mode in scenes.SHADED_MODELS:
+            model = scenes.SHADED_MODELS[mode] if mode != "shaded" else self.shaded_model
             try:
                 image = scenes.shaded_map(self.scene, mode, self.settings.env_rotation,
-                                            self.settings.albedo)
+                                            self.settings.albedo, model)
             except UserError:
-                self.status = f"no stored {mode} map for this environment and rotation (vismap shade)"
+                self.status = (f"no stored {model} map for this environment and rotation "
+                               f"(vismap shade --model {model})")
                 return
             self.renderer.set_shaded(mode, image)
             self.auto_rotate = False  # the map holds one rotation
@@ -199,9 +211,10 @@ class App:
             self.settings = self.settings.but(
                 env_rotation=(self.settings.env_rotation + AUTO_ROTATE_DEG_PER_S * dt) % 360.0)
         size = self._ensure_target()
-        self.renderer.render(self.target, self.camera, self.settings)
+        drawn = self.shown()
+        self.renderer.render(self.target, self.camera, drawn)
         screen = self.ctx.screen  # the window's default framebuffer
-        self.renderer.display(self.target, self.settings, screen)
+        self.renderer.display(self.target, drawn, screen)
         self.overlay.set_lines(self.overlay_lines())
         screen.use()
         self.ctx.viewport = (0, 0, *size)
@@ -219,9 +232,16 @@ class App:
             self._frames, self._fps_clock = 0, now
         return shown
 
+    def shown(self):
+        """The settings the frame is drawn with (viewer.scene.shown_settings: the ao mode's look)."""
+        from .scene import shown_settings
+
+        return shown_settings(self.settings, self.exposure_base, self.tonemap_chosen)
+
     def overlay_lines(self) -> list[str]:
-        s = self.settings
-        lines = [f"mode {s.mode}   env {s.env_rotation:5.1f} deg{' (auto)' if self.auto_rotate else ''}   "
+        s = self.shown()
+        mode = f"{s.mode} ({self.shaded_model})" if s.mode == "shaded" else s.mode
+        lines = [f"mode {mode}   env {s.env_rotation:5.1f} deg{' (auto)' if self.auto_rotate else ''}   "
                  f"{self._fps:5.1f} fps",
                  f"EV {s.exposure:+.1f}  {s.tonemap}  mipmaps {'on' if s.mipmaps else 'off'}  "
                  f"background {'on' if s.background else 'off'}   "
@@ -232,8 +252,10 @@ class App:
 
     def linear(self, camera, settings) -> np.ndarray:
         """(H, W, 4) float32 linear frame at the window's size (for auto exposure)."""
+        from .scene import shown_settings
+
         self._ensure_target()
-        self.renderer.render(self.target, camera, settings)
+        self.renderer.render(self.target, camera, shown_settings(settings))
         return self.target.read_linear()
 
     def screenshot(self) -> Path:
@@ -241,8 +263,9 @@ class App:
         from baker.common.images import write_png
 
         self._ensure_target()
-        self.renderer.render(self.target, self.camera, self.settings)
-        self.renderer.display(self.target, self.settings)
+        shown = self.shown()
+        self.renderer.render(self.target, self.camera, shown)
+        self.renderer.display(self.target, shown)
         image = self.target.read_display()
         stamp = time.strftime("%Y%m%d-%H%M%S")
         path = self.screenshot_dir / f"vismap-{stamp}-{len(self.screenshots):03d}.png"

@@ -1,8 +1,9 @@
 """The viewer's modes by name, in a module without numpy so that `vismap view --help` lists them
 before anything numerical is loaded (tests/system/test_startup.py).
 
-"shaded" shows the texture-space map of the baker's `vm` model that `vismap shade` stored in the
-bundle (viewer.scene.SHADED_MODELS), "reference" the stored ray-traced one; "vm-lights" is the VM
+"shaded" shows a texture-space map that `vismap shade` stored in the bundle, of the model
+`--shaded-model` names (vm by default; viewer.scene.SHADED_MODELS), "reference" the stored
+ray-traced one; "ao" shows ρ·V on a white surface (ρ = 1, no tone map) unless told otherwise; "vm-lights" is the VM
 on the residual of the environment plus its compact lights (baker.environments.lights), each
 shadowed in real time by a shadow map (viewer.shadows).  New modes are appended, so the numbers
 (and the window's keys 1..N) of the others stay.

@@ -106,6 +106,33 @@ def light_irradiance(normal: np.ndarray, lights, alpha: float, visibility=None) 
     return out
 
 
+def triangle_weights(position: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """Barycentric weights (m, 3) of points (m, 3) in triangles (m, 3, 3), clamped to the triangle
+    and summing to 1; the centroid for a degenerate one (shaders/terminator.glsl's twin)."""
+    a, b, c = (np.asarray(corners, dtype=np.float64)[:, i] for i in range(3))
+    e1, e2, d = b - a, c - a, np.asarray(position, dtype=np.float64) - a
+    dot = lambda x, y: np.einsum("md,md->m", x, y)
+    d00, d01, d11, d20, d21 = dot(e1, e1), dot(e1, e2), dot(e2, e2), dot(d, e1), dot(d, e2)
+    den = d00 * d11 - d01 * d01
+    s = np.divide(1.0, den, out=np.zeros_like(den), where=den > 0)
+    w = np.where((den > 0)[:, None], np.stack([np.zeros_like(den), (d11 * d20 - d01 * d21) * s,
+                                               (d00 * d21 - d01 * d20) * s], 1), [0.0, 1 / 3, 1 / 3])
+    w[:, 0] = 1.0 - w[:, 1] - w[:, 2]
+    w = np.maximum(w, 0.0)
+    return w / np.maximum(w.sum(axis=1, keepdims=True), 1e-30)
+
+
+def shadow_start(position: np.ndarray, corners: np.ndarray, corner_normals: np.ndarray):
+    """(q, curved): where vm-lights' shadow lookups of fragments at `position` (m, 3) on the
+    triangles corners (m, 3, 3) with vertex normals (m, 3, 3) start, and whether that is on the
+    curved surface (then the lookups use the shading normal's plane): the weights of the point
+    (`triangle_weights`), then the baker's terminator offset
+    (baker.rays.light_visibility.terminator_origins), as shaders/shadows.glsl's `shadow_start`."""
+    from baker.rays.light_visibility import terminator_origins
+
+    return terminator_origins(position, triangle_weights(position, corners), corners, corner_normals)
+
+
 def bilinear_texture(image_top_first: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """GL_LINEAR + CLAMP_TO_EDGE lookup of a map stored row 0 = top (v = 1) at GL uv (..., 2).
 

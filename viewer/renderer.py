@@ -180,7 +180,8 @@ class Renderer:
             from .shadows import ShadowMaps
 
             self.shadows = ShadowMaps(self.ctx, self._vbo, self._ibo, scene.vertices, scene.lights,
-                                      tile=self.shadow_tile)
+                                      tile=self.shadow_tile, normals=scene.normals,
+                                      faces=np.asarray(scene.faces)[self.face_order])
         if self.shadows is not None:
             self.shadows.update(alpha)
         return self.residual_texture, self.shadows
@@ -286,12 +287,13 @@ class Renderer:
             if lights[1] is not None:
                 lights[1].bind(prog, 3, 4)
             else:  # no lights: the loop is empty; the samplers still need units of their own
-                for name, value in (("light_count", 0), ("shadow_compare", 3), ("shadow_depth", 4)):
+                for name, value in (("light_count", 0), ("shadow_compare", 3), ("shadow_depth", 4),
+                                    ("shadow_faces", 7), ("shadow_vertices", 8)):
                     if name in prog:
                         prog[name] = value
         albedo = settings.albedo if settings.albedo is not None else (self.grey or 0.0)
         values = {"vm_map": 0, "irradiance_map": 1, "shaded_map": 2, "albedo": albedo, "base_map": 6,
-                  "env_angle": alpha,
+                  "env_angle": alpha, "shadow_face_offset": 0,
                   "flat_light": tuple(np.array([0.3, 0.8, 0.5]) / np.linalg.norm([0.3, 0.8, 0.5]))}
         for name, value in values.items():
             if name in prog:
@@ -321,8 +323,14 @@ class Renderer:
                                     ("face_offset", first)):
                     if name in prog:
                         prog[name] = value
+            if "shadow_face_offset" in prog:   # vm-lights: the terminator's faces in draw order
+                prog["shadow_face_offset"] = first
+            if "two_sided" in prog:           # back faces of a double-sided material: -N
+                prog["two_sided"] = int(material.double_sided)
             vao.render(vertices=3 * count, first=3 * first)
         ctx.disable(ctx.CULL_FACE)
+        if "two_sided" in prog:
+            prog["two_sided"] = 0
 
     def display(self, target: FrameTarget, settings: ViewSettings, framebuffer=None) -> None:
         """Tone-map target's linear frame into `framebuffer` (default: target.display)."""

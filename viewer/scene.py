@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from baker.common.errors import UserError
+from baker.common.shading_models import MODELS
 
 from .numpy_shading import LIGHT_MODES, MAX_SHADOWED_LIGHTS
 from .view_data import SceneData, check_look, map_albedo
@@ -146,25 +147,53 @@ def check_irradiance_matches(irradiance_path, env_path, env_sha256: str) -> None
 
 
 # Viewer modes that show a texture-space map stored by `vismap shade`, and the baker model
-# whose map each one shows: "shaded" (the command line's name) is the baker's `vm` model,
-# (ρ/π)·V·E(B) evaluated per texel, which the live `vm` mode evaluates per fragment.
+# whose map each one shows by default: "shaded" (the command line's name) is the baker's `vm`
+# model, (ρ/π)·V·E(B) evaluated per texel, which the live `vm` mode evaluates per fragment;
+# `vismap view --shaded-model` makes it show another of SHADED_MODE_MODELS instead.
 SHADED_MODELS = {"reference": "reference", "shaded": "vm"}
+SHADED_MODE_MODELS = tuple(m for m in MODELS if m != "reference")   # it has a mode of its own
 
 
-def shaded_map(scene: LoadedScene, mode: str, rotation_deg: float, albedo: float | None) -> np.ndarray:
+def shaded_map(scene: LoadedScene, mode: str, rotation_deg: float, albedo: float | None,
+               model: str | None = None) -> np.ndarray:
     """The stored texture-space radiance map of `mode` for this environment, rotation and
     albedo (baker.bundle.shaded rescales the stored map, radiance being linear in ρ), or UserError
     listing what the bundle holds.  albedo None: the map the renderer multiplies by the asset's
-    base colour (view_data.map_albedo: albedo 1, or the grey of a look without colours)."""
+    base colour (view_data.map_albedo: albedo 1, or the grey of a look without colours).
+    model: the baker model whose map the 'shaded' mode shows (SHADED_MODE_MODELS); None: the
+    mode's own (SHADED_MODELS)."""
     from baker.bundle.shaded import describe_shaded, find_shaded
 
     albedo = map_albedo(scene.data.look, albedo)
-    model_name = SHADED_MODELS[mode]
+    model_name = SHADED_MODELS[mode] if model is None or mode != "shaded" else model
+    if model_name not in SHADED_MODE_MODELS + ("reference",):
+        raise UserError(f"unknown shaded model {model_name!r} (choose {', '.join(SHADED_MODE_MODELS)})")
     found = None
     if scene.env_sha256 is not None:
         found = find_shaded(scene.bundle_path, scene.env_sha256, rotation_deg, model_name, albedo=albedo)
     if found is None:
         raise UserError(f"{scene.bundle_path}: no {model_name!r} map for environment {scene.env_label} "
-                        f"at rotation {rotation_deg:g}° (make one with `vismap shade`); "
+                        f"at rotation {rotation_deg:g}° (make one with `vismap shade --model {model_name}`); "
                         f"{describe_shaded(scene.bundle_path)}")
     return np.asarray(found, dtype=np.float32)
+
+
+# The ao mode's own look (docs/command-line.md, "Modes"; the seed's Figure 6): the map on a white
+# surface, ρ·V = V, shown linearly so that V = 1 is white and V = 0.5 is sRGB mid-grey.  What the
+# user set (--albedo, --exposure, --tonemap, or the window's keys) wins.
+AO_ALBEDO = 1.0
+AO_EXPOSURE = 0.0
+AO_TONEMAP = "none"
+
+
+def shown_settings(settings, exposure_base: float | None = None, tonemap_chosen: bool = False):
+    """The ViewSettings a frame of `settings` is drawn with: themselves, except in ao mode, where
+    albedo None (no --albedo: the asset's colours elsewhere) is AO_ALBEDO, the tone map is
+    AO_TONEMAP unless `tonemap_chosen`, and the exposure is AO_EXPOSURE plus what the user added
+    to `exposure_base` (the EV the window picked itself for the radiance modes; None: the
+    exposure as it is, given by the user or 0 headless)."""
+    if settings.mode != "ao":
+        return settings
+    exposure = settings.exposure if exposure_base is None else AO_EXPOSURE + settings.exposure - exposure_base
+    return settings.but(albedo=AO_ALBEDO if settings.albedo is None else settings.albedo,
+                        exposure=exposure, tonemap=settings.tonemap if tonemap_chosen else AO_TONEMAP)

@@ -27,6 +27,13 @@ filters them (PCSS):
   rendered with a small glPolygonOffset as a margin; a factor of 1.5 already detaches contact
   shadows by about 1.5 texels (tests/viewer/test_viewer_lights.py's contact test sees it).
 
+* the shadow terminator: on a smooth face the lookups start from the fragment moved onto the
+  curved surface of its vertex normals (baker.rays.light_visibility's terminator offset, in
+  shaders/terminator.glsl), whose plane is then the shading normal's (receiver plane, normal
+  offset, the disc's share above it); the triangle comes from two data textures
+  (`terminator_arrays`: faces in draw order, found by gl_PrimitiveID plus the draw's first face,
+  and vertices), 4 texel fetches a fragment.  Flat faces (flag 0) keep the flat lookups, bit for bit.
+
 Cost on llvmpipe: it runs both sides of a branch under a lane mask, and a loop's body at least
 once, so early-outs save nothing; a frame pays the 13 taps of every light at every pixel of the
 mesh.  The light loop is unrolled per light count (renderer variants): no lights, no cost.
@@ -51,6 +58,7 @@ CONSTANT_BIAS = 2e-5           # of the depth range
 NORMAL_OFFSET_TEXELS = 2.0     # the receiver moved off its surface, texels × sin(g, l)
 POLYGON_OFFSET = (0.5, 1.0)    # glPolygonOffset(factor, units) of the shadow pass: a margin
 MARGIN_TEXELS = MAX_KERNEL_TEXELS + 2.0  # empty border of each tile: the kernel never leaves it
+DATA_WIDTH = 4096              # texels per row of the terminator's triangle textures (a power of two)
 
 
 def hull_points(vertices: np.ndarray, limit: int = 2048) -> np.ndarray:
@@ -130,10 +138,15 @@ def atlas_layout(count: int, tile: int) -> tuple[tuple[int, int], list[tuple[int
 class ShadowMaps:
     """The shadow-map atlas of a scene's lights; `update(alpha)` re-renders it when α changed."""
 
-    def __init__(self, ctx, vbo, ibo, vertices: np.ndarray, lights, tile: int = DEFAULT_TILE):
+    def __init__(self, ctx, vbo, ibo, vertices: np.ndarray, lights, tile: int = DEFAULT_TILE,
+                 normals: np.ndarray | None = None, faces: np.ndarray | None = None):
+        """normals (n, 3) and faces (m, 3) in draw order: the triangles of the terminator offset
+        (`terminator_textures`); without them every face is drawn as flat."""
         if len(lights) > MAX_SHADOWED_LIGHTS:
             raise ValueError(f"at most {MAX_SHADOWED_LIGHTS} shadowed lights, got {len(lights)}")
         limit = int(ctx.info.get("GL_MAX_TEXTURE_SIZE", 4096))
+        self.terminator = True   # the terminator offset on (False: lookups from the flat triangles)
+        self.face_texture, self.vertex_texture = terminator_textures(ctx, vertices, normals, faces)
         cols = 1 if len(lights) <= 1 else 2
         self.ctx, self.lights = ctx, list(lights)
         self.tile = int(min(tile, limit // cols))
@@ -179,10 +192,13 @@ class ShadowMaps:
         self.alpha = key
         self.renders += 1
 
-    def bind(self, prog, compare_unit: int, raw_unit: int) -> None:
-        """Bind the samplers and set the light uniforms of shaders/shadows.glsl."""
+    def bind(self, prog, compare_unit: int, raw_unit: int, face_unit: int = 7, vertex_unit: int = 8) -> None:
+        """Bind the samplers and the terminator's triangles and set the light uniforms of
+        shaders/shadows.glsl (shadow_face_offset is the caller's, per draw)."""
         self.compare.use(compare_unit)
         self.raw.use(raw_unit)
+        self.face_texture.use(face_unit)
+        self.vertex_texture.use(vertex_unit)
         n = MAX_SHADOWED_LIGHTS
         dirs, powers, rects, params = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 4)), np.zeros((n, 4))
         sin_radius = np.zeros(n)
@@ -193,7 +209,9 @@ class ShadowMaps:
             params[k] = (frame.penumbra_scale, MAX_KERNEL_TEXELS, MIN_KERNEL_TEXELS, 0.0)
         values = {"shadow_compare": compare_unit, "shadow_depth": raw_unit, "light_count": len(self.frames),
                   "shadow_texel": (1.0 / self.size[0], 1.0 / self.size[1]),
-                  "shadow_bias": (CONSTANT_BIAS, SLOPE_BIAS_TEXELS), "shadow_normal_offset": NORMAL_OFFSET_TEXELS}
+                  "shadow_bias": (CONSTANT_BIAS, SLOPE_BIAS_TEXELS), "shadow_normal_offset": NORMAL_OFFSET_TEXELS,
+                  "shadow_faces": face_unit, "shadow_vertices": vertex_unit, "shadow_terminator": int(self.terminator),
+                  "shadow_data_shift": self.face_texture.width.bit_length() - 1}
         arrays = {"light_dir": dirs.astype("f4"), "light_power": powers.astype("f4"),
                   "light_sin_radius": sin_radius.astype("f4"),
                   "shadow_rect": rects.astype("f4"), "shadow_params": params.astype("f4"),
@@ -209,5 +227,63 @@ class ShadowMaps:
         ctx = self.ctx
         if ctx.fbo is self.fbo:
             ctx.detect_framebuffer(0).use()
-        for obj in (self.vao, self.compare, self.raw, self.fbo, self.depth):
+        for obj in (self.vao, self.compare, self.raw, self.fbo, self.depth, self.face_texture,
+                    self.vertex_texture):
             obj.release()
+
+
+def terminator_arrays(vertices: np.ndarray, normals: np.ndarray | None, faces: np.ndarray | None,
+                      width: int = DATA_WIDTH) -> tuple[np.ndarray, np.ndarray]:
+    """The terminator offset's triangles as shaders/shadows.glsl reads them, row-major in rows
+    of `width` texels (a power of two): per face (its rows of `faces`, in draw order) RGBA32UI (corners' vertex
+    numbers, 1 where smooth: baker.rays.light_visibility.smooth_faces of the float32 values),
+    per vertex one RGBA32UI texel (the float32 position's bits, the unit normal as `octahedral`
+    coordinates: within 5e-5 rad).  Without normals or faces: one flat dummy face."""
+    from baker.rays.light_visibility import smooth_faces
+
+    position = np.asarray(vertices, dtype=np.float32)
+    if normals is None or faces is None or not len(faces):
+        faces, normals = np.zeros((1, 3), np.int64), np.zeros_like(position)
+    n = np.asarray(normals, dtype=np.float64)
+    n = (n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)).astype(np.float32)
+    faces = np.asarray(faces, dtype=np.int64)
+    smooth = smooth_faces(position.astype(np.float64)[faces], n.astype(np.float64)[faces])
+    face_data = np.zeros((len(faces), 4), np.uint32)
+    face_data[:, :3], face_data[:, 3] = faces, smooth
+    vertex_data = np.zeros((len(position), 4), np.uint32)
+    vertex_data[:, :3], vertex_data[:, 3] = position.view(np.uint32), octahedral(n)
+    return _rows(face_data, width), _rows(vertex_data, width)
+
+
+def octahedral(normals: np.ndarray) -> np.ndarray:
+    """Unit normals (n, 3) as uint32 (n,): octahedral coordinates (x, y) in [−1, 1], the lower
+    hemisphere folded over the diagonals, as signed 16-bit integers (x low, y high) of 32767
+    steps; shaders/shadows.glsl's `triangle_corner` decodes them (zero normals give +Z)."""
+    n = np.asarray(normals, dtype=np.float64)
+    n = n / np.maximum(np.abs(n).sum(axis=1, keepdims=True), 1e-30)
+    x, y, z = n[:, 0], n[:, 1], n[:, 2]
+    sx, sy = np.where(x >= 0, 1.0, -1.0), np.where(y >= 0, 1.0, -1.0)
+    fx, fy = np.where(z < 0, (1 - np.abs(y)) * sx, x), np.where(z < 0, (1 - np.abs(x)) * sy, y)
+    q = np.round(np.clip(np.stack([fx, fy], 1), -1, 1) * 32767).astype(np.int16).view(np.uint16)
+    return q[:, 0].astype(np.uint32) | (q[:, 1].astype(np.uint32) << 16)
+
+
+def _rows(texels: np.ndarray, width: int) -> np.ndarray:
+    """(k, 4) texels as a (rows, width, 4) image, zero-padded."""
+    rows = max(1, -(-len(texels) // width))
+    out = np.zeros((rows * width, 4), texels.dtype)
+    out[:len(texels)] = texels
+    return out.reshape(rows, width, 4)
+
+
+def terminator_textures(ctx, vertices, normals, faces):
+    """(face texture RGBA32UI, vertex texture RGBA32F) of `terminator_arrays`, nearest (texelFetch)."""
+    limit = int(ctx.info.get("GL_MAX_TEXTURE_SIZE", 4096))
+    width = min(DATA_WIDTH, 1 << (limit.bit_length() - 1))      # a power of two: shifts, not divisions
+    out = []
+    for image, dtype in zip(terminator_arrays(vertices, normals, faces, width), ("u4", "u4")):
+        tex = ctx.texture((image.shape[1], image.shape[0]), 4, np.ascontiguousarray(image).tobytes(), dtype=dtype)
+        tex.filter = (ctx.NEAREST, ctx.NEAREST)
+        tex.repeat_x = tex.repeat_y = False
+        out.append(tex)
+    return tuple(out)

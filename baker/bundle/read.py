@@ -1,5 +1,9 @@
 """Reading a bundle back: its version, its files, its maps checked, and that map and mesh
-belong together (a mesh.glb that is not the one baked: bundle.mismatch says what changed)."""
+belong together (a mesh.glb that is not the one baked: bundle.mismatch says what changed).
+
+The bundle's files are read as vismap wrote them: regular files, not links (a named pipe, a
+device or a link is refused in one line, never opened), and no more bytes than they can hold
+(baker.common.safe_files)."""
 
 from __future__ import annotations
 
@@ -12,8 +16,12 @@ import numpy as np
 from ..common.errors import UserError
 from ..common.folders import sha256_file
 from ..common.images import read_image
+from ..common.safe_files import read_bytes, regular_file
 from .mismatch import mesh_mismatch
 from .spec import _LAYOUTS, BUNDLE_FILES, READ_VERSIONS, REQUIRED_KEYS, Bundle
+
+MAX_RECORD_BYTES = 16 << 20     # bake.json: a few kilobytes as written
+MAX_MAP_CHANNELS = 8            # visibility.exr: 7 channels (version 2), 5 (version 1)
 
 
 def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:
@@ -22,10 +30,10 @@ def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:
     if not path.is_dir():
         raise UserError(f"{path}: no such bundle folder")
     meta_path = path / "bake.json"
-    if not meta_path.is_file():
+    if not os.path.lexists(meta_path):
         raise UserError(f"{path}: not a vismap bundle (no bake.json)")
     try:
-        meta = json.loads(meta_path.read_text(), parse_constant=_no_constant)
+        meta = json.loads(read_bytes(meta_path, MAX_RECORD_BYTES), parse_constant=_no_constant)
     except (OSError, ValueError) as exc:
         raise UserError(f"{meta_path}: unreadable bake.json ({exc})") from None
     except RecursionError:
@@ -43,14 +51,16 @@ def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:
     if not isinstance(res, int) or isinstance(res, bool) or res < 1:
         raise UserError(f"{meta_path}: resolution {res!r} is not a positive integer")
     for name in BUNDLE_FILES:
-        if not (path / name).is_file():
+        if not os.path.lexists(path / name):
             raise UserError(f"{path}: bundle is missing {name}")
+        regular_file(path / name)          # a pipe, a device or a link: refused, never opened
     if check_mesh:
-        digest = sha256_file(path / "mesh.glb")
+        digest = sha256_file(path / "mesh.glb", follow=False)
         if digest != meta["bundle_mesh_sha256"]:
             raise UserError(mesh_mismatch(path, meta, digest))
     exr = path / "visibility.exr"
-    pixels, attrs = read_image(exr)
+    # no more values than bake.json's resolution declares (R × R, each layout's channels)
+    pixels, attrs = read_image(exr, follow=False, max_values=res * res * MAX_MAP_CHANNELS)
     if attrs.get("vismap:version") != version:
         raise UserError(f"{exr}: wrong or missing vismap:version (bake.json says {version})")
     v_names, b_names, c_name = _LAYOUTS[version]

@@ -4,6 +4,10 @@ One EXR per (environment sha256, rotation in degrees rounded to 0.001 after redu
 [0, 360), model), listed in `index.json` (written atomically under a lock).  The stored map
 is the radiance for the albedo recorded with it; `find_shaded(..., albedo=ρ)` rescales
 (radiance is linear in ρ).  Entries whose mesh changed since are ignored.
+
+No link is followed and only regular files are opened (baker.common.safe_files): a `shaded/`
+that is a link, or a lock or index that is a link, a named pipe or a device, is refused in one
+line by `check_store` (and the lock itself), and read as an empty store.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ import contextlib
 import fcntl
 import json
 import math
+import os
 import re
 import time
 from pathlib import Path
@@ -20,12 +25,16 @@ import numpy as np
 
 from ..common.errors import UserError
 from ..common.images import (atomic_path, check_writable, read_image, srgb_preview, write_exr, write_png)
+from ..common.safe_files import open_regular, read_bytes, real_folder, regular_file
 from ..common.shading_models import DEFAULT_ALBEDO, MODELS
 
 SHADED_DIR = "shaded"
 INDEX_NAME = "index.json"
 INDEX_VERSION = 1
 ROTATION_DECIMALS = 3
+LOCK_NAME = ".lock"
+MAX_JSON_BYTES = 16 << 20       # index.json, bake.json: kilobytes as written
+MAP_CHANNELS = 4                # a stored map: R, G, B (at most RGBA read back)
 
 
 def normalise_rotation(rotation_deg: float) -> float:
@@ -46,7 +55,7 @@ def _file_name(env_sha256: str, rotation_deg: float, model: str) -> str:
 # lock, and the temporary files of baker.common.images.atomic_path (".STEM.XXXXXXXX.SUFFIX")
 _MAP = rf"(?:{'|'.join(re.escape(m) for m in MODELS)})-[0-9a-f]{{16}}-rot\d{{3}}\.\d{{3}}"
 MAP_FILE = re.compile(rf"{_MAP}\.exr")
-OWN_ENTRY = re.compile(rf"{_MAP}\.(?:exr|png)|{re.escape(INDEX_NAME)}|\.lock"
+OWN_ENTRY = re.compile(rf"{_MAP}\.(?:exr|png)|{re.escape(INDEX_NAME)}|{re.escape(LOCK_NAME)}"
                        rf"|\.(?:{_MAP}|index)\.[A-Za-z0-9_]{{8}}\.(?:exr|png|json)")
 
 
@@ -67,7 +76,8 @@ def _map_path(folder: Path, entry: dict) -> Path | None:
 @contextlib.contextmanager
 def _index_lock(folder: Path):
     folder.mkdir(parents=True, exist_ok=True)
-    with open(folder / ".lock", "w") as fh:
+    real_folder(folder)                                 # not a link to another folder
+    with open_regular(folder / LOCK_NAME, create=True) as fh:   # not followed, not truncated
         fcntl.flock(fh, fcntl.LOCK_EX)
         try:
             yield
@@ -75,11 +85,19 @@ def _index_lock(folder: Path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _read_index(folder: Path) -> list[dict]:
+def _read_json(path: Path, *folders: Path):
+    """The JSON in regular file `path` (not a link) in `folders` (not links either), or None
+    when there is none to read."""
     try:
-        data = json.loads((folder / INDEX_NAME).read_text())
-    except (OSError, ValueError, RecursionError):   # RecursionError: nested too deeply
-        return []
+        for folder in folders:
+            real_folder(folder)
+        return json.loads(read_bytes(path, MAX_JSON_BYTES))
+    except (UserError, OSError, ValueError, RecursionError):   # RecursionError: nested too deeply
+        return None
+
+
+def _read_index(folder: Path) -> list[dict]:
+    data = _read_json(folder / INDEX_NAME, folder)
     if not isinstance(data, dict) or data.get("version") != INDEX_VERSION \
             or not isinstance(data.get("entries"), list):
         return []
@@ -98,10 +116,7 @@ def _finite(x) -> bool:
 
 
 def _bundle_meta(bundle_path) -> dict:
-    try:
-        meta = json.loads((Path(bundle_path) / "bake.json").read_text())
-    except (OSError, ValueError, RecursionError):   # RecursionError: nested too deeply
-        return {}
+    meta = _read_json(Path(bundle_path) / "bake.json")
     return meta if isinstance(meta, dict) else {}
 
 
@@ -139,7 +154,7 @@ def _store(folder: Path, name: str, rgb: np.ndarray, attrs: dict, entry: dict, p
     env_sha256, rot, model = entry["env_sha256"], entry["rotation_deg"], entry["model"]
     with _index_lock(folder):
         for leftover in folder.glob(".*"):  # every write here holds the lock: these are dead
-            if leftover.name != ".lock" and is_own_entry(leftover.name):
+            if leftover.name != LOCK_NAME and is_own_entry(leftover.name):
                 leftover.unlink(missing_ok=True)
         write_exr(folder / name, rgb, ("R", "G", "B"), attrs)
         if png:
@@ -157,6 +172,11 @@ def check_store(bundle_path) -> None:
     """UserError unless `store_shaded` can write into the bundle: call it before the work."""
     folder = _shaded_dir(bundle_path)
     try:
+        if os.path.lexists(folder):
+            real_folder(folder)
+            for name in (LOCK_NAME, INDEX_NAME):
+                if os.path.lexists(folder / name):
+                    regular_file(folder / name)
         check_writable(folder / INDEX_NAME)
     except UserError as exc:
         raise UserError(f"{exc}; use --no-store to shade without storing") from None
@@ -168,7 +188,15 @@ def list_shaded(bundle_path) -> list[dict]:
     folder = _shaded_dir(bundle_path)
     current = _bundle_meta(bundle_path).get("bundle_mesh_sha256")
     return [e for e in _read_index(folder) if e.get("bundle_mesh_sha256") == current
-            and (path := _map_path(folder, e)) is not None and path.is_file()]
+            and (path := _map_path(folder, e)) is not None and _is_regular(path)]
+
+
+def _is_regular(path: Path) -> bool:
+    try:
+        regular_file(path)
+        return True
+    except UserError:
+        return False
 
 
 def find_shaded(bundle_path, env_sha256: str, rotation_deg: float, model: str,
@@ -178,10 +206,13 @@ def find_shaded(bundle_path, env_sha256: str, rotation_deg: float, model: str,
     albedo: rescale the stored radiance to this albedo (None: as stored).
     """
     rot = normalise_rotation(rotation_deg)
+    res = _bundle_meta(bundle_path).get("resolution")
+    most = res * res * MAP_CHANNELS if isinstance(res, int) and res > 0 else 0  # bake.json's size
     for entry in list_shaded(bundle_path):
         if entry.get("env_sha256") == env_sha256 and entry.get("model") == model \
                 and entry.get("rotation_deg") == rot:
-            pixels, _ = read_image(_map_path(_shaded_dir(bundle_path), entry))
+            pixels, _ = read_image(_map_path(_shaded_dir(bundle_path), entry), follow=False,
+                                   max_values=most)
             rgb = np.ascontiguousarray(pixels[:, :, :3], dtype=np.float32)
             stored = float(entry.get("albedo", DEFAULT_ALBEDO))
             if albedo is not None and stored > 0 and albedo != stored:

@@ -5,6 +5,7 @@
     images          image files through OpenImageIO, written atomically
     folders         folders written whole (a bundle), locks, sha256 of files
     locks           folder locks (flock, never waited for): live writers told from dead ones
+    safe_files      files read where anyone may write: regular only, links not followed, bounded
     children        child processes killed when the call that started them is left
     progress        progress lines on stderr (a terminal only, not --quiet)
     parallel        array work in blocks on every core

@@ -9,6 +9,9 @@ then swapped in, so that a reader or an interrupted run sees the old folder or t
 - `remove_stale(target)`: temporary folders of dead writers (lock free, a while old) go.
 - `probe_writable(target)`: create and remove a folder where the target will be written,
   before any work is done (os.access means nothing for root, or for /proc).
+
+No symbolic link is followed to a lock or a delete: the locks are taken with O_NOFOLLOW
+(baker.common.locks), and links named like these folders are left alone.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from typing import Iterator
 from .errors import UserError
 from .images import current_umask, nearest_folder, write_error
 from .locks import try_lock, unlock
+from .safe_files import open_regular
 
 STALE_AFTER_S = 10.0   # an unlocked temporary folder this old has no writer (it locks at once)
 
@@ -182,10 +186,11 @@ def _exchange(a: Path, b: Path) -> bool:
     raise OSError(code, os.strerror(code), str(b))
 
 
-def sha256_file(path: str | os.PathLike) -> str:
-    """Hex SHA-256 of a file's bytes."""
+def sha256_file(path: str | os.PathLike, follow: bool = True) -> str:
+    """Hex SHA-256 of a regular file's bytes (a named pipe or a device: a one-line UserError,
+    never a read that blocks or never ends; a link followed only with `follow`)."""
     digest = hashlib.sha256()
-    with open(path, "rb") as fh:
+    with open_regular(path, follow=follow) as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             digest.update(chunk)
     return digest.hexdigest()

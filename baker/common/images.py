@@ -17,6 +17,7 @@ import OpenImageIO as oiio
 
 from .display import linear_to_srgb, luminance, luminance_statistic, scale_for_key
 from .errors import UserError
+from .safe_files import regular_file
 
 
 @contextlib.contextmanager
@@ -118,21 +119,27 @@ def _c_stderr_silenced():
         os.close(saved)
 
 
-def read_image(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
+def read_image(path: str | os.PathLike, follow: bool = True,
+               max_values: int | None = None) -> tuple[np.ndarray, dict]:
     """Read any image OIIO knows as float32 (H, W, C); returns (pixels, header attributes).
 
     Header attributes include "channelnames" (tuple of str). Raises UserError when the file is
-    missing or unreadable.
+    missing, not a regular file (a named pipe, a device: never opened), a symbolic link unless
+    `follow`, unreadable, or when its header declares more than `max_values` values
+    (W × H × C: refused before the pixels are read).
     """
     path = Path(path)
-    if not path.is_file():
-        raise UserError(f"{path}: no such file")
+    regular_file(path, follow=follow)
     with _c_stderr_silenced():      # libpng and friends print their own "libpng error: ..." lines
         inp = oiio.ImageInput.open(str(path))
         if inp is None:
             raise UserError(f"{path}: cannot read image ({_first_line(_error(oiio.geterror)) or 'unknown format'})")
         try:
             spec = inp.spec()
+            values = spec.width * spec.height * max(spec.depth, 1) * spec.nchannels
+            if max_values is not None and values > max_values:
+                raise UserError(f"{path}: {spec.width}×{spec.height} with {spec.nchannels} channels, "
+                                f"more than the {max_values} values expected here")
             pixels = inp.read_image(0, 0, 0, spec.nchannels, "float")
             if pixels is None:
                 raise UserError(f"{path}: corrupt image ({_first_line(_error(inp.geterror)) or 'unreadable'})")

@@ -15,8 +15,9 @@ import os
 def try_lock(folder: str | os.PathLike) -> int | None:
     """An open descriptor of `folder` holding its exclusive flock, or None when another holds
     it (no waiting).  Close the descriptor (`unlock`) to let go.  OSError when the folder
-    cannot be opened."""
-    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    cannot be opened, or is a symbolic link (never followed: a lock taken through a link
+    would let its holder delete the folder it leads to)."""
+    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:

@@ -12,7 +12,8 @@ with u to the right and v up (pixel row 0 is v = +1).  The inverse: ρ = √(u²
 d = (u/ρ · sin πρ, v/ρ · sin πρ, −cos πρ).  Pixels outside the unit disc are ignored.
 
 Bad pixels (NaN, ±inf, negative: lossy EXR compression leaves small negatives) are clamped to
-zero and counted in `Environment.clamped`; they are not an error.  Radiance above
+zero and counted in `Environment.clamped`; they are not an error, unless every pixel is NaN or
+infinite (nothing is left to light with).  Radiance above
 `MAX_RADIANCE` is an error: filtered, shaded or exposed, it would overflow float32.
 
 An integer image (8- or 16-bit PNG, JPG) is display-referred sRGB: it is decoded to linear,
@@ -88,7 +89,12 @@ def load_environment(path: str | os.PathLike, mapping: str = "equirect") -> Envi
         raise UserError(f"{path}: {w}×{h} is not a 2:1 equirect map{hint}")
     if mapping == "angular" and w != h:
         raise UserError(f"{path}: {w}×{h} is not a square angular light probe")
-    pixels, clamped = clamp_bad_pixels(pixels)
+    raw = pixels
+    pixels, clamped = clamp_bad_pixels(raw)
+    if clamped == h * w and not np.isfinite(np.asarray(raw, np.float32)).all(axis=-1).any():
+        raise UserError(f"{path}: every pixel is NaN or infinite ({w}×{h}), so there is no "
+                        "radiance to light with; export the environment again")
+    raw = None
     brightest = float(pixels.max())
     if brightest > MAX_RADIANCE:
         raise UserError(f"{path}: radiance up to {brightest:.3g}, beyond {MAX_RADIANCE:g} where "

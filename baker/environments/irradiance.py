@@ -274,7 +274,7 @@ def filtering_errors(radiance: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
         rel = np.abs(luminance(e) - lref) / np.where(valid, lref, 1.0)
         rel = np.where(valid, rel, 0.0)
         report[name] = {
-            "mean": float((rel * weights).sum() / (weights * valid).sum()),
+            "mean": float((rel * weights).sum() / (weights * valid).sum()) if valid.any() else 0.0,
             "max": float(rel.max()),
             "dark_max": float(rel[dark & valid].max()) if (dark & valid).any() else 0.0,
         }

@@ -1,6 +1,7 @@
 """The binary side of writing a glTF: one BIN buffer built of aligned views and accessors
 (`Binary`), the GLB container (`glb_bytes`), and the face corners made output vertices
-(`unique_corners`: one vertex per distinct corner key, in the order of first appearance)."""
+(`unique_corners`: one vertex per distinct corner key, in the order of first appearance;
+`in_source_order`: in the source's vertex order instead, where no source vertex is split)."""
 
 from __future__ import annotations
 
@@ -88,6 +89,23 @@ def unique_corners(keys: list[np.ndarray], extra: list[np.ndarray] = ()
         if all(np.array_equal(c, c[first][inverse]) for c in extra):
             return first, inverse
     return unique_rows(*keys, *extra)
+
+
+def in_source_order(first: np.ndarray, inverse: np.ndarray, source: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """unique_corners' (first, inverse) renumbered so that the output vertices follow their
+    source vertices' order, when no source vertex is split: `source` (per corner) gives each
+    corner's source vertex, and every output vertex has a source vertex of its own.  Where some
+    source vertex becomes several output vertices, (first, inverse) as they are (first-use
+    order).  With every source vertex used, the output is then the source's vertex order."""
+    first, inverse = np.asarray(first, np.int64), np.asarray(inverse, np.int64)
+    s = np.asarray(source, np.int64)[first]
+    order = np.argsort(s, kind="stable")
+    if len(s) > 1 and (np.diff(s[order]) == 0).any():
+        return first, inverse                  # a split: first-use order, as before
+    rank = np.empty(len(order), np.int64)
+    rank[order] = np.arange(len(order))
+    return first[order], rank[inverse]
 
 
 def _packed(keys: list[np.ndarray]) -> np.ndarray | None:

@@ -1,13 +1,16 @@
 """What the viewer needs to show an asset as the artist made it: per-face materials, their
 base colour (factor and texture, in linear), the UVs those textures use and vertex colours.
 
-Filled from the bundle's mesh.glb by baker.gltf.writer.read_look; a mesh without materials gets
-`plain_look`: one grey material of DEFAULT_ALBEDO, as the seed's viewer showed every mesh.
-All arrays are indexed like the flattened bundle mesh (`Bundle.mesh()`: its faces and vertices).
+Filled from the bundle's mesh.glb by baker.gltf.readback.read_look; a mesh without materials or
+vertex colours gets `plain_look`: one grey material of DEFAULT_ALBEDO, as the seed's viewer
+showed every mesh.  All arrays are indexed like the flattened bundle mesh (`Bundle.mesh()`: its
+faces and vertices).  `texture_transform`: a textureInfo's UV set and KHR_texture_transform;
+`unshown_extensions`: the required glTF extensions the viewer does not show.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,6 +31,10 @@ class MaterialLook:
 
 REPEAT, CLAMP, MIRROR = 10497, 33071, 33648            # glTF wrap modes (GL enums)
 NEAREST, LINEAR = 9728, 9729                            # glTF magFilter values (GL enums)
+TEXTURE_TRANSFORM = "KHR_texture_transform"
+#: required extensions whose meaning the viewer shows: the base colour's UV transform (read_look),
+#: quantized attributes (decoded by baker.gltf.source) and Draco (decoded, and gone from mesh.glb)
+SHOWN_EXTENSIONS = (TEXTURE_TRANSFORM, "KHR_mesh_quantization", "KHR_draco_mesh_compression")
 
 
 @dataclass(frozen=True)
@@ -60,3 +67,41 @@ def plain_look(vertex_count: int, face_count: int, albedo: float = DEFAULT_ALBED
                 colour_uv=np.zeros((vertex_count, 2), np.float32),
                 vertex_colour=np.ones((vertex_count, 4), np.float32),
                 materials=[MaterialLook("default", (albedo, albedo, albedo, 1.0))])
+
+
+def texture_transform(info: dict) -> tuple[int, np.ndarray | None]:
+    """(UV set, (2, 3) affine map of glTF UVs (v down) or None) of a textureInfo: its texCoord
+    and KHR_texture_transform (offset, rotation, scale; its texCoord overrides the textureInfo's).
+    The map is T(offset) · R · S(scale), R the rotation that glTF's implementations and sample
+    models use, u' = cos·u + sin·v, v' = −sin·u + cos·v: counter-clockwise in glTF's v-down UV
+    space (the GLSL listing in the extension's README shows the transpose:
+    KhronosGroup/glTF#1563).  ValueError for a malformed extension."""
+    texcoord = info.get("texCoord", 0)
+    ext = (info.get("extensions") or {}).get(TEXTURE_TRANSFORM)
+    if ext is None:
+        return _set_index(texcoord), None
+    if not isinstance(ext, dict):
+        raise ValueError(f"{TEXTURE_TRANSFORM} is not an object")
+    offset = [float(x) for x in ext.get("offset", [0.0, 0.0])]
+    scale = [float(x) for x in ext.get("scale", [1.0, 1.0])]
+    rotation = float(ext.get("rotation", 0.0))
+    if len(offset) != 2 or len(scale) != 2 or not np.isfinite([*offset, *scale, rotation]).all():
+        raise ValueError(f"{TEXTURE_TRANSFORM}: offset, rotation or scale malformed")
+    c, s = math.cos(rotation), math.sin(rotation)
+    matrix = np.array([[c * scale[0], s * scale[1], offset[0]],
+                       [-s * scale[0], c * scale[1], offset[1]]])
+    return _set_index(ext.get("texCoord", texcoord)), matrix
+
+
+def _set_index(value) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+        raise ValueError(f"texCoord {value!r} is not a UV set index")
+    return value
+
+
+def unshown_extensions(doc: dict) -> list[str]:
+    """The document's required extensions (extensionsRequired) that the viewer does not show."""
+    required = doc.get("extensionsRequired")
+    if not isinstance(required, list):
+        return []
+    return [str(e) for e in required if e not in SHOWN_EXTENSIONS]

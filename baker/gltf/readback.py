@@ -11,7 +11,10 @@ the bake did (baker.pipeline.bake.prepare_mesh), so they re-rasterise to the ver
 the record) plus `_VISMAP_UV_OFFSET` where present.
 
 `read_look(path, mesh)`: per-face material, base colour (factor, texture decoded from sRGB to
-linear), the base-colour UVs, COLOR_0 and doubleSided, for those faces and vertices.
+linear), the base-colour UVs (KHR_texture_transform applied), COLOR_0 and doubleSided, for those
+faces and vertices.  A primitive without a material shows glTF's default material (base colour
+1) times its COLOR_0; without COLOR_0 either, the seed's grey (plain_look when every primitive is
+so).  A required extension (extensionsRequired) the viewer does not show is named in one line.
 
 `frame_uvs(mesh)`, `source_tangents(mesh)`: per face corner of a baked baker.meshes.mesh.Mesh, the UVs
 that define its tangent frame by glTF's rule and the source's own TANGENT, for baker.meshes.tangents.
@@ -22,11 +25,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import sys
+
 import numpy as np
 
 from ..common.display import srgb_to_linear
 from ..common.errors import UserError
-from .look import CLAMP, LINEAR, MIRROR, NEAREST, REPEAT, Look, MaterialLook, Sampler, plain_look
+from .look import (CLAMP, LINEAR, MIRROR, NEAREST, REPEAT, Look, MaterialLook, Sampler, plain_look,
+                   texture_transform, unshown_extensions)
 from ..common.shading_models import DEFAULT_ALBEDO
 
 VM_KEY = "vismap"
@@ -190,8 +196,41 @@ def _material_look(path: Path, source, k: int, cache: dict) -> MaterialLook:
         raise UserError(f"{path}: material {k} is malformed ({str(exc)[:80]})") from None
 
 
-def read_look(path: Path, mesh) -> Look:
-    """The asset's materials for the faces and vertices of `mesh` (= load_bundle_mesh(path))."""
+def _colour_uvs(path: Path, p, material: dict, k: int) -> np.ndarray | None:
+    """(count, 2) base-colour UVs (v up) of primitive `p` under material `k`: its baseColorTexture's
+    set with KHR_texture_transform applied (in glTF's v-down UVs, then flipped); None without
+    that set.  An affine map of UVs commutes with the interpolation across a face, so mapping
+    the vertices' UVs is exact."""
+    info = material.get("pbrMetallicRoughness", {}).get("baseColorTexture")
+    try:
+        uv_set, matrix = texture_transform(info)
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise UserError(f"{path}: material {k} is malformed ({str(exc)[:80]})") from None
+    raw = p.attributes.get(f"TEXCOORD_{uv_set}")
+    if raw is None:
+        return None
+    uv = raw.floats()[:, :2]
+    if matrix is not None:
+        uv = uv @ matrix[:, :2].T + matrix[:, 2]
+    return np.column_stack([uv[:, 0], 1.0 - uv[:, 1]])
+
+
+def _say_unshown(path: Path, doc: dict, report) -> None:
+    names = unshown_extensions(doc)
+    if not names:
+        return
+    line = (f"{path}: warning: the asset requires {', '.join(names)}, which the viewer does not "
+            f"show; it is drawn without {'it' if len(names) == 1 else 'them'}")
+    if report:
+        report(line)
+    else:
+        print(line, file=sys.stderr)
+
+
+def read_look(path: Path, mesh, report=None) -> Look:
+    """The asset's materials for the faces and vertices of `mesh` (= load_bundle_mesh(path)).
+    report(line), when given, is told of required extensions the viewer does not show (else
+    they are said on stderr)."""
     path = Path(path)
     source, prims = _bundle_primitives(path)
     prims = [p for p, _ in prims]
@@ -200,11 +239,12 @@ def read_look(path: Path, mesh) -> Look:
     if n != len(mesh.vertices) or m != len(mesh.faces):
         raise UserError(f"{path}: {n} vertices and {m} faces, the mesh given has "
                         f"{len(mesh.vertices)} and {len(mesh.faces)}")
+    _say_unshown(path, source.doc, report)
     extras = source.doc.get("extras")
     record = extras.get(VM_KEY, {}) if isinstance(extras, dict) else {}
     added = set(record.get("added_materials", [])) if isinstance(record, dict) else set()
     materials = source.doc.get("materials", [])
-    if all(p.material is None or p.material in added for p in prims):
+    if all((p.material is None or p.material in added) and "COLOR_0" not in p.attributes for p in prims):
         return plain_look(n, m)
     looks: list[MaterialLook] = []
     index: dict = {}
@@ -214,20 +254,22 @@ def read_look(path: Path, mesh) -> Look:
     vertex_colour = np.ones((n, 4), np.float32)
     v0 = f0 = 0
     for p in prims:
+        colour = p.attributes.get("COLOR_0")
         k = p.material if p.material is not None and p.material not in added else None
-        if k not in index and k is None:      # vismap's default material: the seed's grey
-            looks.append(MaterialLook("default", (DEFAULT_ALBEDO, DEFAULT_ALBEDO, DEFAULT_ALBEDO, 1.0)))
-            index[None] = len(looks) - 1
-        elif k not in index:
-            looks.append(_material_look(path, source, k, cache))
-            index[k] = len(looks) - 1
-        face_material[f0:f0 + len(p.triangles)] = index[k]
-        if k is not None:
-            tex = materials[k].get("pbrMetallicRoughness", {}).get("baseColorTexture")
-            uv = p.uvs(tex.get("texCoord", 0)) if looks[index[k]].texture is not None else None
+        key = k if k is not None else ("vertex colours" if colour is not None else None)
+        if key not in index:
+            if k is not None:
+                looks.append(_material_look(path, source, k, cache))
+            elif colour is not None:         # COLOR_0 × glTF's default material (base colour 1)
+                looks.append(MaterialLook("default, vertex colours", (1.0, 1.0, 1.0, 1.0)))
+            else:                            # neither material nor COLOR_0: the seed's grey
+                looks.append(MaterialLook("default", (DEFAULT_ALBEDO, DEFAULT_ALBEDO, DEFAULT_ALBEDO, 1.0)))
+            index[key] = len(looks) - 1
+        face_material[f0:f0 + len(p.triangles)] = index[key]
+        if k is not None and looks[index[key]].texture is not None:
+            uv = _colour_uvs(path, p, materials[k], k)
             if uv is not None:
                 colour_uv[v0:v0 + p.count] = uv
-        colour = p.attributes.get("COLOR_0")
         if colour is not None:
             c = colour.floats()
             vertex_colour[v0:v0 + p.count, :c.shape[1]] = c

@@ -5,11 +5,12 @@ For a glTF source (a Mesh with `source`, baker.gltf.source) the file is the sour
 with its nodes, hierarchy, names, transforms, cameras, skins, animations, materials, textures,
 samplers, extras and extensions as they were (external and data: images embedded), and:
   * every baked primitive instance re-indexed: one output vertex per distinct (source vertex,
-    baked vertex) pair, in the order of their first corner; every source attribute copied
-    verbatim (same component type), morph targets too; NORMAL = the normals baked with (back in
-    the node's space) where the source had none; a mesh used by several nodes is copied so that
-    each node's instance has its own UVs (de-instanced); strips and fans become triangles;
-    degenerate faces the bake dropped are gone;
+    baked vertex) pair (and TANGENT, where written), in the source's vertex order where no
+    source vertex is split (glb.in_source_order), else in the order of their first corner;
+    every source attribute copied verbatim (same component type), morph targets too; NORMAL =
+    the normals baked with (back in the node's space) where the source had none; a mesh used by
+    several nodes is copied so that each node's instance has its own UVs (de-instanced); strips
+    and fans become triangles; degenerate faces the bake dropped are gone;
   * UVs: a generated atlas is a new set TEXCOORD_k, k per material the first set index none of
     its primitives uses (glTF numbers a primitive's sets from 0 without gaps, so a primitive
     with fewer sets gets the atlas under the missing numbers too: a box without UVs beside a
@@ -26,7 +27,8 @@ samplers, extras and extensions as they were (external and data: images embedded
     (local space, unit xyz; vertices split where corners disagree); a primitive with its own
     TANGENT keeps it (gltf.readback.source_tangents gives those per corner).
 Other sources get one node and one mesh named after the file, with the baked mesh's positions,
-normals and UVs (TEXCOORD_0) and one material (white, metallic 0, rough 1, the AO).
+normals and UVs (TEXCOORD_0), in its vertex order where the tangents split no vertex, and one
+material (white, metallic 0, rough 1, the AO).
 Accessors referenced only by what was rewritten are dropped; references to accessors are followed
 from primitives, skins, animations and EXT_mesh_gpu_instancing, not from other extensions.  A
 source whose document breaks the writer (a broken reference the bake did not need) gets the
@@ -46,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .glb import (FLOAT, Binary, glb_bytes, index_accessor, local_tangents,
+from .glb import (FLOAT, Binary, glb_bytes, in_source_order, index_accessor, local_tangents,
                   tangent_columns, unique_corners)
 from .readback import UV_OFFSET, VM_KEY
 from .source import image_data
@@ -139,7 +141,9 @@ def _single_node(tm, asset, ao: bytes, corner_tangents):
         source, inverse = np.arange(len(vertices)), faces
     else:                            # split where corners' tangents disagree
         corner_tangents = np.asarray(corner_tangents, np.float64).reshape(-1, 4)
-        first, inverse = unique_corners([faces.reshape(-1)], tangent_columns(corner_tangents))
+        first, inverse = in_source_order(*unique_corners([faces.reshape(-1)],
+                                                         tangent_columns(corner_tangents)),
+                                         faces.reshape(-1))
         source = faces.reshape(-1)[first]
     binary = Binary()
     n = np.asarray(normals, np.float64)[source]
@@ -293,8 +297,9 @@ def _source_asset(asset, ao: bytes, corner_tangents, report):
 
 def _rewrite(binary: Binary, prim: dict, sp, asset, faces: np.ndarray, tangents, sets,
              generated: bool) -> None:
-    """Primitive `prim` (instance `sp`) as its baked faces: one vertex per (source, baked) pair;
-    the baked UVs as TEXCOORD_<each of sets> when generated, else in sets[0] as they are."""
+    """Primitive `prim` (instance `sp`) as its baked faces: one vertex per (source, baked) pair,
+    in the source's order where no source vertex is split (glb.in_source_order); the baked UVs
+    as TEXCOORD_<each of sets> when generated, else in sets[0] as they are."""
     s = asset.corner_vertex[faces]
     b = asset.faces[faces]
     if sp.mirrored:                              # back to the source's winding
@@ -304,7 +309,8 @@ def _rewrite(binary: Binary, prim: dict, sp, asset, faces: np.ndarray, tangents,
     if tangents is not None:
         tangents = local_tangents(tangents.reshape(-1, 4), sp.matrix)
         extra = tangent_columns(tangents)
-    first, inverse = unique_corners([s.reshape(-1), b.reshape(-1)], extra)
+    first, inverse = in_source_order(*unique_corners([s.reshape(-1), b.reshape(-1)], extra),
+                                     s.reshape(-1))
     out_s, out_b = s.reshape(-1)[first], b.reshape(-1)[first]
     attributes = {}
     for name, raw in sp.attributes.items():

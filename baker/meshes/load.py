@@ -137,14 +137,43 @@ def _trimesh_load(path: Path, ext: str):
         return trimesh.load(io.BytesIO(header + data[end:]), file_type="ply", process=False)
 
 
+def gltf1_error(where: str, version: str = "1.0") -> UserError:
+    """The line for a glTF 1.0 asset (a GLB of version 1, or a .gltf with asset.version 1.x):
+    Cesium's gltf-pipeline upgrades 1.0 to 2.0; Blender and gltf-transform read 2.0 only."""
+    return UserError(f"{where}: is glTF {version}, which vismap does not read (it reads glTF 2.0); "
+                     f"upgrade it with Cesium's gltf-pipeline: `npx gltf-pipeline -i {Path(where).name} "
+                     f"-o {Path(where).stem}-gltf2.glb` (Blender and gltf-transform import glTF 2.0 only)")
+
+
+def _check_gltf_version(path: Path, doc=None) -> None:
+    """gltf1_error when the document (read from `path` when None; unreadable: left to say itself)
+    is glTF 1.0 or older: asset.version 0.x or 1.x, or no asset and collections as objects keyed
+    by id (1.0's layout; 2.0 requires asset and holds arrays)."""
+    if doc is None:
+        from ..gltf.draco import read_gltf
+
+        try:
+            doc, _ = read_gltf(path)
+        except (UserError, OSError):
+            return
+    asset = doc.get("asset") if isinstance(doc, dict) else "no document"
+    version = str(asset.get("version", "")).strip() if isinstance(asset, dict) else ""
+    if version.split(".")[0] in ("0", "1") or (asset is None and any(
+            isinstance(doc.get(key), dict) for key in ("meshes", "nodes", "accessors"))):
+        raise gltf1_error(str(path), version or "1.0")
+
+
 def _check_glb_chunks(path: Path) -> None:
     """UserError unless every chunk of a GLB fits in the file: trimesh reads a chunk by the
-    length its header claims, so a corrupt length makes it allocate up to 4 GB at once."""
+    length its header claims, so a corrupt length makes it allocate up to 4 GB at once.  A GLB
+    of version 1 (glTF 1.0's KHR_binary_glTF, laid out otherwise) is said to be (gltf1_error)."""
     size = path.stat().st_size
     with open(path, "rb") as fh:
         head = fh.read(12)
         if len(head) < 12 or head[:4] != b"glTF":
             return                      # not a GLB header: trimesh says what it is
+        if int.from_bytes(head[4:8], "little") == 1:
+            raise gltf1_error(str(path))
         offset = 12
         while offset < size:
             chunk = fh.read(8)
@@ -186,7 +215,12 @@ def load_mesh(path, crease_angle: float = 60.0, uv_set: int = 0) -> Mesh:
     if ext in (".gltf", ".glb"):   # read whole (baker.gltf.source), Draco decoded there
         from ..gltf.source import load_source, mesh_parts
 
-        source = load_source(path)
+        try:
+            source = load_source(path)
+        except UserError:
+            _check_gltf_version(path)   # a glTF 1.0 .gltf fails as 2.0: say what it is instead
+            raise
+        _check_gltf_version(path, source.doc)
         provenance = mesh_parts(source, uv_set)
         parts = provenance.parts
         if not parts:

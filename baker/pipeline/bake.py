@@ -11,6 +11,7 @@ float32 (R, R, 4) map the fill needs, and the (R, R) V, (R, R, 3) B and rays map
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -28,6 +29,7 @@ from .costs import (ATLAS_SECONDS_PER_TRIANGLE, FILTER_SECONDS_PER_TEXEL, LOAD_S
 from ..common.errors import UserError
 from ..texels.filtering import chart_blur, pull_push_fill
 from ..texels.rasterizer import rasterize
+from ..gltf.sides import double_sided_faces
 from ..meshes.mesh import Mesh, to_trimesh
 from ..meshes.load import load_mesh
 from ..common.progress import enabled, info, Stage
@@ -125,10 +127,15 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     settings.validate()
     t_start = time.perf_counter()
     if prepared is None:
-        # before any work: the triangle count from the file's size, the texels from a guess
+        # before any work, a guess (triangles from the file's size, texels from the resolution)
+        # refuses what cannot fit; it is shown only then: the estimate shown is the exact one,
+        # made once the mesh is loaded and rasterised
         first = estimate_bake(guess_triangles(mesh_path), settings, triangles_exact=False)
-        info(first.line(), quiet)
-        first.check(str(mesh_path))
+        try:
+            first.check(str(mesh_path))
+        except UserError:
+            info(first.line(), quiet)
+            raise
     mesh, uv_source = prepared if prepared is not None else prepare_mesh(mesh_path, settings, quiet)
     info(f"{mesh.name}: {len(mesh.faces)} triangles, UVs from {uv_source}"
          + (f", {mesh.skipped_degenerate} degenerate faces skipped" if mesh.skipped_degenerate else ""),
@@ -144,9 +151,15 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     exact.check(str(mesh_path))
     # from here on only the covered texels' values (and the full-map masks the filters need);
     # their surface is interpolated a tile at a time (GBuffer.geometry)
-    job = TileJob(mesh.vertices, mesh.faces, texels, gbuf.geometry, settings.rays, res * res,
+    from ..rays.raytrace import origin_offset    # Embree: imported once the work starts
+
+    # ray origins kept an origin offset inside their triangles (GBuffer.geometry's inset)
+    geometry = functools.partial(gbuf.geometry, inset=origin_offset(mesh.vertices))
+    two_sided_faces = double_sided_faces(mesh)      # traced on both sides, the more open kept
+    job = TileJob(mesh.vertices, mesh.faces, texels, geometry, settings.rays, res * res,
                   tile_texels or tiles.tile_texels(settings.rays.rays),
-                  key_arrays=(("normals", mesh.normals), ("uvs", mesh.uvs)))
+                  key_arrays=(("normals", mesh.normals), ("uvs", mesh.uvs)),
+                  two_sided=None if two_sided_faces is None else two_sided_faces[gbuf.texel_face])
     valid = gbuf.valid
     chart = gbuf.chart if settings.blur > 0 else None
     # the writer's tangent frames need the same triangles and points: a small G-buffer is kept
@@ -158,6 +171,11 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     runner = runner if runner is not None else LocalRunner(settings.rays.threads)
     outcome = run_tiles(job, runner, checkpoint, enabled(quiet), on_tile)
     point = outcome.point
+    sides = _two_sided_record(job, point)
+    if sides:
+        info(f"{sides['texels']} texels of double-sided surfaces traced on both sides, the more "
+             f"open side kept: the back on {sides['back_kept']} "
+             f"({100 * sides['back_kept'] / sides['texels']:.1f} %)", quiet)
     if settings.blur <= 0:
         # without blur the fill keeps every covered texel's unit B, so no shading normal is
         # needed again: the G-buffer goes before the full-map stage
@@ -200,9 +218,27 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
         "rays_per_second": round(outcome.rays_traced / max(seconds, 1e-9), 1),
         "rays_per_texel": _distribution(point.rays),
     }
+    if sides:
+        meta["double_sided"] = sides
     meta["total_seconds"] = round(time.perf_counter() - t_start, 4)
     return BakeResult(visibility, bent, valid, rays.reshape(res, res), meta, (mesh, uv_source),
                       kept)
+
+
+def _two_sided_record(job: TileJob, point) -> dict | None:
+    """{"texels", "back_kept"} of the bake's double-sided texels (None without any): the back
+    side was kept where B points below the front's shading normal (the front's B never does),
+    found a tile at a time."""
+    if job.two_sided is None:
+        return None
+    back = 0
+    for i in range(job.tiles):
+        s = job.span(i)
+        mask = job.two_sided[s]
+        if mask.any():
+            normal = job.geometry(s.start, s.stop, positions=False)[1][mask]
+            back += int((np.einsum("ij,ij->i", point.bent[s][mask], normal) < 0).sum())
+    return {"texels": int(job.two_sided.sum()), "back_kept": back}
 
 
 def _filled_maps(point, job: TileJob, valid: np.ndarray, chart: np.ndarray | None, blur: float,

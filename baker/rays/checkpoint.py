@@ -10,12 +10,20 @@ while a bake uses it.
 * The next bake of the same output with the same key reads the tiles back and traces only the
   others.  Resuming is automatic: a tile read back is the tile traced again, bit for bit, so
   there is nothing for the user to choose (`vismap bake --no-resume` discards them instead).
-* Another key or an unreadable key file: one line, the folder is emptied, every tile traced.
-  A tile file that is not exactly a tile of this key (cut short, other shape, values out of
-  range): one line for all of them, those tiles traced again.
+* Another key or an unreadable key file (not JSON, nested too deeply, not a regular file):
+  one line, the folder is emptied of this module's files, every tile traced.  A tile file that
+  is not exactly a tile of this key (cut short, other shape, values out of range, larger than
+  a tile can be, not a regular file): one line for all of them, those tiles traced again.
 * Another live bake holding the lock: one line, this bake keeps no tiles and leaves it alone.
+* A `.NAME.partial` that is not a folder itself (a link to one): one line, this bake keeps no
+  tiles and leaves it, and what it leads to, alone.
 * A write that fails (full disk): one line, the bake goes on without a checkpoint.
 * A finished bake removes the folder.
+* Only this module's own files are ever deleted (`key.json`, `tile-NNNNNN.npz` and the
+  temporary files of their writes), never followed through a link; anything else in the
+  folder is left where it is (and the folder with it).  Files are read without following
+  links, only when regular, and bounded by what a tile or a key can hold
+  (baker.common.safe_files): a named pipe never blocks a bake.
 """
 
 from __future__ import annotations
@@ -24,7 +32,6 @@ import contextlib
 import json
 import os
 import re
-import shutil
 from pathlib import Path
 from typing import Callable, Iterable
 
@@ -33,9 +40,14 @@ import numpy as np
 from ..common.errors import UserError
 from ..common.images import atomic_path
 from ..common.locks import try_lock, unlock
+from ..common.safe_files import load_npz, read_bytes, real_folder
 from .visibility import PointVisibility
 
 _TILE_NAME = re.compile(r"tile-(\d{6})\.npz")
+_KEY_NAME = "key.json"
+# what this module writes: the key, the tiles, and atomic_path's temporaries of either
+_OWN_NAME = re.compile(r"key\.json|tile-\d{6}\.npz|\.(?:key|tile-\d{6})\.[A-Za-z0-9_]{8}\.(?:json|npz)")
+MAX_KEY_BYTES = 1 << 16           # key.json: a hash and three numbers
 
 
 def checkpoint_folder(out: str | os.PathLike) -> Path:
@@ -63,7 +75,11 @@ class Checkpoint:
         cannot be made."""
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
+            real_folder(self.folder)         # a link: neither followed nor removed
             fd = try_lock(self.folder)
+        except UserError as exc:
+            self.report(f"checkpoint {exc}; this bake keeps no finished tiles and leaves it alone")
+            return False
         except OSError as exc:
             self.report(f"checkpoint {self.folder}: cannot create it ({exc.strerror or exc}); "
                         "this bake keeps no finished tiles")
@@ -82,9 +98,10 @@ class Checkpoint:
         self.active = False
 
     def remove(self) -> None:
-        """After a finished bake: the folder goes (unless another bake holds it)."""
+        """After a finished bake: the folder goes (unless another bake holds it, or it holds
+        files this module did not write: then only its own go)."""
         if not self.active:
-            if not self.folder.is_dir():
+            if not self.folder.is_dir() or self.folder.is_symlink():
                 return
             report, self.report = self.report, lambda line: None
             try:
@@ -92,7 +109,9 @@ class Checkpoint:
                     return
             finally:
                 self.report = report
-        shutil.rmtree(self.folder, ignore_errors=True)
+        with contextlib.suppress(OSError):
+            self._clear(os.listdir(self.folder))
+            os.rmdir(self.folder)           # fails, and stays, while anything else is in it
         self.close()
 
     def __enter__(self) -> "Checkpoint":
@@ -105,17 +124,19 @@ class Checkpoint:
     # -- contents --------------------------------------------------------------------------
     def load(self, job, vis: np.ndarray, bent: np.ndarray, rays: np.ndarray) -> set[int]:
         """Fill the tiles kept under job's key into vis, bent, rays; returns their indices.
-        Anything else in the folder (another key, corrupt files) is removed, with one line."""
+        This module's other files in the folder (another key, corrupt tiles) are removed, with
+        one line."""
         if not self.active:
             return set()
         self._key = job.key
-        key_file = self.folder / "key.json"
+        key_file = self.folder / _KEY_NAME
         names = sorted(p.name for p in self.folder.iterdir())
         tiles = [n for n in names if _TILE_NAME.fullmatch(n)]
         try:
-            stored = json.loads(key_file.read_text())["key"] if key_file.exists() else None
-        except (OSError, ValueError, KeyError, TypeError):
-            stored = "unreadable"
+            stored = (json.loads(read_bytes(key_file, MAX_KEY_BYTES))["key"]
+                      if os.path.lexists(key_file) else None)
+        except (UserError, OSError, ValueError, KeyError, TypeError, RecursionError):
+            stored = "unreadable"            # RecursionError: nested too deeply
         if stored != self._key:
             if stored is not None or tiles:
                 why = {None: "no key.json", "unreadable": "an unreadable key.json"}.get(
@@ -124,7 +145,7 @@ class Checkpoint:
             self._clear(names)
             return self._write_key(job)
         for n in names:
-            if n != "key.json" and not _TILE_NAME.fullmatch(n):
+            if n != _KEY_NAME and not _TILE_NAME.fullmatch(n):
                 self._unlink(n)            # a write interrupted before its rename
         done, bad = set(), 0
         for n in tiles:
@@ -164,13 +185,13 @@ class Checkpoint:
         if i >= job.tiles:
             return None
         n = job.tile_len(i)
-        try:
-            with np.load(self.folder / name, allow_pickle=False) as d:
-                if str(d["key"]) != self._key or int(d["tile"]) != i:
-                    return None
-                v, b, r = (np.array(d[k]) for k in ("visibility", "bent", "rays"))
-        except Exception:      # truncated, not a zip, missing fields: traced again
-            return None
+        try:      # at most a tile's arrays (20 bytes a texel) and its key, plus the .npz's own
+            d = load_npz(self.folder / name, 32 * n + 8 * len(self._key) + (1 << 16))
+            if str(d["key"]) != self._key or int(d["tile"]) != i:
+                return None
+            v, b, r = d["visibility"], d["bent"], d["rays"]
+        except Exception:      # truncated, not a zip, too large, not a file, missing fields:
+            return None        # traced again
         cap = job.settings.rays
         ok = (v.shape == (n,) and v.dtype == np.float32 and b.shape == (n, 3) and b.dtype == np.float32
               and r.shape == (n,) and r.dtype == np.int32 and bool(np.isfinite(v).all())
@@ -180,7 +201,7 @@ class Checkpoint:
 
     def _write_key(self, job) -> set[int]:
         try:
-            with atomic_path(self.folder / "key.json") as tmp:
+            with atomic_path(self.folder / _KEY_NAME) as tmp:
                 tmp.write_text(json.dumps({"key": self._key, "tiles": job.tiles,
                                            "tile_texels": job.tile_size, "texels": job.count}) + "\n")
         except UserError as exc:
@@ -193,9 +214,7 @@ class Checkpoint:
             self._unlink(n)
 
     def _unlink(self, name: str) -> None:
-        path = self.folder / name
-        with contextlib.suppress(OSError):
-            if path.is_dir() and not path.is_symlink():
-                shutil.rmtree(path)
-            else:
-                path.unlink()
+        """Delete `name` when it is this module's (a link: the link, never what it leads to)."""
+        if _OWN_NAME.fullmatch(name):
+            with contextlib.suppress(OSError):
+                os.unlink(self.folder / name)

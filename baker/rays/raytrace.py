@@ -45,7 +45,7 @@ class Occluder:
         faces = np.asarray(faces, dtype=np.int64)
         lo, hi = vertices.min(axis=0), vertices.max(axis=0)
         self.center = 0.5 * (lo + hi)
-        self.diagonal = float(np.linalg.norm(hi - lo)) or 1.0
+        self.diagonal = bounding_diagonal(vertices)
         self.scale = 1.0 / self.diagonal
         local = ((vertices - self.center) * self.scale).astype(np.float32)
         self.threads = threads or default_threads()
@@ -100,3 +100,15 @@ class Occluder:
             with ThreadPoolExecutor(threads) as pool:
                 list(pool.map(work, bounds))
         return result
+
+
+def bounding_diagonal(vertices: np.ndarray) -> float:
+    """The length of the bounding box's diagonal (1 for a mesh of one point): the scale of the
+    self-intersection offsets."""
+    vertices = np.asarray(vertices, dtype=np.float64)
+    return float(np.linalg.norm(vertices.max(axis=0) - vertices.min(axis=0))) or 1.0
+
+
+def origin_offset(vertices: np.ndarray) -> float:
+    """How far `Occluder.offset_origins` moves a point: ORIGIN_OFFSET × the diagonal."""
+    return ORIGIN_OFFSET * bounding_diagonal(vertices)

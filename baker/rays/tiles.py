@@ -29,7 +29,7 @@ import numpy as np
 from .. import __version__
 from ..common.progress import Progress
 from .raytrace import Occluder, default_threads
-from .visibility import PointVisibility, RaySettings, visibility_at_points
+from .visibility import PointVisibility, RaySettings, two_sided_visibility, visibility_at_points
 
 TILE_RAYS = 1 << 22                  # rays per tile: ~0.25 s of one thread at the measured rates
 TILE_TEXELS_MIN, TILE_TEXELS_MAX = 1 << 10, 1 << 16   # texels per tile, whatever the ray count
@@ -61,8 +61,9 @@ class TileJob:
     geometric normal) of texels[start:stop] — built a tile at a time, so that the bake never
     holds every texel's surface at once (baker.texels.gbuffer.GBuffer.geometry).
 
-    key_arrays: the other inputs that decide the geometry (the mesh's normals and UVs), for
-    `key` alone."""
+    two_sided: (count,) bool, the texels of double-sided surfaces, traced on both sides
+    (visibility.two_sided_visibility); None: none.  key_arrays: the other inputs that decide
+    the geometry (the mesh's normals and UVs), for `key` alone."""
 
     vertices: np.ndarray
     faces: np.ndarray
@@ -72,6 +73,7 @@ class TileJob:
     offset_count: int            # R²: rows of the per-texel offset table
     tile_size: int
     key_arrays: tuple = ()
+    two_sided: np.ndarray | None = None
 
     def __post_init__(self):
         self._mesh_key = self._key = None
@@ -92,9 +94,11 @@ class TileJob:
         return s.stop - s.start
 
     def inputs(self, i: int) -> tuple:
-        """What tile i reads: (texels, position, normal, geometric normal) of its texels."""
+        """What tile i reads: (texels, position, normal, geometric normal, two-sided or None)
+        of its texels."""
         s = self.span(i)
-        return (self.texels[s], *self.geometry(s.start, s.stop))
+        two_sided = None if self.two_sided is None else self.two_sided[s]
+        return (self.texels[s], *self.geometry(s.start, s.stop), two_sided)
 
     @property
     def mesh_key(self) -> str:
@@ -118,7 +122,8 @@ class TileJob:
                                "tile_size": self.tile_size, "count": self.count,
                                "mesh": self.mesh_key}, sort_keys=True)
             self._key = _digest(("head", np.frombuffer(head.encode(), np.uint8)),
-                                ("texels", self.texels), *self.key_arrays)
+                                ("texels", self.texels), *self.key_arrays,
+                                *((("two_sided", self.two_sided),) if self.two_sided is not None else ()))
         return self._key
 
 
@@ -134,9 +139,9 @@ def _digest(*named: tuple[str, np.ndarray]) -> str:
 def trace_tile(occluder: Occluder, inputs: tuple, settings: RaySettings, offset_count: int,
                progress=None) -> PointVisibility:
     """V, B and rays of one tile's texels (`TileJob.inputs`)."""
-    texels, position, normal, geo = inputs
-    return visibility_at_points(occluder, position, normal, geo, texels, settings, offset_count,
-                                progress)
+    texels, position, normal, geo, two_sided = inputs
+    return two_sided_visibility(occluder, position, normal, geo, texels, settings, offset_count,
+                                two_sided, progress, trace=visibility_at_points)[0]
 
 
 class LocalRunner:

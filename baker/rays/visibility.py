@@ -247,3 +247,31 @@ def _uncertain(active, vis_count, direction_sum, rays, settings):
         angle = np.degrees(np.where(k > 0, spread, np.pi))
         done &= np.minimum(angle, angle * k / n) <= settings.b_error
     return active[~done]
+
+
+def two_sided_visibility(occluder: Occluder, position: np.ndarray, normal: np.ndarray,
+                         geo_normal: np.ndarray, point_ids: np.ndarray, settings: RaySettings,
+                         offset_count: int, two_sided: np.ndarray | None, progress=None,
+                         trace=None) -> tuple[PointVisibility, np.ndarray]:
+    """`visibility_at_points`, and for the points of double-sided surfaces (two_sided (k,) bool)
+    also the hemisphere of their back side (about −N, origins offset along −N_g, the same Halton
+    offsets): the more open side is kept (V greater; a tie keeps the front), because engines
+    read one occlusion texture for both sides of a double-sided material and a shell whose
+    faces point inward is seen from its back.  Rays counts both sides.  Returns the result and
+    (k,) bool: where the back side was kept.  trace: the tracer (visibility_at_points)."""
+    trace = trace or visibility_at_points
+    front = trace(occluder, position, normal, geo_normal, point_ids, settings, offset_count,
+                  progress)
+    back_kept = np.zeros(len(position), dtype=bool)
+    if two_sided is None or not np.any(two_sided):
+        return front, back_kept
+    sel = np.flatnonzero(two_sided)
+    back = trace(occluder, position[sel], -np.asarray(normal[sel]), -np.asarray(geo_normal[sel]),
+                 np.asarray(point_ids)[sel], settings, offset_count, progress)
+    better = back.visibility > front.visibility[sel]
+    keep = sel[better]
+    front.visibility[keep] = back.visibility[better]
+    front.bent[keep] = back.bent[better]
+    front.rays[sel] += back.rays
+    back_kept[keep] = True
+    return front, back_kept

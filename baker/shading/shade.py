@@ -16,7 +16,8 @@ exactly the shading models of docs/conventions.md (baker.common.shading_models n
       (ρ/π) · [ V · E_res,α(B)  +  Σ_l P_l · max(0, N · l_α) · vis_l ],   l_α = R_y(α) d_l.
   For a cosine-weighted bundle E_res(B) is read through the bent cone of aperture sin²θ = V
   (baker.environments.cone_irradiance).  The lights' term is computed on surface texels and gutter-filled;
-  the VM term everywhere.
+  the VM term everywhere.  On smooth faces the shadow rays start from the curved surface of the
+  vertex normals (the shadow terminator offset, `shadow_ray_starts`); the bake's V and B do not.
 `shade` makes any of them; baker.bundle.shaded keeps them in the bundle.
 """
 
@@ -35,12 +36,12 @@ from ..environments.cone_irradiance import cone_lookup, cone_stack
 from ..common.errors import UserError
 from ..common.images import srgb_preview, write_exr, write_png
 from ..environments.irradiance import DEFAULT_SIZE, irradiance_map
-from ..rays.light_visibility import DEFAULT_LIGHT_RAYS, light_visibility
+from ..rays.light_visibility import DEFAULT_LIGHT_RAYS, light_visibility, terminator_origins
 from ..environments.lights import DEFAULT_MAX_LIGHTS, Light, split_environment
 from .reference import shade_reference
 from ..bundle.shaded import normalise_rotation
 from ..common.shading_models import check_albedo, DEFAULT_ALBEDO, DEFAULT_SAMPLES, MODELS
-from .surface import bundle_occluder, surface_texels
+from .surface import bundle_mesh, bundle_occluder, surface_texels
 
 _LIGHT_BLOCK_TEXELS = 2048     # texels per visibility batch (fixed: results do not depend on it)
 
@@ -151,6 +152,7 @@ def shade_vm_lights(bundle: Bundle, E_residual: np.ndarray, lights: list[Light],
     if not lights:
         return rgb
     surface = surface_texels(bundle)
+    mesh = bundle_mesh(bundle)
     occluder = bundle_occluder(bundle, threads)
     direct = np.zeros((len(surface.index), 3))
     for k, light in enumerate(lights):
@@ -160,11 +162,24 @@ def shade_vm_lights(bundle: Bundle, E_residual: np.ndarray, lights: list[Light],
         lit = np.flatnonzero(facing > 0.0)
         for s in range(0, len(lit), _LIGHT_BLOCK_TEXELS):
             block = lit[s:s + _LIGHT_BLOCK_TEXELS]
-            vis[block] = light_visibility(occluder, surface.position[block],
-                                          surface.geometric_normal[block], l_world,
-                                          light.angular_radius, rays, seed=(int(seed), k, s))
+            origin, horizon = shadow_ray_starts(surface, mesh, block)
+            vis[block] = light_visibility(occluder, origin, surface.geometric_normal[block], l_world,
+                                          light.angular_radius, rays, seed=(int(seed), k, s),
+                                          horizon=horizon)
         direct += (facing * vis)[:, None] * np.asarray(light.power)[None, :]
     return rgb + surface.to_map((albedo / np.pi) * direct)
+
+
+def shadow_ray_starts(surface, mesh, block: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(origins, horizon normals) (n, 3) of the lights' shadow rays from the texels `block` of
+    `surface` (baker.shading.surface.SurfaceTexels) on `mesh`: the shadow terminator's start
+    points (baker.rays.light_visibility.terminator_origins) and, where they moved, the shading
+    normal's plane as the horizon; elsewhere the texel's point and geometric normal, bit for bit."""
+    corners = np.asarray(mesh.faces)[surface.face[block]]
+    origin, moved = terminator_origins(surface.position[block], surface.barycentric[block],
+                                       mesh.vertices[corners], mesh.normals[corners])
+    horizon = np.where(moved[:, None], surface.normal[block], surface.geometric_normal[block])
+    return origin, horizon
 
 
 def write_shaded_outputs(path, rgb: np.ndarray, info: dict, mask: np.ndarray | None = None) -> tuple[Path, Path]:

@@ -28,13 +28,19 @@ _MISMATCH_TOLERANCE = 0.001
 class TexelGeometry:
     """Per-texel surface of a bundle, re-rasterised from its mesh: (R, R, 3) float64 arrays.
 
-    mask: (R, R) bool texels with surface values both in the bundle and in the G-buffer.
+    mask: (R, R) bool texels with surface values both in the bundle and in the G-buffer;
+    face: (R, R) int32 the triangle behind each texel (−1 where empty) and barycentric:
+    (R, R, 3) float32 the point's weights of its corners (the lights' shadow terminator needs
+    them, baker.rays.light_visibility.terminator_origins: float32 weights move its small shift
+    by ~1e-7 of itself, at 12 bytes a texel).
     """
 
     position: np.ndarray
     normal: np.ndarray
     geometric_normal: np.ndarray
     mask: np.ndarray
+    face: np.ndarray | None = None
+    barycentric: np.ndarray | None = None
 
 
 def bundle_mesh(bundle: Bundle):
@@ -66,22 +72,28 @@ def texel_geometry(bundle: Bundle) -> TexelGeometry:
     if differ > _MISMATCH_TOLERANCE * max(int(covered.sum()), 1):
         raise UserError(f"{bundle.path}: the mesh does not match the visibility map "
                         f"({differ} of {int(covered.sum())} covered texels differ)")
+    b12 = gbuf.texel_barycentric
+    barycentric = gbuf.full(np.column_stack([1.0 - b12[:, 0] - b12[:, 1], b12]).astype(np.float32), 0.0)
     bundle.texel_geometry = TexelGeometry(position=gbuf.position, normal=gbuf.normal,
                                           geometric_normal=gbuf.geometric_normal,
-                                          mask=gbuf.valid & covered)
+                                          mask=gbuf.valid & covered, face=gbuf.full(gbuf.texel_face, -1),
+                                          barycentric=barycentric)
     return bundle.texel_geometry
 
 
 @dataclass
 class SurfaceTexels:
     """The texels with surface, row-major: flat indices into the (R, R) map and their position,
-    shading normal and geometric normal, (k, 3) float64 each."""
+    shading normal and geometric normal, (k, 3) float64 each; their face (k,) int32 and
+    barycentrics (k, 3) float32."""
 
     mask: np.ndarray
     index: np.ndarray
     position: np.ndarray
     normal: np.ndarray
     geometric_normal: np.ndarray
+    face: np.ndarray | None = None
+    barycentric: np.ndarray | None = None
 
     def to_map(self, values: np.ndarray) -> np.ndarray:
         """values (k, 3) at these texels as an (R, R, 3) float32 map, gutters filled."""
@@ -97,7 +109,8 @@ def surface_texels(bundle: Bundle) -> SurfaceTexels:
     return SurfaceTexels(mask=geo.mask, index=index,
                          position=geo.position.reshape(-1, 3)[index],
                          normal=geo.normal.reshape(-1, 3)[index],
-                         geometric_normal=geo.geometric_normal.reshape(-1, 3)[index])
+                         geometric_normal=geo.geometric_normal.reshape(-1, 3)[index],
+                         face=geo.face.reshape(-1)[index], barycentric=geo.barycentric.reshape(-1, 3)[index])
 
 
 def bundle_occluder(bundle: Bundle, threads: int | None = None):

@@ -41,10 +41,16 @@ class GBuffer:
                                       self.texel_coverage))
 
     # --- the covered texels (order of `texels`), what the bake's per-texel stages work on ---
-    def geometry(self, start: int = 0, stop: int | None = None, positions: bool = True):
+    def geometry(self, start: int = 0, stop: int | None = None, positions: bool = True,
+                 inset: float = 0.0):
         """(position, shading normal, geometric normal), each (n, 3) float64, of the covered
         texels texels[start:stop], interpolated now (bounded temporaries): a tile's worth.
-        positions=False: the position is None (the tangent frames need only the normals)."""
+        positions=False: the position is None (the tangent frames need only the normals).
+
+        inset > 0: positions are kept at least `inset` (object units) inside their triangle
+        (`inset_barycentrics`), as ray origins must be: a point on a triangle's edge, where the
+        conservative band's closest points lie, is on the plane of the neighbouring face at a
+        concave crease, and every ray from it would hit that face at t = 0 (V = 0)."""
         f = self.texel_face[start:stop]
         b12 = self.texel_barycentric[start:stop]
         n = len(f)
@@ -58,7 +64,9 @@ class GBuffer:
             b[:, 0] = 1.0 - b12[s:e, 0] - b12[s:e, 1]
             corners = faces[f[s:e]]
             if positions:
-                position[s:e] = np.einsum("kj,kjd->kd", b, self.mesh.vertices[corners])
+                tri = self.mesh.vertices[corners]
+                at = inset_barycentrics(b, tri, inset) if inset > 0 else b
+                position[s:e] = np.einsum("kj,kjd->kd", at, tri)
             ns = np.einsum("kj,kjd->kd", b, self.mesh.normals[corners])
             normal[s:e] = unit_shading_normals(ns, fn[f[s:e]])
         return position, normal, fn[f]
@@ -143,6 +151,29 @@ class GBuffer:
     def coverage(self) -> np.ndarray:
         """(R, R) float32 fraction of each texel inside triangles, 0 where empty."""
         return self.full(self.texel_coverage, 0.0)
+
+
+def inset_barycentrics(b: np.ndarray, tri: np.ndarray, inset: float) -> np.ndarray:
+    """Barycentrics (k, 3) moved so that the point lies at least `inset` from every edge of its
+    triangle (k, 3, 3): b_i ≥ e_i = min(inset / h_i, 1/3), h_i the altitude from corner i, the
+    excess taken from the other weights in proportion to what they have above their own floor.
+    Points already that far inside keep their barycentrics bit for bit."""
+    e0, e1, e2 = (tri[:, (i + 1) % 3] - tri[:, i] for i in range(3))        # edge i: i -> i+1
+    double_area = np.linalg.norm(np.cross(e0, -e2), axis=1)
+    opposite = np.stack([np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1),
+                         np.linalg.norm(e0, axis=1)], axis=1)          # the edge facing corner i
+    altitude = double_area[:, None] / np.maximum(opposite, 1e-300)
+    floor = np.minimum(inset / np.maximum(altitude, 1e-300), 1.0 / 3.0)
+    short = (b < floor).any(axis=1)
+    if not short.any():
+        return b
+    out = b.copy()
+    bs, fs = b[short], floor[short]
+    above = np.maximum(bs - fs, 0.0)
+    total = above.sum(axis=1, keepdims=True)
+    share = np.divide(above, total, out=np.full_like(above, 1.0 / 3.0), where=total > 0)
+    out[short] = fs + (1.0 - fs.sum(axis=1, keepdims=True)) * share
+    return out
 
 
 def unit_shading_normals(interpolated: np.ndarray, face_normal: np.ndarray) -> np.ndarray:

@@ -14,7 +14,11 @@ package's version (the code version of the atlas step); and `FORMAT_VERSION`.
   (baker.common.images.atomic_path), so a reader sees a whole entry or none; two bakes that both miss
   write the same bytes, and the last rename wins.
 * Never trusted: an entry that cannot be read, has another format version or key, or fails the
-  checks of `valid` (shapes, index ranges, finite UVs in [0, 1]) is ignored and rebuilt.
+  checks of `valid` (shapes, index ranges, finite UVs in [0, 1], a layout that fills its atlas
+  as xatlas' does) is ignored and rebuilt.  It is read bounded (baker.common.safe_files): a
+  regular file, not a link, no larger than an atlas of the mesh's faces can be, nor its arrays
+  as the .npz's zip directory declares them, checked before anything is decompressed (a named
+  pipe, a device or a deflate bomb is a miss, at once).
 * Bounded: after a store (a miss, which already cost xatlas' seconds; never on a hit) the
   folder is listed and, while its entries total more than `max_bytes()` (VISMAP_ATLAS_CACHE_MAX,
   default 2 GiB), the least recently used are deleted (`evict`) — but never the one just stored.
@@ -96,8 +100,9 @@ def entry_path(key: str) -> Path:
 
 def valid(out: dict, vertices: int, faces: int) -> bool:
     """Whether a worker result can be used for a mesh of `vertices` and `faces`: one atlas of
-    a positive size, `faces` triangles indexing the new vertices, each new vertex mapped to an
-    old one, finite UVs in [0, 1]."""
+    a positive size, `faces` triangles indexing the new vertices (at most three per face, each
+    used), each new vertex mapped to an old one, finite UVs in [0, 1], and a layout as xatlas
+    makes it (`_fills_its_atlas`: not collapsed, shrunk or stretched)."""
     try:
         size = np.asarray(out["size"])
         vmapping, indices, uv = (np.asarray(out[k]) for k in ("vmapping", "indices", "uv"))
@@ -106,26 +111,55 @@ def valid(out: dict, vertices: int, faces: int) -> bool:
         width, height, atlas_count, _ = (int(x) for x in size)
         n = len(vmapping)
         return (width > 0 and height > 0 and atlas_count == 1
-                and vmapping.ndim == 1 and vmapping.dtype.kind in "iu" and n > 0
+                and vmapping.ndim == 1 and vmapping.dtype.kind in "iu" and 0 < n <= 3 * faces
                 and int(vmapping.min()) >= 0 and int(vmapping.max()) < vertices
                 and indices.shape == (faces, 3) and indices.dtype.kind in "iu"
                 and int(indices.min()) >= 0 and int(indices.max()) < n
+                and bool(np.bincount(indices.reshape(-1).astype(np.int64), minlength=n).all())
                 and uv.shape == (n, 2) and uv.dtype.kind == "f"
-                and bool(np.isfinite(uv).all()) and float(uv.min()) >= 0.0 and float(uv.max()) <= 1.0)
+                and bool(np.isfinite(uv).all()) and float(uv.min()) >= 0.0 and float(uv.max()) <= 1.0
+                and _fills_its_atlas(uv, indices, width, height))
     except (KeyError, TypeError, ValueError):
         return False
 
 
+# xatlas crops its atlas to the charts, with half a texel of (bilinear) margin on each side
+# (whatever the mesh, resolution or padding): charts that stop further from a side are not its
+MAX_MARGIN_TEXELS = 1.0
+
+
+def _fills_its_atlas(uv: np.ndarray, indices: np.ndarray, width: int, height: int) -> bool:
+    """The layout reaches every side of its width × height atlas (within MAX_MARGIN_TEXELS),
+    and its triangles cover some of the atlas but no more than all of it (charts do not
+    overlap).  UVs shrunk, collapsed to a point or a line, or a size that stretches them, fail."""
+    texels = uv.astype(np.float64) * (width, height)
+    margins = np.concatenate([texels.min(axis=0), (width, height) - texels.max(axis=0)])
+    if margins.max() > MAX_MARGIN_TEXELS:
+        return False
+    corners = texels[indices]
+    e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
+    area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]).sum()
+    return 0.0 < area <= width * height * (1 + 1e-6)
+
+
+def _max_entry_bytes(faces: int) -> int:
+    """The most an entry of a mesh of `faces` triangles can hold: at most 3·faces new vertices
+    (vmapping, 8 bytes; uv, 16), faces × 3 indices (8 bytes), and the zip's and headers' own."""
+    return 96 * faces + (1 << 16)
+
+
 def load(key: str, vertices: int, faces: int) -> dict | None:
     """The cached worker result for `key`, or None (absent, unreadable, stale or invalid)."""
+    from ..common.safe_files import load_npz
+
     path = entry_path(key)
     try:
-        with np.load(path, allow_pickle=False) as d:
-            if int(d["format_version"]) != FORMAT_VERSION or str(d["key"]) != key:
-                return None
-            out = {k: np.array(d[k]) for k in _FIELDS}
-    except Exception:   # missing, evicted, truncated, not a zip, wrong fields: a miss, rebuilt
-        return None
+        d = load_npz(path, _max_entry_bytes(faces))
+        if int(d["format_version"]) != FORMAT_VERSION or str(d["key"]) != key:
+            return None
+        out = {k: d[k] for k in _FIELDS}
+    except Exception:   # missing, evicted, truncated, not a zip, too large, not a regular
+        return None     # file, wrong fields: a miss, rebuilt
     if not valid(out, vertices, faces):
         return None
     with contextlib.suppress(OSError):  # used now: last in line for eviction (evicted meanwhile: fine)

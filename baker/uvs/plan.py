@@ -61,21 +61,20 @@ def plan_uvs(mesh: Mesh, resolution: int | None = None) -> UvPlan:
     eps = 1e-6
     note = None
     if (used < -eps).any() or (used > 1 + eps).any():
-        shifted, moved = _shift_charts(uv, faces)
+        shifted, moved, charts = _shift_charts(uv, faces)
         outside, total = _area_outside(shifted[faces])
         fraction = outside / total if total > 0 else 1.0
         if fraction > CLIP_TOLERANCE:
             return UvPlan(None, "outside [0,1]²", "UVs from xatlas: the mesh's UVs lie outside "
-                          f"[0,1] ({100 * fraction:.2g} % of their area, with each chart moved by "
-                          "whole tiles)")
+                          f"[0,1] ({100 * fraction:.2g} % of their area, even with each UV island "
+                          "moved by whole texture repeats into the 0-1 square)")
         overlap = _overlap_count(shifted, faces, resolution)
         if overlap:
             return UvPlan(shifted, "overlapping", "UVs from xatlas: the mesh's UVs are outside [0,1] "
                           f"and overlapping once wrapped ({overlap} texel centres in two triangles)")
         parts = []
         if moved:
-            parts.append(f"{moved} UV charts moved by whole tiles into [0,1] (the source UVs are "
-                         "kept: a repeating sampler reads the same texels)")
+            parts.append(_moved_note(mesh, uv, shifted, is_used, moved, charts))
         if outside > 0:
             parts.append(f"{100 * fraction:.2g} % of the UV area lies outside [0,1] and is not "
                          "baked (clipped)")
@@ -87,8 +86,44 @@ def plan_uvs(mesh: Mesh, resolution: int | None = None) -> UvPlan:
     return UvPlan(mesh.uvs, None, None, note)
 
 
-def _shift_charts(uv: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, int]:
-    """(UVs with every chart moved by whole tiles towards [0,1]², number of charts moved)."""
+def _moved_note(mesh: Mesh, uv: np.ndarray, shifted: np.ndarray, is_used: np.ndarray,
+                moved: int, charts: int) -> str:
+    """What the bake did to UV islands (charts) that lie outside the 0-1 square, and why, in the
+    asset's own coordinates (a glTF's v points down: v_file = 1 - v) and UV set: each was moved
+    by whole texture repeats into the square, where a bake has texels; the asset's UVs read the
+    same texels through a repeating texture (glTF's default wrap)."""
+    offset = np.round(shifted - uv)
+    on = is_used & (offset != 0).any(axis=1)
+    gltf = mesh.source is not None
+    before, step = uv[on], offset[on]
+    if gltf:                                     # as the file holds them: v down
+        before = np.column_stack([before[:, 0], 1.0 - before[:, 1]])
+        step = step * [1.0, -1.0]
+    lo, hi = before.min(axis=0), before.max(axis=0)
+    where = f"u {lo[0]:.3g} to {hi[0]:.3g}, v {lo[1]:.3g} to {hi[1]:.3g}"
+    steps = np.unique(step, axis=0)
+    if len(steps) == 1:
+        by = " and ".join(f"{s:+g} in {axis}" for s, axis in zip(steps[0] + 0.0, "uv") if s != 0)
+    else:
+        top = np.abs(step).max(axis=0)
+        by = "up to " + " and ".join(f"{s:g} in {axis}" for s, axis in zip(top, "uv") if s != 0)
+    them = "it" if moved == 1 else "each"
+    uv_set = f"{mesh.uv_set}" if mesh.uv_set is not None else "0"
+    of = f" of TEXCOORD_{uv_set}" if gltf else ""
+    kept = ("mesh.glb keeps the asset's UVs (the shift is in _VISMAP_UV_OFFSET), which" if gltf else
+            "mesh.glb holds the moved UVs, and the asset's own")
+    islands = (f"the one UV island{of} lies" if charts == 1 else
+               f"all {charts} UV islands{of} lie" if moved == charts else
+               f"{moved} of the {charts} UV islands{of} lie{'s' if moved == 1 else ''}")
+    return (f"{islands} outside the 0-1 "
+            f"texture square ({where}); the bake moved {them} by whole texture repeats ({by}) "
+            f"into the square, because the maps it bakes cover only that square; {kept} read the "
+            "same texels through a repeating texture (glTF's default wrap)")
+
+
+def _shift_charts(uv: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """(UVs with every chart moved by whole tiles towards [0,1]², number of charts moved,
+    number of charts)."""
     from ..common.graph import connected_components
 
     rows = np.concatenate([faces[:, 0], faces[:, 1]])
@@ -102,8 +137,9 @@ def _shift_charts(uv: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, int]:
                        for k in (0, 1)], axis=1) / np.maximum(weight, 1e-300)[:, None]
     offset = -np.floor(centre)
     offset[weight == 0] = 0
-    moved = int((np.abs(offset[np.unique(chart)]).sum(axis=1) > 0).sum())
-    return uv + offset[label], moved
+    charts = np.unique(chart)
+    moved = int((np.abs(offset[charts]).sum(axis=1) > 0).sum())
+    return uv + offset[label], moved, len(charts)
 
 
 def _cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:

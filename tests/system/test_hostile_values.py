@@ -66,6 +66,12 @@ FLAGS = {
     "filter-env --source-height 1e6": (["filter-env", "{env}", "--source-height", "1000000"],
                                        "--source-height"),
     "filter-env --rotation -1e300": (["filter-env", "{env}", "--rotation=-1e300"], "--rotation"),
+    # a negative value after a space is the flag's value too: its own check answers, not argparse
+    "filter-env --rotation -1e300 spaced": (["filter-env", "{env}", "--rotation", "-1e300"], "--rotation -1e+300"),
+    "view --eye -5,21": (["view", "{bundle}", "--eye", "-5,21", "--screenshot", "x.png"],
+                         "--eye '-5,21': expected three numbers"),
+    "view --exposure -1e6": (["view", "{bundle}", "--exposure", "-1e6", "--screenshot", "x.png"],
+                             "--exposure '-1e6'"),
 }
 
 
@@ -171,6 +177,36 @@ def test_environment_beyond_float32_range_is_refused(files, tmp_path, capsys):
     assert not out.exists()
     code, err = run_cli(["shade", files["bundle"], env, "--no-store"], capsys)
     assert_one_line(code, err, "radiance")
+
+
+@pytest.mark.parametrize("fill", [np.nan, np.inf])
+def test_an_environment_with_no_finite_pixel_is_refused(files, fill, tmp_path, capsys, recwarn):
+    """Every pixel NaN (or inf): one line naming the file and exit 2 in every verb that reads it,
+    no numpy RuntimeWarning, nothing written."""
+    env = tmp_path / "void.exr"
+    write_exr(env, np.full((8, 16, 3), fill, np.float32))
+    before = sorted(p.name for p in files["bundle"].rglob("*"))
+    for argv in (["filter-env", env, "-o", tmp_path / "irr.exr"], ["shade", files["bundle"], env],
+                 ["view", files["bundle"], "--env", env, "--screenshot", tmp_path / "x.png"]):
+        code, err = run_cli(argv, capsys)
+        assert_one_line(code, err, f"{env}: every pixel is NaN or infinite")
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["void.exr"]
+    assert sorted(p.name for p in files["bundle"].rglob("*")) == before
+
+
+def test_a_gltf_1_asset_is_one_line_naming_it_and_its_conversion(tmp_path, capsys):
+    import struct
+
+    doc = json.dumps({"asset": {"version": "1.0"}, "buffers": {"binary_glTF": {"byteLength": 8}}}).encode()
+    doc += b" " * (-len(doc) % 4)
+    body = b"\x89PNG\r\n\x1a\n"
+    glb = tmp_path / "old.glb"
+    glb.write_bytes(struct.pack("<4sIIII", b"glTF", 1, 20 + len(doc) + len(body), len(doc), 0) + doc + body)
+    code, err = run_cli(["bake", glb, "-o", tmp_path / "old.vm", "--quiet"], capsys)
+    assert_one_line(code, err, f"{glb}: is glTF 1.0")
+    assert "gltf-pipeline" in err[0] and "corrupt" not in err[0]
+    assert not (tmp_path / "old.vm").exists()
 
 
 def test_an_irradiance_map_that_overflows_is_an_error_not_a_file():

@@ -63,8 +63,11 @@ def siblings(folder: Path) -> list[str]:
 
 
 def run_python(code: str, *, env: dict | None = None, **kwargs) -> subprocess.Popen:
-    """Start `python -c code` in the repository (vismap importable)."""
-    return subprocess.Popen([sys.executable, "-c", textwrap.dedent(code)], cwd=ROOT,
+    """Start `python -c code` in the repository (vismap importable), with Ctrl-C's default
+    handling even where the suite itself runs with SIGINT ignored (a background job of a shell
+    without job control: Python then leaves SIGINT ignored, and the signal tests would hang)."""
+    code = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler)\n" + textwrap.dedent(code)
+    return subprocess.Popen([sys.executable, "-c", code], cwd=ROOT,
                             env=dict(os.environ, **(env or {})), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, **kwargs)
 

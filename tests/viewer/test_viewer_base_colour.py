@@ -314,7 +314,7 @@ def test_view_command_shows_the_bundles_colours_unless_albedo_is_given(tmp_path,
     shots = {}
     for name, extra in (("asset", []), ("grey", ["--albedo", "0.5"])):
         out = tmp_path / f"{name}.exr"
-        assert main(["view", str(bundle), "--screenshot", str(out), "--mode", "ao", "--size", "64x48",
+        assert main(["view", str(bundle), "--screenshot", str(out), "--mode", "no-occlusion", "--size", "64x48",
                      "--msaa", "0", "--eye", "0,0,3.2", "--no-background"] + extra) == 0
         shots[name] = read_image(out)[0]
     asset, grey = shots["asset"], shots["grey"]

@@ -268,3 +268,74 @@ def test_vm_lights_variants(ctx):
         p = prog({"SHADOW_LIGHTS": n})
         assert "shadow_compare" in p and "light_count" not in p
         assert n <= p["light_dir"].array_length <= numpy_shading.MAX_SHADOWED_LIGHTS  # the GL may trim it
+
+
+TERMINATOR_FEEDBACK = """#version 330 core
+#include "terminator.glsl"
+in vec3 in_p;
+in vec3 in_a;
+in vec3 in_b;
+in vec3 in_c;
+in vec3 in_na;
+in vec3 in_nb;
+in vec3 in_nc;
+out vec3 out_w;
+out vec3 out_q;
+out float out_used;
+void main() {
+    out_w = triangle_weights(in_p, in_a, in_b, in_c);
+    vec3 q;
+    out_used = terminator_point(in_p, out_w, in_a, in_b, in_c, in_na, in_nb, in_nc, q) ? 1.0 : 0.0;
+    out_q = q;
+}
+"""
+
+
+@pytest.mark.gl
+def test_glsl_terminator_offset_matches_numpy(ctx):
+    """shaders/terminator.glsl against its twin, viewer.numpy_shading.shadow_start (the weights
+    of the point, then the baker's baker.rays.light_visibility.terminator_origins): weights,
+    the moved point and where it is used (both branches: bent normals, and random ones that
+    point inward), on points inside their triangles and a little outside (clamped)."""
+    from baker.rays.light_visibility import smooth_faces
+
+    rng = np.random.default_rng(8)
+    m = 3000
+    # well-shaped triangles (float32 weights of a sliver lose digits in the GLSL and numpy alike)
+    corner = np.array([[1.0, 0.0, 0.0], [-0.5, 0.866, 0.0], [-0.5, -0.866, 0.0]])
+    turn = np.linalg.qr(rng.normal(size=(m, 3, 3)))[0]
+    tri = (corner[None] + 0.3 * rng.normal(size=(m, 3, 3))) @ turn + rng.normal(size=(m, 1, 3))
+    g = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    g /= np.linalg.norm(g, axis=1, keepdims=True)
+    normals = g[:, None, :] + 0.6 * rng.normal(size=(m, 3, 3))
+    normals[: m // 4] = rng.normal(size=(m // 4, 3, 3))          # anything, inward ones too
+    normals /= np.linalg.norm(normals, axis=2, keepdims=True)
+    b = rng.dirichlet([1.0, 1.0, 1.0], m)
+    b[: m // 10] += 0.05 * rng.normal(size=(m // 10, 3))          # a little outside: clamped
+    p = np.einsum("kj,kjd->kd", b, tri)
+    assert smooth_faces(tri, normals).all()
+    data = np.concatenate([p[:, None], tri, normals], axis=1).astype("f4")   # (m, 7, 3)
+    files = {"terminator.vert.glsl": TERMINATOR_FEEDBACK}
+    prog = shaders.program(ctx, "terminator.vert.glsl", None, varyings=("out_w", "out_q", "out_used"),
+                           reader=lambda n: files[n] if n in files else shaders.read_shader_file(n))
+    vbo, out = ctx.buffer(np.ascontiguousarray(data).tobytes()), ctx.buffer(reserve=m * 7 * 4)
+    vao = ctx.vertex_array(prog, [(vbo, "3f 3f 3f 3f 3f 3f 3f", "in_p", "in_a", "in_b", "in_c",
+                                   "in_na", "in_nb", "in_nc")])
+    vao.transform(out, vertices=m)
+    got = np.frombuffer(out.read(), dtype=np.float32).reshape(m, 7).astype(np.float64)
+    for obj in (vao, out, vbo):
+        obj.release()
+    d = data.astype(np.float64)
+    p, tri, normals = d[:, 0], d[:, 1:4], d[:, 4:7]
+    w = numpy_shading.triangle_weights(p, tri)
+    q, used = numpy_shading.shadow_start(p, tri, normals)
+    np.testing.assert_allclose(got[:, :3], w, atol=2e-5)
+    assert (w >= 0).all() and np.allclose(w.sum(axis=1), 1.0)
+    # where the move is nearly tangent the float32 sign may differ: compare elsewhere
+    moved = p - np.einsum("mk,mkd->md", w * np.minimum(np.einsum("mkd,mkd->mk", p[:, None] - tri, normals), 0), normals)
+    face = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    face *= np.where(np.einsum("md,md->m", face, normals.sum(axis=1)) < 0, -1.0, 1.0)[:, None]
+    clear = np.abs(np.einsum("md,md->m", moved - p, face)) > 1e-4 * np.linalg.norm(face, axis=1)
+    assert clear.mean() > 0.8 and 0.1 < used.mean() < 0.95
+    np.testing.assert_array_equal(got[clear, 6] > 0.5, used[clear])
+    np.testing.assert_allclose(got[clear, 3:6], q[clear], atol=5e-5)

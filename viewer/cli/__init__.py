@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import re
 import signal
 import sys
 
@@ -44,8 +45,22 @@ def parse_wxh(text: str) -> tuple[int, int]:
     return w, h
 
 
+# A value that starts with "-" but is a number or a comma vector of numbers ("-5", "-1e-3",
+# "-inf", "-5,21,-12"): argparse asks its parser's `_negative_number_matcher` whether such an
+# argument is a value rather than an option, and its own matches plain "-5" and "-0.5" only.
+_UNSIGNED = r"(?:(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?|inf(?:inity)?|nan)"
+NEGATIVE_VALUE = re.compile(rf"-{_UNSIGNED}(?:,[-+]?{_UNSIGNED})*$", re.IGNORECASE)
+
+
 class OneLineParser(argparse.ArgumentParser):
-    """argparse with usage errors on one line (exit 2), like every other vismap user error."""
+    """argparse with usage errors on one line (exit 2), like every other vismap user error, and
+    negative numbers and vectors taken as values (`--eye -5,21,-12`, `--exposure -1.5`): the
+    verbs' parsers are OneLineParsers too (add_subparsers makes its parsers of the parent's class),
+    and none of their options looks like a number."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_VALUE
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")

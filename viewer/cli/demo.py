@@ -67,7 +67,7 @@ def run_demo(args) -> int:
     from .. import capture, headless
     from .. import context as glcontext
     from ..view_data import ViewSettings
-    from ..scene import load_scene
+    from ..scene import load_scene, shown_settings
 
     size = parse_size(args.size)
     capture.check_frames(args.frames)
@@ -96,8 +96,9 @@ def run_demo(args) -> int:
             exposure=headless.auto_exposure(viewer, camera, request.settings)))
         written = []
         for mode in DEMO_MODES:
-            # ao is ρ·V under a white environment: its natural scale needs no exposure
-            settings = request.settings.but(mode=mode, **({"exposure": 0.0} if mode == "ao" else {}))
+            # ao is ρ·V under a white environment: its own look, the map on a white surface shown
+            # linearly (V = 1 white, as the seed's Figure 6), whatever the exposure picked above
+            settings = shown_settings(request.settings.but(mode=mode), exposure_base=request.settings.exposure)
             written.append(capture.write_screenshot(viewer, out / f"{mode}.png", camera, settings))
         written.append(capture.write_screenshot(viewer, out / "vm.exr", camera, request.settings))
         written.append(capture.write_turntable(viewer, out / "turntable.gif", camera,

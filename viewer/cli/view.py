@@ -7,6 +7,7 @@ loads the scene (viewer.scene), then hands it to viewer.headless and viewer.capt
 
 from __future__ import annotations
 
+import argparse
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -23,6 +24,10 @@ from baker.environments.defaults import MAPPINGS
 
 from ..modes import MODES
 from . import DefaultsHelp, parse_wxh
+
+# the baker models whose stored map the shaded mode can show (viewer.scene.SHADED_MODE_MODELS,
+# derived here too, from the same home, without numpy for the parser)
+SHADED_MODE_MODELS = tuple(m for m in shading_models.MODELS if m != "reference")
 
 if TYPE_CHECKING:
     from ..view_data import ViewSettings
@@ -81,13 +86,25 @@ def add_view_arguments(p) -> None:
     p.add_argument("--exposure", default=None, help="exposure in EV (radiance x 2^EV, -32 to 32), or 'auto' "
                                                     "(the mesh's median radiance to 0.3); omitted: 0, "
                                                     "and 'auto' in the window")
-    p.add_argument("--tonemap", default="aces", help=f"tone map: {', '.join(TONEMAPS)}")
+    p.add_argument("--tonemap", default="aces", action=StoreGiven, help=f"tone map: {', '.join(TONEMAPS)}")
     p.add_argument("--no-mipmaps", action="store_true", help="sample the VM without mipmaps")
     p.add_argument("--anisotropy", type=float, default=16.0,
                    help="anisotropic filtering of the VM with mipmaps (1: off; clamped to the GL's maximum)")
     p.add_argument("--no-background", action="store_true", help="black background instead of the environment")
     p.add_argument("--msaa", type=int, default=DEFAULT_MSAA, help="multisample count (0: off)")
     p.add_argument("--auto-rotate", action="store_true", help="window: start with the environment turning")
+    p.add_argument("--shaded-model", default="vm", metavar="MODEL",
+                   help=f"the stored map that mode shaded shows: {', '.join(SHADED_MODE_MODELS)} (each "
+                        "stored by `vismap shade --model MODEL`; reference has a mode of its own)")
+
+
+class StoreGiven(argparse.Action):
+    """Store the value, and `<dest>_given` = True: whether the user chose it (the ao mode has a
+    look of its own for what the user left alone: viewer.scene.shown_settings)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+        setattr(namespace, f"{self.dest}_given", True)
 
 
 @dataclass(frozen=True)
@@ -110,6 +127,9 @@ class ViewRequest:
     headless: bool
     auto_rotate: bool
     auto_exposure: bool = False
+    shaded_model: str = "vm"        # the baker model whose stored map mode "shaded" shows
+    exposure_given: bool = False    # --exposure given (a number or 'auto'): the ao mode keeps it
+    tonemap_given: bool = False     # --tonemap given: the ao mode keeps it
 
 
 def parse_vec3(text: str | None, flag: str):
@@ -152,6 +172,10 @@ def request_from_args(args) -> ViewRequest:
     check_rotation(args.env_rotation, "--env-rotation")
     if args.albedo is not None:
         check_albedo(args.albedo)
+    shaded_model = getattr(args, "shaded_model", "vm")
+    if shaded_model not in SHADED_MODE_MODELS:
+        hint = " (the ray-traced map has a mode of its own: --mode reference)" if shaded_model == "reference" else ""
+        raise UserError(f"--shaded-model {shaded_model!r}: choose {', '.join(SHADED_MODE_MODELS)}{hint}")
     if args.irradiance is not None and args.env is None:
         raise UserError("--irradiance needs --env (the environment it was filtered from)")
     window = not (args.headless or args.screenshot or args.turntable)
@@ -173,7 +197,9 @@ def request_from_args(args) -> ViewRequest:
                        up=parse_vec3(args.up, "--up"), fov=args.fov, msaa=args.msaa,
                        screenshot=args.screenshot, turntable=args.turntable, frames=args.frames,
                        fps=args.fps, headless=args.headless, auto_rotate=args.auto_rotate,
-                       auto_exposure=auto)
+                       auto_exposure=auto, shaded_model=shaded_model,
+                       exposure_given=args.exposure is not None,
+                       tonemap_given=bool(getattr(args, "tonemap_given", False)))
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -221,7 +247,7 @@ def run(args) -> int:
     mode = request.settings.mode
     if mode in scenes.SHADED_MODELS:
         scene.data.shaded[mode] = scenes.shaded_map(scene, mode, request.settings.env_rotation,
-                                                       request.settings.albedo)
+                                                       request.settings.albedo, request.shaded_model)
         if request.turntable:
             raise UserError(f"--turntable turns the environment; mode {mode!r} shows a map "
                             "stored for one rotation")
@@ -234,11 +260,14 @@ def run(args) -> int:
 
 def render_files(request: ViewRequest, scene) -> int:
     from .. import capture, headless
+    from ..scene import shown_settings
 
     viewer = headless.HeadlessViewer(scene.data, size=request.size, samples=request.msaa)
     try:
         camera = camera_for(request, scene.data.vertices)
-        settings = request.settings
+        # ao: a white surface shown linearly unless --albedo, --tonemap say otherwise (headless,
+        # the exposure is the one given, or 0)
+        settings = shown_settings(request.settings, tonemap_chosen=request.tonemap_given)
         if request.auto_exposure:
             settings = settings.but(exposure=headless.auto_exposure(viewer, camera, settings))
             print(f"exposure {settings.exposure:+.2f} EV (auto)")

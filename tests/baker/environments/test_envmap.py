@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -52,6 +54,44 @@ def test_bad_pixels_are_counted_and_clamped(tmp_path):
     assert env.clamped == 4
     assert np.isfinite(env.radiance).all() and env.radiance.min() == 0.0
     assert env.radiance[0, 0, 0] == 0 and env.radiance[0, 0, 1] == 1
+
+
+@pytest.mark.parametrize("fill", ["nan", "inf", "mixed"])
+def test_an_environment_without_one_finite_pixel_is_refused(tmp_path, fill):
+    """Every pixel NaN or infinite (in some channel): nothing to light with, one line naming the
+    file, instead of a black map and a numpy warning."""
+    img = np.full((8, 16, 3), {"nan": np.nan, "inf": np.inf, "mixed": -np.inf}[fill], np.float32)
+    if fill == "mixed":
+        img[::2, :, 1] = np.nan
+        img[:, ::3] = [1.0, np.inf, 2.0]     # finite channels, but no pixel wholly finite
+    write_exr(tmp_path / "bad.exr", img)
+    with pytest.raises(UserError) as info:
+        load_environment(tmp_path / "bad.exr")
+    msg = str(info.value)
+    assert "\n" not in msg and str(tmp_path / "bad.exr") in msg and "every pixel is NaN or infinite" in msg
+
+
+def test_one_finite_pixel_is_enough(tmp_path):
+    img = np.full((8, 16, 3), np.nan, np.float32)
+    img[2, 3] = [4.0, 2.0, 1.0]
+    write_exr(tmp_path / "one.exr", img)
+    env = load_environment(tmp_path / "one.exr")
+    assert env.clamped == 8 * 16 - 1 and env.radiance.sum() == 7.0
+
+
+def test_an_all_nan_environment_through_the_verbs_is_one_line_exit_2(tmp_path, capsys, recwarn):
+    from scenes import synthetic
+
+    bundle = synthetic.write_synthetic_bundle(tmp_path / "sheet.vm", resolution=16)
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    write_exr(tmp_path / "nan.exr", np.full((8, 16, 3), np.nan, np.float32))
+    for argv in (["filter-env", str(tmp_path / "nan.exr"), "-o", str(tmp_path / "out.exr")],
+                 ["shade", str(bundle), str(tmp_path / "nan.exr")]):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "nan.exr: every pixel is NaN or infinite" in err[0], err
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == sorted(before + [Path("nan.exr")])
 
 
 def test_bad_files(tmp_path):

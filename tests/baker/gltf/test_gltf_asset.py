@@ -257,7 +257,11 @@ def test_primitive_without_material_keeps_its_uvs(tmp_path):
     after = doc_of(b.path / "mesh.glb")
     assert after["materials"][-1] == {"name": "vismap_default",
                                       "occlusionTexture": {"index": len(after["textures"]) - 1, "texCoord": 0}}
-    assert b.look().materials[0].name == "default"       # the viewer's grey, as before
+    # without a material the ground shows its COLOR_0 times glTF's default base colour (1), not the grey
+    look = b.look()
+    assert [m.base_colour for m in look.materials] == [(1.0, 1.0, 1.0, 1.0)]
+    _, _, _, colour, _ = gltf_scene.ground_arrays()
+    np.testing.assert_array_equal(look.vertex_colour, colour / np.float32(255))   # the vertex order kept
     assert_valid_gltf(b.path / "mesh.glb")
 
 

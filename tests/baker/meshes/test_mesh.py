@@ -236,6 +236,69 @@ def test_garbage_bytes(tmp_path, ext):
     assert str(p) in str(info.value) and "\n" not in str(info.value)
 
 
+def gltf1_document(body_length: int, buffer_uri: str | None = None) -> dict:
+    """A glTF 1.0 document of one triangle (objects keyed by id), its binary body laid out as
+    `gltf1_body`: a PNG image first, as real 1.0 assets often do, then positions and indices."""
+    buffer = {"byteLength": body_length, **({"uri": buffer_uri} if buffer_uri else {})}
+    return {"asset": {"version": "1.0"}, "buffers": {"binary_glTF": buffer},
+            "bufferViews": {"pos": {"buffer": "binary_glTF", "byteOffset": 68, "byteLength": 36},
+                            "idx": {"buffer": "binary_glTF", "byteOffset": 104, "byteLength": 6}},
+            "accessors": {"p": {"bufferView": "pos", "componentType": 5126, "count": 3, "type": "VEC3"},
+                          "i": {"bufferView": "idx", "componentType": 5123, "count": 3, "type": "SCALAR"}},
+            "meshes": {"m": {"primitives": [{"attributes": {"POSITION": "p"}, "indices": "i"}]}},
+            "nodes": {"n": {"meshes": ["m"]}}, "scenes": {"s": {"nodes": ["n"]}}, "scene": "s"}
+
+
+def gltf1_body() -> bytes:
+    png = b"\x89PNG\r\n\x1a\n" + bytes(60)               # 68 bytes: the image's first
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32).tobytes()
+    return png + positions + np.array([0, 1, 2, 0], np.uint16).tobytes()
+
+
+def test_a_gltf_1_binary_is_named_with_its_conversion(tmp_path):
+    """KHR_binary_glTF (GLB version 1): header, content length, content format 0, JSON, body.
+    Read as glTF 2.0 chunks its body's PNG signature is a length of 1,196,314,761 bytes."""
+    body = gltf1_body()
+    text = json.dumps(gltf1_document(len(body))).encode()
+    text += b" " * (-len(text) % 4)
+    p = tmp_path / "old.glb"
+    p.write_bytes(struct.pack("<4sIIII", b"glTF", 1, 20 + len(text) + len(body), len(text), 0) + text + body)
+    msg = raises(p, "gltf 1.0", "gltf-pipeline", "2.0")
+    assert "corrupt" not in msg and "1,196,314,761" not in msg
+    assert "`npx gltf-pipeline -i old.glb -o old-gltf2.glb`" in msg
+
+
+@pytest.mark.parametrize("version", ["1.0", "1.0.1", "0.8"])
+def test_a_gltf_1_json_is_named_with_its_conversion(tmp_path, version):
+    import base64
+
+    body = gltf1_body()
+    doc = gltf1_document(len(body), "data:application/octet-stream;base64," + base64.b64encode(body).decode())
+    doc["asset"]["version"] = version
+    p = tmp_path / "old.gltf"
+    p.write_text(json.dumps(doc))
+    msg = raises(p, f"gltf {version}", "gltf-pipeline")
+    assert "`npx gltf-pipeline -i old.gltf -o old-gltf2.glb`" in msg
+    del doc["asset"]                                       # 1.0 without asset: its layout says
+    p.write_text(json.dumps(doc))
+    raises(p, "gltf 1.0", "gltf-pipeline")
+
+
+def test_a_gltf_2_asset_that_says_1_0_is_named_too(tmp_path):
+    """A document that reads as 2.0 but says asset.version 1.0 is refused as 1.0, not baked."""
+    mesh = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], process=False)
+    data = mesh.export(file_type="gltf", embed_buffers=True)
+    doc = json.loads(data["model.gltf"])
+    assert doc["asset"]["version"] == "2.0"
+    doc["asset"]["version"] = "1.0"
+    p = tmp_path / "says-1.gltf"
+    p.write_text(json.dumps(doc))
+    raises(p, "gltf 1.0")
+    doc["asset"]["version"] = "2.0"
+    p.write_text(json.dumps(doc))
+    assert len(load_mesh(p).faces) == 1
+
+
 def test_obj_without_faces(tmp_path):
     p = tmp_path / "nofaces.obj"
     p.write_text("# nothing but a comment\n")

@@ -327,3 +327,40 @@ def test_interrupted_bake_leaves_previous_bundle(tmp_path, monkeypatch):
     after = {f.name: sha256_file(f) for f in b.path.iterdir() if f.is_file()}
     assert after == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.vm"]
+
+
+@pytest.mark.parametrize("weighting", ["uniform", "cosine"])
+def test_crease_texels_see_their_solid_angle(tmp_path, weighting):
+    """Every covered texel of the floor, the conservative band along the concave crease at the
+    wall's foot included, has the exact V of its ray origin (no V = 0 lines: an origin on the
+    crease lies on the wall's plane, where every ray hits the wall at t = 0, unless it is kept
+    an origin offset inside its triangle)."""
+    from baker.meshes.load import load_mesh
+    from baker.rays.raytrace import origin_offset
+    from baker.texels.rasterizer import rasterize
+
+    n, R = 128, 64
+    b = bake(tmp_path, "floor-wall", "--resolution", str(R), "--rays", str(n), "--weighting", weighting)
+    mesh = load_mesh(scene_path("floor-wall"))
+    gbuf = rasterize(mesh, R)
+    offset = origin_offset(mesh.vertices)
+    points, _, geo = gbuf.geometry(inset=offset)
+    got = b.visibility.reshape(-1)[gbuf.texels]
+    assert got.min() > 0.3                          # nothing on the floor or the wall is that closed
+    floor = (geo[:, 1] > 0.5) & (points[:, 0] > 0)
+    crease = floor & (points[:, 0] < 0.5 / R)       # the band along the wall's foot
+    assert crease.sum() >= R // 2
+    expected, _ = analytic.floor_and_wall_expected(points[floor] + [0, offset, 0], weighting=weighting)
+    err = got[floor] - expected
+    assert abs(err.mean()) < 5 * sd(0.5, n, floor.sum()) and np.abs(err).max() < 5 * sd(0.5, n)
+    at_crease = got[crease]
+    assert np.abs(at_crease - 0.5).max() < 5 * sd(0.5, n) + 0.01
+
+
+def test_crease_texels_without_the_inset_are_black(tmp_path, monkeypatch):
+    """Negative control: with ray origins on the triangles' edges the crease band bakes V = 0."""
+    import baker.rays.raytrace
+
+    monkeypatch.setattr(baker.rays.raytrace, "origin_offset", lambda vertices: 0.0)
+    b = bake(tmp_path, "floor-wall", "--resolution", "64", "--rays", "32")
+    assert (b.visibility[b.coverage] == 0).sum() >= 32

@@ -79,10 +79,10 @@ def test_exact_count_after_rasterising(plane, tmp_path, capsys, monkeypatch):
                             "--rays", "8"], capsys)
     assert code == 0
     estimates = [line for line in out if line.startswith("estimate:")]
-    assert len(estimates) == 2 and "about" in estimates[0].split("texels")[0]
+    assert len(estimates) == 1 and "about" not in estimates[0].split("texels")[0]   # one, exact
     import json
     meta = json.loads((tmp_path / "x.vm" / "bake.json").read_text())
-    assert f"{meta['texels']:,} texels, {meta['texels'] * 8:,} rays" in estimates[1]
+    assert f"{meta['triangles']:,} triangles, {meta['texels']:,} texels, {meta['texels'] * 8:,} rays" in estimates[0]
 
 
 def test_quiet_bake_prints_nothing(plane, tmp_path, capsys):

@@ -1,5 +1,6 @@
 """Which UVs a bake uses (baker.uvs.plan.plan_uvs / baker.uvs.atlas.ensure_uvs): UVs outside [0,1] that do not
-overlap once each chart moves by whole tiles are kept; a chart straddling the border by a little
+overlap once each chart (UV island) moves by whole tiles (texture repeats) are kept, and the
+bake says so in the asset's terms; a chart straddling the border by a little
 is clipped, with the area said; every time the mesh's UVs are not used, the reason is said."""
 
 from __future__ import annotations
@@ -73,7 +74,12 @@ def test_area_outside_is_exact():
 def test_charts_outside_move_by_whole_tiles():
     mesh = grid(lo=(3.0, -2.0))
     plan = plan_uvs(mesh)
-    assert plan.problem is None and "1 UV charts moved by whole tiles" in plan.note
+    assert plan.problem is None
+    assert plan.note == ("UVs kept: the one UV island lies outside the 0-1 texture square (u 3 to 4, "
+                         "v -2 to -1); the bake moved it by whole texture repeats (-3 in u and +2 in v) "
+                         "into the square, because the maps it bakes cover only that square; mesh.glb "
+                         "holds the moved UVs, and the asset's own read the same texels through a "
+                         "repeating texture (glTF's default wrap)")
     np.testing.assert_array_equal(plan.uvs, mesh.uvs + [-3.0, 2.0])
     lines = []
     out, source = ensure_uvs(mesh, "keep", report=lines.append)
@@ -90,8 +96,38 @@ def test_charts_that_overlap_once_wrapped_are_refused_with_the_reason():
     # two halves that tile side by side once wrapped are fine
     a, b = grid(size=(0.45, 1.0)), grid(lo=(1.5, 0.0), size=(0.45, 1.0), offset=(2.0, 0, 0))
     plan = plan_uvs(merged(a, b))
-    assert plan.problem is None and "1 UV charts moved" in plan.note
+    assert plan.problem is None and plan.note.startswith(
+        "UVs kept: 1 of the 2 UV islands lies outside the 0-1 texture square (u 1.5 to 1.95, v 0 to 1); "
+        "the bake moved it by whole texture repeats (-1 in u) into the square")
     assert plan.uvs.min() >= 0 and plan.uvs.max() <= 1
+
+
+def test_the_note_on_moved_islands_speaks_in_the_asset_s_terms(tmp_path):
+    """A glTF's islands are said in its own UV set and coordinates (v down), and what mesh.glb
+    keeps; islands moved by different amounts are said by the largest; the refusal says why."""
+    from baker.meshes.load import load_mesh
+    from baker.meshes.mesh import to_trimesh
+
+    a, b = grid(lo=(3.0, -2.0), size=(0.45, 1.0)), grid(lo=(0.5, 0.0), size=(0.45, 1.0), offset=(2.0, 0, 0))
+    to_trimesh(merged(a, b)).export(tmp_path / "far.glb")
+    mesh = load_mesh(tmp_path / "far.glb")
+    assert mesh.source is not None and mesh.uv_set == 0
+    plan = plan_uvs(mesh)
+    assert plan.problem is None
+    # the GL v of -2..-1 is the file's 2..3 (v_file = 1 - v); a shift of +2 in GL v is -2 there
+    assert plan.note == ("UVs kept: 1 of the 2 UV islands of TEXCOORD_0 lies outside the 0-1 texture "
+                         "square (u 3 to 3.45, v 2 to 3); the bake moved it by whole texture repeats "
+                         "(-3 in u and -2 in v) into the square, because the maps it bakes cover only "
+                         "that square; mesh.glb keeps the asset's UVs (the shift is in "
+                         "_VISMAP_UV_OFFSET), which read the same texels through a repeating texture "
+                         "(glTF's default wrap)")
+    both = merged(grid(lo=(3.0, 0.0), size=(0.45, 1.0)), grid(lo=(-1.5, 0.0), size=(0.45, 1.0), offset=(2.0, 0, 0)))
+    note = plan_uvs(both).note
+    assert note.startswith("UVs kept: all 2 UV islands lie outside the 0-1 texture square (u -1.5 to 3.45, "
+                           "v 0 to 1); the bake moved each by whole texture repeats (up to 3 in u) into")
+    far = plan_uvs(grid(lo=(2.95, 0.0)))
+    assert far.problem == "outside [0,1]²" and far.reason.endswith(
+        "even with each UV island moved by whole texture repeats into the 0-1 square)")
 
 
 def test_a_chart_over_the_border_by_a_little_is_clipped():

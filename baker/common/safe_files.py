@@ -1,0 +1,117 @@
+"""Files read from folders anyone may have written into (a bundle, a cache, a checkpoint):
+regular files only, symbolic links not followed, every read bounded.
+
+A named pipe would block an open or a read forever, a device (/dev/zero) would be read for
+gigabytes, a link would lead a read, a lock or a delete to a file the user never named.  So:
+
+- `regular_file(path)`: its lstat, UserError unless it is a regular file (nothing is opened);
+- `open_regular(path, max_bytes)`: the file opened for reading without following a link and
+  without blocking (O_NOFOLLOW | O_NONBLOCK), checked again through its descriptor, at most
+  `max_bytes` long; `create=True` opens it read-write, created when missing, never truncated
+  (a lock file);
+- `read_bytes(path, max_bytes)`: its bytes;
+- `load_npz(path, max_bytes)`: the arrays of an .npz, the sizes its zip directory declares
+  checked before anything is decompressed (no deflate bomb), no pickles;
+- `real_folder(path)`: UserError unless `path` is a folder itself (not a link to one).
+
+`follow=True` follows a link the user named themselves (an input file given on the command
+line).  Every refusal is a one-line UserError naming the path and what it is.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+from typing import BinaryIO
+
+import numpy as np
+
+from .errors import UserError
+
+_KINDS = ((stat.S_ISLNK, "a symbolic link (vismap does not follow links here)"),
+          (stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a named pipe"), (stat.S_ISSOCK, "a socket"),
+          (stat.S_ISCHR, "a device"), (stat.S_ISBLK, "a device"))
+
+
+def _kind(mode: int) -> str:
+    return next((name for test, name in _KINDS if test(mode)), "not a regular file")
+
+
+def _check(path, st: os.stat_result, max_bytes: int | None) -> os.stat_result:
+    if not stat.S_ISREG(st.st_mode):
+        raise UserError(f"{path}: not a regular file, it is {_kind(st.st_mode)}")
+    if max_bytes is not None and st.st_size > max_bytes:
+        raise UserError(f"{path}: {st.st_size} bytes, more than the {max_bytes} this file can hold")
+    return st
+
+
+def regular_file(path: str | os.PathLike, max_bytes: int | None = None,
+                 follow: bool = False) -> os.stat_result:
+    """The (l)stat of `path`; UserError when it is missing, not a regular file (a link, unless
+    `follow`) or longer than `max_bytes`.  Opens nothing."""
+    try:
+        st = os.stat(path, follow_symlinks=follow)
+    except FileNotFoundError:
+        raise UserError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read it ({exc.strerror or exc})") from None
+    return _check(path, st, max_bytes)
+
+
+def open_regular(path: str | os.PathLike, max_bytes: int | None = None, follow: bool = False,
+                 create: bool = False) -> BinaryIO:
+    """`path` opened as a binary file object: for reading, or read-write and created when
+    missing with `create` (never truncated).  UserError as `regular_file`; the check is made
+    before the open (a pipe or device is never opened) and again on the descriptor."""
+    if not create or os.path.lexists(path):
+        regular_file(path, max_bytes, follow)
+    flags = (os.O_RDWR | os.O_CREAT if create else os.O_RDONLY) | os.O_NONBLOCK \
+        | (0 if follow else os.O_NOFOLLOW)
+    try:
+        fd = os.open(path, flags, 0o666)
+    except OSError as exc:
+        raise UserError(f"{path}: cannot open it ({exc.strerror or exc})") from None
+    try:
+        _check(path, os.fstat(fd), max_bytes)   # replaced between the stat and the open
+    except BaseException:
+        os.close(fd)
+        raise
+    return os.fdopen(fd, "r+b" if create else "rb")
+
+
+def read_bytes(path: str | os.PathLike, max_bytes: int, follow: bool = False) -> bytes:
+    """The bytes of regular file `path`, at most `max_bytes` of them (UserError otherwise)."""
+    with open_regular(path, max_bytes, follow) as fh:
+        data = fh.read(max_bytes + 1)
+    if len(data) > max_bytes:                   # grew since it was checked
+        raise UserError(f"{path}: more than the {max_bytes} bytes this file can hold")
+    return data
+
+
+def real_folder(path: str | os.PathLike) -> None:
+    """UserError unless `path` is a folder itself, not a link to one (nor missing)."""
+    try:
+        st = os.lstat(path)
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read it ({exc.strerror or exc})") from None
+    if not stat.S_ISDIR(st.st_mode):
+        raise UserError(f"{path}: not a folder, it is {_kind(st.st_mode)}")
+
+
+def load_npz(path: str | os.PathLike, max_bytes: int) -> dict[str, np.ndarray]:
+    """Every array of the .npz at `path`, allow_pickle off.  UserError unless it is a regular
+    file (lstat: a pipe or a link is never opened) of at most `max_bytes`, whose members
+    declare (in the zip's directory, read before anything is decompressed) at most
+    `max_bytes` in all: a deflate bomb is refused at once, and zipfile decompresses no member
+    past its declared size."""
+    regular_file(path, max_bytes)
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            if sum(m.file_size for m in npz.zip.infolist()) > max_bytes:
+                raise UserError(f"{path}: its arrays declare more than the {max_bytes} bytes "
+                                "this file can hold")
+            return {name: npz[name] for name in npz.files}
+    except UserError:
+        raise
+    except Exception as exc:    # not a zip (AttributeError: an .npy), cut short, bad headers
+        raise UserError(f"{path}: not a readable .npz ({type(exc).__name__})") from None
