@@ -55,6 +55,17 @@ def ctx():
     context.release()
 
 
+@pytest.fixture(scope="module")
+def needs_egl():
+    """Skips the module cleanly where no headless OpenGL 3.3 context can be made through EGL
+    (for tests that make their own, through the command line)."""
+    moderngl = pytest.importorskip("moderngl")
+    try:
+        moderngl.create_standalone_context(backend="egl", require=330).release()
+    except Exception as exc:
+        pytest.skip(f"no headless OpenGL 3.3 through EGL: {exc}")
+
+
 @pytest.fixture(autouse=True)
 def _gl_errors(request):
     """ctx.error is GL_NO_ERROR before and after every test that uses the GL context, directly

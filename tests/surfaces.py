@@ -18,3 +18,18 @@ def grid_chart(nu, nv, surface, normal, uv, offset=0):
     flip = (fn * N[F].sum(axis=1)).sum(axis=1) < 0
     F[flip] = F[flip][:, ::-1]
     return P, N, UV, F + offset
+
+
+def shell_glb(path, inward: bool, double_sided: bool):
+    """An icosphere of radius 1 with smooth normals (inverted with its faces when inward) and
+    one material, as a GLB."""
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    if inward:
+        sphere.invert()
+    material = trimesh.visual.material.PBRMaterial(name="shell", baseColorFactor=[200, 40, 40, 255],
+                                                   doubleSided=double_sided)
+    sphere.visual = trimesh.visual.TextureVisuals(material=material)
+    path.write_bytes(sphere.export(file_type="glb"))
+    return path

@@ -128,6 +128,15 @@ class Stage:
                 sys.stderr.flush()
 
 
+def warn(line: str, report=None) -> None:
+    """A warning for the user: told to `report(line)` when the caller collects them, else one
+    line on stderr."""
+    if report:
+        report(line)
+    else:
+        print(line, file=sys.stderr)
+
+
 def info(message: str, quiet: bool = False) -> None:
     """One line of information for the user on stdout, unless quiet."""
     if not quiet:

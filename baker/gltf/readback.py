@@ -25,12 +25,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import sys
-
 import numpy as np
 
 from ..common.display import srgb_to_linear
 from ..common.errors import UserError
+from ..common.progress import warn
 from .look import (CLAMP, LINEAR, MIRROR, NEAREST, REPEAT, Look, MaterialLook, Sampler, plain_look,
                    texture_transform, unshown_extensions)
 from ..common.shading_models import DEFAULT_ALBEDO
@@ -221,10 +220,7 @@ def _say_unshown(path: Path, doc: dict, report) -> None:
         return
     line = (f"{path}: warning: the asset requires {', '.join(names)}, which the viewer does not "
             f"show; it is drawn without {'it' if len(names) == 1 else 'them'}")
-    if report:
-        report(line)
-    else:
-        print(line, file=sys.stderr)
+    warn(line, report)
 
 
 def read_look(path: Path, mesh, report=None) -> Look:

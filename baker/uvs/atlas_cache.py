@@ -38,12 +38,13 @@ import hashlib
 import os
 import re
 import stat
-import sys
 import time
 from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
+
+from ..common.progress import warn
 
 FORMAT_VERSION = 1
 ENABLE_ENV = "VISMAP_ATLAS_CACHE"     # "0" (or "off", "no", "false"): no cache
@@ -217,10 +218,7 @@ def max_bytes(report=None) -> int:
                if m and float(m.group(1)) == 0 else "is not a size in bytes (e.g. 500M, 2G)")
         line = (f"warning: {MAX_ENV}={raw!r} {why}; the atlas cache keeps its default cap of "
                 f"{_human(DEFAULT_MAX_BYTES)}")
-        if report:
-            report(line)
-        else:
-            print(line, file=sys.stderr)
+        warn(line, report)
     return DEFAULT_MAX_BYTES
 
 

@@ -11,16 +11,7 @@ from baker.common.images import read_image, write_exr
 from scenes import synthetic
 from viewer.cli import main
 
-pytestmark = pytest.mark.gl
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _needs_egl():
-    moderngl = pytest.importorskip("moderngl")
-    try:
-        moderngl.create_standalone_context(backend="egl", require=330).release()
-    except Exception as exc:
-        pytest.skip(f"no headless OpenGL 3.3 through EGL: {exc}")
+pytestmark = [pytest.mark.gl, pytest.mark.usefixtures("needs_egl")]
 
 
 @pytest.fixture(scope="module")

@@ -4,17 +4,15 @@ single-sided surface and a mesh without materials are drawn as before."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from baker.common.images import read_image
+from surfaces import shell_glb
 from viewer.cli import main
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "baker" / "rays"))
-from test_two_sided import shell_glb  # noqa: E402
 
 pytestmark = pytest.mark.gl
 SKY = Path(__file__).resolve().parents[1] / "golden" / "inputs" / "sky.exr"   # a sky with a sun

@@ -8,24 +8,11 @@ import json
 
 import numpy as np
 import pytest
-import trimesh
 
 from baker.bundle.read import read_bundle
 from baker.common.folders import sha256_file
+from surfaces import shell_glb
 from viewer.cli import main
-
-
-def shell_glb(path, inward: bool, double_sided: bool):
-    """An icosphere of radius 1 with smooth normals (inverted with its faces when inward) and
-    one material, as a GLB."""
-    sphere = trimesh.creation.icosphere(subdivisions=2)
-    if inward:
-        sphere.invert()
-    material = trimesh.visual.material.PBRMaterial(name="shell", baseColorFactor=[200, 40, 40, 255],
-                                                   doubleSided=double_sided)
-    sphere.visual = trimesh.visual.TextureVisuals(material=material)
-    path.write_bytes(sphere.export(file_type="glb"))
-    return path
 
 
 def bake(tmp_path, mesh, name, *extra):
