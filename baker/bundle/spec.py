@@ -21,11 +21,17 @@ VISIBILITY_CHANNELS = ("R", "G", "B", "coverage", "bent_x", "bent_y", "bent_z")
 CHANNEL_MEANINGS = ("R, G, B: visibility V in [0, 1] (ambient occlusion), the same in all three; "
                     "coverage: 1 where a texel holds surface values, 0 in gutters (filled in); "
                     "bent_x, bent_y, bent_z: unit bent normal, object space")
+# a --from bake's extra channel (optional: bundles without it read as before)
+PROJECTION_CHANNEL = "projection"
+PROJECTION_MEANING = ("projection: 1 where the texel was projected onto the HIGH mesh, 0 where "
+                      "its ray found none and LOW's own bake was kept")
 # per version: the channels holding V (all equal), B (x, y, z) and coverage
 _LAYOUTS = {1: (("visibility",), ("bent.x", "bent.y", "bent.z"), "coverage"),
             2: (("R", "G", "B"), ("bent_x", "bent_y", "bent_z"), "coverage")}
 BUNDLE_FILES = ("mesh.glb", "visibility.exr", "ao.png", "bent_normals.png", "bake.json")
-OPTIONAL_FILES = ("bent_normals_tangent.png", "bent_normals_tangent.exr")   # baker.texels.tangent_space
+NORMAL_PNG = "normal.png"       # a --from bake's normal map (baker.pipeline.projection)
+OPTIONAL_FILES = ("bent_normals_tangent.png", "bent_normals_tangent.exr",   # baker.texels.tangent_space
+                  NORMAL_PNG)
 REQUIRED_KEYS = ("version", "resolution", "rays", "weighting", "adaptive", "seed", "texels",
                  "rays_cast", "seconds", "rays_per_second", "total_seconds", "mesh_sha256",
                  "uv_source", "bundle_mesh_sha256")

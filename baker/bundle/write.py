@@ -14,8 +14,9 @@ from ..common import folders
 from ..common.errors import UserError
 from ..common.folders import sha256_file
 from ..common.images import current_umask, write_exr, write_png
-from .spec import (BUNDLE_VERSION, CHANNEL_MEANINGS, VISIBILITY_CHANNELS, foreign_entries,
-                   load_bundle_arrays, mesh_record)
+from .spec import (BUNDLE_VERSION, CHANNEL_MEANINGS, NORMAL_PNG, PROJECTION_CHANNEL,
+                   PROJECTION_MEANING, VISIBILITY_CHANNELS, foreign_entries, load_bundle_arrays,
+                   mesh_record)
 
 
 def check_output_folder(path: Path, force: bool) -> None:
@@ -44,7 +45,8 @@ def check_output_folder(path: Path, force: bool) -> None:
 
 def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.ndarray,
                  coverage: np.ndarray, meta: dict, force: bool = False, asset=None,
-                 normal_convention: str = "opengl", report=None, gbuffer=None) -> Path:
+                 normal_convention: str = "opengl", report=None, gbuffer=None, projection=None,
+                 normal=None) -> Path:
     """Write a complete bundle atomically and return its path.
 
     mesh: trimesh.Trimesh with `visual.uv` (OpenGL v-up; unused, may be None, when `asset` is
@@ -55,7 +57,10 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
     tangent-space bent normals (baker.texels.tangent_space) are written too, in `normal_convention`
     ("opengl" or "directx"; None: object space only), and mesh.glb gets their TANGENT.  report(line): what the writer
     says (an occlusion texture replaced, a fallback).  gbuffer: the bake's G-buffer of `asset`,
-    when it kept it, so the tangent frames need no second rasterise.
+    when it kept it, so the tangent frames need no second rasterise.  A --from bake
+    (baker.pipeline.projection): projection (R, R) float32 1/0, visibility.exr's `projection` channel;
+    normal (R, R, 3) HIGH's object-space normal, written in LOW's tangent space as normal.png
+    (with the tangent maps) and wired as mesh.glb's normalTexture.
     """
     out = Path(out)
     check_output_folder(out, force)
@@ -65,7 +70,7 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
     try:
         with folders.temp_folder(out) as tmp:
             _write_files(tmp, mesh, visibility, bent, coverage, meta, asset, normal_convention, report,
-                         gbuffer)
+                         gbuffer, projection, normal)
             folders.swap_in(tmp, out)
     except OSError as exc:
         raise UserError(f"{out}: cannot write the bundle ({exc.strerror or exc})") from None
@@ -73,7 +78,8 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
 
 
 def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=None,
-                 normal_convention: str = "opengl", report=None, gbuffer=None) -> None:
+                 normal_convention: str = "opengl", report=None, gbuffer=None, projection=None,
+                 normal=None) -> None:
     """Write the bundle's files into the (temporary) folder `tmp`.
 
     The PNGs are written on a second thread while this one computes the tangent frames and
@@ -94,16 +100,32 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=
             written.append(write_tangent_maps(tmp, tangent_bent, normal_convention, pngs))
             del tangent_bent                  # the PNG's future holds it until written
             meta = dict(meta, normal_convention=normal_convention)
-        write_exr(tmp / "visibility.exr", [visibility, visibility, visibility, coverage, bent],
-                  VISIBILITY_CHANNELS, {   # interleaved a block of rows at a time (baker.common.images)
+            if normal is not None:            # HIGH's normal in LOW's tangent space, 16-bit RGB
+                from ..texels.tangent_space import tangent_space_bent
+
+                normal = tangent_space_bent(asset, tangents, normal, normal_convention, gbuffer)
+                normal = pngs.submit(write_png, tmp / NORMAL_PNG, normal, bits=16,
+                                     colour="linear", scale=0.5, offset=0.5)
+                written.append(normal)
+        channels, names, meanings = [visibility, visibility, visibility, coverage, bent], \
+            VISIBILITY_CHANNELS, CHANNEL_MEANINGS
+        if projection is not None:
+            channels, names = channels + [projection], names + (PROJECTION_CHANNEL,)
+            meanings = f"{meanings}; {PROJECTION_MEANING}"
+        write_exr(tmp / "visibility.exr", channels,
+                  names, {   # interleaved a block of rows at a time (baker.common.images)
             "vismap:version": BUNDLE_VERSION,
             "vismap:parameters": json.dumps({k: meta.get(k) for k in (
                 "resolution", "rays", "weighting", "adaptive", "seed", "uv_source")}),
             "vismap:conventions": "row 0 = top (v=1); B in object space, +Y up; V in [0,1]",
-            "vismap:channels": CHANNEL_MEANINGS,
+            "vismap:channels": meanings,
         })
         ao.result()
-        _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png", asset, tangents, report)
+        normal_png = None
+        if normal is not None and tangents is not None:
+            normal.result()                   # normal.png, before mesh.glb embeds it
+            normal_png = tmp / NORMAL_PNG
+        _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png", asset, tangents, report, normal_png)
         for done in written:
             done.result()                     # a failed write raises here
     meta = dict(meta, version=BUNDLE_VERSION, bundle_mesh_sha256=sha256_file(tmp / "mesh.glb"),
@@ -113,8 +135,11 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=
     os.chmod(tmp / "bake.json", 0o666 & ~current_umask())
 
 
-def _write_glb(path: Path, mesh, ao_png: Path, asset=None, corner_tangents=None, report=None) -> None:
-    """Write mesh.glb (baker.gltf.writer.write_glb): the mesh, or the source asset, with the AO."""
+def _write_glb(path: Path, mesh, ao_png: Path, asset=None, corner_tangents=None, report=None,
+               normal_png: Path | None = None) -> None:
+    """Write mesh.glb (baker.gltf.writer.write_glb): the mesh, or the source asset, with the AO
+    (and the normal map of a --from bake)."""
     from ..gltf.writer import write_glb
 
-    write_glb(path, mesh, ao_png, asset=asset, corner_tangents=corner_tangents, report=report)
+    write_glb(path, mesh, ao_png, asset=asset, corner_tangents=corner_tangents, report=report,
+              **({"normal_png": normal_png} if normal_png is not None else {}))

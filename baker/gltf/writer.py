@@ -23,6 +23,9 @@ samplers, extras and extensions as they were (external and data: images embedded
     there is replaced, and said so through `report`);
   * `extras.vismap`: the record (`texCoord`, `baked_primitives` [node, mesh, primitive,
     texCoord] in load order, the bundle's files, materials added, occlusion textures replaced).
+  * a --from bake's normal map (normal.png, 16-bit RGB, LOW's tangent space) as the
+    `normalTexture` of the same materials, with the same texCoord (a material's own is replaced,
+    and said so through `report`);
   * TANGENT from `corner_tangents` ((m, 3, 4) world space, w = ±1) where the source has none
     (local space, unit xyz; vertices split where corners disagree); a primitive with its own
     TANGENT keeps it (gltf.readback.source_tangents gives those per corner).
@@ -36,7 +39,7 @@ single-node file instead, said through `report`.
 
 The binary side (buffers, accessors, the GLB container, corners made vertices) is gltf.glb.
 
-Length: about 360 lines, because rewriting a document is one pass over its parts (primitives,
+Length: about 390 lines, because rewriting a document is one pass over its parts (primitives,
 materials, images, the accessors and views they keep).
 """
 
@@ -54,6 +57,7 @@ from .readback import UV_OFFSET, VM_KEY
 from .source import image_data
 
 AO_NAME = "vismap_ao"
+NORMAL_NAME = "vismap_normal"
 BUNDLE_FILES = {"visibility": "visibility.exr", "ao": "ao.png", "bent_normals": "bent_normals.png",
                 "record": "bake.json"}
 
@@ -62,10 +66,11 @@ _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _COLOUR_CHUNKS = (b"gAMA", b"cHRM", b"sRGB", b"iCCP")
 
 
-def _ao_png_bytes(ao_png: Path) -> bytes:
+def _ao_png_bytes(ao_png: Path, header: bytes = b"\x10\x00", kind_name: str = "grey") -> bytes:
     """ao.png's bytes without its colour chunks (glTF reads occlusion from R, which a grey PNG
     gives, and as linear whatever the PNG says): the chunks are dropped, nothing is re-encoded
-    (a 4096² AO is 100 MB of pixels; Pillow took 2 s to compress it again)."""
+    (a 4096² AO is 100 MB of pixels; Pillow took 2 s to compress it again).  header: the IHDR's
+    bit depth and colour type expected (16-bit grey; b"\x10\x02" for normal.png's 16-bit RGB)."""
     data = Path(ao_png).read_bytes()
     if not data.startswith(_PNG_SIGNATURE):
         raise ValueError(f"{ao_png}: not a PNG")
@@ -75,8 +80,8 @@ def _ao_png_bytes(ao_png: Path) -> bytes:
         kind, end = data[at + 4:at + 8], at + 12 + length
         if end > len(data):
             raise ValueError(f"{ao_png}: truncated PNG chunk {kind!r}")
-        if kind == b"IHDR" and data[at + 16:at + 18] != b"\x10\x00":     # bit depth, colour type
-            raise ValueError(f"{ao_png}: expected a 16-bit grey PNG")
+        if kind == b"IHDR" and data[at + 16:at + 18] != header:     # bit depth, colour type
+            raise ValueError(f"{ao_png}: expected a 16-bit {kind_name} PNG")
         if kind not in _COLOUR_CHUNKS:
             out.append(data[at:end])
         at = end
@@ -85,15 +90,18 @@ def _ao_png_bytes(ao_png: Path) -> bytes:
     return b"".join(out)
 
 
-def write_glb(path: Path, mesh, ao_png: Path, asset=None, corner_tangents=None, report=None) -> None:
+def write_glb(path: Path, mesh, ao_png: Path, asset=None, corner_tangents=None, report=None,
+              normal_png: Path | None = None) -> None:
     """Write mesh.glb (see the module doc).  mesh: trimesh.Trimesh with the baked UVs (used when
     `asset` is None); asset: the baker.meshes.mesh.Mesh as baked; corner_tangents: (m, 3, 4) world-space
-    tangents of `asset`'s faces, or None; report(line): told what was replaced."""
+    tangents of `asset`'s faces, or None; report(line): told what was replaced; normal_png: a
+    --from bake's normal map, the materials' normalTexture."""
     ao = _ao_png_bytes(ao_png)
+    normal = None if normal_png is None else _ao_png_bytes(normal_png, b"\x10\x02", "RGB")
     doc = None
     if asset is not None and getattr(asset, "source", None) is not None:
         try:
-            doc, binary = _source_asset(asset, ao, corner_tangents, report)
+            doc, binary = _source_asset(asset, ao, corner_tangents, report, normal)
         except (KeyError, IndexError, TypeError, ValueError, AttributeError) as exc:
             # a reference the bake did not need is broken (a skin's, an animation's accessor):
             # the bundle still gets the baked mesh, and says why the asset is not kept
@@ -102,7 +110,7 @@ def write_glb(path: Path, mesh, ao_png: Path, asset=None, corner_tangents=None, 
                 report(f"{asset.source.path}: the source asset cannot be written back ({reason}); "
                        "mesh.glb holds the baked mesh alone")
     if doc is None:
-        doc, binary = _single_node(mesh, asset, ao, corner_tangents)
+        doc, binary = _single_node(mesh, asset, ao, corner_tangents, normal)
     elif report:
         report(_uv_line(doc["extras"][VM_KEY]))
     Path(path).write_bytes(glb_bytes(doc, binary))
@@ -128,7 +136,7 @@ def _record(texcoords: list[int], generated: bool, baked: list, **more) -> dict:
                            "vertices in this order", **more}
 
 
-def _single_node(tm, asset, ao: bytes, corner_tangents):
+def _single_node(tm, asset, ao: bytes, corner_tangents, normal: bytes | None = None):
     """One node, one mesh, one material: positions, normals, baked UVs as TEXCOORD_0, the AO."""
     if asset is not None:
         vertices, faces, normals, uvs, name = (asset.vertices, asset.faces, asset.normals,
@@ -170,12 +178,17 @@ def _single_node(tm, asset, ao: bytes, corner_tangents):
         "images": [{"name": AO_NAME, "bufferView": ao_view, "mimeType": "image/png"}],
         "extras": {VM_KEY: _record([0], False, [[0, 0, 0, 0]], added_materials=[0])},
     }
+    if normal is not None:
+        doc["images"].append({"name": NORMAL_NAME, "bufferView": binary.view(normal),
+                              "mimeType": "image/png"})
+        doc["textures"].append({"name": NORMAL_NAME, "source": 1})
+        doc["materials"][0]["normalTexture"] = {"index": 1, "texCoord": 0}
     doc.update(accessors=binary.accessors, bufferViews=binary.views,
                buffers=[{"byteLength": len(binary.data)}])
     return doc, binary.data
 
 
-def _source_asset(asset, ao: bytes, corner_tangents, report):
+def _source_asset(asset, ao: bytes, corner_tangents, report, normal: bytes | None = None):
     """The source document with re-indexed baked primitives and the occlusion texture."""
     src = asset.source
     doc = copy.deepcopy(src.doc)
@@ -278,6 +291,13 @@ def _source_asset(asset, ao: bytes, corner_tangents, report):
     for name in replaced:
         if report:
             report(f"material {name}: its occlusionTexture is replaced by the baked AO (ao.png)")
+    if normal is not None:
+        images.append({"name": NORMAL_NAME, "bufferView": binary.view(normal), "mimeType": "image/png"})
+        textures.append({"name": NORMAL_NAME, "source": len(images) - 1})
+        for name in _occlusion(doc, texcoords, len(textures) - 1, "normalTexture"):
+            if report:
+                report(f"material {name}: its normalTexture is replaced by the baked normal map "
+                       "(normal.png)")
 
     offsets = any(UV_OFFSET in p["attributes"] for p in baked_prims)
     record = _record(sorted(set(texcoords.values())), generated, baked, added_materials=added, replaced_occlusion=replaced,
@@ -362,12 +382,13 @@ def _assign_materials(doc: dict, baked_prims: list[dict], rewritten) -> list[int
     return added
 
 
-def _occlusion(doc: dict, texcoords: dict[int, int], texture: int) -> list[str]:
-    """The occlusion texture on each material of `texcoords` (material -> set); the names of
-    those whose own occlusionTexture it replaced."""
+def _occlusion(doc: dict, texcoords: dict[int, int], texture: int,
+               slot: str = "occlusionTexture") -> list[str]:
+    """The occlusion texture (or another `slot`) on each material of `texcoords` (material ->
+    set); the names of those whose own texture in that slot it replaced."""
     materials, replaced = doc["materials"], []
     for m, k in sorted(texcoords.items()):
-        if "occlusionTexture" in materials[m]:
+        if slot in materials[m]:
             replaced.append(str(materials[m].get("name", m)))
-        materials[m]["occlusionTexture"] = {"index": texture, "texCoord": k}
+        materials[m][slot] = {"index": texture, "texCoord": k}
     return replaced

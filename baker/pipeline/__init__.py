@@ -3,5 +3,6 @@
     bake      one mesh file → one bundle (estimate, load, UVs, rasterise, rays, filter, write)
     batch     bake-many: many meshes, here or on a Dask cluster
     costs     what a bake will cost (rays, time, peak memory), said before the work
+    projection  high-poly onto low-poly (`--from`): LOW's texels projected onto HIGH and baked there
     settings  the bake's options beyond the rays as one table (flag, default, range, help)
 """

@@ -7,6 +7,9 @@ baker.rays.cluster) → chart-aware blur and gutter fill (baker.texels.filtering
 Memory: after rasterising, the bake holds per covered texel its inputs (the G-buffer's texel
 views) and float32 results (V, B; int32 rays); the only full-map arrays are the masks, the
 float32 (R, R, 4) map the fill needs, and the (R, R) V, (R, R, 3) B and rays maps returned.
+
+Length: about 370 lines, because the bake's one pass (load, rasterise, trace, fill, record) reads
+best whole; a --from bake's own steps are baker.pipeline.projection's.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import numpy as np
 
 from .. import __version__
 from ..rays import tiles
+from . import projection
 from ..uvs.atlas import ensure_uvs
 from ..bundle.write import check_output_folder, write_bundle
 from ..rays.checkpoint import Checkpoint, checkpoint_folder
@@ -56,6 +60,8 @@ class BakeSettings:
     uv_set: int = BAKE["uv_set"].default          # the source's UV set (TEXCOORD_n) a kept-UV bake uses
     normal_convention: str = BAKE["normal_convention"].default   # green of bent_normals_tangent.*
     tangent_space: bool = BAKE["tangent_space"].default   # bent_normals_tangent.*, mesh.glb's TANGENT
+    ray_distance: str = BAKE["ray_distance"].default      # --from bakes (pipeline.projection)
+    ray_distance_unit: str = BAKE["ray_distance_unit"].default
 
     def validate(self) -> None:
         """UserError (naming the `vismap bake` flag) for any value out of range or not finite."""
@@ -70,6 +76,7 @@ class BakeSettings:
         for option in BAKE_OPTIONS:
             if option.field != "resolution":      # checked first, above
                 check_option(option, getattr(self, option.field))
+        projection.parse_ray_distance(self.ray_distance)
 
 
 @dataclass
@@ -83,6 +90,8 @@ class BakeResult:
     meta: dict
     baked: tuple[Mesh, str]     # (baker.meshes.mesh.Mesh as baked, uv_source): `prepared` for re-bakes
     gbuffer: object = None      # the bake's G-buffer, kept for the writer when small (KEEP_GBUFFER)
+    projection: np.ndarray | None = None   # --from: (R, R) float32, 1 projected, 0 LOW's own
+    normal: np.ndarray | None = None       # --from: (R, R, 3) float32 HIGH's normal, object space
     _trimesh: object = field(default=None, repr=False)
 
     @property
@@ -114,7 +123,7 @@ def prepare_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = Tr
 def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
               prepared: tuple[Mesh, str] | None = None, runner=None,
               checkpoint: Checkpoint | None = None, tile_texels: int | None = None,
-              on_tile=None) -> BakeResult:
+              on_tile=None, high: str | Path | None = None, cage: str | Path | None = None) -> BakeResult:
     """Run the bake of one mesh file in memory (no files written).
 
     `prepared`: the (mesh, uv_source) of an earlier `prepare_mesh` or BakeResult with the
@@ -123,6 +132,7 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     `settings.rays.threads`; baker.rays.cluster.DaskRunner for a cluster), `checkpoint` keeps the
     finished ones and gives back those of an interrupted bake, `tile_texels` overrides the
     tile size (the maps do not depend on it), on_tile(i) is called as tile i finishes.
+    high: bake onto the mesh from this HIGH mesh file (cage: its cage), baker.pipeline.projection.
     """
     settings.validate()
     t_start = time.perf_counter()
@@ -130,7 +140,8 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
         # before any work, a guess (triangles from the file's size, texels from the resolution)
         # refuses what cannot fit; it is shown only then: the estimate shown is the exact one,
         # made once the mesh is loaded and rasterised
-        first = estimate_bake(guess_triangles(mesh_path), settings, triangles_exact=False)
+        first = estimate_bake(guess_triangles(mesh_path) + (guess_triangles(high) if high else 0),
+                              settings, triangles_exact=False)
         try:
             first.check(str(mesh_path))
         except UserError:
@@ -146,7 +157,10 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     texels = gbuf.texels
     if texels.size == 0:
         raise UserError(f"{mesh_path}: the mesh covers no texel at resolution {res}")
-    exact = estimate_bake(len(mesh.faces), settings, texels=texels.size)
+    high_mesh, cage_mesh = (None, None) if high is None else projection.load_inputs(
+        high, cage, mesh, settings.crease_angle, quiet, guess_triangles(high) * LOAD_SECONDS_PER_TRIANGLE)
+    exact = estimate_bake(len(mesh.faces) + (len(high_mesh.faces) if high else 0), settings,
+                          texels=texels.size)
     info(exact.line(), quiet)
     exact.check(str(mesh_path))
     # from here on only the covered texels' values (and the full-map masks the filters need);
@@ -167,11 +181,18 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     # texel, made once the ray stage no longer needs the float64 barycentrics)
     kept = gbuf if gbuf.nbytes <= KEEP_GBUFFER else None
     for_frames = gbuf if kept is None and settings.tangent_space else None
+    projected = None if high is None else projection.project_bake(
+        gbuf, (high_mesh, high), (cage_mesh, cage), settings.ray_distance, settings.ray_distance_unit,
+        settings.rays.threads, quiet)
     del gbuf                                  # held on through job.geometry, until the fill
     runner = runner if runner is not None else LocalRunner(settings.rays.threads)
-    outcome = run_tiles(job, runner, checkpoint, enabled(quiet), on_tile)
+    if projected is None:
+        outcome, tile_count = run_tiles(job, runner, checkpoint, enabled(quiet), on_tile), job.tiles
+    else:
+        outcome, tile_count = projected.run_tiles(job, runner, checkpoint, enabled(quiet), on_tile,
+                                                  double_sided_faces(high_mesh))
     point = outcome.point
-    sides = _two_sided_record(job, point)
+    sides = _two_sided_record(job, point) if projected is None else None
     if sides:
         info(f"{sides['texels']} texels of double-sided surfaces traced on both sides, the more "
              f"open side kept: the back on {sides['back_kept']} "
@@ -208,9 +229,9 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
         "max_distance": settings.rays.max_distance,
         "threads": where["threads"],
         "runner": where,
-        "tiles": {"count": job.tiles, "texels_per_tile": job.tile_size,
+        "tiles": {"count": tile_count, "texels_per_tile": job.tile_size,
                   "traced": outcome.traced, "resumed": outcome.resumed},
-        "settings": _settings_record(settings),
+        "settings": _settings_record(settings, projected is not None),
         "texels": int(texels.size),
         "rays_cast": rays_cast,
         "seconds": round(seconds, 4),
@@ -220,9 +241,12 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     }
     if sides:
         meta["double_sided"] = sides
+    maps = {} if projected is None else projected.maps()     # and bake.json's "projection"
+    if projected is not None:
+        meta["projection"] = projected.record
     meta["total_seconds"] = round(time.perf_counter() - t_start, 4)
     return BakeResult(visibility, bent, valid, rays.reshape(res, res), meta, (mesh, uv_source),
-                      kept)
+                      kept, **maps)
 
 
 def _two_sided_record(job: TileJob, point) -> dict | None:
@@ -278,9 +302,11 @@ def _f32(a: np.ndarray) -> np.ndarray:
     return np.asarray(a, dtype=np.float32).astype(np.float64)
 
 
-def _settings_record(settings: BakeSettings) -> dict:
+def _settings_record(settings: BakeSettings, projected: bool = False) -> dict:
     record = asdict(settings)
     record["rays"].pop("threads", None)  # does not change the result
+    if not projected:                    # the projection's own settings: --from bakes only
+        record.pop("ray_distance"), record.pop("ray_distance_unit")
     return record
 
 
@@ -302,7 +328,8 @@ def write_result(out: Path, result: BakeResult, settings: BakeSettings, force: b
                             result.meta, force=force, asset=result.baked[0],
                             normal_convention=settings.normal_convention if settings.tangent_space
                             else None,
-                            report=lambda line: info(line, quiet), gbuffer=result.gbuffer)
+                            report=lambda line: info(line, quiet), gbuffer=result.gbuffer,
+                            projection=result.projection, normal=result.normal)
 
 
 def default_output(mesh_path: str | Path) -> Path:
@@ -313,7 +340,8 @@ def default_output(mesh_path: str | Path) -> Path:
 
 def bake_file(mesh_path: str | Path, out: str | Path | None = None, settings: BakeSettings | None = None,
               force: bool = False, quiet: bool = True, runner=None, resume: bool = True,
-              tile_texels: int | None = None, **ray_options) -> Path:
+              tile_texels: int | None = None, high: str | Path | None = None,
+              cage: str | Path | None = None, **ray_options) -> Path:
     """Bake `mesh_path` into a bundle at `out` (default `<stem>.vm/` beside it); returns its path.
 
     Convenience for callers: `bake_file(path, out, resolution=400, rays=100)` — keywords that
@@ -322,7 +350,7 @@ def bake_file(mesh_path: str | Path, out: str | Path | None = None, settings: Ba
     runner: where the tiles are traced (bake_mesh).  The finished tiles are kept in
     `.NAME.partial/` beside `out` (baker.rays.tiles) while the bake runs; an interrupted bake of the
     same output with the same settings goes on from them (resume=False: they are discarded
-    first); a finished bake removes them.
+    first); a finished bake removes them.  high, cage: a --from bake (bake_mesh).
     """
     if settings is None:
         top = {k: ray_options.pop(k) for k in list(ray_options) if k in BAKE}
@@ -334,7 +362,7 @@ def bake_file(mesh_path: str | Path, out: str | Path | None = None, settings: Ba
         checkpoint.remove()
     try:
         result = bake_mesh(mesh_path, settings, quiet=quiet, runner=runner, checkpoint=checkpoint,
-                           tile_texels=tile_texels)
+                           tile_texels=tile_texels, high=high, cage=cage)
         result.rays_per_texel = None          # not written: not held through the write
         write_result(out, result, settings, force=force, quiet=quiet)
         checkpoint.remove()

@@ -37,5 +37,11 @@ BAKE_OPTIONS = (
            "object space only: no bent_normals_tangent.* and no TANGENT in mesh.glb "
            "(MikkTSpace and the conversion cost ~8 s per million triangles, ~15 s "
            "at 4096²); without it both are written"),
+    Option("ray_distance", "--ray-distance", str, "0.02",
+           "--from: how far the projection looks from LOW's surface, FRONT[,BACK] (outward, "
+           "inward; BACK = FRONT when one), in --ray-distance-unit", metavar="FRONT[,BACK]"),
+    Option("ray_distance_unit", "--ray-distance-unit", str, "diagonal",
+           "--from: --ray-distance as a fraction of LOW's bounding-box diagonal, or in mesh units",
+           choices=("diagonal", "mesh"), invalid="{flag} {value!r}: {choices}"),
 )
 BAKE = {option.field: option for option in BAKE_OPTIONS}

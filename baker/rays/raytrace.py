@@ -1,4 +1,4 @@
-"""A thin wrapper of our own around Embree (embreex) for occlusion queries.
+"""A thin wrapper of our own around Embree (embreex) for occlusion and nearest-hit queries.
 
 It owns the float32 conversion (the mesh is recentred and rescaled to the unit box first, as
 trimesh's ray_pyembree does, to protect float32 precision), the origin offset along the
@@ -100,6 +100,40 @@ class Occluder:
             with ThreadPoolExecutor(threads) as pool:
                 list(pool.map(work, bounds))
         return result
+
+
+    def intersect(self, origins: np.ndarray, directions: np.ndarray, max_distance: np.ndarray | float,
+                  threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The nearest hit of each ray within max_distance (object units; (k,) or one value),
+        origins not offset: (face (k,) int64, −1 for a miss; t (k,) float64 object units, inf
+        for a miss).  directions: unit (k, 3).  Embree's INTERSECT query in float32, in
+        CHUNK_RAYS calls over `threads` threads; back faces are hit too."""
+        origins = self.to_local(origins)
+        directions = np.asarray(directions, dtype=np.float32)
+        k = len(origins)
+        dist = np.broadcast_to(np.asarray(max_distance, dtype=np.float64) * self.scale, (k,))
+        dist = np.ascontiguousarray(dist, dtype=np.float32)
+        face = np.full(k, -1, dtype=np.int64)
+        t = np.full(k, np.inf)
+        bounds = [(s, min(s + CHUNK_RAYS, k)) for s in range(0, k, CHUNK_RAYS)]
+
+        def work(span):
+            s, e = span
+            hit = self._scene.run(np.ascontiguousarray(origins[s:e]),
+                                  np.ascontiguousarray(directions[s:e]), dists=dist[s:e],
+                                  query="INTERSECT", output=1)
+            prim = np.asarray(hit["primID"], dtype=np.int64)
+            face[s:e] = prim
+            t[s:e] = np.where(prim >= 0, np.asarray(hit["tfar"], dtype=np.float64) / self.scale, np.inf)
+
+        threads = self.threads if threads is None else threads
+        if threads <= 1 or len(bounds) <= 1:
+            for span in bounds:
+                work(span)
+        else:
+            with ThreadPoolExecutor(threads) as pool:
+                list(pool.map(work, bounds))
+        return face, t
 
 
 def bounding_diagonal(vertices: np.ndarray) -> float:

@@ -23,7 +23,7 @@ DEFAULT_WEIGHTING = RAY["weighting"].default
 FLAG_ORDER = ("resolution", "rays", "weighting", "seed", "adaptive", "batch", "patience",
               "tolerance", "angle_tolerance", "v_error", "b_error", "min_rays", "ao_only", "blur",
               "max_distance", "threads", "uv", "normal_convention", "tangent_space", "uv_set",
-              "crease_angle")
+              "crease_angle", "ray_distance", "ray_distance_unit")
 OPTIONS = {**BAKE, **RAY}
 
 
@@ -34,6 +34,11 @@ def register(subparsers) -> None:
         formatter_class=DefaultsHelp)
     p.add_argument("mesh", nargs="?", help="mesh file: OBJ, PLY, STL, OFF, glTF/GLB")
     p.add_argument("-o", "--output", help="bundle folder (default: <mesh stem>.vm/ beside the mesh)")
+    p.add_argument("--from", dest="high", metavar="HIGH",
+                   help="bake the detail of this high-poly mesh into MESH's texels (MESH is the "
+                        "low-poly mesh; any format the baker reads): normal.png too")
+    p.add_argument("--cage", metavar="CAGE",
+                   help="with --from: rays start on this mesh of MESH's faces and go toward MESH")
     add_bake_options(p)
     p.set_defaults(func=run)
 
@@ -146,10 +151,15 @@ def run(args) -> int:
     resolve_mesh_and_rule(args)
     settings = settings_from_args(args)
     settings.validate()
+    if getattr(args, "cage", None) and not getattr(args, "high", None):
+        from baker.common.errors import UserError
+
+        raise UserError("--cage needs --from HIGH (a cage is where the rays toward MESH start)")
     out = Path(args.output) if args.output else default_output(args.mesh)
     with cluster_runner(args.scheduler, args.quiet) as runner:
         bundle = bake_file(args.mesh, out, settings, force=args.force, quiet=args.quiet,
-                           runner=runner, resume=not args.no_resume)
+                           runner=runner, resume=not args.no_resume,
+                           high=getattr(args, "high", None), cage=getattr(args, "cage", None))
     meta = json.loads((bundle / "bake.json").read_text())
     dist = meta["rays_per_texel"]
     tiles = meta["tiles"]

@@ -1,0 +1,211 @@
+"""High-poly onto low-poly (baker.pipeline.projection): a flat LOW plane over a HIGH plane with a
+bump gives, at every texel, the V and B of HIGH baked at the projected point (found here by brute
+force: the HIGH triangle under the texel in the xz plane), the normal map decodes to HIGH's
+normal there, misses keep LOW's own bake and are marked, a cage gives the normal projection's
+result."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from baker.common.errors import UserError
+from baker.meshes.load import load_mesh
+from baker.meshes.tangents import corner_tangents
+from baker.pipeline import projection
+from baker.pipeline.bake import BakeSettings, bake_mesh, prepare_mesh
+from baker.rays.raytrace import Occluder, origin_offset
+from baker.rays.visibility import RaySettings, visibility_at_points
+from baker.texels.gbuffer import GBuffer
+from baker.texels.rasterizer import rasterize
+from baker.texels.tangent_space import texel_frames, to_object_space
+from surfaces import grid_chart
+
+RES, RAYS, HEIGHT = 48, 32, 0.3
+
+
+def bump(x, z):
+    return 0.25 * np.exp(-((x - 0.5) ** 2 + (z - 0.5) ** 2) / 0.03)
+
+
+def write_obj(path, P, UV, F, N=None):
+    lines = [f"v {p[0]:.9f} {p[1]:.9f} {p[2]:.9f}" for p in P]
+    lines += [f"vt {t[0]:.9f} {t[1]:.9f}" for t in UV]
+    if N is not None:
+        lines += [f"vn {n[0]:.9f} {n[1]:.9f} {n[2]:.9f}" for n in N]
+    corner = "{0}/{0}/{0}" if N is not None else "{0}/{0}"
+    lines += ["f " + " ".join(corner.format(i) for i in f) for f in F + 1]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def up(s, t):
+    return np.broadcast_to([0.0, 1.0, 0.0], s.shape + (3,))
+
+
+def low_plane(path, height=HEIGHT, offset=0.0):
+    """The unit square at y = height (+ offset: a cage), normal +Y, uv = (x, 1 − z)."""
+    P, N, UV, F = grid_chart(4, 4, lambda s, t: np.stack([s, np.full_like(s, height + offset), t], -1),
+                             up, lambda s, t: np.stack([s, 1 - t], -1))
+    return write_obj(path, P, UV, F, N)
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("projection")
+
+    def surface(s, t):
+        x, z = -0.1 + 1.2 * s, -0.1 + 1.2 * t
+        return np.stack([x, bump(x, z), z], -1)
+
+    P, _, UV, F = grid_chart(36, 36, surface, up, lambda s, t: np.stack([s, t], -1))
+    high = write_obj(tmp / "high.obj", P, UV, F)     # smooth normals from the loader
+    return {"low": low_plane(tmp / "low.obj"), "high": high, "cage": low_plane(tmp / "cage.obj", offset=0.2),
+            "tmp": tmp}
+
+
+def settings(**kw):
+    return BakeSettings(resolution=RES, rays=RaySettings(rays=RAYS, seed=3), **kw)
+
+
+def brute_force(scene, s):
+    """(LOW's G-buffer, HIGH, HIGH's G-buffer of the texels under which HIGH lies, their rows):
+    each texel's point dropped straight down onto the HIGH triangle that holds it in xz."""
+    low, _ = prepare_mesh(scene["low"], s)
+    g = rasterize(low, RES)
+    high = load_mesh(scene["high"], crease_angle=s.crease_angle)
+    p = g.geometry()[0][:, [0, 2]]
+    tri = np.asarray(high.vertices)[np.asarray(high.faces)][:, :, [0, 2]]       # (m, 3, 2)
+    a, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    w = p[:, None, :] - a[None]                                                 # (k, m, 2)
+    b1 = (w[..., 0] * e2[:, 1] - w[..., 1] * e2[:, 0]) / det
+    b2 = (e1[:, 0] * w[..., 1] - e1[:, 1] * w[..., 0]) / det
+    inside = (b1 >= -1e-12) & (b2 >= -1e-12) & (b1 + b2 <= 1 + 1e-12)
+    assert inside.any(axis=1).all()
+    face = inside.argmax(axis=1)
+    rows = np.arange(len(p))
+    hg = GBuffer(RES, g.texels, face.astype(np.int32), np.stack([b1[rows, face], b2[rows, face]], 1),
+                 g.texel_coverage, high, high.face_normals)
+    return g, high, hg
+
+
+def test_projected_texels_are_high_baked_there(scene):
+    s = settings(ray_distance="0.35", ray_distance_unit="mesh")
+    result = bake_mesh(scene["low"], s, high=scene["high"])
+    g, high, hg = brute_force(scene, s)
+    position, normal, geo = hg.geometry(inset=origin_offset(high.vertices))
+    want = visibility_at_points(Occluder(high.vertices, high.faces), position, normal, geo, g.texels,
+                                s.rays, RES * RES)
+    got_v = result.visibility.reshape(-1)[g.texels]
+    got_b = result.bent.reshape(-1, 3)[g.texels]
+    assert (result.projection.reshape(-1)[g.texels] == 1).all()
+    assert result.meta["projection"]["kept_low"] == 0
+    assert np.array_equal(got_v, want.visibility)
+    np.testing.assert_allclose(got_b, want.bent, atol=1e-6)
+    assert got_v.min() < 0.95          # the bump's foot is occluded: not a trivially open scene
+    # the normal map: HIGH's shading normal there, object space (the writer's input)
+    np.testing.assert_allclose(result.normal.reshape(-1, 3)[g.texels], hg.geometry()[1], atol=1e-9)
+    assert np.degrees(np.arccos(hg.geometry()[1][:, 1].min())) > 20      # tilted normals
+
+
+def test_short_distance_misses_keep_low_own(scene):
+    """With 0.1 below LOW, only the bump's top (h ≥ 0.2) is found: the rest keep LOW's own
+    bake (an open plane), and are counted and marked."""
+    s = settings(ray_distance="0.1", ray_distance_unit="mesh")
+    result = bake_mesh(scene["low"], s, high=scene["high"])
+    own = bake_mesh(scene["low"], s)
+    g, high, hg = brute_force(scene, s)
+    h = hg.geometry()[0][:, 1]
+    mark = result.projection.reshape(-1)[g.texels]
+    clear = np.abs(h - (HEIGHT - 0.1)) > 1e-6
+    assert np.array_equal(mark[clear] == 1, h[clear] >= HEIGHT - 0.1)
+    assert 0 < mark.sum() < len(mark) / 2
+    assert result.meta["projection"]["kept_low"] == int((mark == 0).sum())
+    miss = mark == 0
+    assert np.array_equal(result.visibility.reshape(-1)[g.texels][miss],
+                          own.visibility.reshape(-1)[g.texels][miss])
+    assert np.array_equal(result.bent.reshape(-1, 3)[g.texels][miss],
+                          own.bent.reshape(-1, 3)[g.texels][miss])
+    # and the normal map keeps LOW's own normal there
+    assert np.allclose(result.normal.reshape(-1, 3)[g.texels][miss], [0, 1, 0])
+
+
+def test_front_and_back_distances(scene):
+    """The nearer hit within FRONT outward, BACK inward: HIGH lies below LOW, so a long FRONT
+    with a short BACK finds nothing; relative distances are in LOW's diagonals (√2 here)."""
+    outward = bake_mesh(scene["low"], settings(ray_distance="1,0.01", ray_distance_unit="mesh"),
+                        high=scene["high"])
+    assert outward.meta["projection"]["projected"] == 0
+    relative = bake_mesh(scene["low"], settings(ray_distance="0.25"), high=scene["high"])
+    assert relative.meta["projection"]["back"] == pytest.approx(0.25 * np.sqrt(2))
+    assert relative.meta["projection"]["kept_low"] == 0
+
+
+def test_cage_matches_normal_projection(scene):
+    """A cage 0.2 above LOW along its normals, rays from it toward LOW and 0.35 past it: the
+    normal projection's result, bit for bit."""
+    s = settings(ray_distance="0.35", ray_distance_unit="mesh")
+    plain = bake_mesh(scene["low"], s, high=scene["high"])
+    caged = bake_mesh(scene["low"], s, high=scene["high"], cage=scene["cage"])
+    assert np.array_equal(caged.visibility, plain.visibility)
+    np.testing.assert_allclose(caged.bent, plain.bent, atol=1e-6)
+    np.testing.assert_allclose(caged.normal, plain.normal, atol=1e-9)
+    assert caged.meta["projection"]["cage"]["path"] == "cage.obj"
+
+
+def test_cage_of_other_topology_refused(scene, tmp_path):
+    P, N, UV, F = grid_chart(3, 3, lambda s, t: np.stack([s, np.full_like(s, 0.5), t], -1), up,
+                             lambda s, t: np.stack([s, t], -1))
+    other = write_obj(tmp_path / "other.obj", P, UV, F, N)
+    with pytest.raises(UserError, match="the cage has 18 triangles, LOW has 32"):
+        bake_mesh(scene["low"], settings(), high=scene["high"], cage=other)
+    shuffled = tmp_path / "shuffled.obj"
+    text = scene["cage"].read_text().splitlines()
+    faces = [t for t in text if t.startswith("f ")]
+    shuffled.write_text("\n".join([t for t in text if not t.startswith("f ")] + faces[::-1]) + "\n")
+    with pytest.raises(UserError, match="the cage's faces are not LOW's"):
+        bake_mesh(scene["low"], settings(), high=scene["high"], cage=shuffled)
+
+
+@pytest.mark.parametrize("text", ["", "a", "1,2,3", "0", "0,0", "-1", "nan", "inf,1"])
+def test_ray_distance_refused(text):
+    with pytest.raises(UserError, match="--ray-distance"):
+        projection.parse_ray_distance(text)
+
+
+def test_ray_distance_forms():
+    assert projection.parse_ray_distance("0.5") == (0.5, 0.5)
+    assert projection.parse_ray_distance("0.5,0") == (0.5, 0.0)
+
+
+def test_normal_map_decodes_to_high_normal(scene, tmp_path):
+    """normal.png, decoded with LOW's frames (MikkTSpace TANGENT, as mesh.glb carries), is HIGH's
+    normal at the projected point within the 16-bit step; mesh.glb names it normalTexture."""
+    import json
+
+    from baker.common.images import read_image
+    import struct
+
+    from viewer.cli import main
+
+    out = tmp_path / "low.vm"
+    assert main(["bake", str(scene["low"]), "--from", str(scene["high"]), "-o", str(out),
+                 "--resolution", str(RES), "--rays", str(RAYS), "--seed", "3", "--ray-distance",
+                 "0.35", "--ray-distance-unit", "mesh", "--quiet"]) == 0
+    s = settings()
+    g, high, hg = brute_force(scene, s)
+    low, _ = prepare_mesh(scene["low"], s)
+    pixels, _ = read_image(out / "normal.png")
+    assert pixels.shape == (RES, RES, 3)
+    frames = texel_frames(low, corner_tangents(low.vertices, low.normals, low.faces, low.uvs[low.faces]), RES)
+    decoded = to_object_space(2.0 * pixels.astype(np.float64) - 1.0, frames).reshape(-1, 3)[g.texels]
+    np.testing.assert_allclose(decoded, hg.geometry()[1], atol=4 / 65535)
+    data = (out / "mesh.glb").read_bytes()
+    (length,) = struct.unpack("<I", data[12:16])
+    doc = json.loads(data[20:20 + length])
+    material = doc["materials"][0]
+    assert material["normalTexture"] == {"index": 1, "texCoord": 0}
+    assert doc["images"][doc["textures"][1]["source"]]["name"] == "vismap_normal"
+    meta = json.loads((out / "bake.json").read_text())
+    assert meta["projection"]["high"]["path"] == "high.obj"
