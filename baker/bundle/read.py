@@ -18,7 +18,7 @@ from ..common.folders import sha256_file
 from ..common.images import read_image
 from ..common.safe_files import read_bytes, regular_file
 from .mismatch import mesh_mismatch
-from .spec import _LAYOUTS, BUNDLE_FILES, READ_VERSIONS, REQUIRED_KEYS, Bundle
+from .spec import _LAYOUTS, BUNDLE_FILES, PROJECTION_CHANNEL, READ_VERSIONS, REQUIRED_KEYS, Bundle
 
 MAX_RECORD_BYTES = 16 << 20     # bake.json: a few kilobytes as written
 MAX_MAP_CHANNELS = 8            # visibility.exr: 7 channels (version 2), 5 (version 1)
@@ -80,6 +80,8 @@ def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:
                         "(an edited map; bake it again)")
     bundle = Bundle(path=path, meta=meta, visibility=v, bent=pixels[:, :, b_index],
                     coverage=pixels[:, :, c_index] > 0.5)
+    if PROJECTION_CHANNEL in names:       # a --from bake's (optional: older bundles have none)
+        bundle.projection = pixels[:, :, names.index(PROJECTION_CHANNEL)] > 0.5
     _check_maps(exr, pixels[:, :, v_index[:1] + b_index + [c_index]], bundle)
     return bundle
 

@@ -43,7 +43,8 @@ class Bundle:
 
     visibility: (R, R) float32 in [0, 1];  bent: (R, R, 3) float32 unit vectors, object space;
     coverage: (R, R) bool, texels that hold surface values (baked or conservatively covered);
-    meta: the bake.json dictionary.  `mesh()` loads mesh.glb (trimesh, with UVs);
+    meta: the bake.json dictionary; projection: a --from bake's (R, R) bool, True where the
+    texel was projected onto HIGH (None for other bakes).  `mesh()` loads mesh.glb (trimesh, with UVs);
     texel_geometry: baker.shading.surface' re-rasterised surface, kept here once computed.
     """
 
@@ -54,6 +55,7 @@ class Bundle:
     coverage: np.ndarray
     _mesh: object = field(default=None, repr=False)
     texel_geometry: object = field(default=None, repr=False)
+    projection: np.ndarray | None = None   # (R, R) bool: a --from bake's projected texels
 
     @property
     def resolution(self) -> int:

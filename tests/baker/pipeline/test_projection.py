@@ -19,47 +19,23 @@ from baker.rays.visibility import RaySettings, visibility_at_points
 from baker.texels.gbuffer import GBuffer
 from baker.texels.rasterizer import rasterize
 from baker.texels.tangent_space import texel_frames, to_object_space
-from surfaces import grid_chart
+from surfaces import bump_plane, flat_plane, grid_chart, write_obj
 
 RES, RAYS, HEIGHT = 48, 32, 0.3
 
 
-def bump(x, z):
-    return 0.25 * np.exp(-((x - 0.5) ** 2 + (z - 0.5) ** 2) / 0.03)
-
-
-def write_obj(path, P, UV, F, N=None):
-    lines = [f"v {p[0]:.9f} {p[1]:.9f} {p[2]:.9f}" for p in P]
-    lines += [f"vt {t[0]:.9f} {t[1]:.9f}" for t in UV]
-    if N is not None:
-        lines += [f"vn {n[0]:.9f} {n[1]:.9f} {n[2]:.9f}" for n in N]
-    corner = "{0}/{0}/{0}" if N is not None else "{0}/{0}"
-    lines += ["f " + " ".join(corner.format(i) for i in f) for f in F + 1]
-    path.write_text("\n".join(lines) + "\n")
-    return path
+def low_plane(path, height=HEIGHT, offset=0.0):
+    return flat_plane(path, height + offset)
 
 
 def up(s, t):
     return np.broadcast_to([0.0, 1.0, 0.0], s.shape + (3,))
 
 
-def low_plane(path, height=HEIGHT, offset=0.0):
-    """The unit square at y = height (+ offset: a cage), normal +Y, uv = (x, 1 − z)."""
-    P, N, UV, F = grid_chart(4, 4, lambda s, t: np.stack([s, np.full_like(s, height + offset), t], -1),
-                             up, lambda s, t: np.stack([s, 1 - t], -1))
-    return write_obj(path, P, UV, F, N)
-
-
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("projection")
-
-    def surface(s, t):
-        x, z = -0.1 + 1.2 * s, -0.1 + 1.2 * t
-        return np.stack([x, bump(x, z), z], -1)
-
-    P, _, UV, F = grid_chart(36, 36, surface, up, lambda s, t: np.stack([s, t], -1))
-    high = write_obj(tmp / "high.obj", P, UV, F)     # smooth normals from the loader
+    high = bump_plane(tmp / "high.obj")
     return {"low": low_plane(tmp / "low.obj"), "high": high, "cage": low_plane(tmp / "cage.obj", offset=0.2),
             "tmp": tmp}
 

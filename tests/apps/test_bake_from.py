@@ -1,0 +1,177 @@
+"""`vismap bake LOW --from HIGH` on the command line: its bundle read back (the projection
+channel, normal.png), bad input as one line and exit 2, resume (the checkpoint key holds HIGH and
+the projection), the estimate counting HIGH's triangles."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from baker.bundle.read import read_bundle
+from baker.common.folders import sha256_file
+from baker.pipeline import costs
+from baker.rays import checkpoint, tiles
+from surfaces import bump_plane, flat_plane
+from viewer.cli import main
+
+RES, RAYS = 64, 16
+FILES = ("visibility.exr", "ao.png", "bent_normals.png", "normal.png", "mesh.glb")
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("pair")
+    return {"low": flat_plane(tmp / "low.obj", 0.3), "high": bump_plane(tmp / "high.obj"),
+            "other": bump_plane(tmp / "other.obj", cells=30)}
+
+
+def bake(pair, out, *extra, high="high", quiet=True):
+    argv = ["bake", str(pair["low"]), "--from", str(pair[high]), "-o", str(out), "--resolution",
+            str(RES), "--rays", str(RAYS), "--ray-distance", "0.1", "--ray-distance-unit", "mesh",
+            *(["--quiet"] if quiet else []), *map(str, extra)]
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return exc.code
+
+
+def test_bundle_reads_back_with_its_projection(pair, tmp_path, capsys):
+    assert bake(pair, tmp_path / "a.vm", quiet=False) == 0
+    out = capsys.readouterr().out
+    line = [s for s in out.splitlines() if s.startswith("projection onto high")]
+    b = read_bundle(tmp_path / "a.vm")
+    projected = b.meta["projection"]["projected"]
+    assert len(line) == 1 and f"{b.meta['projection']['kept_low']:,} (" in line[0]
+    assert b.projection is not None and int(b.projection[b.coverage].sum()) == projected
+    assert 0 < projected < b.meta["texels"]            # 0.1 below LOW reaches the bump's top only
+    assert not b.projection[~b.coverage].any()
+    assert (tmp_path / "a.vm" / "normal.png").is_file()
+    assert b.meta["projection"]["high"] == {"path": "high.obj", "sha256": sha256_file(pair["high"])}
+    assert b.meta["settings"]["ray_distance"] == "0.1"
+
+
+def test_a_plain_bundle_has_no_projection(pair, tmp_path):
+    assert main(["bake", str(pair["low"]), "-o", str(tmp_path / "p.vm"), "--resolution", "16",
+                 "--rays", "4", "--quiet"]) == 0
+    b = read_bundle(tmp_path / "p.vm")
+    assert b.projection is None and "projection" not in b.meta
+    assert "ray_distance" not in b.meta["settings"]
+    assert not (tmp_path / "p.vm" / "normal.png").exists()
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--ray-distance", "x"], "--ray-distance 'x'"),
+    (["--ray-distance", "0,0"], "not both 0"),
+    (["--ray-distance-unit", "feet"], "invalid choice: 'feet'"),
+    (["--cage", "nowhere.obj"], "nowhere.obj"),
+])
+def test_bad_input_is_one_line(pair, tmp_path, capsys, extra, words):
+    assert bake(pair, tmp_path / "x.vm", *extra) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0] and "Traceback" not in err[0], err
+    assert not (tmp_path / "x.vm").exists()
+
+
+def test_missing_high_and_cage_without_from(pair, tmp_path, capsys):
+    code = main(["bake", str(pair["low"]), "--from", str(tmp_path / "none.obj"), "-o",
+                 str(tmp_path / "x.vm"), "--resolution", "16", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "none.obj" in err[0], err
+    code = main(["bake", str(pair["low"]), "--cage", str(pair["low"]), "-o", str(tmp_path / "x.vm"),
+                 "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "--cage needs --from" in err[0], err
+
+
+@pytest.fixture
+def small_tiles(monkeypatch):
+    """Tiles of 1024 texels, each kept however short the bake."""
+    monkeypatch.setattr(tiles, "tile_texels", lambda rays: 1024)
+    monkeypatch.setattr(tiles, "CHECKPOINT_RAYS", 0)
+
+
+def _interrupt_after(monkeypatch, n):
+    """Ctrl-C once, when n tiles have been kept; returns the tiles kept (all runs)."""
+    save = checkpoint.Checkpoint.save
+    traced, armed = [], [True]
+
+    def saving(self, i, result):
+        save(self, i, result)
+        traced.append(i)
+        if armed[0] and len(traced) == n:
+            armed[0] = False
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(checkpoint.Checkpoint, "save", saving)
+    return traced
+
+
+def test_interrupted_from_bake_resumes_to_the_same_bytes(pair, tmp_path, monkeypatch, capsys,
+                                                         small_tiles):
+    """A longer distance (everything projected: several HIGH tiles); the resumed bake traces only
+    the tiles left and writes the whole bake's bytes."""
+    args = ("--ray-distance", "0.35")
+    assert bake(pair, tmp_path / "whole.vm", *args) == 0
+    whole = read_bundle(tmp_path / "whole.vm")
+    assert whole.meta["tiles"]["count"] >= 3
+    out = tmp_path / "b.vm"
+    traced = _interrupt_after(monkeypatch, 2)
+    assert bake(pair, out, *args) == 130
+    assert "kept 2 finished tiles" in capsys.readouterr().err
+    traced.clear()
+    assert bake(pair, out, *args) == 0
+    b = read_bundle(out)
+    assert b.meta["tiles"]["resumed"] == 2 and traced == list(range(2, whole.meta["tiles"]["count"]))
+    for f in FILES:
+        assert sha256_file(out / f) == sha256_file(whole.path / f), f
+    assert not checkpoint.checkpoint_folder(out).exists()
+
+
+@pytest.mark.parametrize("change", [("--high", "other"), ("--ray-distance", "0.3")])
+def test_checkpoint_of_another_high_or_distance_is_not_used(pair, tmp_path, monkeypatch, capsys,
+                                                            small_tiles, change):
+    out = tmp_path / "b.vm"
+    _interrupt_after(monkeypatch, 2)
+    assert bake(pair, out, "--ray-distance", "0.35") == 130
+    capsys.readouterr()
+    if change[0] == "--high":
+        assert bake(pair, out, "--ray-distance", "0.35", high="other", quiet=False) == 0
+    else:
+        assert bake(pair, out, *change, quiet=False) == 0
+    captured = capsys.readouterr()
+    assert "from a bake of other settings or another mesh" in captured.out + captured.err
+    assert read_bundle(out).meta["tiles"]["resumed"] == 0
+
+
+def test_estimate_counts_high(pair, tmp_path, capsys, monkeypatch):
+    """The exact estimate counts LOW's and HIGH's triangles, and the memory refusal does too."""
+    monkeypatch.delenv(costs.MEMORY_ENV, raising=False)
+    assert bake(pair, tmp_path / "a.vm", quiet=False) == 0
+    line = [s for s in capsys.readouterr().out.splitlines() if s.startswith("estimate:")]
+    low, high = 32, 2 * 36 * 36
+    assert len(line) == 1 and line[0].startswith(f"estimate: {low + high:,} triangles"), line
+    # room for LOW alone but not for HIGH's triangles too: refused, one line
+    room = costs.FIXED_BYTES + costs.BYTES_PER_TEXEL * RES * RES + costs.BYTES_PER_TRIANGLE * (low + high // 2)
+    monkeypatch.setenv(costs.MEMORY_ENV, str(room))
+    assert main(["bake", str(pair["low"]), "-o", str(tmp_path / "alone.vm"), "--resolution",
+                 str(RES), "--rays", "1", "--quiet"]) == 0
+    capsys.readouterr()
+    assert bake(pair, tmp_path / "b.vm") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "of memory" in err[0] and costs.MEMORY_ENV in err[0], err
+
+
+def test_normal_map_neutral_where_missed(pair, tmp_path):
+    """Where the ray found no HIGH, normal.png holds LOW's own normal: (0, 0, 1), encoded
+    (0.5, 0.5, 1.0); where projected onto the bump's slope, a tilted normal."""
+    from baker.common.images import read_image
+
+    assert bake(pair, tmp_path / "a.vm") == 0
+    b = read_bundle(tmp_path / "a.vm")
+    pixels, _ = read_image(tmp_path / "a.vm" / "normal.png")
+    kept = b.coverage & ~b.projection
+    assert kept.any() and np.abs(pixels[kept] - [0.5, 0.5, 1.0]).max() <= 1 / 65535
+    assert np.abs(pixels[b.projection][:, :2] - 0.5).max() > 0.05
+    assert json.loads((tmp_path / "a.vm" / "bake.json").read_text())["normal_convention"] == "opengl"
