@@ -121,9 +121,11 @@ def _record(result: AssetResult, meta: dict) -> None:
 
 def bake_many(paths: list[Path], out_dir: Path, settings: BakeSettings, force: bool = False,
               client=None, resume: bool = True, report: Callable[[AssetResult, int, int], None] | None = None,
-              debug: bool = False) -> list[AssetResult]:
+              debug: bool = False, highs: dict | None = None) -> list[AssetResult]:
     """Bake every path into out_dir (see the module docstring); report(result, done, total) as
-    each asset ends.  Never raises for one asset's failure (debug=True: unexpected errors do)."""
+    each asset ends.  Never raises for one asset's failure (debug=True: unexpected errors do).
+    highs: {path: HIGH mesh} for the paths baked --from one (baker.pipeline.projection.pair_inputs)."""
+    highs = highs or {}
     settings.validate()
     outs = output_names(paths, out_dir)
     results = [AssetResult(str(p), o) for p, o in zip(paths, outs)]
@@ -152,14 +154,15 @@ def bake_many(paths: list[Path], out_dir: Path, settings: BakeSettings, force: b
         for p, r in todo:
             start = time.perf_counter()
             try:
-                bake_file(p, r.out, settings, force=force, quiet=True, runner=runner, resume=resume)
+                bake_file(p, r.out, settings, force=force, quiet=True, runner=runner, resume=resume,
+                          high=highs.get(p))
                 _record(r, json.loads((r.out / "bake.json").read_text()))
             except Exception as exc:     # one asset's failure: said, and the others go on
                 _failed(r, exc, debug)
                 r.seconds = round(time.perf_counter() - start, 3)
             finish(r)
         return results
-    _on_cluster(client, todo, settings, force, finish, debug)
+    _on_cluster(client, todo, settings, force, finish, debug, highs)
     return results
 
 
@@ -170,23 +173,26 @@ def _failed(r, exc: Exception, debug: bool) -> None:
     r.message = _describe(exc)
 
 
-def _asset_task(path: str, settings: BakeSettings):
+def _asset_task(path: str, settings: BakeSettings, high: str | None = None):
     """One whole asset on a worker thread: its BakeResult (written by the caller).  A G-buffer
     over KEEP_GBUFFER (kept for the tangent frames: 24 bytes a texel) is dropped rather than
     sent back: the caller's writer rasterises again, as a bake without it does."""
-    result = bake_mesh(path, replace(settings, rays=replace(settings.rays, threads=1)), quiet=True)
+    result = bake_mesh(path, replace(settings, rays=replace(settings.rays, threads=1)), quiet=True,
+                       high=high)
     if result.gbuffer is not None and result.gbuffer.nbytes > KEEP_GBUFFER:
         result.gbuffer = None
     return result
 
 
-def _on_cluster(client, todo, settings, force, finish, debug) -> None:
+def _on_cluster(client, todo, settings, force, finish, debug, highs=None) -> None:
     """Every asset of `todo` one task; each result written here as it comes."""
     from distributed import as_completed
 
     pending = {}
     for p, r in todo:
-        fut = client.submit(_asset_task, str(Path(p).resolve()), settings, pure=False)
+        high = (highs or {}).get(p)
+        fut = client.submit(_asset_task, str(Path(p).resolve()), settings,
+                            None if high is None else str(Path(high).resolve()), pure=False)
         pending[fut.key] = (fut, r)
     try:
         for fut in as_completed([f for f, _ in pending.values()], loop=client.loop):

@@ -175,3 +175,36 @@ def test_normal_map_neutral_where_missed(pair, tmp_path):
     assert kept.any() and np.abs(pixels[kept] - [0.5, 0.5, 1.0]).max() <= 1 / 65535
     assert np.abs(pixels[b.projection][:, :2] - 0.5).max() > 0.05
     assert json.loads((tmp_path / "a.vm" / "bake.json").read_text())["normal_convention"] == "opengl"
+
+
+def test_bake_many_pairs(pair, tmp_path, capsys):
+    """bake-many: `LOW:HIGH` and --pair-by-stem (X_low.* with X_high.*) bake as `bake --from`
+    does, byte for byte; a _high without its _low is one line, exit 2."""
+    import shutil
+
+    folder = tmp_path / "assets"
+    folder.mkdir()
+    shutil.copy(pair["low"], folder / "rock_low.obj")
+    shutil.copy(pair["high"], folder / "rock_high.obj")
+    shutil.copy(pair["low"], folder / "plain.obj")
+    assert bake(pair, tmp_path / "one.vm") == 0
+    flags = ["--resolution", str(RES), "--rays", str(RAYS), "--ray-distance", "0.1",
+             "--ray-distance-unit", "mesh", "--quiet"]
+    assert main(["bake-many", str(folder / "*.obj"), "--pair-by-stem", "-o", str(tmp_path / "many"),
+                 *flags]) == 0
+    assert sorted(p.name for p in (tmp_path / "many").iterdir()) == ["plain.vm", "rock_low.vm"]
+    rock = read_bundle(tmp_path / "many" / "rock_low.vm")
+    assert rock.meta["projection"]["high"]["path"] == "rock_high.obj"
+    assert "projection" not in read_bundle(tmp_path / "many" / "plain.vm").meta
+    for f in ("visibility.exr", "normal.png"):
+        assert sha256_file(rock.path / f) == sha256_file(tmp_path / "one.vm" / f), f
+    assert main(["bake-many", f"{pair['low']}:{pair['high']}", "-o", str(tmp_path / "colon"),
+                 *flags]) == 0
+    assert sha256_file(tmp_path / "colon" / "low.vm" / "visibility.exr") == \
+        sha256_file(tmp_path / "one.vm" / "visibility.exr")
+    (folder / "rock_low.obj").unlink()
+    capsys.readouterr()
+    assert main(["bake-many", str(folder / "*.obj"), "--pair-by-stem", "-o", str(tmp_path / "bad"),
+                 *flags]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "rock_high.obj: a _high mesh without its _low" in err[0], err

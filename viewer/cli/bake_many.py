@@ -26,6 +26,9 @@ def register(subparsers) -> None:
         formatter_class=DefaultsHelp)
     p.add_argument("meshes", nargs="*", metavar="MESH", help="mesh files or quoted globs")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder of the bundles")
+    p.add_argument("--pair-by-stem", action="store_true",
+                   help="bake X_low.* --from X_high.* where both are among the inputs (a pair "
+                        "can also be given as LOW:HIGH)")
     add_bake_options(p)
     p.set_defaults(func=run)
 
@@ -50,7 +53,9 @@ def run(args) -> int:
     resolve_meshes_and_rule(args)
     settings = settings_from_args(args)
     settings.validate()
-    paths = batch.expand_inputs(args.meshes)
+    from baker.pipeline.projection import pair_inputs
+
+    paths, highs = pair_inputs(args.meshes, batch.expand_inputs, args.pair_by_stem)
     out_dir = Path(args.output)
     if out_dir.exists() and not out_dir.is_dir():
         raise UserError(f"{out_dir}: exists and is not a folder")
@@ -68,7 +73,8 @@ def run(args) -> int:
             print("on the cluster: " + ("each asset in tiles over the workers" if batch.tiled(settings)
                                         else "each asset one task"), flush=True)
         results = batch.bake_many(paths, out_dir, settings, force=args.force, client=client,
-                                  resume=not args.no_resume, report=report, debug=getattr(args, "debug", False))
+                                  resume=not args.no_resume, report=report, debug=getattr(args, "debug", False),
+                                  highs=highs)
     if not args.quiet:
         print("\n" + batch.summary_table(results), flush=True)
     failed = sum(not r.ok for r in results)
