@@ -62,6 +62,7 @@ class BakeSettings:
     tangent_space: bool = BAKE["tangent_space"].default   # bent_normals_tangent.*, mesh.glb's TANGENT
     ray_distance: str = BAKE["ray_distance"].default      # --from bakes (pipeline.projection)
     ray_distance_unit: str = BAKE["ray_distance_unit"].default
+    match_by_name: bool = BAKE["match_by_name"].default
 
     def validate(self) -> None:
         """UserError (naming the `vismap bake` flag) for any value out of range or not finite."""
@@ -183,7 +184,7 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     for_frames = gbuf if kept is None and settings.tangent_space else None
     projected = None if high is None else projection.project_bake(
         gbuf, (high_mesh, high), (cage_mesh, cage), settings.ray_distance, settings.ray_distance_unit,
-        settings.rays.threads, quiet)
+        settings.rays.threads, quiet, settings.match_by_name)
     del gbuf                                  # held on through job.geometry, until the fill
     runner = runner if runner is not None else LocalRunner(settings.rays.threads)
     if projected is None:
@@ -306,7 +307,7 @@ def _settings_record(settings: BakeSettings, projected: bool = False) -> dict:
     record = asdict(settings)
     record["rays"].pop("threads", None)  # does not change the result
     if not projected:                    # the projection's own settings: --from bakes only
-        record.pop("ray_distance"), record.pop("ray_distance_unit")
+        record.pop("ray_distance"), record.pop("ray_distance_unit"), record.pop("match_by_name")
     return record
 
 

@@ -17,6 +17,13 @@ interpolated shading normal, with HIGH as the occluder.
   they are the few a cage or distance misses).
 * The normal map: HIGH's shading normal at the projected point (LOW's own normal where the ray
   missed), in object space; the writer turns it into LOW's tangent space (normal.png).
+* By name (--match-by-name): LOW's glTF parts `X_low` are projected onto, and traced against,
+  HIGH's `X_high` faces alone (a part of their own: its vertices and an occluder), so close
+  parts bake as if exploded apart; LOW's other parts see all of HIGH.
+* bake-many's pairs (`LOW:HIGH`, `X_low.*` with `X_high.*`): `pair_inputs`.
+
+Length: about 410 lines, because the projection, its parts by name, the tile jobs they become
+and their records are one feature whose steps share the same arrays.
 """
 
 from __future__ import annotations
@@ -81,15 +88,27 @@ def check_cage(cage: Mesh, low: Mesh, where: str) -> None:
 
 
 @dataclass(eq=False)
+class Part:
+    """The LOW texels projected onto one HIGH mesh (all of HIGH, or by name one part of it):
+    `rows`, their positions in LOW's texel order (ascending), and `surface`, the G-buffer of
+    `mesh` at them (LOW's texel indices, the mesh's faces and barycentrics); `faces`: the
+    mesh's faces' indices in HIGH (None: all of HIGH)."""
+
+    mesh: Mesh
+    rows: np.ndarray
+    surface: GBuffer
+    faces: np.ndarray | None = None
+
+
+@dataclass(eq=False)
 class Projected:
-    """LOW's covered texels projected onto HIGH: `hit` (k,) bool in LOW's texel order, and
-    `surface`, HIGH's G-buffer of the hit texels (LOW's texel indices, HIGH's faces and
-    barycentrics)."""
+    """LOW's covered texels projected onto HIGH: `hit` (k,) bool in LOW's texel order, and the
+    `parts` they were projected onto (one, or one per name with --match-by-name)."""
 
     low: GBuffer
     high: Mesh
     hit: np.ndarray
-    surface: GBuffer
+    parts: list
     front: float
     back: float
     record: dict = field(default_factory=dict)
@@ -101,58 +120,54 @@ class Projected:
     def line(self) -> str:
         """The one line a bake says about its projection."""
         k = len(self.hit)
-        return (f"projection onto {self.high.name}: {k - self.misses:,} of {k:,} texels found "
-                f"HIGH's surface; {self.misses:,} ({100 * self.misses / max(k, 1):.1f} %) found "
-                "none within the ray distance and keep LOW's own result")
+        named = f" ({len(self.parts)} parts by name)" if self.record.get("match_by_name") else ""
+        return (f"projection onto {self.high.name}{named}: {k - self.misses:,} of {k:,} texels "
+                f"found HIGH's surface; {self.misses:,} ({100 * self.misses / max(k, 1):.1f} %) "
+                "found none within the ray distance and keep LOW's own result")
 
-    def jobs(self, low_job: TileJob, two_sided_high: np.ndarray | None = None
-             ) -> tuple[TileJob | None, TileJob | None]:
-        """(HIGH's job over the hit texels, LOW's over the missed ones; None where empty),
-        both with LOW's ray settings, offset table and tile size."""
-        hit = np.flatnonzero(self.hit)
-        miss = np.flatnonzero(~self.hit)
-        high_job = low_only = None
-        if hit.size:
-            s = self.surface
-            code = (Path(__file__).read_bytes(),)
-            head = json.dumps(self.record, sort_keys=True).encode()
-            high_job = TileJob(
-                self.high.vertices, self.high.faces, s.texels,
-                functools.partial(s.geometry, inset=origin_offset(self.high.vertices)),
+    def jobs(self, low_job: TileJob, two_sided_high: np.ndarray | None = None) -> list:
+        """[(job, rows)]: one job per part over its texels (the largest first), and LOW's own
+        over the missed ones, all with LOW's ray settings, offset table and tile size."""
+        out = []
+        head = json.dumps(self.record, sort_keys=True).encode() + Path(__file__).read_bytes()
+        for part in sorted(self.parts, key=lambda p: -len(p.rows)):
+            s, mesh = part.surface, part.mesh
+            two_sided = (two_sided_high if two_sided_high is None or part.faces is None
+                         else two_sided_high[part.faces])
+            out.append((TileJob(
+                mesh.vertices, mesh.faces, s.texels,
+                functools.partial(s.geometry, inset=origin_offset(mesh.vertices)),
                 low_job.settings, low_job.offset_count, low_job.tile_size,
-                key_arrays=(*low_job.key_arrays,
-                            ("projection", np.frombuffer(head + code[0], np.uint8)),
-                            ("low_vertices", self.low.mesh.vertices),
-                            ("high_normals", self.high.normals),
+                key_arrays=(*low_job.key_arrays, ("projection", np.frombuffer(head, np.uint8)),
+                            ("low_vertices", self.low.mesh.vertices), ("high_normals", mesh.normals),
                             ("high_face", s.texel_face), ("high_barycentric", s.texel_barycentric)),
-                two_sided=None if two_sided_high is None else two_sided_high[s.texel_face])
+                two_sided=None if two_sided is None else two_sided[s.texel_face]), part.rows))
+        miss = np.flatnonzero(~self.hit)
         if miss.size:
             g = _subset(self.low, miss)
-            low_only = TileJob(
+            out.append((TileJob(
                 low_job.vertices, low_job.faces, g.texels,
                 functools.partial(g.geometry, inset=origin_offset(low_job.vertices)),
                 low_job.settings, low_job.offset_count, low_job.tile_size,
                 key_arrays=low_job.key_arrays,
-                two_sided=None if low_job.two_sided is None else low_job.two_sided[miss])
-        return high_job, low_only
+                two_sided=None if low_job.two_sided is None else low_job.two_sided[miss]), miss))
+        return out
 
     def run_tiles(self, low_job: TileJob, runner, checkpoint=None, progress_enabled=False,
                   on_tile=None, two_sided_high: np.ndarray | None = None) -> tuple[TileOutcome, int]:
-        """The ray stage of a projected bake: HIGH's tiles (kept in `checkpoint`), then LOW's
-        own at the missed texels (no checkpoint); the outcome in LOW's texel order, and the
-        tiles of both jobs."""
-        high_job, low_only = self.jobs(low_job, two_sided_high)
+        """The ray stage of a projected bake: each part's tiles (the largest part's kept in
+        `checkpoint`: a checkpoint holds one job), then LOW's own at the missed texels; the
+        outcome in LOW's texel order, and the tiles of all jobs."""
         k = len(self.hit)
         point = PointVisibility(np.zeros(k, np.float32), np.zeros((k, 3), np.float32),
                                 np.zeros(k, np.int32))
         seconds = traced = resumed = rays = tiles = 0
-        for job, where, keep in ((high_job, self.hit, checkpoint), (low_only, ~self.hit, None)):
-            if job is None:
-                continue
-            out = run_tiles(job, runner, keep, progress_enabled, on_tile)
-            point.visibility[where] = out.point.visibility
-            point.bent[where] = out.point.bent
-            point.rays[where] = out.point.rays
+        for n, (job, rows) in enumerate(self.jobs(low_job, two_sided_high)):
+            out = run_tiles(job, runner, checkpoint if n == 0 and self.parts else None,
+                            progress_enabled, on_tile)
+            point.visibility[rows] = out.point.visibility
+            point.bent[rows] = out.point.bent
+            point.rays[rows] = out.point.rays
             seconds += out.seconds
             traced += out.traced
             resumed += out.resumed
@@ -174,28 +189,53 @@ class Projected:
         """(k, 3) float64 object-space unit normals, LOW's texel order: HIGH's shading normal at
         the projected point, LOW's own where the ray missed (the normal map's content)."""
         out = np.empty((len(self.hit), 3))
-        hit = np.flatnonzero(self.hit)
+        for part in self.parts:
+            for start in range(0, len(part.rows), PROJECT_CHUNK):
+                stop = min(start + PROJECT_CHUNK, len(part.rows))
+                out[part.rows[start:stop]] = part.surface.geometry(start, stop, positions=False)[1]
         miss = np.flatnonzero(~self.hit)
-        for start in range(0, len(hit), PROJECT_CHUNK):
-            stop = min(start + PROJECT_CHUNK, len(hit))
-            out[hit[start:stop]] = self.surface.geometry(start, stop, positions=False)[1]
         if miss.size:
             out[miss] = _subset(self.low, miss).geometry(positions=False)[1]
         return out
 
 
 def project(low: GBuffer, high: Mesh, front: float, back: float, cage: Mesh | None = None,
-            threads: int | None = None, record: dict | None = None) -> Projected:
+            threads: int | None = None, record: dict | None = None,
+            by_name: bool = False) -> Projected:
     """Project LOW's covered texels (its G-buffer) onto HIGH (module notes); front, back in
-    object units."""
-    occluder = Occluder(high.vertices, high.faces, threads=threads)
-    k = len(low.texels)
-    face = np.full(k, -1, dtype=np.int64)
-    b12 = np.zeros((k, 2))
+    object units.  by_name: each LOW part `X_low` onto HIGH's `X_high` only (`name_groups`)."""
     cage_g = None
     if cage is not None:
         cage_g = GBuffer(low.resolution, low.texels, low.texel_face, low.texel_barycentric,
                          low.texel_coverage, cage, cage.face_normals)
+    hit = np.zeros(len(low.texels), dtype=bool)
+    parts = []
+    groups = name_groups(low.mesh, high) if by_name else [(None, None)]
+    for low_faces, high_faces in groups:
+        rows = (np.arange(len(low.texels)) if low_faces is None
+                else np.flatnonzero(low_faces[low.texel_face]))
+        mesh = high if high_faces is None else submesh(high, high_faces)
+        if not rows.size or not len(mesh.faces):
+            continue
+        face, b12 = _project_rows(_subset(low, rows), None if cage_g is None else _subset(cage_g, rows),
+                                  mesh, front, back, threads)
+        found = face >= 0
+        rows = rows[found]
+        hit[rows] = True
+        parts.append(Part(mesh, rows, GBuffer(low.resolution, low.texels[rows],
+                                              face[found].astype(np.int32), b12[found],
+                                              low.texel_coverage[rows], mesh, mesh.face_normals),
+                          high_faces))
+    return Projected(low, high, hit, [p for p in parts if p.rows.size], front, back, dict(record or {}))
+
+
+def _project_rows(low: GBuffer, cage_g: GBuffer | None, high: Mesh, front: float, back: float,
+                  threads: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """(HIGH face (k,) int64, −1 for a miss; barycentrics 1 and 2 (k, 2)) of LOW's texels."""
+    occluder = Occluder(high.vertices, high.faces, threads=threads)
+    k = len(low.texels)
+    face = np.full(k, -1, dtype=np.int64)
+    b12 = np.zeros((k, 2))
     hv, hf = np.asarray(high.vertices, np.float64), np.asarray(high.faces, np.int64)
     for start in range(0, k, PROJECT_CHUNK):
         stop = min(start + PROJECT_CHUNK, k)
@@ -217,10 +257,53 @@ def project(low: GBuffer, high: Mesh, front: float, back: float, cage: Mesh | No
         found = f >= 0
         face[start:stop] = f
         b12[start:stop][found] = _barycentrics(hv[hf[f[found]]], origin[found], direction[found])
-    hit = face >= 0
-    surface = GBuffer(low.resolution, low.texels[hit], face[hit].astype(np.int32), b12[hit],
-                      low.texel_coverage[hit], high, high.face_normals)
-    return Projected(low, high, hit, surface, front, back, dict(record or {}))
+    return face, b12
+
+
+def part_names(mesh: Mesh) -> np.ndarray | None:
+    """(m,) object array: each face's part name (its glTF node's name, else its mesh's), or
+    None when the file has no named parts (not glTF)."""
+    src = getattr(mesh, "source", None)
+    if src is None or mesh.face_primitive is None:
+        return None
+    nodes, meshes = src.doc.get("nodes", []), src.doc.get("meshes", [])
+    names = np.array([str(nodes[sp.node].get("name") or meshes[sp.mesh].get("name") or "")
+                      for sp in src.primitives] or [""], dtype=object)
+    return names[np.asarray(mesh.face_primitive)]
+
+
+def _stems(names: np.ndarray, suffix: str) -> np.ndarray:
+    """Each name's stem where it ends in `suffix` (any case), else None."""
+    return np.array([n[:-len(suffix)].lower() if n.lower().endswith(suffix) else None for n in names],
+                    dtype=object)
+
+
+def name_groups(low: Mesh, high: Mesh) -> list[tuple[np.ndarray | None, np.ndarray | None]]:
+    """--match-by-name: [(LOW face mask, HIGH face indices)], one per stem X of LOW's parts
+    `X_low` (HIGH's `X_high` faces; none: all its texels keep LOW's own), then LOW's other
+    parts onto all of HIGH.  UserError (one line) where either file has no part names."""
+    low_names, high_names = part_names(low), part_names(high)
+    for names, which in ((low_names, "LOW"), (high_names, "HIGH")):
+        if names is None:
+            raise UserError(f"--match-by-name: {which} ({which == 'LOW' and low.name or high.name}) "
+                            "has no named parts; it takes glTF/GLB files whose nodes (or meshes) "
+                            "are named X_low and X_high")
+    low_stem, high_stem = _stems(low_names, "_low"), _stems(high_names, "_high")
+    groups = []
+    for stem in sorted({s for s in low_stem if s is not None}):
+        groups.append((low_stem == stem, np.flatnonzero(high_stem == stem)))
+    rest = np.array([s is None for s in low_stem])
+    if rest.any():
+        groups.append((rest, None))
+    return groups
+
+
+def submesh(mesh: Mesh, faces: np.ndarray) -> Mesh:
+    """The faces `faces` of `mesh` alone, with only the vertices they use (in their order)."""
+    used, inverse = np.unique(np.asarray(mesh.faces)[faces], return_inverse=True)
+    return Mesh(vertices=np.asarray(mesh.vertices)[used], faces=inverse.reshape(-1, 3).astype(np.int64),
+                normals=np.asarray(mesh.normals)[used], uvs=None, name=mesh.name,
+                source_sha256=mesh.source_sha256, skipped_degenerate=0)
 
 
 def _barycentrics(tri: np.ndarray, origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
@@ -282,7 +365,7 @@ def record(high: Mesh, high_path, cage: Mesh | None, cage_path, ray_distance, un
 
 
 def project_bake(low: GBuffer, high: tuple, cage: tuple, ray_distance, unit: str,
-                 threads: int | None = None, quiet: bool = True) -> Projected:
+                 threads: int | None = None, quiet: bool = True, by_name: bool = False) -> Projected:
     """`project` as a bake runs it: high, cage = (Mesh or None, its file); the distances from
     the settings, bake.json's record, a "projecting" stage and the one line of misses."""
     from ..common.progress import Stage, enabled, info
@@ -290,7 +373,8 @@ def project_bake(low: GBuffer, high: tuple, cage: tuple, ray_distance, unit: str
     front, back = distances(ray_distance, unit, low.mesh.vertices)
     with Stage("projecting", None, enabled(quiet)):
         projected = project(low, high[0], front, back, cage[0], threads,
-                            record(high[0], high[1], cage[0], cage[1], ray_distance, unit, front, back))
+                            dict(record(high[0], high[1], cage[0], cage[1], ray_distance, unit,
+                                        front, back), match_by_name=by_name), by_name)
     projected.record.update(projected=len(projected.hit) - projected.misses, kept_low=projected.misses)
     info(projected.line(), quiet)
     return projected

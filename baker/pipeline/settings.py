@@ -43,5 +43,8 @@ BAKE_OPTIONS = (
     Option("ray_distance_unit", "--ray-distance-unit", str, "diagonal",
            "--from: --ray-distance as a fraction of LOW's bounding-box diagonal, or in mesh units",
            choices=("diagonal", "mesh"), invalid="{flag} {value!r}: {choices}"),
+    Option("match_by_name", "--match-by-name", bool, False,
+           "--from: LOW's parts X_low project onto, and are occluded by, HIGH's parts X_high only "
+           "(glTF node or mesh names): close parts need not be exploded"),
 )
 BAKE = {option.field: option for option in BAKE_OPTIONS}

@@ -185,3 +185,66 @@ def test_normal_map_decodes_to_high_normal(scene, tmp_path):
     assert doc["images"][doc["textures"][1]["source"]]["name"] == "vismap_normal"
     meta = json.loads((out / "bake.json").read_text())
     assert meta["projection"]["high"]["path"] == "high.obj"
+
+
+def _glb(path, parts):
+    """A GLB of named nodes: parts = [(name, P, UV, F)]."""
+    import trimesh
+
+    scene = trimesh.Scene()
+    for name, P, UV, F in parts:
+        mesh = trimesh.Trimesh(P, F, process=False,
+                               visual=trimesh.visual.TextureVisuals(uv=UV))
+        scene.add_geometry(mesh, node_name=name, geom_name=name)
+    path.write_bytes(scene.export(file_type="glb"))
+    return path
+
+
+@pytest.fixture(scope="module")
+def close_parts(tmp_path_factory):
+    """Two LOW/HIGH pairs, A and B = A moved (0.9, 0.15, 0), so close that without names A's
+    texels near x = 1 find B's HIGH (0.15 below, nearer than A's) and B's HIGH shades A's;
+    their LOW UVs apart (A in u < 0.5, B in u > 0.5).  Files of both, and of each alone."""
+    tmp = tmp_path_factory.mktemp("by-name")
+    shift = np.array([0.9, 0.15, 0.0])
+
+    def surface(s, t):
+        x, z = -0.1 + 1.2 * s, -0.1 + 1.2 * t
+        return np.stack([x, 0.25 * np.exp(-((x - 0.5) ** 2 + (z - 0.5) ** 2) / 0.03), z], -1)
+
+    lp, _, luv, lf = grid_chart(4, 4, lambda s, t: np.stack([s, np.full_like(s, HEIGHT), t], -1), up,
+                                lambda s, t: np.stack([0.05 + 0.4 * s, 0.05 + 0.9 * t], -1))
+    hp, _, huv, hf = grid_chart(30, 30, surface, up, lambda s, t: np.stack([s, t], -1))
+    parts = {"A_low": (lp, luv, lf), "B_low": (lp + shift, luv + [0.5, 0.0], lf),
+             "A_high": (hp, huv, hf), "B_high": (hp + shift, huv, hf)}
+    files = {name: _glb(tmp / f"{name}.glb", [(name, *parts[name])]) for name in parts}
+    files["low"] = _glb(tmp / "low.glb", [(n, *parts[n]) for n in ("A_low", "B_low")])
+    files["high"] = _glb(tmp / "high.glb", [(n, *parts[n]) for n in ("A_high", "B_high")])
+    return files
+
+
+def test_by_name_equals_exploded(close_parts):
+    """--match-by-name on the close parts gives, at A's texels, the bake of A alone onto A's
+    HIGH alone (the parts infinitely far apart), and at B's, B's: bit for bit.  Without names
+    the parts project onto and shade each other."""
+    f = close_parts
+    s = settings(ray_distance="0.35", ray_distance_unit="mesh", match_by_name=True)
+    named = bake_mesh(f["low"], s, high=f["high"])
+    assert named.meta["projection"]["kept_low"] == 0
+    plain = bake_mesh(f["low"], settings(ray_distance="0.35", ray_distance_unit="mesh"), high=f["high"])
+    differ = np.zeros(named.visibility.shape, bool)
+    for part in "AB":
+        alone = bake_mesh(f[f"{part}_low"], settings(ray_distance="0.35", ray_distance_unit="mesh"),
+                          high=f[f"{part}_high"])
+        mask = alone.coverage
+        assert mask.sum() > 500
+        assert np.array_equal(named.visibility[mask], alone.visibility[mask])
+        assert np.array_equal(named.bent[mask], alone.bent[mask])
+        assert np.array_equal(named.normal[mask], alone.normal[mask])
+        differ |= mask & (plain.visibility != alone.visibility)
+    assert differ.sum() > 50
+
+
+def test_by_name_needs_named_parts(scene):
+    with pytest.raises(UserError, match="--match-by-name: LOW .* has no named parts"):
+        bake_mesh(scene["low"], settings(match_by_name=True), high=scene["high"])
