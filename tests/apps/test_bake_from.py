@@ -208,3 +208,30 @@ def test_bake_many_pairs(pair, tmp_path, capsys):
                  *flags]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "rock_high.obj: a _high mesh without its _low" in err[0], err
+
+
+@pytest.mark.slow
+def test_from_bake_on_a_cluster_gives_the_local_bytes(pair, tmp_path):
+    """`--scheduler`: HIGH's tiles and LOW's own (the misses) traced by two worker processes,
+    the local bake's bytes."""
+    distributed = pytest.importorskip("distributed")
+    try:
+        lc = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                      dashboard_address=None)
+        client = distributed.Client(lc)
+        client.wait_for_workers(2, timeout=60)
+    except Exception as exc:   # no sockets, no processes: cannot test a cluster here
+        pytest.skip(f"distributed cannot start a local cluster here: {exc}")
+    try:
+        assert bake(pair, tmp_path / "local.vm") == 0
+        assert bake(pair, tmp_path / "cluster.vm", "--scheduler", lc.scheduler_address) == 0
+    finally:
+        client.close()
+        lc.close()
+    local, remote = read_bundle(tmp_path / "local.vm"), read_bundle(tmp_path / "cluster.vm")
+    assert 0 < local.meta["projection"]["kept_low"] < local.meta["texels"]
+    assert remote.meta["runner"]["runner"] != "local"
+    for f in ("ao.png", "bent_normals.png", "normal.png", "mesh.glb"):
+        assert sha256_file(local.path / f) == sha256_file(remote.path / f), f
+    assert np.array_equal(local.visibility, remote.visibility)
+    assert np.array_equal(local.projection, remote.projection)

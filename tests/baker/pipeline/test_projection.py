@@ -248,3 +248,33 @@ def test_by_name_equals_exploded(close_parts):
 def test_by_name_needs_named_parts(scene):
     with pytest.raises(UserError, match="--match-by-name: LOW .* has no named parts"):
         bake_mesh(scene["low"], settings(match_by_name=True), high=scene["high"])
+
+
+def test_gltf_asset_gets_the_normal_texture(close_parts, tmp_path):
+    """A glTF LOW keeps its document; every baked material gets normal.png as normalTexture
+    (the glTF-Validator checks the file at the session's end); directx flips the green only."""
+    import json
+    import struct
+
+    from baker.common.images import read_image
+    from viewer.cli import main
+
+    for convention in ("opengl", "directx"):
+        out = tmp_path / f"{convention}.vm"
+        assert main(["bake", str(close_parts["low"]), "--from", str(close_parts["high"]), "-o",
+                     str(out), "--match-by-name", "--resolution", "32", "--rays", "8",
+                     "--ray-distance", "0.35", "--ray-distance-unit", "mesh",
+                     "--normal-convention", convention, "--quiet"]) == 0
+        data = (out / "mesh.glb").read_bytes()
+        (length,) = struct.unpack("<I", data[12:16])
+        doc = json.loads(data[20:20 + length])
+        names = {t.get("name"): i for i, t in enumerate(doc["textures"])}
+        materials = {p["material"] for m in doc["meshes"] for p in m["primitives"]}
+        assert materials and all(doc["materials"][m]["normalTexture"]["index"] == names["vismap_normal"]
+                                 for m in materials)
+        assert {n["name"] for n in doc["nodes"]} >= {"A_low", "B_low"}
+    gl, _ = read_image(tmp_path / "opengl.vm" / "normal.png")
+    dx, _ = read_image(tmp_path / "directx.vm" / "normal.png")
+    assert np.array_equal(gl[..., [0, 2]], dx[..., [0, 2]])
+    assert np.abs(gl[..., 1] - (1 - dx[..., 1])).max() <= 1.5 / 65535
+    assert np.abs(gl[..., 1] - 0.5).max() > 0.05
