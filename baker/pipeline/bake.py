@@ -8,7 +8,7 @@ Memory: after rasterising, the bake holds per covered texel its inputs (the G-bu
 views) and float32 results (V, B; int32 rays); the only full-map arrays are the masks, the
 float32 (R, R, 4) map the fill needs, and the (R, R) V, (R, R, 3) B and rays maps returned.
 
-Length: about 370 lines, because the bake's one pass (load, rasterise, trace, fill, record) reads
+Length: about 380 lines, because the bake's one pass (load, rasterise, trace, fill, record) reads
 best whole; a --from bake's own steps are baker.pipeline.projection's.
 """
 
@@ -63,6 +63,7 @@ class BakeSettings:
     ray_distance: str = BAKE["ray_distance"].default      # --from bakes (pipeline.projection)
     ray_distance_unit: str = BAKE["ray_distance_unit"].default
     match_by_name: bool = BAKE["match_by_name"].default
+    low_occludes: bool = BAKE["low_occludes"].default
 
     def validate(self) -> None:
         """UserError (naming the `vismap bake` flag) for any value out of range or not finite."""
@@ -184,7 +185,7 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     for_frames = gbuf if kept is None and settings.tangent_space else None
     projected = None if high is None else projection.project_bake(
         gbuf, (high_mesh, high), (cage_mesh, cage), settings.ray_distance, settings.ray_distance_unit,
-        settings.rays.threads, quiet, settings.match_by_name)
+        settings.rays.threads, quiet, settings.match_by_name, settings.low_occludes)
     del gbuf                                  # held on through job.geometry, until the fill
     runner = runner if runner is not None else LocalRunner(settings.rays.threads)
     if projected is None:
@@ -307,7 +308,8 @@ def _settings_record(settings: BakeSettings, projected: bool = False) -> dict:
     record = asdict(settings)
     record["rays"].pop("threads", None)  # does not change the result
     if not projected:                    # the projection's own settings: --from bakes only
-        record.pop("ray_distance"), record.pop("ray_distance_unit"), record.pop("match_by_name")
+        for key in ("ray_distance", "ray_distance_unit", "match_by_name", "low_occludes"):
+            record.pop(key)
     return record
 
 

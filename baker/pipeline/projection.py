@@ -20,9 +20,8 @@ interpolated shading normal, with HIGH as the occluder.
 * By name (--match-by-name): LOW's glTF parts `X_low` are projected onto, and traced against,
   HIGH's `X_high` faces alone (a part of their own: its vertices and an occluder), so close
   parts bake as if exploded apart; LOW's other parts see all of HIGH.
-* bake-many's pairs (`LOW:HIGH`, `X_low.*` with `X_high.*`): `pair_inputs`.
 
-Length: about 410 lines, because the projection, its parts by name, the tile jobs they become
+Length: about 420 lines, because the projection, its parts by name, the tile jobs they become
 and their records are one feature whose steps share the same arrays.
 """
 
@@ -92,12 +91,14 @@ class Part:
     """The LOW texels projected onto one HIGH mesh (all of HIGH, or by name one part of it):
     `rows`, their positions in LOW's texel order (ascending), and `surface`, the G-buffer of
     `mesh` at them (LOW's texel indices, the mesh's faces and barycentrics); `faces`: the
-    mesh's faces' indices in HIGH (None: all of HIGH)."""
+    mesh's faces' indices in HIGH (None: all of HIGH); `low_faces`: LOW's faces that occlude
+    with it (--low-occludes: LOW's other parts; None: none)."""
 
     mesh: Mesh
     rows: np.ndarray
     surface: GBuffer
     faces: np.ndarray | None = None
+    low_faces: np.ndarray | None = None
 
 
 @dataclass(eq=False)
@@ -125,33 +126,40 @@ class Projected:
                 f"found HIGH's surface; {self.misses:,} ({100 * self.misses / max(k, 1):.1f} %) "
                 "found none within the ray distance and keep LOW's own result")
 
-    def jobs(self, low_job: TileJob, two_sided_high: np.ndarray | None = None) -> list:
-        """[(job, rows)]: one job per part over its texels (the largest first), and LOW's own
-        over the missed ones, all with LOW's ray settings, offset table and tile size."""
-        out = []
+    def jobs(self, low_job: TileJob, two_sided_high: np.ndarray | None = None):
+        """(job, rows), made one at a time: one job per part over its texels (the largest
+        first), and LOW's own over the missed ones, all with LOW's ray settings, offset table and
+        tile size.  A part's occluder is its HIGH faces, and with --low-occludes LOW's faces
+        `low_faces` after them (LOW's vertices appended: the job's vertices)."""
         head = json.dumps(self.record, sort_keys=True).encode() + Path(__file__).read_bytes()
         for part in sorted(self.parts, key=lambda p: -len(p.rows)):
             s, mesh = part.surface, part.mesh
             two_sided = (two_sided_high if two_sided_high is None or part.faces is None
                          else two_sided_high[part.faces])
-            out.append((TileJob(
-                mesh.vertices, mesh.faces, s.texels,
+            vertices, faces = mesh.vertices, mesh.faces
+            if part.low_faces is not None:
+                low = self.low.mesh
+                vertices = np.concatenate([vertices, low.vertices])
+                faces = np.concatenate([faces, np.asarray(low.faces)[part.low_faces] + len(mesh.vertices)])
+                if two_sided is not None:
+                    two_sided = np.concatenate([two_sided, np.zeros(len(part.low_faces), bool)])
+            yield (TileJob(
+                vertices, faces, s.texels,
                 functools.partial(s.geometry, inset=origin_offset(mesh.vertices)),
                 low_job.settings, low_job.offset_count, low_job.tile_size,
                 key_arrays=(*low_job.key_arrays, ("projection", np.frombuffer(head, np.uint8)),
                             ("low_vertices", self.low.mesh.vertices), ("high_normals", mesh.normals),
                             ("high_face", s.texel_face), ("high_barycentric", s.texel_barycentric)),
-                two_sided=None if two_sided is None else two_sided[s.texel_face]), part.rows))
+                two_sided=None if two_sided is None else two_sided[s.texel_face]), part.rows)
         miss = np.flatnonzero(~self.hit)
         if miss.size:
             g = _subset(self.low, miss)
-            out.append((TileJob(
+            yield (TileJob(
                 low_job.vertices, low_job.faces, g.texels,
                 functools.partial(g.geometry, inset=origin_offset(low_job.vertices)),
                 low_job.settings, low_job.offset_count, low_job.tile_size,
                 key_arrays=low_job.key_arrays,
-                two_sided=None if low_job.two_sided is None else low_job.two_sided[miss]), miss))
-        return out
+                two_sided=None if low_job.two_sided is None else low_job.two_sided[miss]), miss)
 
     def run_tiles(self, low_job: TileJob, runner, checkpoint=None, progress_enabled=False,
                   on_tile=None, two_sided_high: np.ndarray | None = None) -> tuple[TileOutcome, int]:
@@ -201,9 +209,11 @@ class Projected:
 
 def project(low: GBuffer, high: Mesh, front: float, back: float, cage: Mesh | None = None,
             threads: int | None = None, record: dict | None = None,
-            by_name: bool = False) -> Projected:
+            by_name: bool = False, low_occludes: bool = False) -> Projected:
     """Project LOW's covered texels (its G-buffer) onto HIGH (module notes); front, back in
-    object units.  by_name: each LOW part `X_low` onto HIGH's `X_high` only (`name_groups`)."""
+    object units.  by_name: each LOW part `X_low` onto HIGH's `X_high` only (`name_groups`).
+    low_occludes: each texel's rays meet LOW's other parts (`low_parts`; by name, those of
+    its group) beside HIGH."""
     cage_g = None
     if cage is not None:
         cage_g = GBuffer(low.resolution, low.texels, low.texel_face, low.texel_barycentric,
@@ -211,6 +221,7 @@ def project(low: GBuffer, high: Mesh, front: float, back: float, cage: Mesh | No
     hit = np.zeros(len(low.texels), dtype=bool)
     parts = []
     groups = name_groups(low.mesh, high) if by_name else [(None, None)]
+    label = low_parts(low.mesh) if low_occludes else None
     for low_faces, high_faces in groups:
         rows = (np.arange(len(low.texels)) if low_faces is None
                 else np.flatnonzero(low_faces[low.texel_face]))
@@ -222,10 +233,17 @@ def project(low: GBuffer, high: Mesh, front: float, back: float, cage: Mesh | No
         found = face >= 0
         rows = rows[found]
         hit[rows] = True
-        parts.append(Part(mesh, rows, GBuffer(low.resolution, low.texels[rows],
-                                              face[found].astype(np.int32), b12[found],
-                                              low.texel_coverage[rows], mesh, mesh.face_normals),
-                          high_faces))
+        part = Part(mesh, rows, GBuffer(low.resolution, low.texels[rows], face[found].astype(np.int32),
+                                        b12[found], low.texel_coverage[rows], mesh, mesh.face_normals),
+                    high_faces)
+        if label is None:
+            parts.append(part)
+            continue
+        own = label[low.texel_face[rows]]
+        for p in np.unique(own):      # one part per LOW part: occluded by the group's others
+            sel = np.flatnonzero(own == p)
+            others = np.flatnonzero((label != p) & (True if low_faces is None else low_faces))
+            parts.append(Part(mesh, rows[sel], _subset(part.surface, sel), high_faces, others))
     return Projected(low, high, hit, [p for p in parts if p.rows.size], front, back, dict(record or {}))
 
 
@@ -270,6 +288,23 @@ def part_names(mesh: Mesh) -> np.ndarray | None:
     names = np.array([str(nodes[sp.node].get("name") or meshes[sp.mesh].get("name") or "")
                       for sp in src.primitives] or [""], dtype=object)
     return names[np.asarray(mesh.face_primitive)]
+
+
+def low_parts(low: Mesh) -> np.ndarray:
+    """(m,) int: each LOW face's part, its glTF part name where the file has names, else its
+    connected piece (faces that share a point, whatever seams split its vertices)."""
+    names = part_names(low)
+    if names is not None:
+        return np.unique(names.astype(str), return_inverse=True)[1].reshape(-1)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    _, point = np.unique(np.asarray(low.vertices), axis=0, return_inverse=True)
+    corner = point.reshape(-1)[np.asarray(low.faces)].reshape(-1)
+    m, n = len(low.faces), int(corner.max()) + 1
+    # faces 0..m−1 and points m..m+n−1, each face joined to its three points
+    graph = coo_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), corner + m)), shape=(m + n,) * 2)
+    return connected_components(graph, directed=False)[1][:m]
 
 
 def _stems(names: np.ndarray, suffix: str) -> np.ndarray:
@@ -365,7 +400,8 @@ def record(high: Mesh, high_path, cage: Mesh | None, cage_path, ray_distance, un
 
 
 def project_bake(low: GBuffer, high: tuple, cage: tuple, ray_distance, unit: str,
-                 threads: int | None = None, quiet: bool = True, by_name: bool = False) -> Projected:
+                 threads: int | None = None, quiet: bool = True, by_name: bool = False,
+                 low_occludes: bool = False) -> Projected:
     """`project` as a bake runs it: high, cage = (Mesh or None, its file); the distances from
     the settings, bake.json's record, a "projecting" stage and the one line of misses."""
     from ..common.progress import Stage, enabled, info
@@ -374,39 +410,9 @@ def project_bake(low: GBuffer, high: tuple, cage: tuple, ray_distance, unit: str
     with Stage("projecting", None, enabled(quiet)):
         projected = project(low, high[0], front, back, cage[0], threads,
                             dict(record(high[0], high[1], cage[0], cage[1], ray_distance, unit,
-                                        front, back), match_by_name=by_name), by_name)
+                                        front, back), match_by_name=by_name,
+                                 low_occludes=low_occludes), by_name, low_occludes)
     projected.record.update(projected=len(projected.hit) - projected.misses, kept_low=projected.misses)
     info(projected.line(), quiet)
     return projected
 
-
-def pair_inputs(items: list[str], expand, by_stem: bool = False) -> tuple[list[Path], dict]:
-    """bake-many's inputs as (LOW paths, {LOW path: HIGH path}): an item `LOW:HIGH` (not itself
-    a file) is a pair; with by_stem, `X_high.*` among the expanded inputs is the HIGH of
-    `X_low.*` in the same folder (UserError, one line, for a `_high` without its `_low`).
-    expand: baker.pipeline.batch.expand_inputs (globs to files)."""
-    plain, highs = [], {}
-    for item in items:
-        low, sep, high = str(item).rpartition(":")
-        if sep and low and high and not Path(item).exists():
-            for part in (low, high):
-                if not Path(part).is_file():
-                    raise UserError(f"{item!r}: LOW:HIGH, but {part} is not a file")
-            plain.append(low)
-            highs[Path(low)] = Path(high)
-        else:
-            plain.append(item)
-    paths = expand(plain)
-    if by_stem:
-        def stem(p: Path, suffix: str):
-            s = p.stem
-            return (p.resolve().parent, s[:-len(suffix)].lower()) if s.lower().endswith(suffix) else None
-
-        lows = {stem(p, "_low"): p for p in paths if stem(p, "_low")}
-        for p in [p for p in paths if stem(p, "_high")]:
-            low = lows.get(stem(p, "_high"))
-            if low is None:
-                raise UserError(f"{p}: a _high mesh without its _low beside it among the inputs")
-            highs.setdefault(low, p)
-            paths.remove(p)
-    return paths, highs

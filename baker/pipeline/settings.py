@@ -46,5 +46,8 @@ BAKE_OPTIONS = (
     Option("match_by_name", "--match-by-name", bool, False,
            "--from: LOW's parts X_low project onto, and are occluded by, HIGH's parts X_high only "
            "(glTF node or mesh names): close parts need not be exploded"),
+    Option("low_occludes", "--low-occludes", bool, False,
+           "--from: LOW's other parts (glTF names, else its connected pieces) occlude too, "
+           "beside HIGH"),
 )
 BAKE = {option.field: option for option in BAKE_OPTIONS}

@@ -53,7 +53,7 @@ def run(args) -> int:
     resolve_meshes_and_rule(args)
     settings = settings_from_args(args)
     settings.validate()
-    from baker.pipeline.projection import pair_inputs
+    from baker.pipeline.pairs import pair_inputs
 
     paths, highs = pair_inputs(args.meshes, batch.expand_inputs, args.pair_by_stem)
     out_dir = Path(args.output)

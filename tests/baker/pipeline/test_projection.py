@@ -13,6 +13,7 @@ from baker.common.errors import UserError
 from baker.meshes.load import load_mesh
 from baker.meshes.tangents import corner_tangents
 from baker.pipeline import projection
+from baker.pipeline.projection import _subset
 from baker.pipeline.bake import BakeSettings, bake_mesh, prepare_mesh
 from baker.rays.raytrace import Occluder, origin_offset
 from baker.rays.visibility import RaySettings, visibility_at_points
@@ -44,11 +45,14 @@ def settings(**kw):
     return BakeSettings(resolution=RES, rays=RaySettings(rays=RAYS, seed=3), **kw)
 
 
-def brute_force(scene, s):
-    """(LOW's G-buffer, HIGH, HIGH's G-buffer of the texels under which HIGH lies, their rows):
-    each texel's point dropped straight down onto the HIGH triangle that holds it in xz."""
+def brute_force(scene, s, flat_only=False):
+    """(LOW's G-buffer, HIGH, HIGH's G-buffer of LOW's texels): each texel's point dropped
+    straight down onto the HIGH triangle that holds it in xz (flat_only: LOW's texels at
+    y = HEIGHT only, the G-buffer cut to them)."""
     low, _ = prepare_mesh(scene["low"], s)
     g = rasterize(low, RES)
+    if flat_only:
+        g = _subset(g, np.flatnonzero(np.abs(g.geometry()[0][:, 1] - HEIGHT) < 1e-6))
     high = load_mesh(scene["high"], crease_angle=s.crease_angle)
     p = g.geometry()[0][:, [0, 2]]
     tri = np.asarray(high.vertices)[np.asarray(high.faces)][:, :, [0, 2]]       # (m, 3, 2)
@@ -278,3 +282,35 @@ def test_gltf_asset_gets_the_normal_texture(close_parts, tmp_path):
     assert np.array_equal(gl[..., [0, 2]], dx[..., [0, 2]])
     assert np.abs(gl[..., 1] - (1 - dx[..., 1])).max() <= 1.5 / 65535
     assert np.abs(gl[..., 1] - 0.5).max() > 0.05
+
+
+def test_low_occludes_adds_low_other_parts(scene, tmp_path):
+    """--low-occludes: LOW's other connected pieces (a wall beside the plane) occlude the
+    plane's projected points too, its own piece (the plane above HIGH) never: V and B are
+    those of HIGH plus the wall at the brute-force points; without the flag the wall is not
+    seen."""
+    P, N, UV, F = grid_chart(4, 4, lambda s, t: np.stack([s, np.full_like(s, HEIGHT), t], -1), up,
+                             lambda s, t: np.stack([0.05 + 0.4 * s, 0.05 + 0.9 * t], -1))
+    wall = grid_chart(4, 4, lambda s, t: np.stack([np.full_like(s, 1.3), 0.6 * s, t], -1),
+                      lambda s, t: np.broadcast_to([-1.0, 0.0, 0.0], s.shape + (3,)),
+                      lambda s, t: np.stack([0.55 + 0.4 * s, 0.05 + 0.9 * t], -1), offset=len(P))
+    low = write_obj(tmp_path / "low_wall.obj", np.concatenate([P, wall[0]]),
+                    np.concatenate([UV, wall[2]]), np.concatenate([F, wall[3]]),
+                    np.concatenate([N, wall[1]]))
+    pair = {"low": low, "high": scene["high"]}
+    s = settings(ray_distance="0.35", ray_distance_unit="mesh", low_occludes=True)
+    with_wall = bake_mesh(low, s, high=scene["high"])
+    assert with_wall.meta["projection"]["low_occludes"] is True
+    without = bake_mesh(low, settings(ray_distance="0.35", ray_distance_unit="mesh"), high=scene["high"])
+    g, high, hg = brute_force(pair, s, flat_only=True)
+    lowm, _ = prepare_mesh(low, s)
+    walls = np.flatnonzero(np.asarray(lowm.vertices)[np.asarray(lowm.faces)][:, :, 0].min(axis=1) > 1.2)
+    assert len(walls) == 32
+    occluder = Occluder(np.concatenate([high.vertices, lowm.vertices]),
+                        np.concatenate([high.faces, np.asarray(lowm.faces)[walls] + len(high.vertices)]))
+    position, normal, geo = hg.geometry(inset=origin_offset(high.vertices))
+    want = visibility_at_points(occluder, position, normal, geo, g.texels, s.rays, RES * RES)
+    assert np.array_equal(with_wall.visibility.reshape(-1)[g.texels], want.visibility)
+    np.testing.assert_allclose(with_wall.bent.reshape(-1, 3)[g.texels], want.bent, atol=1e-6)
+    darker = without.visibility.reshape(-1)[g.texels] - want.visibility
+    assert darker.min() >= 0 and (darker > 0).sum() > 20
