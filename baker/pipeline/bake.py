@@ -142,8 +142,8 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
         # before any work, a guess (triangles from the file's size, texels from the resolution)
         # refuses what cannot fit; it is shown only then: the estimate shown is the exact one,
         # made once the mesh is loaded and rasterised
-        first = estimate_bake(guess_triangles(mesh_path) + (guess_triangles(high) if high else 0),
-                              settings, triangles_exact=False)
+        first = estimate_bake(guess_triangles(mesh_path), settings, triangles_exact=False,
+                              high_triangles=guess_triangles(high) if high else 0)
         try:
             first.check(str(mesh_path))
         except UserError:
@@ -161,8 +161,8 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
         raise UserError(f"{mesh_path}: the mesh covers no texel at resolution {res}")
     high_mesh, cage_mesh = (None, None) if high is None else projection.load_inputs(
         high, cage, mesh, settings.crease_angle, quiet, guess_triangles(high) * LOAD_SECONDS_PER_TRIANGLE)
-    exact = estimate_bake(len(mesh.faces) + (len(high_mesh.faces) if high else 0), settings,
-                          texels=texels.size)
+    exact = estimate_bake(len(mesh.faces), settings, texels=texels.size,
+                          high_triangles=len(high_mesh.faces) if high else 0)
     info(exact.line(), quiet)
     exact.check(str(mesh_path))
     # from here on only the covered texels' values (and the full-map masks the filters need);

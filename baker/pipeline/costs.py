@@ -17,6 +17,9 @@ from ..common.progress import duration
 
 # --- what a bake costs: measured constants (estimate_bake's docstring says how) ---------------
 BYTES_PER_TRIANGLE = 1000
+# a --from bake's HIGH mesh: loaded and traced only (no UVs, atlas, tangents or glTF write):
+# `vismap bench --only from` peaked 250 MB above LOW alone with a 1 M-triangle HIGH
+HIGH_BYTES_PER_TRIANGLE = 250
 BYTES_PER_TEXEL = 56
 FIXED_BYTES = 320 << 20
 LOAD_SECONDS_PER_TRIANGLE = 3e-6
@@ -119,6 +122,7 @@ class BakeEstimate:
     available_bytes: int
     threads: int
     adaptive: bool = False
+    high_triangles: int = 0   # of `triangles`, a --from bake's HIGH mesh's
 
     @property
     def trace_seconds(self) -> float:
@@ -150,8 +154,11 @@ class BakeEstimate:
         if self.peak_bytes > self.available_bytes:
             problems.append(
                 f"this bake needs about {_gb(self.peak_bytes)} of memory "
-                f"({'' if self.triangles_exact else 'about '}{self.triangles:,} triangles × "
-                f"{BYTES_PER_TRIANGLE} B + {self.resolution}² texels × {BYTES_PER_TEXEL} B) but "
+                f"({'' if self.triangles_exact else 'about '}{self.triangles - self.high_triangles:,} "
+                f"triangles × {BYTES_PER_TRIANGLE} B + "
+                + (f"{self.high_triangles:,} HIGH triangles × {HIGH_BYTES_PER_TRIANGLE} B + "
+                   if self.high_triangles else "")
+                + f"{self.resolution}² texels × {BYTES_PER_TEXEL} B) but "
                 f"{_gb(self.available_bytes)} is available (${MEMORY_ENV} overrides it)")
         limit = max_rays()
         if self.rays > limit:
@@ -177,10 +184,11 @@ def guess_triangles(mesh_path: str | Path) -> int:
 
 
 def estimate_bake(triangles: int, settings, texels: int | None = None,
-                  triangles_exact: bool = True) -> BakeEstimate:
+                  triangles_exact: bool = True, high_triangles: int = 0) -> BakeEstimate:
     """Cost of a bake of `triangles` at `settings` (baker.pipeline.bake.BakeSettings); texels: the covered
     count once rasterised
-    (None: resolution² × COVERAGE_GUESS).
+    (None: resolution² × COVERAGE_GUESS).  high_triangles: a --from bake's HIGH mesh, counted
+    in the triangles said and at HIGH_BYTES_PER_TRIANGLE in the memory.
 
     Peak memory = FIXED_BYTES + BYTES_PER_TRIANGLE · triangles + BYTES_PER_TEXEL · resolution²;
     trace time ≥ rays / (RAYS_PER_SECOND_PER_THREAD · threads).  The constants:
@@ -225,7 +233,9 @@ def estimate_bake(triangles: int, settings, texels: int | None = None,
     res = settings.resolution
     exact = texels is not None
     texels = int(texels) if exact else int(res * res * COVERAGE_GUESS)
-    peak = FIXED_BYTES + BYTES_PER_TRIANGLE * int(triangles) + BYTES_PER_TEXEL * res * res
+    peak = (FIXED_BYTES + BYTES_PER_TRIANGLE * int(triangles) + BYTES_PER_TEXEL * res * res
+            + HIGH_BYTES_PER_TRIANGLE * int(high_triangles))
     threads = settings.rays.threads or os.cpu_count() or 1
-    return BakeEstimate(int(triangles), triangles_exact, texels, exact, texels * settings.rays.rays,
-                        res, int(peak), available_memory(), int(threads), settings.rays.adaptive)
+    return BakeEstimate(int(triangles) + int(high_triangles), triangles_exact, texels, exact,
+                        texels * settings.rays.rays, res, int(peak), available_memory(), int(threads),
+                        settings.rays.adaptive, int(high_triangles))

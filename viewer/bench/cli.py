@@ -22,6 +22,7 @@ SECTIONS = {
     "startup": "viewer.bench.startup",
     "cluster": "viewer.bench.cluster",
     "big": "viewer.bench.big",
+    "from": "viewer.bench.high_to_low",
 }
 
 
