@@ -42,7 +42,6 @@ from ..rays.raytrace import Occluder, bounding_diagonal, origin_offset
 from ..rays.tiles import TileJob, TileOutcome, run_tiles
 from ..rays.visibility import PointVisibility
 
-DISTANCE_UNITS = ("diagonal", "mesh")     # FRONT, BACK as fractions of LOW's diagonal, or mesh units
 PROJECT_CHUNK = 1 << 16                   # texels projected at once (bounded temporaries)
 
 

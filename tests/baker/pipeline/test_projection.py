@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from baker.bundle.read import read_bundle
 from baker.common.errors import UserError
 from baker.meshes.load import load_mesh
 from baker.meshes.tangents import corner_tangents
@@ -181,6 +182,12 @@ def test_normal_map_decodes_to_high_normal(scene, tmp_path):
     frames = texel_frames(low, corner_tangents(low.vertices, low.normals, low.faces, low.uvs[low.faces]), RES)
     decoded = to_object_space(2.0 * pixels.astype(np.float64) - 1.0, frames).reshape(-1, 3)[g.texels]
     np.testing.assert_allclose(decoded, hg.geometry()[1], atol=4 / 65535)
+    # the tangent-space bent normals fit LOW's frames too: they decode to the object-space B
+    bent_t, _ = read_image(out / "bent_normals_tangent.png")
+    bent = to_object_space(2.0 * bent_t.astype(np.float64) - 1.0, frames).reshape(-1, 3)[g.texels]
+    b_obj = read_bundle(out).bent.reshape(-1, 3)[g.texels]
+    np.testing.assert_allclose(bent, b_obj, atol=4 / 65535)
+    assert np.degrees(np.arccos(np.clip(b_obj[:, 1], -1, 1))).max() > 20     # HIGH's, not LOW's
     data = (out / "mesh.glb").read_bytes()
     (length,) = struct.unpack("<I", data[12:16])
     doc = json.loads(data[20:20 + length])
