@@ -7,4 +7,5 @@
     readback  mesh.glb read back: the flattened mesh the maps belong to, its tangents, its look
     look      materials, base colours, textures and vertex colours as the viewer shows them
     sides     which faces are double-sided (traced on both sides by the bake)
+    materials what the materials say to the bake per face corner: cut-outs (MASK, BLEND)
 """

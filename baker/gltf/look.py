@@ -5,7 +5,8 @@ Filled from the bundle's mesh.glb by baker.gltf.readback.read_look; a mesh witho
 vertex colours gets `plain_look`: one grey material of DEFAULT_ALBEDO, as the seed's viewer
 showed every mesh.  All arrays are indexed like the flattened bundle mesh (`Bundle.mesh()`: its
 faces and vertices).  `texture_transform`: a textureInfo's UV set and KHR_texture_transform;
-`unshown_extensions`: the required glTF extensions the viewer does not show.
+`unshown_extensions`: the required glTF extensions the viewer does not show; `alpha_mode`: a
+material's cut-out rule for the bake's rays (baker.gltf.materials).
 """
 
 from __future__ import annotations
@@ -91,6 +92,21 @@ def texture_transform(info: dict) -> tuple[int, np.ndarray | None]:
     matrix = np.array([[c * scale[0], s * scale[1], offset[0]],
                        [-s * scale[0], c * scale[1], offset[1]]])
     return _set_index(ext.get("texCoord", texcoord)), matrix
+
+
+def alpha_mode(material: dict) -> tuple[str, float]:
+    """(alphaMode, the cutoff the bake's rays use) of a glTF material: OPAQUE (0: never cut
+    out), MASK (its alphaCutoff, default 0.5) or BLEND, baked as MASK at 0.5 (a ray either
+    passes or not).  ValueError for a malformed one."""
+    mode = material.get("alphaMode", "OPAQUE")
+    if mode not in ("OPAQUE", "MASK", "BLEND"):
+        raise ValueError(f"alphaMode {mode!r} is not OPAQUE, MASK or BLEND")
+    if mode == "OPAQUE":
+        return mode, 0.0
+    cutoff = material.get("alphaCutoff", 0.5) if mode == "MASK" else 0.5
+    if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float)) or not 0 <= cutoff < math.inf:
+        raise ValueError(f"alphaCutoff {cutoff!r} is not a number ≥ 0")
+    return mode, float(cutoff)
 
 
 def _set_index(value) -> int:

@@ -7,6 +7,8 @@ baker.rays.cluster) → chart-aware blur and gutter fill (baker.texels.filtering
 Memory: after rasterising, the bake holds per covered texel its inputs (the G-buffer's texel
 views) and float32 results (V, B; int32 rays); the only full-map arrays are the masks, the
 float32 (R, R, 4) map the fill needs, and the (R, R) V, (R, R, 3) B and rays maps returned.
+
+Length: about 360 lines, because the bake is one sequence of stages over the same arrays.
 """
 
 from __future__ import annotations
@@ -30,10 +32,12 @@ from ..common.errors import UserError
 from ..texels.filtering import chart_blur, pull_push_fill
 from ..texels.rasterizer import rasterize
 from ..gltf.sides import double_sided_faces
+from ..gltf.materials import cutouts
 from ..meshes.mesh import Mesh, to_trimesh
 from ..meshes.load import load_mesh
 from ..common.progress import enabled, info, Stage
 from ..rays.tiles import LocalRunner, run_tiles, TileJob
+from ..rays.passes import ray_passes
 from ..rays.settings import check_option
 from ..rays.visibility import RaySettings
 from .settings import BAKE, BAKE_OPTIONS
@@ -156,10 +160,13 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     # ray origins kept an origin offset inside their triangles (GBuffer.geometry's inset)
     geometry = functools.partial(gbuf.geometry, inset=origin_offset(mesh.vertices))
     two_sided_faces = double_sided_faces(mesh)      # traced on both sides, the more open kept
+    passes = ray_passes(cutouts(mesh), two_sided_faces, settings.rays.ignore_backfaces,
+                        len(mesh.faces), report=lambda line: info(line, quiet))  # cut-outs, backs
     job = TileJob(mesh.vertices, mesh.faces, texels, geometry, settings.rays, res * res,
                   tile_texels or tiles.tile_texels(settings.rays.rays),
                   key_arrays=(("normals", mesh.normals), ("uvs", mesh.uvs)),
-                  two_sided=None if two_sided_faces is None else two_sided_faces[gbuf.texel_face])
+                  two_sided=None if two_sided_faces is None else two_sided_faces[gbuf.texel_face],
+                  passes=passes)
     valid = gbuf.valid
     chart = gbuf.chart if settings.blur > 0 else None
     # the writer's tangent frames need the same triangles and points: a small G-buffer is kept
@@ -220,6 +227,8 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     }
     if sides:
         meta["double_sided"] = sides
+    if passes is not None and passes.cutoff is not None:
+        meta["cutout_faces"] = int(np.count_nonzero(passes.cutoff > 0))
     meta["total_seconds"] = round(time.perf_counter() - t_start, 4)
     return BakeResult(visibility, bent, valid, rays.reshape(res, res), meta, (mesh, uv_source),
                       kept)

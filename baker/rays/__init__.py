@@ -2,6 +2,7 @@
 
     sampling          Halton points (the seed's class), Cranley–Patterson rotation, warps
     raytrace          a thin wrapper of our own around Embree (occlusion queries)
+    passes            which hits let a ray pass: cut-outs (alphaMode MASK, BLEND), back faces
     settings          the rays' options as one table (flag, default, range, help): no numpy
     visibility        V and B per surface point: fixed, adaptive (seed §4), AO only (seed §5)
     tiles             the ray stage in fixed-size tiles, traced here or on a cluster

@@ -61,12 +61,12 @@ def workers_threads(client) -> tuple[int, int]:
     return len(workers), sum(int(w.get("nthreads", 1)) for w in workers.values())
 
 
-def _occluder(key: str, vertices, faces) -> Occluder:
+def _occluder(key: str, vertices, faces, passes=None) -> Occluder:
     """This worker's Occluder of the mesh `key`, built once."""
     with _lock:
         occ = _occluders.get(key)
         if occ is None:
-            occ = Occluder(vertices, faces, threads=1)
+            occ = Occluder(vertices, faces, threads=1, passes=passes)
             _occluders[key] = occ
             while len(_occluders) > OCCLUDERS_KEPT:
                 _occluders.popitem(last=False)
@@ -75,9 +75,10 @@ def _occluder(key: str, vertices, faces) -> Occluder:
         return occ
 
 
-def _tile_task(mesh_key: str, vertices, faces, inputs: tuple, settings, offset_count: int):
+def _tile_task(mesh_key: str, vertices, faces, inputs: tuple, settings, offset_count: int,
+               passes=None):
     """One tile on a worker: (visibility, bent, rays) arrays."""
-    occ = _occluder(mesh_key, vertices, faces)
+    occ = _occluder(mesh_key, vertices, faces, passes)
     r = trace_tile(occ, inputs, replace(settings, threads=1), offset_count)
     return r.visibility, r.bent, r.rays
 
@@ -103,6 +104,7 @@ class DaskRunner:
             return
         client = self.client
         vertices, faces = client.scatter([job.vertices, job.faces], broadcast=True, hash=True)
+        passes = None if job.passes is None else client.scatter(job.passes, broadcast=True, hash=True)
         settings = replace(job.settings, threads=1)
         prefix = f"vismap-tile-{job.key[:20]}"
         pending = iter(todo)
@@ -110,7 +112,7 @@ class DaskRunner:
 
         def submit(i):
             fut = client.submit(_tile_task, job.mesh_key, vertices, faces, job.inputs(i), settings,
-                                job.offset_count, key=f"{prefix}-{i}", pure=True)
+                                job.offset_count, passes, key=f"{prefix}-{i}", pure=True)
             index[fut.key] = i
             return fut
 
@@ -135,3 +137,5 @@ class DaskRunner:
                 client.cancel(left)
             vertices.release()
             faces.release()
+            if passes is not None:
+                passes.release()

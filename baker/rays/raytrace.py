@@ -5,6 +5,15 @@ trimesh's ray_pyembree does, to protect float32 precision), the origin offset al
 geometric normal, t_max, batching and threads.  embreex's OCCLUDED query returns 0 for an
 occluded ray and −1 for a free one; back faces occlude too.  Its calls release the GIL, so
 threads scale on the cores.
+
+Hits that let a ray pass (cut-outs, ignored back faces: baker.rays.passes.RayPasses): embreex
+has no filter callback, so the faces a hit may pass go in a scene of their own.  A ray is first
+asked OCCLUDED of the other faces (as without passes); a free one then goes in vectorised rounds
+of INTERSECT queries against the passable faces: a hit that does not pass occludes, one that
+passes re-launches the ray from just past it (ORIGIN_OFFSET along the ray, the rest of t_max
+left), until no ray is left or `max_rounds` rounds have run; a ray still going then counts as
+occluded (`unfinished` counts them).  Without passes nothing of this runs: the OCCLUDED query of
+the whole mesh, as before.
 """
 
 from __future__ import annotations
@@ -40,7 +49,8 @@ class Occluder:
     same space; `offset_origins` applies the documented self-intersection offset.
     """
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, threads: int | None = None):
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, threads: int | None = None,
+                 passes=None):
         vertices = np.asarray(vertices, dtype=np.float64)
         faces = np.asarray(faces, dtype=np.int64)
         lo, hi = vertices.min(axis=0), vertices.max(axis=0)
@@ -49,9 +59,18 @@ class Occluder:
         self.scale = 1.0 / self.diagonal
         local = ((vertices - self.center) * self.scale).astype(np.float32)
         self.threads = threads or default_threads()
-        self._scene = rtcs.EmbreeScene()
-        # indexed (shared vertices): half the build time and memory of a triangle soup
-        TriangleMesh(self._scene, np.ascontiguousarray(local), np.ascontiguousarray(faces, dtype=np.int32))
+        self.passes = passes if passes is not None and passes.active else None
+        self.unfinished = 0
+        if self.passes is None:
+            self._scene = _scene(local, faces)
+            return
+        maybe = self.passes.maybe
+        self._scene = _scene(local, faces[~maybe]) if not maybe.all() else None
+        self._maybe_ids = np.flatnonzero(maybe)
+        self._maybe_scene = _scene(local, faces[maybe])
+        e1 = vertices[faces[maybe, 1]] - vertices[faces[maybe, 0]]
+        e2 = vertices[faces[maybe, 2]] - vertices[faces[maybe, 0]]
+        self._maybe_normals = np.cross(e1, e2).astype(np.float32)   # only its sign is used
 
     def offset_origins(self, points: np.ndarray, geometric_normals: np.ndarray) -> np.ndarray:
         """Points moved ORIGIN_OFFSET × diagonal along their (unit) geometric normals."""
@@ -86,11 +105,15 @@ class Occluder:
             s, e = span
             o = np.ascontiguousarray(origins[s:e])
             d = np.ascontiguousarray(directions[s:e])
-            if dist is None:
-                hit = self._scene.run(o, d, query="OCCLUDED")
+            if self._scene is None:
+                result[s:e] = False
+            elif dist is None:
+                result[s:e] = np.asarray(self._scene.run(o, d, query="OCCLUDED")) == 0
             else:
-                hit = self._scene.run(o, d, dists=np.ascontiguousarray(dist[s:e]), query="OCCLUDED")
-            result[s:e] = np.asarray(hit) == 0
+                result[s:e] = np.asarray(self._scene.run(o, d, dists=np.ascontiguousarray(dist[s:e]),
+                                                         query="OCCLUDED")) == 0
+            if self.passes is not None:
+                self._rounds(o, d, None if dist is None else dist[s:e], result[s:e])
 
         threads = self.threads if threads is None else threads
         if threads <= 1 or len(bounds) <= 1:
@@ -100,6 +123,43 @@ class Occluder:
             with ThreadPoolExecutor(threads) as pool:
                 list(pool.map(work, bounds))
         return result
+
+    def _rounds(self, origins: np.ndarray, directions: np.ndarray, dist: np.ndarray | None,
+                result: np.ndarray) -> None:
+        """Trace the rays not yet occluded (result False) through the passable faces, in rounds
+        (module docstring); sets result True for those a hit stops."""
+        live = np.flatnonzero(~result)
+        o, d = origins[live], directions[live]
+        t_max = np.full(len(live), np.inf, np.float32) if dist is None else dist[live].copy()
+        # ORIGIN_OFFSET in the local frame (unit diagonal), in each ray's own t units
+        step = (ORIGIN_OFFSET / np.maximum(np.linalg.norm(d, axis=1), 1e-30)).astype(np.float32)
+        for _ in range(self.passes.max_rounds):
+            if not len(live):
+                return
+            # a copy: Embree writes each hit's distance into the array it is given
+            hit = self._maybe_scene.run(np.ascontiguousarray(o), np.ascontiguousarray(d),
+                                        dists=np.array(t_max), query="INTERSECT", output=1)
+            got = np.flatnonzero(hit["primID"] >= 0)
+            prim = hit["primID"][got]
+            through = self.passes.passes(self._maybe_ids[prim], hit["u"][got], hit["v"][got],
+                                         d[got], self._maybe_normals[prim])
+            result[live[got[~through]]] = True
+            go = got[through]
+            t = hit["tfar"][go] + step[go]
+            o = o[go] + t[:, None] * d[go]
+            t_max, step, d, live = t_max[go] - t, step[go], d[go], live[go]
+            keep = t_max > 0
+            o, d, t_max, step, live = o[keep], d[keep], t_max[keep], step[keep], live[keep]
+        result[live] = True
+        self.unfinished += len(live)
+
+
+def _scene(local: np.ndarray, faces: np.ndarray):
+    """An Embree scene of the float32 local vertices and these faces."""
+    scene = rtcs.EmbreeScene()
+    # indexed (shared vertices): half the build time and memory of a triangle soup
+    TriangleMesh(scene, np.ascontiguousarray(local), np.ascontiguousarray(faces, dtype=np.int32))
+    return scene
 
 
 def bounding_diagonal(vertices: np.ndarray) -> float:

@@ -107,5 +107,8 @@ RAY_OPTIONS = (
            lo=0, lo_open=True),
     Option("threads", "--threads", int, None, "worker threads (default: all cores)",
            lo=1, hi=THREADS_MAX),
+    Option("ignore_backfaces", "--ignore-backfaces", bool, False,
+           "hits on the back of a face (not a double-sided one) do not occlude, as the bakers' "
+           "option: rays pass through one-sided shells from inside"),
 )
 RAY = {option.field: option for option in RAY_OPTIONS}

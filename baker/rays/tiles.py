@@ -41,7 +41,7 @@ FORMAT_VERSION = 1
 _BAKER = Path(__file__).resolve().parents[1]
 _CODE = ("uvs/grid.py", "texels/gbuffer.py", "texels/rasterizer.py", "texels/coverage.py",
          "texels/charts.py", "rays/visibility.py", "rays/sampling.py", "rays/raytrace.py",
-         "rays/tiles.py")
+         "rays/tiles.py", "rays/passes.py")
 
 
 def tile_texels(rays: int) -> int:
@@ -63,7 +63,8 @@ class TileJob:
 
     two_sided: (count,) bool, the texels of double-sided surfaces, traced on both sides
     (visibility.two_sided_visibility); None: none.  key_arrays: the other inputs that decide
-    the geometry (the mesh's normals and UVs), for `key` alone."""
+    the geometry (the mesh's normals and UVs), for `key` alone.  passes: the hits that do not
+    occlude (baker.rays.passes.RayPasses: cut-outs, back faces), None: every hit occludes."""
 
     vertices: np.ndarray
     faces: np.ndarray
@@ -74,6 +75,7 @@ class TileJob:
     tile_size: int
     key_arrays: tuple = ()
     two_sided: np.ndarray | None = None
+    passes: object = None
 
     def __post_init__(self):
         self._mesh_key = self._key = None
@@ -102,9 +104,11 @@ class TileJob:
 
     @property
     def mesh_key(self) -> str:
-        """SHA-256 of the occluder's input (vertices, faces): workers keep one Occluder per key."""
+        """SHA-256 of the occluder's input (vertices, faces, passes): workers keep one Occluder
+        per key."""
         if self._mesh_key is None:
-            self._mesh_key = _digest(("vertices", self.vertices), ("faces", self.faces))
+            passes = () if self.passes is None else self.passes.key_arrays()
+            self._mesh_key = _digest(("vertices", self.vertices), ("faces", self.faces), *passes)
         return self._mesh_key
 
     @property
@@ -160,7 +164,7 @@ class LocalRunner:
         settings = replace(job.settings, threads=self.threads)
         with ThreadPoolExecutor(1) as prepare:
             ahead = prepare.submit(job.inputs, todo[0])       # beside the Embree scene's build
-            occluder = Occluder(job.vertices, job.faces, threads=self.threads)
+            occluder = Occluder(job.vertices, job.faces, threads=self.threads, passes=job.passes)
             for n, i in enumerate(todo):
                 inputs = ahead.result()
                 if n + 1 < len(todo):

@@ -62,6 +62,7 @@ class RaySettings:
     ao_only: bool = RAY["ao_only"].default
     max_distance: float | None = RAY["max_distance"].default
     threads: int | None = RAY["threads"].default
+    ignore_backfaces: bool = RAY["ignore_backfaces"].default   # read by baker.rays.passes
 
     def validate(self) -> None:
         """UserError (naming the `vismap bake` flag) for a value out of range or not finite:

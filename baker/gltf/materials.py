@@ -1,0 +1,72 @@
+"""What a baked Mesh's glTF materials say to the bake, per face corner: cut-outs (alphaMode MASK
+and BLEND) for the rays (baker.rays.passes).
+
+`cutouts(mesh)` reads, for the faces whose primitive's material is MASK or BLEND, the cutoff
+(baker.gltf.look.alpha_mode), the base-colour alpha at each corner (baseColorFactor alpha ×
+COLOR_0 alpha), the base-colour UVs at each corner (its texCoord, KHR_texture_transform
+applied: baker.gltf.readback's own reading, as the viewer shows the asset) and the texture's
+alpha with its sampler.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..common.errors import UserError
+from .look import alpha_mode
+from .readback import _colour_uvs, _material_look
+
+
+def cutouts(mesh) -> dict | None:
+    """The RayPasses fields (baker.rays.passes) of the cut-out faces of a baked Mesh from a glTF
+    source, plus "blend" and "mask": how many materials are BLEND and MASK.  None when no face's
+    material is MASK or BLEND (or the mesh is not from a glTF file).  UserError for a malformed
+    material."""
+    source, face_primitive = getattr(mesh, "source", None), getattr(mesh, "face_primitive", None)
+    if source is None or face_primitive is None or not len(source.primitives):
+        return None
+    materials = source.doc.get("materials") or []
+    modes = {}
+    for k in {p.material for p in source.primitives if p.material is not None}:
+        try:
+            modes[k] = alpha_mode(materials[k])
+        except (AttributeError, IndexError, TypeError, ValueError) as exc:
+            raise UserError(f"{source.path}: material {k} is malformed ({str(exc)[:80]})") from None
+    if all(mode == "OPAQUE" for mode, _ in modes.values()):
+        return None
+    m = len(mesh.faces)
+    cutoff = np.zeros(m, np.float32)
+    corner_alpha = np.ones((m, 3), np.float32)
+    corner_uv = np.zeros((m, 3, 2), np.float32)
+    texture = np.full(m, -1, np.int32)
+    textures, slots, cache = [], {}, {}
+    face_primitive = np.asarray(face_primitive, np.int64)
+    for i, p in enumerate(source.primitives):
+        k = p.material
+        sel = np.flatnonzero(face_primitive == i)
+        if k is None or modes[k][0] == "OPAQUE" or not len(sel):
+            continue
+        look = _material_look(source.path, source, k, cache)
+        corners = mesh.corner_vertex[sel]
+        cutoff[sel] = modes[k][1]
+        alpha = np.full(p.count, look.base_colour[3])
+        colour = p.attributes.get("COLOR_0")
+        if colour is not None and colour.values.shape[1] == 4:
+            alpha = alpha * colour.floats()[:, 3]
+        corner_alpha[sel] = alpha[corners]
+        uv = _colour_uvs(source.path, p, materials[k], k) if look.texture is not None else None
+        if uv is None:
+            continue
+        if k not in slots:
+            slots[k] = len(textures)
+            sampler = look.sampler
+            textures.append((np.ascontiguousarray(look.texture[..., 3]), sampler.mag_filter,
+                             sampler.wrap_s, sampler.wrap_t))
+        texture[sel] = slots[k]
+        corner_uv[sel] = uv[corners]
+    if not (cutoff > 0).any():
+        return None
+    kinds = [mode for mode, _ in modes.values()]
+    return {"cutoff": cutoff, "corner_alpha": corner_alpha, "corner_uv": corner_uv,
+            "texture": texture, "textures": textures, "blend": kinds.count("BLEND"),
+            "mask": kinds.count("MASK")}
