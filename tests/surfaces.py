@@ -33,3 +33,55 @@ def shell_glb(path, inward: bool, double_sided: bool):
     sphere.visual = trimesh.visual.TextureVisuals(material=material)
     path.write_bytes(sphere.export(file_type="glb"))
     return path
+
+
+def normal_mapped_plane_gltf(path, rgb, scale=None, transform=None, sampler=None):
+    """A 2 × 2 plane y = 0 facing +Y (x, z in [−1, 1]) as a .gltf with data: URIs: TEXCOORD_0
+    u = (x + 1)/2 along +X and v up toward −Z (glTF t = (z + 1)/2), so its MikkTSpace frame is
+    T = +X, B = −Z, N = +Y; its material's normalTexture is the image `rgb` ((H, W, 3) uint8,
+    row 0 = glTF t = 0), with `scale`, KHR_texture_transform `transform` and glTF `sampler`."""
+    import base64
+    import io
+    import json
+
+    from PIL import Image
+
+    position = np.array([[-1, 0, -1], [1, 0, -1], [1, 0, 1], [-1, 0, 1]], np.float32)
+    normal = np.tile(np.array([0, 1, 0], np.float32), (4, 1))
+    texcoord = ((position[:, [0, 2]] + 1) / 2).astype(np.float32)
+    indices = np.array([0, 3, 2, 0, 2, 1], np.uint16)
+    blob = b"".join(a.tobytes() for a in (position, normal, texcoord, indices))
+    png = io.BytesIO()
+    Image.fromarray(np.asarray(rgb, np.uint8), "RGB").save(png, format="PNG")
+    info = {"index": 0}
+    if scale is not None:
+        info["scale"] = scale
+    if transform is not None:
+        info["extensions"] = {"KHR_texture_transform": transform}
+    doc = {
+        "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "name": "plane"}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2},
+                                    "indices": 3, "material": 0}]}],
+        "materials": [{"name": "mapped", "normalTexture": info}],
+        "textures": [{"source": 0, **({"sampler": 0} if sampler else {})}],
+        "images": [{"uri": "data:image/png;base64," + base64.b64encode(png.getvalue()).decode()}],
+        "buffers": [{"byteLength": len(blob),
+                     "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}],
+        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
+                        {"buffer": 0, "byteOffset": 48, "byteLength": 48},
+                        {"buffer": 0, "byteOffset": 96, "byteLength": 32},
+                        {"buffer": 0, "byteOffset": 128, "byteLength": 12}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3",
+             "min": [-1, 0, -1], "max": [1, 0, 1]},
+            {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC3"},
+            {"bufferView": 2, "componentType": 5126, "count": 4, "type": "VEC2"},
+            {"bufferView": 3, "componentType": 5123, "count": 6, "type": "SCALAR"}],
+    }
+    if sampler:
+        doc["samplers"] = [sampler]
+    if transform is not None:
+        doc["extensionsUsed"] = ["KHR_texture_transform"]
+    path.write_text(json.dumps(doc))
+    return path

@@ -12,6 +12,7 @@
     graph           connected components of edge arrays
     rows            equal rows of arrays found fast and exactly (unique_rows)
     bilinear        the one bilinear lookup (GL_LINEAR on texel centres)
+    texture_lookup  a glTF texture read as its sampler says (nearest, linear; wrap modes)
     display         luminance, exposure, tone maps, sRGB
     shading_models  the shading models' names and the defaults every stage shares (albedo)
 """

@@ -1,11 +1,14 @@
 """What a baked Mesh's glTF materials say to the bake, per face corner: cut-outs (alphaMode MASK
-and BLEND) for the rays (baker.rays.passes).
+and BLEND) for the rays (baker.rays.passes) and normal maps for the texels' shading normals
+(baker.texels.normal_map).
 
 `cutouts(mesh)` reads, for the faces whose primitive's material is MASK or BLEND, the cutoff
 (baker.gltf.look.alpha_mode), the base-colour alpha at each corner (baseColorFactor alpha ×
 COLOR_0 alpha), the base-colour UVs at each corner (its texCoord, KHR_texture_transform
 applied: baker.gltf.readback's own reading, as the viewer shows the asset) and the texture's
-alpha with its sampler.
+alpha with its sampler.  `normal_textures(mesh)` reads each face's normalTexture: its UVs at the
+corners (its texCoord, KHR_texture_transform applied), its `scale` and the texture's RGB as
+stored (linear data, no sRGB decoding) with its sampler.
 """
 
 from __future__ import annotations
@@ -13,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..common.errors import UserError
-from .look import alpha_mode
-from .readback import _colour_uvs, _material_look
+from .look import alpha_mode, texture_transform
+from .readback import _colour_uvs, _material_look, _sampler, _texture
 
 
 def cutouts(mesh) -> dict | None:
@@ -70,3 +73,55 @@ def cutouts(mesh) -> dict | None:
     return {"cutoff": cutoff, "corner_alpha": corner_alpha, "corner_uv": corner_uv,
             "texture": texture, "textures": textures, "blend": kinds.count("BLEND"),
             "mask": kinds.count("MASK")}
+
+
+def normal_textures(mesh) -> dict | None:
+    """The normal maps of a baked Mesh from a glTF source: {"texture" (m,) int32 index into
+    "textures" (−1: none), "corner_uv" (m, 3, 2) float32 (v up), "textures": [(rgb (H, W, 3)
+    float32 as stored, scale, mag_filter, wrap_s, wrap_t)]}.  None when no face has one (or the
+    mesh is not from a glTF file).  UserError for a malformed normalTexture; an undecodable
+    image or a missing UV set leaves its faces unmapped."""
+    source, face_primitive = getattr(mesh, "source", None), getattr(mesh, "face_primitive", None)
+    if source is None or face_primitive is None or not len(source.primitives):
+        return None
+    materials = source.doc.get("materials") or []
+    m = len(mesh.faces)
+    texture = np.full(m, -1, np.int32)
+    corner_uv = np.zeros((m, 3, 2), np.float32)
+    textures, slots, cache = [], {}, {}
+    face_primitive = np.asarray(face_primitive, np.int64)
+    for i, p in enumerate(source.primitives):
+        k = p.material
+        info = materials[k].get("normalTexture") if k is not None and 0 <= k < len(materials) \
+            and isinstance(materials[k], dict) else None
+        sel = np.flatnonzero(face_primitive == i)
+        if info is None or not len(sel):
+            continue
+        try:
+            uv_set, matrix = texture_transform(info)
+            scale = float(info.get("scale", 1.0))
+            if not np.isfinite(scale):
+                raise ValueError(f"scale {scale} is not finite")
+            index = info["index"]
+        except (AttributeError, KeyError, TypeError, ValueError) as exc:
+            raise UserError(f"{source.path}: material {k}'s normalTexture is malformed "
+                            f"({str(exc)[:80]})") from None
+        raw = p.attributes.get(f"TEXCOORD_{uv_set}")
+        if k not in slots:
+            rgba = _texture(source, index, cache, srgb=False)
+            sampler = _sampler(source.doc, index)
+            slots[k] = -1 if rgba is None else len(textures)
+            if rgba is not None:
+                textures.append((np.ascontiguousarray(rgba[..., :3]), scale, sampler.mag_filter,
+                                 sampler.wrap_s, sampler.wrap_t))
+        if raw is None or slots[k] < 0:
+            continue
+        uv = raw.floats()[:, :2]
+        if matrix is not None:
+            uv = uv @ matrix[:, :2].T + matrix[:, 2]
+        uv = np.column_stack([uv[:, 0], 1.0 - uv[:, 1]])
+        texture[sel] = slots[k]
+        corner_uv[sel] = uv[mesh.corner_vertex[sel]]
+    if not (texture >= 0).any():
+        return None
+    return {"texture": texture, "corner_uv": corner_uv, "textures": textures}

@@ -127,8 +127,9 @@ def load_bundle_tangents(path: Path) -> np.ndarray | None:
     return np.concatenate(out)
 
 
-def _texture(source, index, cache: dict) -> np.ndarray | None:
-    """(H, W, 4) float32 linear RGBA of texture `index` (row 0 = top), None when undecodable."""
+def _texture(source, index, cache: dict, srgb: bool = True) -> np.ndarray | None:
+    """(H, W, 4) float32 linear RGBA of texture `index` (row 0 = top), None when undecodable.
+    srgb=False: RGB as stored (a normal map's data), in a cache of its own."""
     from PIL import Image, UnidentifiedImageError
     import io
 
@@ -155,7 +156,7 @@ def _texture(source, index, cache: dict) -> np.ndarray | None:
             rgba = np.asarray(im.convert("RGBA"), dtype=np.float32) / 255.0
     except (UnidentifiedImageError, OSError, TypeError, ValueError):
         rgba = None
-    if rgba is not None:
+    if rgba is not None and srgb:
         rgba[..., :3] = srgb_to_linear(rgba[..., :3])
     cache[image_index] = rgba
     return rgba

@@ -13,7 +13,6 @@ Length: about 360 lines, because the bake is one sequence of stages over the sam
 
 from __future__ import annotations
 
-import functools
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -31,6 +30,7 @@ from .costs import (ATLAS_SECONDS_PER_TRIANGLE, FILTER_SECONDS_PER_TEXEL, LOAD_S
 from ..common.errors import UserError
 from ..texels.filtering import chart_blur, pull_push_fill
 from ..texels.rasterizer import rasterize
+from ..texels.normal_map import load_normal_map, mapped_geometry
 from ..gltf.sides import double_sided_faces
 from ..gltf.materials import cutouts
 from ..meshes.mesh import Mesh, to_trimesh
@@ -60,6 +60,7 @@ class BakeSettings:
     uv_set: int = BAKE["uv_set"].default          # the source's UV set (TEXCOORD_n) a kept-UV bake uses
     normal_convention: str = BAKE["normal_convention"].default   # green of bent_normals_tangent.*
     tangent_space: bool = BAKE["tangent_space"].default   # bent_normals_tangent.*, mesh.glb's TANGENT
+    ignore_normal_map: bool = BAKE["ignore_normal_map"].default   # the asset's normalTexture unused
 
     def validate(self) -> None:
         """UserError (naming the `vismap bake` flag) for any value out of range or not finite."""
@@ -158,13 +159,15 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     from ..rays.raytrace import origin_offset    # Embree: imported once the work starts
 
     # ray origins kept an origin offset inside their triangles (GBuffer.geometry's inset)
-    geometry = functools.partial(gbuf.geometry, inset=origin_offset(mesh.vertices))
+    normal_map = None if settings.ignore_normal_map else load_normal_map(mesh)
+    geometry = mapped_geometry(gbuf, normal_map, origin_offset(mesh.vertices))   # + normal map
     two_sided_faces = double_sided_faces(mesh)      # traced on both sides, the more open kept
     passes = ray_passes(cutouts(mesh), two_sided_faces, settings.rays.ignore_backfaces,
                         len(mesh.faces), report=lambda line: info(line, quiet))  # cut-outs, backs
     job = TileJob(mesh.vertices, mesh.faces, texels, geometry, settings.rays, res * res,
                   tile_texels or tiles.tile_texels(settings.rays.rays),
-                  key_arrays=(("normals", mesh.normals), ("uvs", mesh.uvs)),
+                  key_arrays=(("normals", mesh.normals), ("uvs", mesh.uvs),
+                              *(normal_map.key_arrays() if normal_map else ())),
                   two_sided=None if two_sided_faces is None else two_sided_faces[gbuf.texel_face],
                   passes=passes)
     valid = gbuf.valid
@@ -227,6 +230,7 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     }
     if sides:
         meta["double_sided"] = sides
+    meta["normal_map"] = normal_map is not None          # the asset's normalTexture baked with
     if passes is not None and passes.cutoff is not None:
         meta["cutout_faces"] = int(np.count_nonzero(passes.cutoff > 0))
     meta["total_seconds"] = round(time.perf_counter() - t_start, 4)

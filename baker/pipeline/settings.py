@@ -37,5 +37,8 @@ BAKE_OPTIONS = (
            "object space only: no bent_normals_tangent.* and no TANGENT in mesh.glb "
            "(MikkTSpace and the conversion cost ~8 s per million triangles, ~15 s "
            "at 4096²); without it both are written"),
+    Option("ignore_normal_map", "--ignore-normal-map", bool, False,
+           "bake about the interpolated normal, not the asset's normal map (by default a "
+           "material's normalTexture tilts each texel's hemisphere and cosine)"),
 )
 BAKE = {option.field: option for option in BAKE_OPTIONS}

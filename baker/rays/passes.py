@@ -6,7 +6,7 @@ with `--ignore-backfaces`, the backs of faces.
 at its three corners (baseColorFactor alpha × COLOR_0 alpha: both linear across the face, so
 their product is interpolated as one), the base-colour UVs at its corners (KHR_texture_transform
 applied, v up) and the alpha channel of its baseColorTexture, sampled as the glTF sampler says
-(GL_NEAREST or GL_LINEAR on texel centres, REPEAT, CLAMP_TO_EDGE or MIRRORED_REPEAT).  A hit
+(baker.common.texture_lookup).  A hit
 passes where factor × texture × vertex colour alpha < cutoff (glTF: "fully transparent
 otherwise"), or where it is on the back of a face that `back_passes` marks: d · N_g > 0, N_g the
 counter-clockwise face normal.  baker.rays.raytrace.Occluder continues rays past such hits.
@@ -18,8 +18,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-REPEAT, CLAMP, MIRROR = 10497, 33071, 33648            # glTF wrap modes (GL enums)
-NEAREST = 9728                                          # glTF magFilter GL_NEAREST
+from ..common.texture_lookup import CLAMP, LINEAR, MIRROR, NEAREST, REPEAT, sample_texture
+
+__all__ = ["AlphaTexture", "RayPasses", "ray_passes", "sample_alpha", "CLAMP", "MIRROR", "NEAREST",
+           "REPEAT"]
 
 
 @dataclass(frozen=True)
@@ -28,7 +30,7 @@ class AlphaTexture:
     its sampler's magnification filter and wrap modes (GL enums)."""
 
     alpha: np.ndarray
-    mag_filter: int = 9729
+    mag_filter: int = LINEAR
     wrap_s: int = REPEAT
     wrap_t: int = REPEAT
 
@@ -104,37 +106,9 @@ class RayPasses:
         return alpha
 
 
-def _wrap(i: np.ndarray, n: int, mode: int) -> np.ndarray:
-    """Texel indices wrapped as a GL wrap mode does."""
-    if mode == CLAMP:
-        return np.clip(i, 0, n - 1)
-    if mode == MIRROR:            # period 2n: 0 … n−1, then n−1 … 0
-        i = np.mod(i, 2 * n)
-        return np.where(i < n, i, 2 * n - 1 - i)
-    return np.mod(i, n)
-
-
 def sample_alpha(texture: AlphaTexture, uv: np.ndarray) -> np.ndarray:
-    """The texture's alpha at UVs (k, 2) (v up): nearest or bilinear on texel centres, wrapped.
-
-    Texel (r, c) has its centre at u = (c + ½)/W and glTF v = 1 − v_up = (r + ½)/H."""
-    a = texture.alpha
-    h, w = a.shape
-    x = uv[:, 0].astype(np.float64) * w
-    y = (1.0 - uv[:, 1].astype(np.float64)) * h
-    if texture.mag_filter == NEAREST:
-        c = _wrap(np.floor(x).astype(np.int64), w, texture.wrap_s)
-        r = _wrap(np.floor(y).astype(np.int64), h, texture.wrap_t)
-        return a[r, c]
-    x, y = x - 0.5, y - 0.5
-    x0, y0 = np.floor(x), np.floor(y)
-    fx, fy = (x - x0).astype(np.float32), (y - y0).astype(np.float32)
-    x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
-    c0, c1 = _wrap(x0, w, texture.wrap_s), _wrap(x0 + 1, w, texture.wrap_s)
-    r0, r1 = _wrap(y0, h, texture.wrap_t), _wrap(y0 + 1, h, texture.wrap_t)
-    top = a[r0, c0] * (1 - fx) + a[r0, c1] * fx
-    bottom = a[r1, c0] * (1 - fx) + a[r1, c1] * fx
-    return top * (1 - fy) + bottom * fy
+    """The texture's alpha at UVs (k, 2) (v up), as its sampler reads it."""
+    return sample_texture(texture.alpha, uv, texture.mag_filter, texture.wrap_s, texture.wrap_t)
 
 
 def ray_passes(cutouts: dict | None, two_sided: np.ndarray | None, ignore_backfaces: bool,

@@ -6,4 +6,5 @@
     charts         UV charts (connected faces in UV space)
     filtering      chart-aware blur, gutter fill, box mip chain (seed §4)
     tangent_space  per-texel tangent frames, bent normals in tangent space, engine encodings
+    normal_map     the asset's normal map applied to the texels' shading normals
 """

@@ -278,6 +278,13 @@ def bundle_tangents(asset: Mesh, bent: np.ndarray, convention: str = "opengl", g
     else MikkTSpace on the UVs glTF derives tangents from (baker.gltf.readback.frame_uvs: the
     normalTexture's set, else TEXCOORD_0, else the baked UVs), so an engine that reads mesh.glb's
     TANGENT decodes the map to the bake's object-space bent normals."""
+    tangents = asset_corner_tangents(asset)
+    return tangents, tangent_space_bent(asset, tangents, bent, convention, gbuffer)
+
+
+def asset_corner_tangents(asset: Mesh) -> np.ndarray:
+    """(m, 3, 4) glTF's tangent frames per face corner of a baked mesh: the source's own TANGENT
+    where a primitive has one, else MikkTSpace on baker.gltf.readback.frame_uvs' UVs."""
     from ..gltf.readback import frame_uvs, source_tangents
 
     tangents = corner_tangents(asset.vertices, asset.normals, asset.faces, frame_uvs(asset))
@@ -285,4 +292,4 @@ def bundle_tangents(asset: Mesh, bent: np.ndarray, convention: str = "opengl", g
     if own is not None:
         keep = ~np.isnan(own[:, 0, 0])
         tangents[keep] = own[keep]
-    return tangents, tangent_space_bent(asset, tangents, bent, convention, gbuffer)
+    return tangents
