@@ -31,6 +31,30 @@ uniform int face_offset;          // the first face of this draw in the renderer
 #endif
 #endif
 
+#ifdef NORMAL_MAP
+// The material's normalTexture (glTF 2.0), per pixel as baker/texels/normal_map.py decodes it:
+// n_t = normalize((2 rgb - 1) * (scale, scale, 1)) in the frame T = normalize(t - (N.t) N),
+// B = sign(w) cross(N, T) of the interpolated TANGENT; viewer/numpy_shading.py `mapped_normal`.
+uniform sampler2D normal_map;     // RGB as stored (RGBA16F), t = v
+uniform float normal_scale;
+uniform int normal_mapped;        // 0: this draw's material has no normal map
+in vec4 v_tangent;
+in vec2 v_normal_uv;
+vec3 mapped_normal(vec3 n) {
+    vec3 t = v_tangent.xyz - dot(n, v_tangent.xyz) * n;
+    float len = length(t);
+    if (normal_mapped == 0 || len <= 1e-9) {
+        return n;
+    }
+    t /= len;
+    vec3 b = (v_tangent.w < 0.0 ? -1.0 : 1.0) * cross(n, t);
+    vec3 m = texture(normal_map, v_normal_uv).rgb * 2.0 - 1.0;
+    vec3 p = m.x * normal_scale * t + m.y * normal_scale * b + m.z * n;
+    float lp = length(p);
+    return lp > 1e-12 ? p / lp : n;
+}
+#endif
+
 #if MODE == MODE_VM_LIGHTS
 #include "shadows.glsl"
 in vec3 v_position;
@@ -61,6 +85,9 @@ vec4 visibility_and_bent(vec3 n) {
 
 void main() {
     vec3 n = normalize(v_normal);
+#ifdef NORMAL_MAP
+    n = mapped_normal(n);
+#endif
     if (two_sided == 1 && !gl_FrontFacing) {
         n = -n;                   // glTF's doubleSided: the back face's normal is reversed
     }

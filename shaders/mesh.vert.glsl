@@ -15,6 +15,12 @@ in vec4 in_colour;                // linear vertex colour (COLOR_0; ones when no
 out vec2 v_colour_uv;
 out vec3 v_colour;
 #endif
+#ifdef NORMAL_MAP
+in vec4 in_tangent;               // TANGENT: xyz, w = handedness (bitangent = w cross(N, T))
+in vec2 in_normal_uv;             // the normalTexture's UVs (v up)
+out vec4 v_tangent;
+out vec2 v_normal_uv;
+#endif
 #ifdef MODE
 #if MODE == MODE_VM_LIGHTS
 #define WITH_POSITION
@@ -31,6 +37,10 @@ void main() {
 #endif
 #ifdef WITH_POSITION
     v_position = in_position;
+#endif
+#ifdef NORMAL_MAP
+    v_tangent = in_tangent;
+    v_normal_uv = in_normal_uv;
 #endif
     gl_Position = view_projection * vec4(in_position, 1.0);
 }

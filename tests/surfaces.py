@@ -39,7 +39,8 @@ def normal_mapped_plane_gltf(path, rgb, scale=None, transform=None, sampler=None
     """A 2 × 2 plane y = 0 facing +Y (x, z in [−1, 1]) as a .gltf with data: URIs: TEXCOORD_0
     u = (x + 1)/2 along +X and v up toward −Z (glTF t = (z + 1)/2), so its MikkTSpace frame is
     T = +X, B = −Z, N = +Y; its material's normalTexture is the image `rgb` ((H, W, 3) uint8,
-    row 0 = glTF t = 0), with `scale`, KHR_texture_transform `transform` and glTF `sampler`."""
+    row 0 = glTF t = 0), with `scale`, KHR_texture_transform `transform` and glTF `sampler`;
+    rgb None: the same plane and material without a normalTexture."""
     import base64
     import io
     import json
@@ -52,7 +53,8 @@ def normal_mapped_plane_gltf(path, rgb, scale=None, transform=None, sampler=None
     indices = np.array([0, 3, 2, 0, 2, 1], np.uint16)
     blob = b"".join(a.tobytes() for a in (position, normal, texcoord, indices))
     png = io.BytesIO()
-    Image.fromarray(np.asarray(rgb, np.uint8), "RGB").save(png, format="PNG")
+    if rgb is not None:
+        Image.fromarray(np.asarray(rgb, np.uint8), "RGB").save(png, format="PNG")
     info = {"index": 0}
     if scale is not None:
         info["scale"] = scale
@@ -81,6 +83,10 @@ def normal_mapped_plane_gltf(path, rgb, scale=None, transform=None, sampler=None
     }
     if sampler:
         doc["samplers"] = [sampler]
+    if rgb is None:
+        for key in ("textures", "images"):
+            del doc[key]
+        del doc["materials"][0]["normalTexture"]
     if transform is not None:
         doc["extensionsUsed"] = ["KHR_texture_transform"]
     path.write_text(json.dumps(doc))

@@ -12,7 +12,8 @@ injects them into every shader as #defines.
 The asset's base colour (baker.gltf.look: factor × texture at the base-colour UVs × vertex colour,
 all linear; `base_colour`) replaces the grey albedo ρ in every radiance mode, as the GLSL's
 BASE_COLOUR variant does; textures are looked up as the viewer holds them (`uploaded_texture`:
-RGBA16F, GL_LINEAR, REPEAT).
+RGBA16F, GL_LINEAR, REPEAT).  The asset's normal maps tilt the shading normal N of every mode
+(`mapped_normal`, the GLSL's NORMAL_MAP variant).
 """
 
 from __future__ import annotations
@@ -198,3 +199,25 @@ def base_colour(look, faces: np.ndarray, face: np.ndarray, weights: np.ndarray) 
                                               getattr(mat, "sampler", None))
         out[on] = colour * vertex[on]
     return out
+
+
+def mapped_normal(normal: np.ndarray, tangent: np.ndarray, normal_uv: np.ndarray,
+                  texture: np.ndarray, scale: float = 1.0, sampler=None) -> np.ndarray:
+    """The shading normal (..., 3) as the GLSL's NORMAL_MAP variant (`mapped_normal`) makes it
+    from interpolated normals, TANGENTs (..., 4) and normalTexture UVs (..., 2): the map's RGB
+    (texture (H, W, 3) as stored, row 0 = top) as the viewer holds it (`uploaded_texture`) and
+    samples it (`sampled_texture`), n_t = (2 rgb − 1)·(scale, scale, 1), in the frame
+    T = normalize(t − (N·t) N), B = sign(w)·cross(N, T); N where T or the result vanishes."""
+    n = np.asarray(normal, np.float64)
+    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+    t4 = np.asarray(tangent, np.float64)
+    t = t4[..., :3] - np.sum(n * t4[..., :3], axis=-1, keepdims=True) * n
+    length = np.linalg.norm(t, axis=-1, keepdims=True)
+    t = t / np.maximum(length, 1e-30)
+    b = np.where(t4[..., 3:] < 0, -1.0, 1.0) * np.cross(n, t)
+    rgba = np.concatenate([texture, np.ones(np.shape(texture)[:2] + (1,))], axis=2)
+    m = 2.0 * sampled_texture(uploaded_texture(rgba)[..., :3], normal_uv, sampler) - 1.0
+    p = scale * m[..., :1] * t + scale * m[..., 1:2] * b + m[..., 2:] * n
+    lp = np.linalg.norm(p, axis=-1, keepdims=True)
+    ok = (length > 1e-9) & (lp > 1e-12)
+    return np.where(ok, p / np.maximum(lp, 1e-30), n)

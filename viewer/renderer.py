@@ -14,6 +14,10 @@ and a uniform grey otherwise.  A look of one untextured grey material without ve
 (baker.gltf.look.plain_look, a mesh without materials) is drawn as the seed drew every mesh: the
 grey variant, one draw, both sides, so those frames are unchanged bit for bit.  Base-colour
 textures are uploaded once as RGBA16F with mipmaps (numpy_shading.uploaded_texture), REPEAT.
+The asset's normal maps (Look.normal, baker.gltf.look.NormalLook) are applied to the shading
+normal of every mode (the NORMAL_MAP variant: a third vertex buffer of TANGENT and the maps' UVs,
+each material's map as stored, like a base-colour texture); a look without any draws exactly as
+before.
 
 Texture orientation: maps from the bundle, and base-colour textures, have row 0 at the top
 (v = 1) and are uploaded flipped so that GL's t = v; equirect maps have row 0 at +Y (v = 0) and
@@ -51,6 +55,7 @@ class Renderer:
         vertex_data = np.hstack([scene.vertices, scene.normals, scene.uv]).astype("f4")
         self._vbo = ctx.buffer(np.ascontiguousarray(vertex_data).tobytes())
         self._setup_look(scene.look, len(scene.vertices), len(scene.faces))
+        self._setup_normal_maps(scene.look)
         self._ibo = ctx.buffer(np.ascontiguousarray(scene.faces[self.face_order], dtype="u4").tobytes())
         self.vm_texture = self._map_texture(scene.vm, 4, self.vm_dtype)
         self.irradiance_texture = self._equirect_texture(scene.irradiance)
@@ -97,6 +102,38 @@ class Renderer:
                 self.base_textures.append(white)
             else:
                 self.base_textures.append(self._base_texture(mat.texture, mat.sampler))
+
+    def _setup_normal_maps(self, look: Look | None) -> None:
+        """The normal maps' vertex buffer (TANGENT, their UVs) and each material's map (None:
+        none), when the look has any (`normal_textures`; else nothing, and no NORMAL_MAP)."""
+        normal = None if look is None else look.normal
+        self._normal_vbo, self.normal_textures = None, []
+        if normal is None:
+            return
+        data = np.hstack([np.asarray(normal.tangent, "f4"), np.asarray(normal.uv, "f4")])
+        self._normal_vbo = self.ctx.buffer(np.ascontiguousarray(data, dtype="f4").tobytes())
+        for entry in normal.maps:
+            if entry is None:
+                self.normal_textures.append(None)
+                continue
+            rgb, scale, sampler = entry
+            rgba = np.concatenate([rgb, np.ones(rgb.shape[:2] + (1,), np.float32)], axis=2)
+            self.normal_textures.append((self._base_texture(rgba, sampler), float(scale)))
+
+    @property
+    def _asset_textures(self) -> list:
+        """The asset's textures: base colours (the white texel once per material) and normal maps."""
+        return [*self.base_textures, *(e[0] for e in self.normal_textures if e is not None)]
+
+    def _bind_normal_map(self, prog, k: int) -> None:
+        """Material k's normal map on unit 9 (normal_mapped 0 where it has none)."""
+        if self._normal_vbo is None or "normal_mapped" not in prog:
+            return
+        entry = self.normal_textures[k] if k < len(self.normal_textures) else None
+        prog["normal_mapped"] = int(entry is not None)
+        if entry is not None:
+            entry[0].use(9)
+            prog["normal_map"], prog["normal_scale"] = 9, entry[1]
 
     def _base_texture(self, image: np.ndarray, sampler=None):
         """A base-colour texture (H, W, 4) linear, row 0 at the top: RGBA16F (halved until the
@@ -215,6 +252,9 @@ class Renderer:
             if self.gbuffer:
                 defines["GBUFFER"] = None
             buffers = [(self._vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")]
+            if self._normal_vbo is not None:
+                defines["NORMAL_MAP"] = None
+                buffers.append((self._normal_vbo, "4f 2f", "in_tangent", "in_normal_uv"))
             if base_colour:
                 defines["BASE_COLOUR"] = None
                 buffers.append((self._colour_vbo, "2f 4f", "in_colour_uv", "in_colour"))
@@ -233,7 +273,7 @@ class Renderer:
         for tex in [self.vm_texture, *self.shaded_textures.values()]:
             tex.filter = (ctx.LINEAR_MIPMAP_LINEAR if mipmaps else ctx.LINEAR, ctx.LINEAR)
             tex.anisotropy = aniso
-        for tex in self.base_textures:     # the asset's magnification filter (glTF sampler)
+        for tex in self._asset_textures:   # the asset's magnification filter (glTF sampler)
             nearest = getattr(tex, "extra", None) == NEAREST
             tex.filter = (ctx.LINEAR_MIPMAP_LINEAR if mipmaps else ctx.LINEAR,
                           ctx.NEAREST if nearest else ctx.LINEAR)
@@ -300,6 +340,7 @@ class Renderer:
                 prog[name] = value
         prog["view_projection"].write(gl_bytes(view_projection))
         if self.grey is not None:
+            self._bind_normal_map(prog, 0)
             vao.render()                 # the seed's single draw, both sides
         else:
             self._draw_materials(prog, vao, base_colour)
@@ -323,6 +364,7 @@ class Renderer:
                                     ("face_offset", first)):
                     if name in prog:
                         prog[name] = value
+            self._bind_normal_map(prog, k)
             if "shadow_face_offset" in prog:   # vm-lights: the terminator's faces in draw order
                 prog["shadow_face_offset"] = first
             if "two_sided" in prog:           # back faces of a double-sided material: -N
@@ -353,8 +395,9 @@ class Renderer:
         self._release_lights()
         for _, vao in self._mesh_programs.values():
             vao.release()
-        unique_textures = {id(t): t for t in self.base_textures}.values()   # the white texel is shared
+        unique_textures = {id(t): t for t in self._asset_textures}.values()   # the white texel is shared
         for obj in (self._background_vao, self._post_vao, self._vbo, self._ibo, self.vm_texture,
                     self.irradiance_texture, self.environment_texture, *self.shaded_textures.values(),
-                    *unique_textures, *([self._colour_vbo] if self._colour_vbo is not None else [])):
+                    *unique_textures, *([self._colour_vbo] if self._colour_vbo is not None else []),
+                    *([self._normal_vbo] if self._normal_vbo is not None else [])):
             obj.release()

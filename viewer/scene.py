@@ -1,12 +1,13 @@
 """Scenes for the viewer: a bundle and an environment (file or white) loaded into a SceneData.
 
 `load_scene` reads the files and checks that they belong together (an irradiance map filtered
-from this environment, at rotation 0), and the asset's base colours (`Bundle.look`, baker.gltf.look)
-for the renderer to show; `shaded_map` finds a texture-space map that
-`vismap shade` stored in the bundle for the modes that show one; `add_lights` splits the
-environment into its compact lights and a residual (baker.environments.lights) for the vm-lights mode:
-load_scene does it when asked for that mode, and otherwise leaves the SceneData a `split` to
-run when that mode is first drawn (the window's keys).
+from this environment, at rotation 0), and the asset's base colours (`Bundle.look`,
+baker.gltf.look) and normal maps (baker.gltf.materials.read_normal_look) for the renderer to
+show; `shaded_map` finds a texture-space map that `vismap shade` stored in the bundle for the
+modes that show one; `add_lights` splits the environment into its compact lights and a residual
+(baker.environments.lights) for the vm-lights mode: load_scene does it when asked for that
+mode, and otherwise leaves the SceneData a `split` to run when that mode is first drawn (the
+window's keys).
 """
 
 from __future__ import annotations
@@ -51,6 +52,19 @@ def mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
             np.asarray(uv, np.float32), np.asarray(mesh.faces, np.uint32))
 
 
+def vertex_tangents(vertices, normals, faces, uv) -> np.ndarray:
+    """(n, 4) float32 MikkTSpace tangents per vertex (baker.meshes.tangents) on the normal map's
+    UVs, for a bundle whose mesh.glb has no TANGENT: each vertex takes its first corner's."""
+    from baker.meshes.tangents import corner_tangents
+
+    faces = np.asarray(faces, np.int64)
+    corners = corner_tangents(np.asarray(vertices, np.float64), np.asarray(normals, np.float64),
+                              faces, np.asarray(uv, np.float64)[faces])
+    tangent = np.zeros((len(vertices), 4))
+    tangent[faces[::-1].ravel()] = corners[::-1].reshape(-1, 4)     # the first corner written last
+    return tangent.astype(np.float32)
+
+
 def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = "equirect",
                mode: str | None = None, look=None) -> LoadedScene:
     """Read a bundle and an environment (None: white) into a LoadedScene; UserError on bad input.
@@ -63,6 +77,12 @@ def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = 
     vertices, normals, uv, faces = mesh_arrays(bundle.mesh())  # UserError for a corrupt mesh.glb
     look = bundle.look() if look is None else look
     check_look(look, len(vertices), len(faces))
+    if look.normal is None:            # the asset's normal maps, applied to the shading normal
+        from baker.gltf.materials import read_normal_look
+
+        look.normal = read_normal_look(bundle.path / "mesh.glb", look)
+        if look.normal is not None and look.normal.tangent is None:
+            look.normal.tangent = vertex_tangents(vertices, normals, faces, look.normal.uv)
     vm = np.dstack([bundle.visibility, bundle.bent]).astype(np.float32)
     if env_path is None:
         if irradiance_path is not None:

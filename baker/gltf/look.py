@@ -49,13 +49,26 @@ class Sampler:
 
 
 @dataclass
+class NormalLook:
+    """The asset's normal maps as the viewer applies them (baker.gltf.materials.read_normal_look):
+    per vertex the normalTexture's UVs and the TANGENT frame, per material of the Look its map
+    (None: none) as (RGB (H, W, 3) float32 as stored, row 0 = top, scale, Sampler)."""
+
+    uv: np.ndarray                  # (n, 2) float32: the normalTexture's UVs (v up), transform applied
+    tangent: np.ndarray | None      # (n, 4) float32: TANGENT, xyz unit, w = ±1 (None: mesh.glb has none)
+    maps: list = field(default_factory=list)
+
+
+@dataclass
 class Look:
-    """Per-face material index, the base-colour UVs and vertex colours of the bundle mesh."""
+    """Per-face material index, the base-colour UVs and vertex colours of the bundle mesh, and
+    its normal maps (None: none)."""
 
     material: np.ndarray            # (m,) int32: index into `materials`, per face
     colour_uv: np.ndarray           # (n, 2) float32: UVs of each vertex's base-colour texture (v up)
     vertex_colour: np.ndarray       # (n, 4) float32 linear RGBA (COLOR_0), ones when none
     materials: list[MaterialLook] = field(default_factory=list)
+    normal: NormalLook | None = None
 
     @property
     def textured(self) -> bool:

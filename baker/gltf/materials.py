@@ -8,7 +8,8 @@ COLOR_0 alpha), the base-colour UVs at each corner (its texCoord, KHR_texture_tr
 applied: baker.gltf.readback's own reading, as the viewer shows the asset) and the texture's
 alpha with its sampler.  `normal_textures(mesh)` reads each face's normalTexture: its UVs at the
 corners (its texCoord, KHR_texture_transform applied), its `scale` and the texture's RGB as
-stored (linear data, no sRGB decoding) with its sampler.
+stored (linear data, no sRGB decoding) with its sampler.  `read_normal_look(path, look)`: the same
+maps for the viewer, per vertex of a bundle's mesh.glb (baker.gltf.look.NormalLook).
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ import numpy as np
 
 from ..common.errors import UserError
 from .look import alpha_mode, texture_transform
-from .readback import _colour_uvs, _material_look, _sampler, _texture
+from .look import NormalLook
+from .readback import (_bundle_primitives, _colour_uvs, _material_look, _sampler, _texture,
+                       load_bundle_tangents)
 
 
 def cutouts(mesh) -> dict | None:
@@ -84,7 +87,6 @@ def normal_textures(mesh) -> dict | None:
     source, face_primitive = getattr(mesh, "source", None), getattr(mesh, "face_primitive", None)
     if source is None or face_primitive is None or not len(source.primitives):
         return None
-    materials = source.doc.get("materials") or []
     m = len(mesh.faces)
     texture = np.full(m, -1, np.int32)
     corner_uv = np.zeros((m, 3, 2), np.float32)
@@ -92,21 +94,12 @@ def normal_textures(mesh) -> dict | None:
     face_primitive = np.asarray(face_primitive, np.int64)
     for i, p in enumerate(source.primitives):
         k = p.material
-        info = materials[k].get("normalTexture") if k is not None and 0 <= k < len(materials) \
-            and isinstance(materials[k], dict) else None
+        found = _normal_info(source, k)
         sel = np.flatnonzero(face_primitive == i)
-        if info is None or not len(sel):
+        if found is None or not len(sel):
             continue
-        try:
-            uv_set, matrix = texture_transform(info)
-            scale = float(info.get("scale", 1.0))
-            if not np.isfinite(scale):
-                raise ValueError(f"scale {scale} is not finite")
-            index = info["index"]
-        except (AttributeError, KeyError, TypeError, ValueError) as exc:
-            raise UserError(f"{source.path}: material {k}'s normalTexture is malformed "
-                            f"({str(exc)[:80]})") from None
-        raw = p.attributes.get(f"TEXCOORD_{uv_set}")
+        uv_set, matrix, scale, index = found
+        uv = _normal_uvs(p, uv_set, matrix)
         if k not in slots:
             rgba = _texture(source, index, cache, srgb=False)
             sampler = _sampler(source.doc, index)
@@ -114,14 +107,71 @@ def normal_textures(mesh) -> dict | None:
             if rgba is not None:
                 textures.append((np.ascontiguousarray(rgba[..., :3]), scale, sampler.mag_filter,
                                  sampler.wrap_s, sampler.wrap_t))
-        if raw is None or slots[k] < 0:
+        if uv is None or slots[k] < 0:
             continue
-        uv = raw.floats()[:, :2]
-        if matrix is not None:
-            uv = uv @ matrix[:, :2].T + matrix[:, 2]
-        uv = np.column_stack([uv[:, 0], 1.0 - uv[:, 1]])
         texture[sel] = slots[k]
         corner_uv[sel] = uv[mesh.corner_vertex[sel]]
     if not (texture >= 0).any():
         return None
     return {"texture": texture, "corner_uv": corner_uv, "textures": textures}
+
+
+def _normal_info(source, k):
+    """(UV set, transform or None, scale, texture index) of material k's normalTexture, or None."""
+    materials = source.doc.get("materials") or []
+    info = materials[k].get("normalTexture") if k is not None and 0 <= k < len(materials) \
+        and isinstance(materials[k], dict) else None
+    if info is None:
+        return None
+    try:
+        uv_set, matrix = texture_transform(info)
+        scale = float(info.get("scale", 1.0))
+        if not np.isfinite(scale):
+            raise ValueError(f"scale {scale} is not finite")
+        return uv_set, matrix, scale, info["index"]
+    except (AttributeError, KeyError, TypeError, ValueError) as exc:
+        raise UserError(f"{source.path}: material {k}'s normalTexture is malformed "
+                        f"({str(exc)[:80]})") from None
+
+
+def _normal_uvs(p, uv_set: int, matrix) -> np.ndarray | None:
+    """(count, 2) UVs (v up) of primitive p's set `uv_set` under a glTF texture transform."""
+    raw = p.attributes.get(f"TEXCOORD_{uv_set}")
+    if raw is None:
+        return None
+    uv = raw.floats()[:, :2]
+    if matrix is not None:
+        uv = uv @ matrix[:, :2].T + matrix[:, 2]
+    return np.column_stack([uv[:, 0], 1.0 - uv[:, 1]])
+
+
+def read_normal_look(path, look) -> NormalLook | None:
+    """The normal maps of a bundle's mesh.glb for the viewer, per vertex and per material of
+    `look` (= read_look(path, ...)); None when no baked primitive's material has one.  The
+    frames are mesh.glb's TANGENT; `tangent` is None where a baked primitive has none (a
+    `--no-tangent-space` bundle: the viewer makes them, viewer.scene)."""
+    source, prims = _bundle_primitives(path)
+    n = sum(p.count for p, _ in prims)
+    uv = np.zeros((n, 2), np.float32)
+    maps = [None] * len(look.materials)
+    cache: dict = {}
+    v0 = f0 = 0
+    for p, _ in prims:
+        found = _normal_info(source, p.material)
+        slot = int(look.material[f0]) if len(p.triangles) else None
+        if found is not None and slot is not None:
+            uv_set, matrix, scale, index = found
+            at = _normal_uvs(p, uv_set, matrix)
+            if maps[slot] is None:
+                rgba = _texture(source, index, cache, srgb=False)
+                if rgba is not None:
+                    maps[slot] = (np.ascontiguousarray(rgba[..., :3]), scale, _sampler(source.doc, index))
+            if at is not None:
+                uv[v0:v0 + p.count] = at
+        v0 += p.count
+        f0 += len(p.triangles)
+    if all(m is None for m in maps):
+        return None
+    tangent = load_bundle_tangents(path)
+    return NormalLook(uv=uv, tangent=None if tangent is None else np.asarray(tangent, np.float32),
+                      maps=maps)
