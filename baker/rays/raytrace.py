@@ -19,6 +19,7 @@ the whole mesh, as before.
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -60,7 +61,8 @@ class Occluder:
         local = ((vertices - self.center) * self.scale).astype(np.float32)
         self.threads = threads or default_threads()
         self.passes = passes if passes is not None and passes.active else None
-        self.unfinished = 0
+        self.unfinished = 0                     # rays stopped by max_rounds (module docstring)
+        self._count_lock = threading.Lock()
         if self.passes is None:
             self._scene = _scene(local, faces)
             return
@@ -151,7 +153,8 @@ class Occluder:
             keep = t_max > 0
             o, d, t_max, step, live = o[keep], d[keep], t_max[keep], step[keep], live[keep]
         result[live] = True
-        self.unfinished += len(live)
+        with self._count_lock:
+            self.unfinished += len(live)
 
 
 def _scene(local: np.ndarray, faces: np.ndarray):

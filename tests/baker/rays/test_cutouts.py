@@ -20,6 +20,7 @@ from baker.meshes.load import load_mesh
 from baker.rays.passes import RayPasses, ray_passes, sample_alpha, AlphaTexture, REPEAT, CLAMP, MIRROR
 from baker.rays.raytrace import Occluder
 from baker.rays.visibility import RaySettings, visibility_at_points
+from baker.bundle.read import read_bundle
 from viewer.cli import main
 
 CELLS, TEXELS = 8, 4           # an 8 × 8 checkerboard, 4 × 4 texels a cell
@@ -228,3 +229,67 @@ def test_rounds_are_bounded(rng):
     assert not many.occluded(o, d).any() and many.unfinished == 0
     # within max_distance: a ray that stops before the next card is free after one pass
     assert not occ.occluded(o, d, max_distance=1.5).any()
+
+
+def test_vismap_bake_ignore_backfaces(tmp_path):
+    """`vismap bake --ignore-backfaces`: a card inside a one-sided outward sphere sees only the
+    sphere's backs, so it is closed (V = 0) by default and open (V = 1) with the flag, while the
+    sphere's outside is open either way; bake.json's settings record the flag."""
+    sphere = shell(False)
+    sphere.apply_scale(3.0)
+    inner = trimesh.Trimesh([[-1, 0, -1], [-1, 0, 1], [1, 0, 1], [1, 0, -1]], [[0, 1, 2], [0, 2, 3]],
+                            process=False)
+    path = tmp_path / "inside.glb"
+    path.write_bytes(trimesh.Scene([sphere, inner]).export(file_type="glb"))
+    v = {}
+    for name, extra in (("plain", []), ("backs", ["--ignore-backfaces"])):
+        out = tmp_path / f"{name}.vm"
+        assert main(["bake", str(path), "-o", str(out), "--resolution", "48", "--rays", "32",
+                     "--uv", "atlas", "--quiet", *extra]) == 0
+        b = read_bundle(out)
+        v[name] = b.visibility[b.coverage]
+        assert b.meta["settings"]["rays"]["ignore_backfaces"] is bool(extra)
+    closed = v["plain"] < 0.05
+    assert 0.02 < closed.mean() < 0.5                          # the card's texels
+    # everything open with the flag (the outside's few grazing rays into neighbouring facets
+    # of the low-poly sphere aside: V ≥ 0.9, as without it)
+    assert v["backs"].min() > 0.9 and v["backs"].mean() > 0.98
+    assert np.sort(v["plain"][~closed])[0] > 0.9
+
+
+@pytest.mark.slow
+def test_a_cluster_bake_of_cutouts_gives_the_local_bytes(tmp_path):
+    """The passes travel to the workers (DaskRunner scatters them): the same V and B."""
+    distributed = pytest.importorskip("distributed")
+    from baker.pipeline.bake import BakeSettings, bake_mesh
+    from baker.rays.cluster import DaskRunner
+
+    path = glb(tmp_path / "card.glb", ground(), card())
+    settings = BakeSettings(resolution=32, rays=RaySettings(rays=32, ignore_backfaces=True))
+    local = bake_mesh(path, settings)
+    try:
+        lc = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                      dashboard_address=None)
+    except Exception as exc:   # no sockets, no processes: cannot test a cluster here
+        pytest.skip(f"distributed cannot start a local cluster here: {exc}")
+    with lc, distributed.Client(lc) as client:
+        remote = bake_mesh(path, settings, runner=DaskRunner(client), tile_texels=256)
+    assert local.meta["cutout_faces"] == remote.meta["cutout_faces"] == 2
+    np.testing.assert_array_equal(local.visibility, remote.visibility)
+    np.testing.assert_array_equal(local.bent, remote.bent)
+
+
+@pytest.mark.parametrize("material", [{"alphaMode": "SOMETIMES"},
+                                      {"alphaMode": "MASK", "alphaCutoff": "half"},
+                                      {"alphaMode": "MASK", "alphaCutoff": -1}])
+def test_a_malformed_alpha_mode_is_one_line(tmp_path, capsys, material):
+    from surfaces import normal_mapped_plane_gltf
+
+    path = normal_mapped_plane_gltf(tmp_path / "bad.gltf", None)
+    doc = json.loads(path.read_text())
+    doc["materials"][0].update(material)
+    path.write_text(json.dumps(doc))
+    assert main(["bake", str(path), "-o", str(tmp_path / "bad.vm"), "--resolution", "16",
+                 "--rays", "8", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "material 0 is malformed" in err[0] and "Traceback" not in err[0]

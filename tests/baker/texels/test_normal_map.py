@@ -103,3 +103,18 @@ def test_the_map_is_read_at_the_texels_uv_in_its_frame(tmp_path, offset, left_si
     right[:, :17] = False
     assert np.all(np.sign(bx[left]) == left_sign) and np.all(np.sign(bx[right]) == -left_sign)
     assert np.all(np.abs(bx[left]) > 0.2)
+
+
+@pytest.mark.parametrize("info", [{"scale": "big"}, {"texCoord": -1},
+                                  {"extensions": {"KHR_texture_transform": {"offset": [0]}}}])
+def test_a_malformed_normal_texture_is_one_line(tmp_path, capsys, info):
+    import json
+
+    path = constant_plane(tmp_path, tilt_rgb())
+    doc = json.loads(path.read_text())
+    doc["materials"][0]["normalTexture"].update(info)
+    path.write_text(json.dumps(doc))
+    assert main(["bake", str(path), "-o", str(tmp_path / "bad.vm"), "--resolution", "16",
+                 "--rays", "8", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "normalTexture is malformed" in err[0]
