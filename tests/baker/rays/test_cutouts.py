@@ -293,3 +293,23 @@ def test_a_malformed_alpha_mode_is_one_line(tmp_path, capsys, material):
                  "--rays", "8", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "material 0 is malformed" in err[0] and "Traceback" not in err[0]
+
+
+def test_the_tiles_key_sees_the_passes():
+    """A checkpoint of a bake with other cut-outs (or none) is not resumed: the passes are in
+    the occluder's key; without passes the key is today's."""
+    from baker.rays.tiles import TileJob
+
+    mesh = trimesh.util.concatenate([ground(), holed_card()])
+    m = len(mesh.faces)
+
+    def job(passes):
+        return TileJob(mesh.vertices, mesh.faces, np.arange(4), None, RaySettings(), 16, 4,
+                       passes=passes)
+
+    a = ray_passes(None, None, True, m)
+    b = ray_passes(None, np.arange(m) % 2 == 0, True, m)
+    keys = {job(None).mesh_key, job(a).mesh_key, job(b).mesh_key}
+    assert len(keys) == 3
+    plain = TileJob(mesh.vertices, mesh.faces, np.arange(4), None, RaySettings(), 16, 4)
+    assert plain.mesh_key == job(None).mesh_key
