@@ -107,6 +107,8 @@ class Occluder:
             s, e = span
             o = np.ascontiguousarray(origins[s:e])
             d = np.ascontiguousarray(directions[s:e])
+            # the rounds' own t_max: Embree writes into the distances it is given
+            rest = None if dist is None or self.passes is None else dist[s:e].copy()
             if self._scene is None:
                 result[s:e] = False
             elif dist is None:
@@ -115,7 +117,7 @@ class Occluder:
                 result[s:e] = np.asarray(self._scene.run(o, d, dists=np.ascontiguousarray(dist[s:e]),
                                                          query="OCCLUDED")) == 0
             if self.passes is not None:
-                self._rounds(o, d, None if dist is None else dist[s:e], result[s:e])
+                self._rounds(o, d, rest, result[s:e])
 
         threads = self.threads if threads is None else threads
         if threads <= 1 or len(bounds) <= 1:
@@ -132,7 +134,7 @@ class Occluder:
         (module docstring); sets result True for those a hit stops."""
         live = np.flatnonzero(~result)
         o, d = origins[live], directions[live]
-        t_max = np.full(len(live), np.inf, np.float32) if dist is None else dist[live].copy()
+        t_max = np.full(len(live), np.inf, np.float32) if dist is None else dist[live]
         # ORIGIN_OFFSET in the local frame (unit diagonal), in each ray's own t units
         step = (ORIGIN_OFFSET / np.maximum(np.linalg.norm(d, axis=1), 1e-30)).astype(np.float32)
         for _ in range(self.passes.max_rounds):
