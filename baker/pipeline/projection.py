@@ -40,9 +40,13 @@ from ..meshes.mesh import Mesh
 from ..texels.gbuffer import GBuffer
 from ..rays.raytrace import Occluder, bounding_diagonal, origin_offset
 from ..rays.tiles import TileJob, TileOutcome, run_tiles
+from ..rays.passes import ray_passes
 from ..rays.visibility import PointVisibility
+from ..texels.normal_map import mapped_geometry
+from .parts import low_parts, name_groups, submesh
 
 PROJECT_CHUNK = 1 << 16                   # texels projected at once (bounded temporaries)
+_PER_FACE = ("cutoff", "corner_alpha", "corner_uv", "texture")   # cutouts' per-face arrays
 
 
 def parse_ray_distance(text) -> tuple[float, float]:
@@ -125,18 +129,27 @@ class Projected:
                 f"found HIGH's surface; {self.misses:,} ({100 * self.misses / max(k, 1):.1f} %) "
                 "found none within the ray distance and keep LOW's own result")
 
-    def jobs(self, low_job: TileJob, two_sided_high: np.ndarray | None = None):
+    def jobs(self, low_job: TileJob, two_sided_high: np.ndarray | None = None, low_normal_map=None,
+             high_cutouts: dict | None = None, ignore_backfaces: bool = False):
         """(job, rows), made one at a time: one job per part over its texels (the largest
-        first), and LOW's own over the missed ones, all with LOW's ray settings, offset table and
-        tile size.  A part's occluder is its HIGH faces, and with --low-occludes LOW's faces
-        `low_faces` after them (LOW's vertices appended: the job's vertices)."""
+        first), and LOW's own over the missed ones (with LOW's normal map and ray passes, as
+        LOW's own bake), all with LOW's ray settings, offset table and tile size.  A part's
+        occluder is its HIGH faces, with HIGH's cut-outs (baker.gltf.materials.cutouts) and
+        --ignore-backfaces, and with --low-occludes LOW's faces `low_faces` after them (LOW's
+        vertices appended: the job's vertices; then every hit occludes)."""
         head = json.dumps(self.record, sort_keys=True).encode() + Path(__file__).read_bytes()
         for part in sorted(self.parts, key=lambda p: -len(p.rows)):
             s, mesh = part.surface, part.mesh
             two_sided = (two_sided_high if two_sided_high is None or part.faces is None
                          else two_sided_high[part.faces])
-            vertices, faces = mesh.vertices, mesh.faces
-            if part.low_faces is not None:
+            vertices, faces, passes = mesh.vertices, mesh.faces, None
+            if part.low_faces is None:
+                cut = high_cutouts
+                if cut is not None and part.faces is not None:      # the part's own faces
+                    cut = {**cut, **{k: np.asarray(cut[k])[part.faces] for k in _PER_FACE
+                                     if cut.get(k) is not None}}
+                passes = ray_passes(cut, two_sided, ignore_backfaces, len(faces))
+            else:
                 low = self.low.mesh
                 vertices = np.concatenate([vertices, low.vertices])
                 faces = np.concatenate([faces, np.asarray(low.faces)[part.low_faces] + len(mesh.vertices)])
@@ -149,27 +162,29 @@ class Projected:
                 key_arrays=(*low_job.key_arrays, ("projection", np.frombuffer(head, np.uint8)),
                             ("low_vertices", self.low.mesh.vertices), ("high_normals", mesh.normals),
                             ("high_face", s.texel_face), ("high_barycentric", s.texel_barycentric)),
-                two_sided=None if two_sided is None else two_sided[s.texel_face]), part.rows)
+                two_sided=None if two_sided is None else two_sided[s.texel_face], passes=passes),
+                part.rows)
         miss = np.flatnonzero(~self.hit)
         if miss.size:
             g = _subset(self.low, miss)
             yield (TileJob(
                 low_job.vertices, low_job.faces, g.texels,
-                functools.partial(g.geometry, inset=origin_offset(low_job.vertices)),
+                mapped_geometry(g, low_normal_map, origin_offset(low_job.vertices)),
                 low_job.settings, low_job.offset_count, low_job.tile_size,
                 key_arrays=low_job.key_arrays,
-                two_sided=None if low_job.two_sided is None else low_job.two_sided[miss]), miss)
+                two_sided=None if low_job.two_sided is None else low_job.two_sided[miss],
+                passes=low_job.passes), miss)
 
     def run_tiles(self, low_job: TileJob, runner, checkpoint=None, progress_enabled=False,
-                  on_tile=None, two_sided_high: np.ndarray | None = None) -> tuple[TileOutcome, int]:
+                  on_tile=None, **high_rays) -> tuple[TileOutcome, int]:
         """The ray stage of a projected bake: each part's tiles (the largest part's kept in
         `checkpoint`: a checkpoint holds one job), then LOW's own at the missed texels; the
-        outcome in LOW's texel order, and the tiles of all jobs."""
+        outcome in LOW's texel order, and the tiles of all jobs.  high_rays: `jobs`' keywords."""
         k = len(self.hit)
         point = PointVisibility(np.zeros(k, np.float32), np.zeros((k, 3), np.float32),
                                 np.zeros(k, np.int32))
         seconds = traced = resumed = rays = tiles = 0
-        for n, (job, rows) in enumerate(self.jobs(low_job, two_sided_high)):
+        for n, (job, rows) in enumerate(self.jobs(low_job, **high_rays)):
             out = run_tiles(job, runner, checkpoint if n == 0 and self.parts else None,
                             progress_enabled, on_tile)
             point.visibility[rows] = out.point.visibility
@@ -275,69 +290,6 @@ def _project_rows(low: GBuffer, cage_g: GBuffer | None, high: Mesh, front: float
         face[start:stop] = f
         b12[start:stop][found] = _barycentrics(hv[hf[f[found]]], origin[found], direction[found])
     return face, b12
-
-
-def part_names(mesh: Mesh) -> np.ndarray | None:
-    """(m,) object array: each face's part name (its glTF node's name, else its mesh's), or
-    None when the file has no named parts (not glTF)."""
-    src = getattr(mesh, "source", None)
-    if src is None or mesh.face_primitive is None:
-        return None
-    nodes, meshes = src.doc.get("nodes", []), src.doc.get("meshes", [])
-    names = np.array([str(nodes[sp.node].get("name") or meshes[sp.mesh].get("name") or "")
-                      for sp in src.primitives] or [""], dtype=object)
-    return names[np.asarray(mesh.face_primitive)]
-
-
-def low_parts(low: Mesh) -> np.ndarray:
-    """(m,) int: each LOW face's part, its glTF part name where the file has names, else its
-    connected piece (faces that share a point, whatever seams split its vertices)."""
-    names = part_names(low)
-    if names is not None:
-        return np.unique(names.astype(str), return_inverse=True)[1].reshape(-1)
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    _, point = np.unique(np.asarray(low.vertices), axis=0, return_inverse=True)
-    corner = point.reshape(-1)[np.asarray(low.faces)].reshape(-1)
-    m, n = len(low.faces), int(corner.max()) + 1
-    # faces 0..m−1 and points m..m+n−1, each face joined to its three points
-    graph = coo_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), corner + m)), shape=(m + n,) * 2)
-    return connected_components(graph, directed=False)[1][:m]
-
-
-def _stems(names: np.ndarray, suffix: str) -> np.ndarray:
-    """Each name's stem where it ends in `suffix` (any case), else None."""
-    return np.array([n[:-len(suffix)].lower() if n.lower().endswith(suffix) else None for n in names],
-                    dtype=object)
-
-
-def name_groups(low: Mesh, high: Mesh) -> list[tuple[np.ndarray | None, np.ndarray | None]]:
-    """--match-by-name: [(LOW face mask, HIGH face indices)], one per stem X of LOW's parts
-    `X_low` (HIGH's `X_high` faces; none: all its texels keep LOW's own), then LOW's other
-    parts onto all of HIGH.  UserError (one line) where either file has no part names."""
-    low_names, high_names = part_names(low), part_names(high)
-    for names, which in ((low_names, "LOW"), (high_names, "HIGH")):
-        if names is None:
-            raise UserError(f"--match-by-name: {which} ({which == 'LOW' and low.name or high.name}) "
-                            "has no named parts; it takes glTF/GLB files whose nodes (or meshes) "
-                            "are named X_low and X_high")
-    low_stem, high_stem = _stems(low_names, "_low"), _stems(high_names, "_high")
-    groups = []
-    for stem in sorted({s for s in low_stem if s is not None}):
-        groups.append((low_stem == stem, np.flatnonzero(high_stem == stem)))
-    rest = np.array([s is None for s in low_stem])
-    if rest.any():
-        groups.append((rest, None))
-    return groups
-
-
-def submesh(mesh: Mesh, faces: np.ndarray) -> Mesh:
-    """The faces `faces` of `mesh` alone, with only the vertices they use (in their order)."""
-    used, inverse = np.unique(np.asarray(mesh.faces)[faces], return_inverse=True)
-    return Mesh(vertices=np.asarray(mesh.vertices)[used], faces=inverse.reshape(-1, 3).astype(np.int64),
-                normals=np.asarray(mesh.normals)[used], uvs=None, name=mesh.name,
-                source_sha256=mesh.source_sha256, skipped_degenerate=0)
 
 
 def _barycentrics(tri: np.ndarray, origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
