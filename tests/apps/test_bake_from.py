@@ -236,3 +236,72 @@ def test_from_bake_on_a_cluster_gives_the_local_bytes(pair, tmp_path):
         assert sha256_file(local.path / f) == sha256_file(remote.path / f), f
     assert np.array_equal(local.visibility, remote.visibility)
     assert np.array_equal(local.projection, remote.projection)
+
+
+def test_misses_keep_low_own_bake_with_its_normal_map(tmp_path):
+    """LOW with a normalTexture (a constant 40° tilt) and a HIGH out of reach: every texel keeps
+    LOW's own bake, the mapped hemisphere included, byte for byte in visibility.exr's V and B."""
+    from surfaces import normal_mapped_plane_gltf
+
+    n = np.array([np.sin(np.radians(40.0)), 0.0, np.cos(np.radians(40.0))])
+    rgb = np.round((n + 1) / 2 * 255).astype(np.uint8)
+    low = normal_mapped_plane_gltf(tmp_path / "plane.gltf", np.tile(rgb, (4, 4, 1)))
+    far = flat_plane(tmp_path / "far.obj", 5.0)
+    flags = ["--resolution", "32", "--rays", "64", "--uv", "keep", "--quiet"]
+    assert main(["bake", str(low), "-o", str(tmp_path / "own.vm"), *flags]) == 0
+    assert main(["bake", str(low), "-o", str(tmp_path / "plain.vm"), "--ignore-normal-map", *flags]) == 0
+    assert main(["bake", str(low), "--from", str(far), "-o", str(tmp_path / "from.vm"), *flags]) == 0
+    own, plain, got = (read_bundle(tmp_path / f"{n}.vm") for n in ("own", "plain", "from"))
+    assert got.meta["projection"]["projected"] == 0 and not got.projection.any()
+    assert np.array_equal(got.visibility, own.visibility) and np.array_equal(got.bent, own.bent)
+    assert not np.array_equal(own.visibility, plain.visibility)      # the map matters here
+
+
+def _card_scene(path, mode):
+    """A 20 × 20 ground at y = 0 under a 2 × 2 card at y = 0.25 (x, z in [−1, 1]): "cut" an 8 × 8
+    checkerboard of alphaMode MASK cut-outs, "holed" its opaque cells as geometry, "opaque" the
+    card whole.  As a GLB (trimesh)."""
+    import trimesh
+    from PIL import Image
+
+    def quad(x0, x1, z0, z1, y, **visual):
+        m = trimesh.Trimesh([[x0, y, z0], [x1, y, z0], [x1, y, z1], [x0, y, z1]], [[0, 1, 2], [0, 2, 3]],
+                            process=False)
+        m.visual = trimesh.visual.TextureVisuals(**visual) if visual else m.visual
+        return m
+
+    ground = quad(-10, 10, 10, -10, 0.0)                       # wound to face +Y
+    if mode == "holed":
+        cells = [quad(-1 + j / 4, -1 + (j + 1) / 4, -1 + i / 4, -1 + (i + 1) / 4, 0.25)
+                 for i in range(8) for j in range(8) if (i + j) % 2 == 0]
+        card = trimesh.util.concatenate(cells)
+    else:
+        i = np.arange(32) // 4
+        rgba = np.full((32, 32, 4), 255, np.uint8)
+        rgba[..., 3] = np.where((i[:, None] + i[None, :]) % 2 == 0, 255, 0)
+        material = trimesh.visual.material.PBRMaterial(
+            baseColorTexture=Image.fromarray(rgba, "RGBA") if mode == "cut" else None,
+            alphaMode="MASK" if mode == "cut" else "OPAQUE", alphaCutoff=0.5 if mode == "cut" else None)
+        card = quad(-1, 1, -1, 1, 0.25, uv=[[0, 1], [1, 1], [1, 0], [0, 0]], material=material)
+    path.write_bytes(trimesh.Scene([ground, card]).export(file_type="glb"))
+    return path
+
+
+def test_high_cutouts_let_rays_through(tmp_path):
+    """HIGH = a ground under a checkerboard card (alphaMode MASK): LOW just above the ground is
+    projected onto it, and its V is that of HIGH with the holes cut in the geometry (within the
+    rays' tolerance), far lighter than under the opaque card."""
+    low = flat_plane(tmp_path / "low.obj", 0.01)
+    v = {}
+    for name in ("cut", "holed", "opaque"):
+        high = _card_scene(tmp_path / f"{name}.glb", name)
+        out = tmp_path / f"{name}.vm"
+        assert main(["bake", str(low), "--from", str(high), "-o", str(out), "--resolution", "32",
+                     "--rays", "256", "--ray-distance", "0.05", "--ray-distance-unit", "mesh",
+                     "--weighting", "uniform", "--quiet"]) == 0
+        b = read_bundle(out)
+        assert b.meta["projection"]["kept_low"] == 0
+        v[name] = b.visibility[b.coverage]
+    assert abs(v["cut"].mean() - v["holed"].mean()) < 0.01
+    assert np.abs(v["cut"] - v["holed"]).mean() < 0.03
+    assert v["opaque"].mean() < v["holed"].mean() - 0.2
