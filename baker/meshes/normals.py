@@ -6,10 +6,13 @@ crease angle of its own face.  Fast path: a position whose face normals all lie 
 crease angle (less a margin far above rounding) of its normalised angle-weighted sum has every
 pair of faces within the crease angle, so each of its corners gets that whole sum (computed
 once, by bincount, in corner order); only the other positions (creases, cones wider than the
-angle, zero sums) take the pair-by-pair path (`_pair_sums`), which sums in the same order.
+angle, zero sums) take the pair-by-pair path (`_pair_sums`), which sums in the same order up
+to PAIR_LIMIT corners a position; larger ones (a cone's apex) sum through a tree of cells on the
+sphere (`_cap_sums`), linear in corners, equal but for rounding (the pair-by-pair sum is
+quadratic: 65 s for a cone of 24 k sections; tests/baker/meshes/test_normals_valence.py).
 Per-corner normals are stored only for those corners.  Every corner's position, UV and normal
-equal the plain pair-by-pair algorithm's bit for bit (tests/baker/meshes/test_mesh_ops.py keeps it); the new
-vertices are ordered by (input vertex, first face corner that uses it).
+equal the plain pair-by-pair algorithm's bit for bit below PAIR_LIMIT
+(tests/baker/meshes/test_mesh_ops.py keeps it); the new vertices are ordered by (input vertex, first face corner that uses it).
 """
 
 from __future__ import annotations
@@ -27,10 +30,16 @@ def _index_dtype(n: int):
     return np.int32 if n < 2 ** 31 - 1 else np.int64
 
 
+#: positions with more corners than this take the cap-sum tree (`_cap_sums`), not all pairs
+PAIR_LIMIT = 128
+
+
 def _pair_sums(vertices, faces, corners, corner_pos, fn, cos_crease):
     """baker.meshes.load's pair-by-pair sums for the given corners (ascending corner ids, all the
     corners of their positions): acc[i] = Σ fn[f_j] w_j over corners j at corner i's position
-    whose face is within the crease angle of i's (or is i's face), summed in the same order.
+    whose face is within the crease angle of i's (or is i's face), summed in the same order at
+    positions of up to PAIR_LIMIT corners; larger ones (a cone's apex) take `_cap_sums`, linear
+    in corners, equal but for the order of summation.
     The corner angles w are recomputed for these corners' faces (the same values)."""
     face_ids = np.unique(corners // 3)
     w_local = face_geometry(vertices, faces[face_ids])[1]
@@ -43,13 +52,14 @@ def _pair_sums(vertices, faces, corners, corner_pos, fn, cos_crease):
     acc = np.zeros((len(corners), 3))
     group_of = np.repeat(np.arange(len(starts)), sizes)
     pair_counts = sizes[group_of]
-    cum = np.cumsum(pair_counts)
+    rows = np.flatnonzero(pair_counts <= PAIR_LIMIT)    # sorted rows of the small positions
+    cum = np.cumsum(pair_counts[rows])
     chunk = 4_000_000
     lo = 0
-    while lo < len(order):
+    while lo < len(rows):
         base = cum[lo - 1] if lo else 0
         hi = max(int(np.searchsorted(cum, base + chunk, side="right")), lo + 1)
-        idx = np.arange(lo, hi)
+        idx = rows[lo:hi]
         counts = pair_counts[idx]
         i_sorted = np.repeat(idx, counts)
         within = np.arange(len(i_sorted)) - np.repeat(np.cumsum(counts) - counts, counts)
@@ -62,6 +72,76 @@ def _pair_sums(vertices, faces, corners, corner_pos, fn, cos_crease):
         for k in range(3):
             acc[:, k] += np.bincount(li[ok], weights=contrib[:, k], minlength=len(corners))
         lo = hi
+    for g in np.flatnonzero(sizes > PAIR_LIMIT):
+        local = order[starts[g]:starts[g] + sizes[g]]
+        f = corners[local] // 3
+        acc[local] = _cap_sums(fn[f], fn[f] * w[local][:, None], f, cos_crease - 1e-12)
+    return acc
+
+
+_LEVELS = tuple(0.5 / 4 ** k for k in range(6))   # cell sizes of the nested grids, 1/2 to 1/2048
+
+
+def _cap_sums(n, v, face, threshold):
+    """acc[i] = Σ v_j over members j with n_i·n_j ≥ threshold or face_j = face_i: the cap sums of
+    one position's corners, in O(s log s) rather than O(s²).  The unit normals are put in nested
+    grids (cells of size 1/2, 1/8, ... 1/2048, exactly nested as powers of 2); each cell keeps its
+    sum, centre and angular radius r.  A cell at angle a from a query lies wholly inside the cap
+    of angle Θ = acos(threshold) when a + r < Θ − 1e-7 and wholly outside when a − r > Θ + 1e-7
+    (the triangle inequality; the margin is far above acos's rounding, which is below 2e-8), so
+    only the cells across the cap's edge are opened, and only the finest of those test their
+    members with the exact rule.  A zero normal (a zero-area face) adds nothing; as a query it
+    takes every member when 0 ≥ threshold and none otherwise, as the exact rule does."""
+    s = len(n)
+    acc = np.zeros((s, 3))
+    live = n.any(axis=1)
+    if not live.any():
+        return acc
+    if threshold <= 0.0:
+        acc[~live] = v[live].sum(axis=0)
+    theta = float(np.arccos(np.clip(threshold, -1.0, 1.0)))
+    members = np.flatnonzero(live)
+    keys = [np.floor(n[members] / h).astype(np.int64) for h in _LEVELS]
+    flat = [(k[:, 0] * 8192 + k[:, 1]) * 8192 + k[:, 2] for k in keys]    # |k| <= 2049
+    by_cell = np.lexsort(flat[::-1])
+    srt = members[by_cell]
+    fine = [f[by_cell] for f in flat]
+    mn, mv, mf = n[srt], v[srt], face[srt]
+    cells = []                                  # per level: starts, ends, sum, centre, radius
+    for f in fine:
+        st = np.flatnonzero(np.r_[True, f[1:] != f[:-1]])
+        en = np.r_[st[1:], len(f)]
+        total = np.add.reduceat(mv, st, axis=0)
+        centre = np.add.reduceat(mn, st, axis=0)
+        centre /= np.maximum(np.linalg.norm(centre, axis=1, keepdims=True), 1e-300)
+        cell_of = np.repeat(np.arange(len(st)), en - st)
+        ang = np.arccos(np.clip(np.einsum("ij,ij->i", mn, centre[cell_of]), -1.0, 1.0))
+        cells.append((st, en, total, centre, np.maximum.reduceat(ang, st) + 1e-9))
+    queries = np.flatnonzero(live)
+    step = max(1, 2_000_000 // max(len(cells[0][0]), 1))
+    for q0 in range(0, len(queries), step):
+        q = np.repeat(queries[q0:q0 + step], len(cells[0][0]))
+        c = np.tile(np.arange(len(cells[0][0])), min(step, len(queries) - q0))
+        for level, (st, en, total, centre, radius) in enumerate(cells):
+            a = np.arccos(np.clip(np.einsum("ij,ij->i", n[q], centre[c]), -1.0, 1.0))
+            inside = a + radius[c] < theta - 1e-7
+            edge = ~inside & (a - radius[c] <= theta + 1e-7)
+            for k in range(3):
+                acc[:, k] += np.bincount(q[inside], weights=total[c[inside], k], minlength=s)
+            q, c = q[edge], c[edge]
+            if level + 1 < len(cells):              # open the edge cells into their children
+                child = cells[level + 1][0]
+                lo = np.searchsorted(child, st[c])
+                count = np.searchsorted(child, en[c]) - lo
+            else:                                   # the finest: open into members
+                lo, count = st[c], en[c] - st[c]
+            q = np.repeat(q, count)
+            c = np.repeat(lo, count) + (np.arange(len(q)) - np.repeat(np.cumsum(count) - count,
+                                                                      count))
+        ok = np.einsum("ij,ij->i", n[q], mn[c]) >= threshold
+        ok |= face[q] == mf[c]
+        for k in range(3):
+            acc[:, k] += np.bincount(q[ok], weights=mv[c[ok], k], minlength=s)
     return acc
 
 

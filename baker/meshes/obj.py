@@ -7,7 +7,8 @@ A position used with different vt/vn indices becomes several vertices, one per d
 (v, vt, vn) used, ordered by (v, vt, vn) (trimesh orders them by v, ties in no set order; the
 vertex set and every corner's position, UV and normal are the same).  Polygons: as trimesh,
 fanned per face when faces of different sizes are mixed, otherwise in trimesh's order
-(meshes.polygons).  One vertex referred to both by a positive and by a negative index is one
+(meshes.polygons); a face line of more than MAX_CORNERS corners is refused before parsing.
+One vertex referred to both by a positive and by a negative index is one
 vertex here, may be two equal ones in trimesh (meshes.load's weld merges them: the same Mesh).
 Blocks of lines are read on threads by numpy digit arithmetic (meshes.ascii_numbers).
 """
@@ -23,7 +24,7 @@ import numpy as np
 
 from . import ascii_numbers
 from .ascii_numbers import FLOAT_SENTINEL, INT_SENTINEL, blocks_of, fast_floats, fast_ints, parse_lines
-from .polygons import triangulate
+from .polygons import MAX_CORNERS, check_corners, triangulate
 from .weld import drop_unused
 
 _WORKERS = min(os.cpu_count() or 1, 4)     # threads parsing blocks (fast paths: no GIL)
@@ -52,6 +53,26 @@ def _line_starts(data: bytes) -> np.ndarray:
         parts = [newlines(lo) for lo in windows]
     starts = np.concatenate([np.zeros(1, dtype=np.int64)] + parts)
     return starts[:-1]                                  # the last newline starts no line
+
+
+def _check_face_lines(data: bytes, starts: np.ndarray) -> None:
+    """UserError for a face line of more than MAX_CORNERS corners, before anything is parsed
+    (trimesh's reader too would fan it): only lines long enough to hold that many (2 bytes a
+    corner at least) are counted, a token being a non-blank byte after a blank one, in windows
+    of 16 MB, so a 100 MB line costs its own size in temporaries, not gigabytes."""
+    ends = np.r_[starts[1:], len(data)]
+    long_lines = np.flatnonzero(ends - starts > 2 * MAX_CORNERS)
+    a = np.frombuffer(data, dtype=np.uint8)
+    window = 16 << 20
+    for i in long_lines:
+        lo, hi = int(starts[i]), int(ends[i])
+        if a[lo] != ord("f"):
+            continue
+        tokens = 0
+        for w in range(lo, hi - 1, window):
+            blank = a[w:min(w + window + 1, hi)] <= 32
+            tokens += int(np.count_nonzero(blank[:-1] & ~blank[1:]))
+        check_corners(tokens)
 
 
 def _line_kinds(data: bytes, starts: np.ndarray) -> np.ndarray | None:
@@ -156,6 +177,7 @@ def read_obj(source):
     if not data.endswith(b"\n"):
         data = data + (b"\r\n" if b"\r\n" in data else b"\n")
     starts = _line_starts(data)
+    _check_face_lines(data, starts)
     kind = _line_kinds(data, starts)
     if kind is None:
         return None
