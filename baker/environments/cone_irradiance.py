@@ -40,15 +40,20 @@ def cone_stack(radiance: np.ndarray, count: int = APERTURES, height: int = STACK
                source_height: int = SOURCE_HEIGHT) -> np.ndarray:
     """Ē for each aperture: (count, height, 2·height, 3) float32 equirect maps.
 
-    Exact quadrature over the environment area-averaged to `source_height` rows (clamped
+    Exact quadrature over the environment area-averaged to `source_height` rows, or to the next
+    whole multiple of `height` rows when it is smaller or not such a multiple (clamped
     cosine inside the cone, exact pixel solid angles), normalised per output so that a constant
     environment gives π.  As in baker.environments.irradiance's exact map, the kernel depends on azimuth only
     through φ_n − φ_p, so each (output row, source row) pair is a circular convolution in φ:
     one FFT per pair and aperture instead of an outputs × pixels matrix.
     """
+    # the source's rows: a whole multiple of the output's, so that every output azimuth is one of
+    # the source's columns (the FFT's circular shift); at most source_height unless finer is
+    # needed, refined (by exact area overlap) rather than coarsened where the map is smaller
     sh = min(int(source_height), radiance.shape[0])
-    sh = max(sh, height)                           # the source is at least as fine as the output
-    src = equirect.area_downsample(np.asarray(radiance, dtype=np.float64), sh)
+    sh = height * max(1, -(-sh // height))
+    src = equirect.area_resample(np.asarray(radiance, dtype=np.float64), sh) \
+        if radiance.shape[:2] != (sh, 2 * sh) else np.asarray(radiance, dtype=np.float64)
     sw, channels = src.shape[1], src.shape[2]
     width = 2 * height
     f = sw // width

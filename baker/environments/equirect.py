@@ -162,9 +162,16 @@ def area_downsample(radiance: np.ndarray, height: int, chunk_rows: int = 256) ->
     taller than `height` is returned unchanged (as float64).  Works through the source in
     bands of `chunk_rows` rows, so a large float32 map is never copied whole to float64.
     """
-    h, w = radiance.shape[:2]
-    if h <= height:
+    if radiance.shape[0] <= height:
         return np.asarray(radiance, dtype=np.float64)
+    return area_resample(radiance, height, chunk_rows)
+
+
+def area_resample(radiance: np.ndarray, height: int, chunk_rows: int = 256) -> np.ndarray:
+    """area_downsample to (height, 2·height, C) from any size, finer or coarser: each output
+    pixel is the mean of the piecewise-constant source over its footprint, so ∫ L dω is kept
+    (a whole-multiple refinement replicates pixels, exactly)."""
+    h, w = radiance.shape[:2]
     width = 2 * height
     # Rows: measure sin θ dθ (antiderivative −cos θ); columns: measure dφ.
     rows = _overlap(row_edges(height), row_edges(h), lambda t: -np.cos(t))

@@ -67,3 +67,42 @@ def test_every_layer_equals_direct_quadrature_over_the_cone(rng):
         kernel = np.where(c >= np.sqrt(1.0 - s2), np.maximum(c, 0.0), 0.0)
         want = (kernel @ (env.reshape(-1, 3) * omega[:, None])) * (np.pi / (kernel @ omega))[:, None]
         np.testing.assert_allclose(stack[k].reshape(-1, 3), want, rtol=2e-5, atol=1e-6)
+
+
+def test_heights_below_64_that_are_not_multiples_of_the_output_are_quadrature(rng):
+    """100×50, 66×33 and 2×1 (which crashed: the source's columns did not hold the output's
+    azimuths): the stack equals the plain cone sum over the source it declares, the map
+    refined by exact area overlap to the next whole multiple of the output's rows; a 2×1 map
+    refines by replication, so there the sum is over the map's own two pixels, exactly."""
+    out_d = equirect.pixel_directions(32).reshape(-1, 3)
+    for h, rows in ((50, 64), (33, 64), (1, 32)):
+        env = rng.gamma(0.7, 1.0, (h, 2 * h, 3)).astype(np.float32)
+        stack = cone_stack(env)
+        assert stack.shape == (8, 32, 64, 3) and np.isfinite(stack).all()
+        src = equirect.area_resample(env.astype(np.float64), rows)
+        if h == 1:      # two hemispheres of constant radiance: the refined map is the same map
+            assert np.array_equal(src[:, :32], np.broadcast_to(env[:, :1], src[:, :32].shape))
+        src_d = equirect.pixel_directions(rows).reshape(-1, 3)
+        omega = equirect.exact_pixel_solid_angles(rows).reshape(-1)
+        c = out_d @ src_d.T
+        for k, s2 in enumerate(aperture_sin2()):
+            kernel = np.where(c >= np.sqrt(1.0 - s2), np.maximum(c, 0.0), 0.0)
+            want = (kernel @ (src.reshape(-1, 3) * omega[:, None])) * (np.pi / (kernel @ omega))[:, None]
+            # a 32-row source under 32 output rows puts whole rings of pixel centres exactly on
+            # the edge of the cone of sin²θ = 1/2 (rows 8 apart), which rounding puts on either
+            # side, differently in the FFT's cosines and in these dot products
+            tie = h == 1 and k == 3
+            np.testing.assert_allclose(stack[k].reshape(-1, 3), want, rtol=1e-2 if tie else 2e-5,
+                                       atol=1e-6)
+        np.testing.assert_allclose(cone_stack(np.full((h, 2 * h, 3), 3.0, np.float32)), 3.0 * np.pi,
+                                   rtol=1e-5)
+
+
+def test_area_resample_keeps_the_integral_both_ways(rng):
+    env = rng.gamma(0.7, 1.0, (33, 66, 3))
+    total = (env * equirect.exact_pixel_solid_angles(33)[..., None]).sum(axis=(0, 1))
+    for rows in (64, 16):
+        out = equirect.area_resample(env, rows)
+        got = (out * equirect.exact_pixel_solid_angles(rows)[..., None]).sum(axis=(0, 1))
+        np.testing.assert_allclose(got, total, rtol=1e-12)
+    assert np.array_equal(equirect.area_resample(env, 16), equirect.area_downsample(env, 16))
