@@ -167,13 +167,74 @@ class BakeEstimate:
 
 
 def guess_triangles(mesh_path: str | Path) -> int:
-    """Triangles in a mesh file before loading it: its size over FILE_BYTES_PER_TRIANGLE."""
+    """Triangles in a mesh file before loading it: for glTF, the count its JSON declares for the
+    default scene (`declared_triangles`: instancing counted), else its size over
+    FILE_BYTES_PER_TRIANGLE."""
     path = Path(mesh_path)
     try:
         size = path.stat().st_size
     except OSError:
         return 0
+    if path.suffix.lower() in (".glb", ".gltf"):
+        declared = declared_triangles(path)
+        if declared is not None:
+            return max(1, declared)
     return max(1, int(size / FILE_BYTES_PER_TRIANGLE.get(path.suffix.lower(), 30)))
+
+
+def _glb_json(path: Path):
+    """The JSON document of a .gltf or a GLB (its first chunk only: no buffer is read), or None."""
+    import json
+
+    with open(path, "rb") as fh:
+        head = fh.read(20)
+        if head[:4] == b"glTF":
+            length = int.from_bytes(head[12:16], "little")
+            if head[16:20] != b"JSON" or length > path.stat().st_size:
+                return None
+            text = fh.read(length)
+        else:
+            text = head + fh.read()
+    return json.loads(text)
+
+
+def declared_triangles(path: Path) -> int | None:
+    """Triangles the glTF's default scene expands to, from its JSON alone (nothing expanded):
+    Σ over the scene's nodes (as baker.gltf.source walks them: `scene`, else scene 0, else the
+    root nodes) of their mesh's triangles, a primitive's being its indices' (else POSITION's)
+    accessor count / 3, or count − 2 for strips and fans.  So 10 k nodes instancing one mesh
+    count 10 k times its triangles.  None: a document this cannot read (the loader says why)."""
+    try:
+        doc = _glb_json(path)
+        nodes, meshes = doc.get("nodes", []), doc.get("meshes", [])
+        accessors = doc.get("accessors", [])
+        per_mesh = []
+        for mesh in meshes:
+            total = 0
+            for prim in mesh.get("primitives", []):
+                key = prim.get("indices", prim.get("attributes", {}).get("POSITION"))
+                count = max(int(accessors[key]["count"]), 0) if isinstance(key, int) else 0
+                mode = prim.get("mode", 4)
+                total += count // 3 if mode == 4 else max(count - 2, 0) if mode in (5, 6) else 0
+            per_mesh.append(total)
+        scenes = doc.get("scenes", [])
+        if scenes:
+            roots = list(scenes[int(doc.get("scene", 0))].get("nodes", []))
+        else:
+            children = {c for n in nodes for c in n.get("children", [])}
+            roots = [i for i in range(len(nodes)) if i not in children]
+        total, seen, stack = 0, set(), roots
+        while stack:
+            i = int(stack.pop())
+            if i in seen:
+                continue                     # a cycle or a shared child: the loader refuses it
+            seen.add(i)
+            if "mesh" in nodes[i]:
+                total += per_mesh[int(nodes[i]["mesh"])]
+            stack.extend(nodes[i].get("children", []))
+        return total
+    except (OSError, ValueError, TypeError, KeyError, IndexError, AttributeError, RecursionError):
+        return None
 
 
 def estimate_bake(triangles: int, settings, texels: int | None = None,
