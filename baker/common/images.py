@@ -119,6 +119,22 @@ def _c_stderr_silenced():
         os.close(saved)
 
 
+def image_size(path: str | os.PathLike, follow: bool = True) -> tuple[int, int, int]:
+    """(width, height, channels) that an image's header declares (PNG IHDR, EXR dataWindow, the
+    HDR resolution line: OIIO's ImageInput spec), no pixel read; UserError as read_image."""
+    path = Path(path)
+    regular_file(path, follow=follow)
+    with _c_stderr_silenced():
+        inp = oiio.ImageInput.open(str(path))
+        if inp is None:
+            raise UserError(f"{path}: cannot read image ({_first_line(_error(oiio.geterror)) or 'unknown format'})")
+        try:
+            spec = inp.spec()
+            return int(spec.width), int(spec.height) * max(int(spec.depth), 1), int(spec.nchannels)
+        finally:
+            inp.close()
+
+
 def read_image(path: str | os.PathLike, follow: bool = True,
                max_values: int | None = None) -> tuple[np.ndarray, dict]:
     """Read any image OIIO knows as float32 (H, W, C); returns (pixels, header attributes).

@@ -16,6 +16,9 @@ zero and counted in `Environment.clamped`; they are not an error, unless every p
 infinite (nothing is left to light with).  Radiance above
 `MAX_RADIANCE` is an error: filtered, shaded or exposed, it would overflow float32.
 
+An environment declaring more than MAX_PIXELS (8,192 × 4,096) is refused from its header,
+before any pixel is decoded, with the memory it would need (docs/environment-files.md).
+
 An integer image (8- or 16-bit PNG, JPG) is display-referred sRGB: it is decoded to linear,
 and a warning on stderr says that it has no dynamic range (the sun clips at 1).
 """
@@ -34,10 +37,12 @@ from ..common.bilinear import bilinear
 from ..common.display import srgb_to_linear
 from ..common.folders import sha256_file
 from ..common.errors import UserError
-from ..common.images import read_image
+from ..common.images import image_size, read_image
 from .defaults import MAPPINGS
 
 MAX_RADIANCE = 1e20   # the sun is about 1e9; beyond this E = pi L and exposure overflow float32
+MAX_PIXELS = 8192 * 4096   # an environment's declared pixels (an 8K equirect map), read at all
+BYTES_PER_PIXEL = 50       # filter-env's peak per pixel (16,384 x 8,192: 6.7 GB), said on refusal
 FLOAT_FORMATS = ("half", "float", "double")
 
 
@@ -70,7 +75,12 @@ def load_environment(path: str | os.PathLike, mapping: str = "equirect") -> Envi
     if mapping not in MAPPINGS:
         raise UserError(f"unknown environment mapping {mapping!r} (choose {' or '.join(MAPPINGS)})")
     path = Path(path)
-    pixels, attrs = read_image(path)
+    w, h, channels = image_size(path)
+    if w * h > MAX_PIXELS:
+        raise UserError(f"{path}: {w:,}×{h:,} pixels would need about {_gb(w * h * BYTES_PER_PIXEL)} "
+                        f"of memory, more than the bound of {MAX_PIXELS:,} pixels (8,192×4,096) for "
+                        "an environment; downsample it (an 8K map lights as well as a 16K one)")
+    pixels, attrs = read_image(path, max_values=MAX_PIXELS * max(channels, 1))
     bits = _integer_bits(path)
     if bits:
         print(f"{path}: warning: {bits}-bit image without dynamic range (values 0..1, the sun "
@@ -103,6 +113,10 @@ def load_environment(path: str | os.PathLike, mapping: str = "equirect") -> Envi
         pixels = angular_to_equirect(pixels)
     return Environment(radiance=pixels, sha256=sha256_file(path), path=path, clamped=clamped,
                        mapping=mapping)
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1e9:.1f} GB" if n >= 1e8 else f"{n / 1e6:.0f} MB"
 
 
 def _integer_bits(path: Path) -> int:

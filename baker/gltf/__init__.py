@@ -5,6 +5,7 @@
     glb       the binary side of writing: buffer views, accessors, the GLB container
     writer    mesh.glb: the source asset kept whole plus the occlusion texture and TANGENT
     readback  mesh.glb read back: the flattened mesh the maps belong to, its tangents, its look
+    texture_image  a texture decoded for the viewer, bounded by its declared size
     look      materials, base colours, textures and vertex colours as the viewer shows them
     sides     which faces are double-sided (traced on both sides by the bake)
 """

@@ -27,9 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..common.display import srgb_to_linear
 from ..common.errors import UserError
 from ..common.progress import warn
+from .texture_image import decode_texture
 from .look import (CLAMP, LINEAR, MIRROR, NEAREST, REPEAT, Look, MaterialLook, Sampler, plain_look,
                    texture_transform, unshown_extensions)
 from ..common.shading_models import DEFAULT_ALBEDO
@@ -128,10 +128,8 @@ def load_bundle_tangents(path: Path) -> np.ndarray | None:
 
 
 def _texture(source, index, cache: dict) -> np.ndarray | None:
-    """(H, W, 4) float32 linear RGBA of texture `index` (row 0 = top), None when undecodable."""
-    from PIL import Image, UnidentifiedImageError
-    import io
-
+    """(H, W, 4) float32 linear RGBA of texture `index` (row 0 = top), None when undecodable;
+    bounded by its declared size (baker.gltf.texture_image)."""
     textures, images = source.doc.get("textures", []), source.doc.get("images", [])
     try:
         image_index = textures[index]["source"]
@@ -150,13 +148,7 @@ def _texture(source, index, cache: dict) -> np.ndarray | None:
         from .source import image_data
 
         data = image_data(source.path, image["uri"])[0]
-    try:
-        with Image.open(io.BytesIO(data)) as im:
-            rgba = np.asarray(im.convert("RGBA"), dtype=np.float32) / 255.0
-    except (UnidentifiedImageError, OSError, TypeError, ValueError):
-        rgba = None
-    if rgba is not None:
-        rgba[..., :3] = srgb_to_linear(rgba[..., :3])
+    rgba = None if data is None else decode_texture(data, f"{source.path}: image {image_index}")
     cache[image_index] = rgba
     return rgba
 

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 import warnings
+import zlib
 
 import numpy as np
 import pytest
@@ -120,3 +121,169 @@ def test_vm_lights_takes_small_environments(plane_bake, tmp_path, capsys, width)
                          "-o", out], capsys)
     assert code == 0, err
     assert np.isfinite(read_image(out)[0]).all()
+
+
+# --- declared image sizes -------------------------------------------------------------------------
+
+def zeros_zlib(length: int) -> bytes:
+    """A zlib stream of `length` zero bytes, built in milliseconds: one MB compressed after a
+    full flush (which resets the history, so every such MB compresses to the same bytes)
+    repeated, and the Adler-32 of L zeros, (L mod 65521) << 16 | 1."""
+    block = bytes(1 << 20)
+    z = zlib.compressobj(9)
+    head = z.compress(block) + z.flush(zlib.Z_FULL_FLUSH)
+    mid = z.compress(block) + z.flush(zlib.Z_FULL_FLUSH)
+    n, rest = divmod(length, 1 << 20)
+    tail = z.compress(bytes(rest)) + z.flush()
+    return head + mid * (n - 1) + tail[:-4] + struct.pack(">I", ((length % 65521) << 16) | 1)
+
+
+def png_declaring(width: int, height: int, channels: int = 3) -> bytes:
+    """A valid 8-bit PNG of width × height black pixels: its IDAT is the zlib stream of every
+    row's zero filter byte and zero pixels (a 20,000 × 10,000 RGB one is ~0.6 MB)."""
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    colour = {1: 0, 3: 2, 4: 6}[channels]
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, colour, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) +
+            chunk(b"IDAT", zeros_zlib(height * (1 + channels * width))) + chunk(b"IEND", b""))
+
+
+def black_exr(path, width: int, height: int, tmp):
+    """An honest ZIP EXR of width × height black half RGB in a fraction of a second: OIIO writes
+    one chunk (16 rows of zeros), whose header gets the full windows and whose chunk is
+    repeated under a new offset table."""
+    import OpenImageIO as oiio
+
+    small = tmp / "chunk.exr"
+    spec = oiio.ImageSpec(width, 16, 3, "half")
+    spec.attribute("compression", "zip")
+    out = oiio.ImageOutput.create(str(small))
+    out.open(str(small), spec)
+    out.write_image(np.zeros((16, width, 3), np.float16))
+    out.close()
+    data = small.read_bytes()
+    pos, header = 8, bytearray(data[:8])
+    while data[pos] != 0:                       # attributes: name\0 type\0 size value
+        name_end = data.index(b"\0", pos)
+        type_end = data.index(b"\0", name_end + 1)
+        size = struct.unpack("<i", data[type_end + 1:type_end + 5])[0]
+        value = data[type_end + 5:type_end + 5 + size]
+        if data[pos:name_end] in (b"dataWindow", b"displayWindow"):
+            value = struct.pack("<4i", 0, 0, width - 1, height - 1)
+        header += data[pos:type_end + 5] + value
+        pos = type_end + 5 + size
+    header += b"\0"
+    first = struct.unpack("<Q", data[pos + 1:pos + 9])[0]
+    body = data[first + 8:first + 8 + struct.unpack("<i", data[first + 4:first + 8])[0]]
+    count = height // 16
+    table_end = len(header) + 8 * count
+    offsets = struct.pack(f"<{count}Q", *(table_end + i * (8 + len(body)) for i in range(count)))
+    path.write_bytes(bytes(header) + offsets + b"".join(
+        struct.pack("<ii", 16 * i, len(body)) + body for i in range(count)))
+
+
+def test_the_bomb_builders_are_honest(tmp_path):
+    """A small PNG and EXR of each builder decode to black at their declared size."""
+    from baker.common.images import read_image
+
+    for length in (1 << 20, 3_500_001):
+        assert zlib.decompress(zeros_zlib(length)) == bytes(length)
+    (tmp_path / "s.png").write_bytes(png_declaring(300, 200))
+    black_exr(tmp_path / "s.exr", 64, 32, tmp_path)
+    for name, shape in (("s.png", (200, 300)), ("s.exr", (32, 64))):
+        pixels, _ = read_image(tmp_path / name)
+        assert pixels.shape[:2] == shape and not pixels.any()
+
+
+@pytest.fixture(scope="module")
+def env_bombs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("env-bombs")
+    (tmp / "declared.png").write_bytes(png_declaring(20_000, 10_000))
+    black_exr(tmp / "honest.exr", 16_384, 8_192, tmp)
+    assert (tmp / "declared.png").stat().st_size < 1_000_000
+    return tmp
+
+
+def test_a_png_declaring_20000_by_10000_is_refused_from_its_header(env_bombs, tmp_path):
+    start = time.perf_counter()
+    code, err, peak_kb = run_child(["filter-env", env_bombs / "declared.png", "-o", tmp_path / "f.exr"])
+    assert time.perf_counter() - start < 30
+    assert_one_line(code, err, "20,000×10,000 pixels would need about 10.0 GB of memory, more "
+                               "than the bound of 33,554,432 pixels")
+    assert peak_kb < 400_000, peak_kb
+    assert not (tmp_path / "f.exr").exists()
+
+
+def test_an_honest_16k_exr_is_refused_in_every_verb(env_bombs, plane_bake, tmp_path, capsys):
+    for argv in (["filter-env", env_bombs / "honest.exr", "-o", tmp_path / "f.exr"],
+                 ["shade", plane_bake["bundle"], env_bombs / "honest.exr", "--no-store", "-o",
+                  tmp_path / "s.exr"],
+                 ["view", plane_bake["bundle"], "--env", env_bombs / "honest.exr", "--screenshot",
+                  tmp_path / "v.png"],
+                 ["view", plane_bake["bundle"], "--env", env_bombs / "declared.png", "--screenshot",
+                  tmp_path / "v.png"]):
+        code, err = run_cli(argv, capsys)
+        assert_one_line(code, err, "would need about")
+        assert "16,384×8,192 pixels would need about 6.7 GB" in err[0] or "20,000×10,000" in err[0]
+    assert not any(tmp_path.iterdir())
+
+
+def test_a_texture_declaring_14000_squared_is_refused_without_decoding():
+    from baker.common.errors import UserError
+    from baker.gltf.texture_image import decode_texture
+
+    for side in (10_000, 14_000):
+        data = png_declaring(side, side, 4)
+        assert len(data) < 1_000_000
+        start = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")          # PIL's DecompressionBombWarning included
+            with pytest.raises(UserError, match=f"declares {side:,}×{side:,} pixels"):
+                decode_texture(data, "mesh.glb: image 0")
+        assert time.perf_counter() - start < 2.0
+
+
+def test_a_wide_texture_is_box_averaged_to_the_viewers_bound_in_linear_light():
+    import io
+
+    from PIL import Image
+
+    from baker.common.display import srgb_to_linear
+    from baker.gltf.texture_image import MAX_SIDE, decode_texture
+
+    rgba = np.random.default_rng(3).integers(0, 256, (9, 2 * MAX_SIDE + 3, 4), dtype=np.uint8)
+    buf = io.BytesIO()
+    Image.fromarray(rgba, "RGBA").save(buf, "PNG")
+    got = decode_texture(buf.getvalue(), "t")
+    linear = rgba.astype(np.float32) / 255.0
+    linear[..., :3] = srgb_to_linear(linear[..., :3])
+    want = linear[:8, :2 * MAX_SIDE].reshape(2, 4, MAX_SIDE // 2, 4, 4).mean(axis=(1, 3))
+    assert got.shape == (2, MAX_SIDE // 2, 4)
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
+    small = rgba[:, :40]                             # within the bound: as before, bit for bit
+    buf = io.BytesIO()
+    Image.fromarray(small, "RGBA").save(buf, "PNG")
+    linear = small.astype(np.float32) / 255.0
+    linear[..., :3] = srgb_to_linear(linear[..., :3])
+    assert np.array_equal(decode_texture(buf.getvalue(), "t"), linear)
+
+
+def test_a_big_jpeg_is_decoded_at_a_fraction_of_its_size(monkeypatch):
+    import io
+
+    from PIL import Image
+
+    import baker.gltf.texture_image as T
+
+    monkeypatch.setattr(T, "MAX_DECODE_PIXELS", 100 * 100)
+    monkeypatch.setattr(T, "MAX_SIDE", 16)
+    buf = io.BytesIO()
+    Image.new("RGB", (300, 300), (200, 100, 50)).save(buf, "JPEG")
+    got = T.decode_texture(buf.getvalue(), "t")            # drafted to 75², then 8× to 9²
+    assert got.shape == (9, 9, 4)
+    buf = io.BytesIO()
+    Image.new("RGB", (300, 300), (200, 100, 50)).save(buf, "PNG")
+    with pytest.raises(Exception, match="declares 300×300 pixels"):
+        T.decode_texture(buf.getvalue(), "t")
