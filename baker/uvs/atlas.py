@@ -116,15 +116,17 @@ def _run_xatlas(positions, indices, normals, resolution, padding, report=None):
     unit = (positions - 0.5 * (lo + hi)) / diag
     key = None
     if atlas_cache.enabled():
+        atlas_cache.max_bytes(report)       # a bad cap said now, before xatlas' seconds
         key = atlas_cache.atlas_key(unit.astype(np.float32), indices, normals, resolution, padding,
                                     _WORKER_OPTIONS)
-        out = atlas_cache.load(key, len(positions), len(indices))
+        out = atlas_cache.load(key, len(positions), len(indices), mesh=(positions, indices))
         if out is not None:
             if report:
                 report(f"atlas: from the cache ({atlas_cache.entry_path(key)})")
             return out
     out = _run_worker(unit, indices, normals, resolution, padding)
-    if key is not None and atlas_cache.valid(out, len(positions), len(indices)):
+    if key is not None and atlas_cache.valid(out, len(positions), len(indices)) and \
+            atlas_cache.serves(out, positions, indices):
         stored = atlas_cache.store(key, out, report=report)
         if report:
             report("atlas: built by xatlas" + (", cached for the next bake" if stored else

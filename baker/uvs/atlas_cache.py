@@ -15,7 +15,8 @@ package's version (the code version of the atlas step); and `FORMAT_VERSION`.
   write the same bytes, and the last rename wins.
 * Never trusted: an entry that cannot be read, has another format version or key, or fails the
   checks of `valid` (shapes, index ranges, finite UVs in [0, 1], a layout that fills its atlas
-  as xatlas' does) is ignored and rebuilt.  It is read bounded (baker.common.safe_files): a
+  as xatlas' does), or is not an atlas of the mesh it is looked up for (`serves`: the vertex
+  mapping gives back its faces, the faces' areas kept in proportion) is ignored and rebuilt.  It is read bounded (baker.common.safe_files): a
   regular file, not a link, no larger than an atlas of the mesh's faces can be, nor its arrays
   as the .npz's zip directory declares them, checked before anything is decompressed (a named
   pipe, a device or a deflate bomb is a miss, at once).
@@ -143,14 +144,50 @@ def _fills_its_atlas(uv: np.ndarray, indices: np.ndarray, width: int, height: in
     return 0.0 < area <= width * height * (1 + 1e-6)
 
 
+# the share of the mesh's area whose faces must keep their area in the atlas within a factor of
+# AREA_FACTOR of the mean (measured on xatlas' atlases of the scenes, icospheres, a torus and the
+# face mask: every face is within 0.5–2, 98 % within 0.85–1.25)
+AREA_FACTOR = 4.0
+AREA_SHARE = 0.9
+
+
+def serves(out: dict, positions: np.ndarray, faces: np.ndarray) -> bool:
+    """Whether a result (already `valid` for the counts) is an atlas of this very mesh: its
+    vertex mapping gives back every face's corners (xatlas keeps faces and corners in order),
+    and its layout keeps the faces' areas in proportion (texels per unit area uniform, as
+    xatlas packs: at least AREA_SHARE of the mesh's area on faces whose share of the atlas'
+    area is within a factor AREA_FACTOR of their share of the mesh's).  An atlas of another
+    mesh with the same counts, or one warped or stretched in part, fails."""
+    try:
+        vmapping = np.asarray(out["vmapping"], dtype=np.int64)
+        indices = np.asarray(out["indices"], dtype=np.int64)
+        if not np.array_equal(vmapping[indices], np.asarray(faces, dtype=np.int64)):
+            return False
+        uv = np.asarray(out["uv"], dtype=np.float64)[indices]
+        e1, e2 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
+        flat = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+        p = np.asarray(positions, dtype=np.float64)[faces]
+        solid = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+        total_flat, total_solid = float(flat.sum()), float(solid.sum())
+        if not (total_flat > 0 and total_solid > 0 and np.isfinite(total_solid)):
+            return False
+        # share of the atlas vs share of the mesh: f_i / F within [1/k, k] of s_i / S
+        a, b = flat * total_solid, solid * total_flat
+        kept = (a * AREA_FACTOR >= b) & (a <= b * AREA_FACTOR)
+        return float(solid[kept].sum()) >= AREA_SHARE * total_solid
+    except (KeyError, TypeError, ValueError, IndexError):
+        return False
+
+
 def _max_entry_bytes(faces: int) -> int:
     """The most an entry of a mesh of `faces` triangles can hold: at most 3·faces new vertices
     (vmapping, 8 bytes; uv, 16), faces × 3 indices (8 bytes), and the zip's and headers' own."""
     return 96 * faces + (1 << 16)
 
 
-def load(key: str, vertices: int, faces: int) -> dict | None:
-    """The cached worker result for `key`, or None (absent, unreadable, stale or invalid)."""
+def load(key: str, vertices: int, faces: int, mesh: tuple | None = None) -> dict | None:
+    """The cached worker result for `key`, or None (absent, unreadable, stale or invalid, or,
+    given the `mesh` (positions, faces) it is for, not an atlas of it: `serves`)."""
     from ..common.safe_files import load_npz
 
     path = entry_path(key)
@@ -161,7 +198,7 @@ def load(key: str, vertices: int, faces: int) -> dict | None:
         out = {k: d[k] for k in _FIELDS}
     except Exception:   # missing, evicted, truncated, not a zip, too large, not a regular
         return None     # file, wrong fields: a miss, rebuilt
-    if not valid(out, vertices, faces):
+    if not valid(out, vertices, faces) or (mesh is not None and not serves(out, *mesh)):
         return None
     with contextlib.suppress(OSError):  # used now: last in line for eviction (evicted meanwhile: fine)
         os.utime(path)
@@ -193,8 +230,9 @@ def store(key: str, out: dict, report=None) -> bool:
 
 def parse_size(text: str) -> int | None:
     """Bytes from "123456", "500M", "2G", "1.5GiB", "64kb" (K, M, G, T: powers of 1024; case and
-    a trailing B or iB ignored; a fraction of a byte rounded down); None unless at least 1 byte."""
-    m = _SIZE.fullmatch(text.strip())
+    a trailing B or iB ignored; a fraction of a byte rounded down); None unless at least 1 byte,
+    or for a text over 64 characters (no cap is that long; Python would refuse its digits)."""
+    m = _SIZE.fullmatch(text.strip()) if len(text) <= 64 else None    # 5,000 digits: no size
     if not m:
         return None
     n = int(Fraction(m.group(1)) * 1024 ** " kmgt".index((m.group(2) or " ").lower()))
@@ -213,10 +251,11 @@ def max_bytes(report=None) -> int:
         return n
     if raw not in _warned:
         _warned.add(raw)
-        m = _SIZE.fullmatch(raw)
+        m = _SIZE.fullmatch(raw) if len(raw) <= 64 else None
         why = ("is no cap (to turn the cache off: VISMAP_ATLAS_CACHE=0)"
                if m and float(m.group(1)) == 0 else "is not a size in bytes (e.g. 500M, 2G)")
-        line = (f"warning: {MAX_ENV}={raw!r} {why}; the atlas cache keeps its default cap of "
+        shown = repr(raw) if len(raw) <= 64 else f"{raw[:20]!r}… ({len(raw):,} characters)"
+        line = (f"warning: {MAX_ENV}={shown} {why}; the atlas cache keeps its default cap of "
                 f"{_human(DEFAULT_MAX_BYTES)}")
         warn(line, report)
     return DEFAULT_MAX_BYTES

@@ -287,3 +287,81 @@ def test_a_big_jpeg_is_decoded_at_a_fraction_of_its_size(monkeypatch):
     Image.new("RGB", (300, 300), (200, 100, 50)).save(buf, "PNG")
     with pytest.raises(Exception, match="declares 300×300 pixels"):
         T.decode_texture(buf.getvalue(), "t")
+
+
+# --- atlas-cache entries validated against the mesh they claim to serve --------------------------
+
+ATLAS = ("--resolution", "64", "--rays", "4", "--quiet", "--uv", "atlas", "--force")
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    from baker.uvs import atlas_cache
+
+    monkeypatch.setenv("VISMAP_CACHE", str(tmp_path / "cache" / "scenes"))
+    monkeypatch.setenv(atlas_cache.ENABLE_ENV, "1")
+    return atlas_cache.cache_root()
+
+
+def atlas_bake(out, name="sphere-over-plane") -> int:
+    from baker.bundle.read import read_bundle
+    from scenes.library import scene_path
+
+    assert main(["bake", str(scene_path(name)), "-o", str(out), *ATLAS]) == 0
+    return int(read_bundle(out).coverage.sum())
+
+
+def counting_child(monkeypatch) -> list:
+    from baker.uvs import atlas as atlas_mod
+
+    calls, original = [], atlas_mod.run_child
+    monkeypatch.setattr(atlas_mod, "run_child", lambda *a, **k: calls.append(1) or original(*a, **k))
+    return calls
+
+
+@pytest.mark.parametrize("how", ["warped", "vertex map", "another mesh"])
+def test_an_entry_that_fills_its_atlas_but_not_for_this_mesh_is_a_miss(cache, tmp_path, monkeypatch, how):
+    """Entries that pass every check of shape, range and layout (`valid`) but are no atlas of
+    the mesh: UVs warped (u⁴: fills the atlas, no overlap, areas out of proportion), a vertex
+    map that gives other corners, and another mesh's atlas of the same counts (the same layout
+    of triangles given to other faces)."""
+    from baker.uvs import atlas_cache
+
+    texels = atlas_bake(tmp_path / "clean.vm")
+    (entry,) = cache.glob("*.npz")
+    with np.load(entry) as d:
+        fields = {k: np.array(d[k]) for k in d.files}
+    faces = len(fields["indices"])
+    vertices = int(fields["vmapping"].max()) + 1
+    if how == "warped":                              # u ↦ u⁴ between the layout's own ends
+        u = fields["uv"][:, 0]
+        lo, hi = u.min(), u.max()
+        fields["uv"][:, 0] = lo + (hi - lo) * ((u - lo) / (hi - lo)) ** 4
+    elif how == "vertex map":                        # two mesh vertices swapped throughout
+        vm = fields["vmapping"]
+        a, b = vm[0], vm[vm != vm[0]][0]
+        fields["vmapping"] = np.where(vm == a, b, np.where(vm == b, a, vm))
+    else:                                            # the faces' corners shuffled among them
+        fields["indices"] = fields["indices"][np.random.default_rng(1).permutation(faces)]
+    np.savez(entry, **fields)
+    assert atlas_cache.valid({k: fields[k] for k in ("vmapping", "indices", "uv", "size")},
+                             vertices, faces), "the poison must pass the shape checks"
+    calls = counting_child(monkeypatch)
+    assert atlas_bake(tmp_path / "b.vm") == texels
+    assert calls, "the poisoned entry was used"
+
+
+def test_a_cap_of_5000_digits_is_said_before_xatlas_runs(cache, tmp_path, monkeypatch, capsys):
+    from baker.uvs import atlas as atlas_mod
+    from baker.uvs import atlas_cache
+
+    monkeypatch.setattr(atlas_cache, "_warned", set())
+    monkeypatch.setenv(atlas_cache.MAX_ENV, "9" * 5000)
+    order = []
+    original = atlas_mod.run_child
+    monkeypatch.setattr(atlas_mod, "run_child", lambda *a, **k: order.append("xatlas") or original(*a, **k))
+    monkeypatch.setattr(atlas_cache, "warn", lambda line, report=None: order.append(line))
+    assert atlas_bake(tmp_path / "b.vm") > 0
+    assert len(order) == 2 and order[1] == "xatlas", order
+    assert "is not a size in bytes" in order[0] and "(5,000 characters)" in order[0] and len(order[0]) < 200
+    assert len(list(cache.glob("*.npz"))) == 1       # cached under the default cap
