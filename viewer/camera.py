@@ -96,17 +96,24 @@ def default_camera(vertices: np.ndarray, fov_y: float = 35.0, direction=(0.35, 0
 def framing_camera(vertices: np.ndarray, fov_y: float = 35.0, eye=None, target=None, up=None) -> Camera:
     """The default framing camera with any of eye/target/up the user gave, clipped to the mesh.
 
-    Raises UserError when eye and target coincide or up is parallel to the view (or zero).
+    Raises UserError when eye and target coincide, or up is zero or parallel to the view (and
+    then, when up is the default, says to give one).
     """
     from baker.common.errors import UserError
 
     cam = default_camera(vertices, fov_y=fov_y)
-    cam = replace(cam, eye=eye or cam.eye, target=target or cam.target, up=up or cam.up)
+    cam = replace(cam, eye=cam.eye if eye is None else eye, target=cam.target if target is None else target,
+                  up=cam.up if up is None else up)
     forward = np.subtract(cam.target, cam.eye)
     if np.linalg.norm(forward) == 0:
         raise UserError("--eye and --target are the same point")
+    if np.linalg.norm(cam.up) == 0:
+        raise UserError("--up is the zero vector; give a direction, e.g. --up 0,1,0")
     if np.linalg.norm(np.cross(forward, cam.up)) < 1e-9 * np.linalg.norm(forward) * np.linalg.norm(cam.up):
-        raise UserError("--up is parallel to the viewing direction (or zero)")
+        if up is None:          # the default +Y: the eye is straight above or below the target
+            raise UserError("--eye is straight above or below --target, along the default up "
+                            "(+Y); give --up, e.g. --up 0,0,-1, or move --eye off the vertical")
+        raise UserError("--up is parallel to the viewing direction; give another --up")
     center, radius = bounding_sphere(vertices)
     return cam.with_clip_for(center, radius)
 

@@ -98,7 +98,8 @@ def _check_maps(where: Path, channels: np.ndarray, bundle: Bundle) -> None:
     v = bundle.visibility
     if v.min() < -1e-6 or v.max() > 1 + 1e-6:
         raise UserError(f"{where}: visibility outside [0, 1] (a corrupt map; bake it again)")
-    length = np.linalg.norm(bundle.bent[bundle.coverage], axis=-1)
+    # in float64: a damaged map's 1e30 squares past float32's range (an overflow warning)
+    length = np.linalg.norm(bundle.bent[bundle.coverage].astype(np.float64), axis=-1)
     if np.abs(length - 1).max() > 1e-3:
         raise UserError(f"{where}: bent normals are not unit vectors (zero or scaled: "
                         "a corrupt map; bake it again)")

@@ -35,6 +35,7 @@ ROTATION_DECIMALS = 3
 LOCK_NAME = ".lock"
 MAX_JSON_BYTES = 16 << 20       # index.json, bake.json: kilobytes as written
 MAP_CHANNELS = 4                # a stored map: R, G, B (at most RGBA read back)
+MIN_ALBEDO = 1e-6               # a stored map's albedo: 0, or this to 1 (rescaled by ρ / ρ₀)
 
 
 def normalise_rotation(rotation_deg: float) -> float:
@@ -203,7 +204,9 @@ def find_shaded(bundle_path, env_sha256: str, rotation_deg: float, model: str,
                 albedo: float | None = None) -> np.ndarray | None:
     """The stored (R, R, 3) float32 map for this key, or None when there is none.
 
-    albedo: rescale the stored radiance to this albedo (None: as stored).
+    albedo: rescale the stored radiance to this albedo (None: as stored).  UserError for a
+    damaged entry: an albedo neither 0 nor in [MIN_ALBEDO, 1], a map not RGB at the bundle's
+    resolution.
     """
     rot = normalise_rotation(rotation_deg)
     res = _bundle_meta(bundle_path).get("resolution")
@@ -211,10 +214,18 @@ def find_shaded(bundle_path, env_sha256: str, rotation_deg: float, model: str,
     for entry in list_shaded(bundle_path):
         if entry.get("env_sha256") == env_sha256 and entry.get("model") == model \
                 and entry.get("rotation_deg") == rot:
-            pixels, _ = read_image(_map_path(_shaded_dir(bundle_path), entry), follow=False,
-                                   max_values=most)
-            rgb = np.ascontiguousarray(pixels[:, :, :3], dtype=np.float32)
+            path = _map_path(_shaded_dir(bundle_path), entry)
             stored = float(entry.get("albedo", DEFAULT_ALBEDO))
+            if not (stored == 0.0 or MIN_ALBEDO <= stored <= 1.0):   # 1e-300: ρ/ρ₀ overflows
+                raise UserError(f"{_shaded_dir(bundle_path) / INDEX_NAME}: the albedo {stored:g} "
+                                f"recorded for {path.name} is not 0 nor between {MIN_ALBEDO:g} "
+                                "and 1; run vismap shade again to replace it")
+            pixels, _ = read_image(path, follow=False, max_values=most)
+            if pixels.shape[2] < 3 or (isinstance(res, int) and pixels.shape[:2] != (res, res)):
+                raise UserError(f"{path}: a stored map of {pixels.shape[1]}×{pixels.shape[0]} "
+                                f"with {pixels.shape[2]} channel(s), not the bundle's {res}² RGB; "
+                                "run vismap shade again to replace it")
+            rgb = np.ascontiguousarray(pixels[:, :, :3], dtype=np.float32)
             if albedo is not None and stored > 0 and albedo != stored:
                 rgb = rgb * np.float32(albedo / stored)
             return rgb

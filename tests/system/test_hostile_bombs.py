@@ -24,15 +24,19 @@ from baker.pipeline.costs import declared_triangles
 from viewer.cli import main
 
 
-def run_cli(argv, capsys) -> tuple[int, list[str]]:
-    """(exit status, stderr lines) of `vismap ARGV`, every warning an error."""
-    with warnings.catch_warnings(), np.errstate(all="raise"):
+def run_cli(argv, capsys, stdout=None) -> tuple[int, list[str]]:
+    """(exit status, stderr lines) of `vismap ARGV`, every warning an error; `stdout`, a list,
+    gets what it printed."""
+    with warnings.catch_warnings(), np.errstate(over="raise", divide="raise", invalid="raise"):
         warnings.simplefilter("error")
         try:
             code = main([str(a) for a in argv])
         except SystemExit as exc:
             code = exc.code
-    return code, capsys.readouterr().err.strip().splitlines()
+    captured = capsys.readouterr()
+    if stdout is not None:
+        stdout.append(captured.out)
+    return code, captured.err.strip().splitlines()
 
 
 def assert_one_line(code, err, needle):
@@ -365,3 +369,113 @@ def test_a_cap_of_5000_digits_is_said_before_xatlas_runs(cache, tmp_path, monkey
     assert len(order) == 2 and order[1] == "xatlas", order
     assert "is not a size in bytes" in order[0] and "(5,000 characters)" in order[0] and len(order[0]) < 200
     assert len(list(cache.glob("*.npz"))) == 1       # cached under the default cap
+
+
+# --- tracebacks and wrong results -------------------------------------------------------------------
+
+def test_view_up_zero_and_an_eye_straight_above(plane_bake, tmp_path, capsys):
+    shot = tmp_path / "v.png"
+    code, err = run_cli(["view", plane_bake["bundle"], "--up", "0,0,0", "--screenshot", shot], capsys)
+    assert_one_line(code, err, "--up is the zero vector")
+    code, err = run_cli(["view", plane_bake["bundle"], "--eye", "0,5,0", "--target", "0,0,0",
+                         "--screenshot", shot], capsys)
+    assert_one_line(code, err, "--eye is straight above or below --target, along the default up")
+    assert "give --up" in err[0] and "--up is parallel" not in err[0]
+    code, err = run_cli(["view", plane_bake["bundle"], "--eye", "0,5,0", "--target", "0,0,0",
+                         "--up", "0,-2,0", "--screenshot", shot], capsys)
+    assert_one_line(code, err, "--up is parallel to the viewing direction")
+    assert not shot.exists()
+
+
+@pytest.fixture
+def shaded_copy(plane_bake, tmp_path, capsys):
+    import shutil
+
+    bundle = tmp_path / "s.vm"
+    shutil.copytree(plane_bake["bundle"], bundle)
+    assert run_cli(["shade", bundle, plane_bake["env"], "--model", "vm", "--quiet"], capsys)[0] == 0
+    return bundle
+
+
+def test_a_one_channel_stored_map_is_one_line(shaded_copy, plane_bake, tmp_path, capsys):
+    from baker.common.images import write_exr
+
+    (stored,) = (shaded_copy / "shaded").glob("*.exr")
+    write_exr(stored, np.ones((16, 16, 1), np.float32), ("Y",))
+    code, err = run_cli(["view", shaded_copy, "--env", plane_bake["env"], "--mode", "shaded",
+                         "--screenshot", tmp_path / "v.png"], capsys)
+    assert_one_line(code, err, "with 1 channel(s), not the bundle's 16² RGB")
+
+
+@pytest.mark.parametrize("albedo", [1e-300, 5e-324, 2.0, -0.5])
+def test_a_stored_albedo_out_of_range_is_one_line(shaded_copy, plane_bake, tmp_path, capsys, albedo):
+    index = shaded_copy / "shaded" / "index.json"
+    doc = json.loads(index.read_text())
+    doc["entries"][0]["albedo"] = albedo
+    index.write_text(json.dumps(doc))
+    for extra in ([], ["--albedo", "0.5"]):
+        code, err = run_cli(["view", shaded_copy, "--env", plane_bake["env"], "--mode", "shaded",
+                             "--screenshot", tmp_path / "v.png", *extra], capsys)
+        assert_one_line(code, err, f"the albedo {albedo:g} recorded for")
+
+
+def strict_json(text):
+    """json.loads that refuses NaN and Infinity (which are not JSON)."""
+    def no_constant(name):
+        raise ValueError(f"{name} in the JSON output")
+    return json.loads(text, parse_constant=no_constant)
+
+
+@pytest.mark.parametrize("kind", ["black", "denormal", "NaN but one pixel"])
+def test_dark_environments_give_json_without_nan_or_warnings(plane_bake, tmp_path, capsys, kind):
+    from baker.common.images import write_exr
+
+    env = np.zeros((16, 32, 3), np.float32)
+    if kind == "denormal":
+        env[:] = 1e-40
+    elif kind != "black":
+        env[:] = np.nan
+        env[3, 5] = 1.0
+    path = tmp_path / "env.exr"
+    write_exr(path, env)
+    printed = []
+    code, _ = run_cli(["filter-env", path, "-o", tmp_path / "f.exr", "--json"], capsys, printed)
+    assert code == 0
+    assert strict_json(printed[-1])["sh9"]
+    code, err = run_cli(["shade", plane_bake["bundle"], path, "--compare", "--samples", "4",
+                         "--no-store", "--json"], capsys, printed)
+    assert code == 0, err
+    out = strict_json(printed[-1])
+    rows = out["comparison"]["rows"]
+    assert rows and all(set(r) >= {"rel_rmse", "bias"} for r in rows)
+    if kind == "black":             # 0 / 0: undefined, said as null
+        assert all(r["rel_rmse"] is None for r in rows)
+
+
+def test_an_all_nan_environment_is_one_line(plane_bake, tmp_path, capsys):
+    from baker.common.images import write_exr
+
+    path = tmp_path / "env.exr"
+    write_exr(path, np.full((16, 32, 3), np.nan, np.float32))
+    for argv in (["filter-env", path, "-o", tmp_path / "f.exr", "--json"],
+                 ["shade", plane_bake["bundle"], path, "--no-store", "--json"]):
+        code, err = run_cli(argv, capsys)
+        assert_one_line(code, err, "every pixel is NaN or infinite")
+
+
+def test_bent_normals_of_1e30_are_one_line_without_overflow(plane_bake, tmp_path, capsys):
+    import shutil
+
+    from baker.common.images import read_image, write_exr
+
+    bundle = tmp_path / "b.vm"
+    shutil.copytree(plane_bake["bundle"], bundle)
+    pixels, attrs = read_image(bundle / "visibility.exr")
+    names = attrs["channelnames"]
+    pixels[..., names.index("bent_x")] = 1e30
+    write_exr(bundle / "visibility.exr", pixels, names,
+              {k: v for k, v in attrs.items() if k.startswith("vismap:")})
+    for argv in (["view", bundle, "--screenshot", tmp_path / "v.png"],
+                 ["shade", bundle, plane_bake["env"], "--no-store", "-o", tmp_path / "s.exr"]):
+        code, err = run_cli(argv, capsys)
+        assert_one_line(code, err, "bent normals are not unit vectors")

@@ -152,7 +152,7 @@ def run_filter_env(args) -> int:
             info(f"{label:>14} vs full-resolution quadrature: mean {100 * r['mean']:.2f} %, "
                  f"dark-side max {100 * r['dark_max']:.1f} %", quiet)
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(json.dumps(_json_safe(result), indent=2, allow_nan=False))
     return 0
 
 
@@ -300,5 +300,21 @@ def run_shade(args) -> int:
                 print(f"  {row['model']:<18} {100 * row['rel_rmse']:8.2f} % {100 * row['rel_rmse_excess']:9.2f} % "
                       f"{100 * row['bias']:+8.2f} %  {row['bundle']}")
     if args.json:
-        print(json.dumps(output, indent=2, default=float))
+        print(json.dumps(_json_safe(output), indent=2, allow_nan=False))
     return 0
+
+
+def _json_safe(value):
+    """`value` with every NaN or infinity as null (JSON has neither: a black environment's
+    relative errors, 0 / 0, are undefined), numpy scalars as floats."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (str, bool, int)) or value is None:
+        return value
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    return number if math.isfinite(number) else None
