@@ -58,8 +58,9 @@ def run_child(argv, timeout=120):
 
 # --- the estimate sees instancing ---------------------------------------------------------------
 
-def grid_glb(path, n, instances, offset=3.0):
-    """A GLB of one n×n grid mesh (2n² triangles) instanced by `instances` nodes in a row."""
+def grid_glb(path, n, instances, offset=3.0, image: bytes | None = None):
+    """A GLB of one n×n grid mesh (2n² triangles) instanced by `instances` nodes in a row;
+    `image` (PNG bytes): with UVs and a material whose base colour is that texture."""
     k = n + 1
     u, v = np.meshgrid(np.arange(k, dtype=np.float32) / n, np.arange(k, dtype=np.float32) / n)
     pos = np.stack([u.ravel(), np.zeros(k * k, np.float32), v.ravel()], axis=1).astype(np.float32)
@@ -80,6 +81,19 @@ def grid_glb(path, n, instances, offset=3.0):
         "scenes": [{"nodes": list(range(instances))}],
         "scene": 0,
     }
+    if image is not None:
+        uv = np.stack([u.ravel(), v.ravel()], axis=1).astype(np.float32)
+        start = len(blob)
+        blob += uv.tobytes() + image
+        doc["buffers"][0]["byteLength"] = len(blob)
+        doc["bufferViews"] += [{"buffer": 0, "byteOffset": start, "byteLength": uv.nbytes},
+                               {"buffer": 0, "byteOffset": start + uv.nbytes, "byteLength": len(image)}]
+        doc["accessors"].append({"bufferView": 2, "componentType": 5126, "count": len(uv), "type": "VEC2"})
+        doc["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = 2
+        doc["meshes"][0]["primitives"][0]["material"] = 0
+        doc["images"] = [{"bufferView": 3, "mimeType": "image/png"}]
+        doc["textures"] = [{"source": 0}]
+        doc["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]
     text = json.dumps(doc).encode()
     text += b" " * (-len(text) % 4)
     blob += b"\0" * (-len(blob) % 4)
@@ -247,6 +261,21 @@ def test_a_texture_declaring_14000_squared_is_refused_without_decoding():
             with pytest.raises(UserError, match=f"declares {side:,}×{side:,} pixels"):
                 decode_texture(data, "mesh.glb: image 0")
         assert time.perf_counter() - start < 2.0
+
+
+def test_view_of_a_bundle_whose_texture_declares_14000_squared_is_one_line(tmp_path, capsys):
+    """Baked (the bake copies the image, never decodes it), then viewed: one line, in seconds."""
+    asset = tmp_path / "textured.glb"
+    grid_glb(asset, 4, 1, image=png_declaring(14_000, 14_000, 4))
+    bundle = tmp_path / "t.vm"
+    code, err = run_cli(["bake", asset, "-o", bundle, "--resolution", "16", "--rays", "4",
+                         "--quiet"], capsys)
+    assert code == 0, err
+    start = time.perf_counter()
+    code, err = run_cli(["view", bundle, "--screenshot", tmp_path / "v.png"], capsys)
+    assert_one_line(code, err, "declares 14,000×14,000 pixels (784 MB to decode), more than "
+                               "the viewer decodes")
+    assert time.perf_counter() - start < 20
 
 
 def test_a_wide_texture_is_box_averaged_to_the_viewers_bound_in_linear_light():
