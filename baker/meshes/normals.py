@@ -80,6 +80,7 @@ def _pair_sums(vertices, faces, corners, corner_pos, fn, cos_crease):
 
 
 _LEVELS = tuple(0.5 / 4 ** k for k in range(6))   # cell sizes of the nested grids, 1/2 to 1/2048
+_PAIRS = 2_000_000                                 # (query, cell or member) pairs at a time
 
 
 def _cap_sums(n, v, face, threshold):
@@ -117,31 +118,46 @@ def _cap_sums(n, v, face, threshold):
         cell_of = np.repeat(np.arange(len(st)), en - st)
         ang = np.arccos(np.clip(np.einsum("ij,ij->i", mn, centre[cell_of]), -1.0, 1.0))
         cells.append((st, en, total, centre, np.maximum.reduceat(ang, st) + 1e-9))
-    queries = np.flatnonzero(live)
-    step = max(1, 2_000_000 // max(len(cells[0][0]), 1))
-    for q0 in range(0, len(queries), step):
-        q = np.repeat(queries[q0:q0 + step], len(cells[0][0]))
-        c = np.tile(np.arange(len(cells[0][0])), min(step, len(queries) - q0))
-        for level, (st, en, total, centre, radius) in enumerate(cells):
-            a = np.arccos(np.clip(np.einsum("ij,ij->i", n[q], centre[c]), -1.0, 1.0))
-            inside = a + radius[c] < theta - 1e-7
-            edge = ~inside & (a - radius[c] <= theta + 1e-7)
+    def descend(q, c, level):
+        """Pairs (query q, cell c of `level`): whole cells inside added, edge cells opened into
+        their children (or, past the finest, their members, tested exactly), a piece of at most
+        _PAIRS pairs at a time, so memory stays bounded even where every pair is on an edge."""
+        if level == len(cells):
+            ok = np.einsum("ij,ij->i", n[q], mn[c]) >= threshold
+            ok |= face[q] == mf[c]
             for k in range(3):
-                acc[:, k] += np.bincount(q[inside], weights=total[c[inside], k], minlength=s)
-            q, c = q[edge], c[edge]
-            if level + 1 < len(cells):              # open the edge cells into their children
-                child = cells[level + 1][0]
-                lo = np.searchsorted(child, st[c])
-                count = np.searchsorted(child, en[c]) - lo
-            else:                                   # the finest: open into members
-                lo, count = st[c], en[c] - st[c]
-            q = np.repeat(q, count)
-            c = np.repeat(lo, count) + (np.arange(len(q)) - np.repeat(np.cumsum(count) - count,
-                                                                      count))
-        ok = np.einsum("ij,ij->i", n[q], mn[c]) >= threshold
-        ok |= face[q] == mf[c]
+                acc[:, k] += np.bincount(q[ok], weights=mv[c[ok], k], minlength=s)
+            return
+        st, en, total, centre, radius = cells[level]
+        a = np.arccos(np.clip(np.einsum("ij,ij->i", n[q], centre[c]), -1.0, 1.0))
+        inside = a + radius[c] < theta - 1e-7
+        edge = ~inside & (a - radius[c] <= theta + 1e-7)
         for k in range(3):
-            acc[:, k] += np.bincount(q[ok], weights=mv[c[ok], k], minlength=s)
+            acc[:, k] += np.bincount(q[inside], weights=total[c[inside], k], minlength=s)
+        q, c = q[edge], c[edge]
+        if level + 1 < len(cells):                  # open the edge cells into their children
+            child = cells[level + 1][0]
+            lo = np.searchsorted(child, st[c])
+            count = np.searchsorted(child, en[c]) - lo
+        else:                                       # the finest: open into members
+            lo, count = st[c], en[c] - st[c]
+        cum = np.cumsum(count)
+        i = 0
+        while i < len(q):
+            base = int(cum[i - 1]) if i else 0
+            j = max(int(np.searchsorted(cum, base + _PAIRS, side="right")), i + 1)
+            k = count[i:j]
+            qq = np.repeat(q[i:j], k)
+            cc = np.repeat(lo[i:j], k) + (np.arange(len(qq)) - np.repeat(np.cumsum(k) - k, k))
+            descend(qq, cc, level + 1)
+            i = j
+
+    queries = np.flatnonzero(live)
+    top = len(cells[0][0])
+    step = max(1, _PAIRS // top)
+    for q0 in range(0, len(queries), step):
+        chunk = queries[q0:q0 + step]
+        descend(np.repeat(chunk, top), np.tile(np.arange(top), len(chunk)), 0)
     return acc
 
 

@@ -167,3 +167,16 @@ def test_a_100mb_face_line_is_refused_bounded_in_time_and_memory(tmp_path):
     assert len(lines) == 2 and "corners, more than vismap takes" in lines[0]
     assert int(lines[1]) < 600_000, f"{int(lines[1]) / 1024:.0f} MB"   # kB; 236 MB measured
     assert seconds < 60 and not (tmp_path / "o.vm").exists()
+
+
+@pytest.mark.parametrize("pairs", [1, 7, 64])
+def test_the_tree_in_small_pieces_gives_the_same_sums(monkeypatch, pairs):
+    """Pieces of a few (query, cell) pairs at a time (memory bounded where every pair lies on
+    a cone's edge) sum the same terms: equal to the pair sums to rounding."""
+    v, f = cone(240, height=0.5)
+    want = corner_normals(v, f, 60.0, monkeypatch, reference=True)
+    monkeypatch.setattr(N, "PAIR_LIMIT", 0)
+    monkeypatch.setattr(N, "_PAIRS", pairs)
+    got = corner_normals(v, f, 60.0)
+    assert got[2] == want[2] and np.array_equal(got[0], want[0])
+    np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-12)
