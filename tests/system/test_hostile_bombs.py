@@ -215,11 +215,24 @@ def test_the_bomb_builders_are_honest(tmp_path):
         assert pixels.shape[:2] == shape and not pixels.any()
 
 
+def rle_hdr(path, width: int, height: int) -> None:
+    """An honest Radiance HDR of black pixels, each scanline run-length encoded (new RLE: per
+    component, runs of at most 127 zeros), so 16,384 × 8,192 is 8.5 MB."""
+    runs, left = [], width
+    while left:
+        runs.append(bytes([128 + min(127, left), 0]))
+        left -= min(127, left)
+    row = bytes([2, 2, width >> 8, width & 255]) + b"".join(runs) * 4
+    path.write_bytes(b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y %d +X %d\n" % (height, width)
+                     + row * height)
+
+
 @pytest.fixture(scope="module")
 def env_bombs(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("env-bombs")
     (tmp / "declared.png").write_bytes(png_declaring(20_000, 10_000))
     black_exr(tmp / "honest.exr", 16_384, 8_192, tmp)
+    rle_hdr(tmp / "honest.hdr", 16_384, 8_192)
     assert (tmp / "declared.png").stat().st_size < 1_000_000
     return tmp
 
@@ -241,11 +254,27 @@ def test_an_honest_16k_exr_is_refused_in_every_verb(env_bombs, plane_bake, tmp_p
                  ["view", plane_bake["bundle"], "--env", env_bombs / "honest.exr", "--screenshot",
                   tmp_path / "v.png"],
                  ["view", plane_bake["bundle"], "--env", env_bombs / "declared.png", "--screenshot",
-                  tmp_path / "v.png"]):
+                  tmp_path / "v.png"],
+                 ["filter-env", env_bombs / "honest.hdr", "-o", tmp_path / "f.exr"]):
         code, err = run_cli(argv, capsys)
         assert_one_line(code, err, "would need about")
         assert "16,384×8,192 pixels would need about 6.7 GB" in err[0] or "20,000×10,000" in err[0]
     assert not any(tmp_path.iterdir())
+
+
+def test_the_environment_bound_is_the_declared_pixel_count(tmp_path, monkeypatch):
+    from baker.common.errors import UserError
+    from baker.common.images import write_exr
+    from baker.environments import envmap
+
+    monkeypatch.setattr(envmap, "MAX_PIXELS", 64 * 32)
+    write_exr(tmp_path / "at.exr", np.ones((32, 64, 3), np.float32))
+    write_exr(tmp_path / "over.exr", np.ones((33, 66, 3), np.float32))
+    rle_hdr(tmp_path / "at.hdr", 64, 32)
+    assert envmap.load_environment(tmp_path / "at.exr").radiance.shape == (32, 64, 3)
+    assert not envmap.load_environment(tmp_path / "at.hdr").radiance.any()   # the RLE is honest
+    with pytest.raises(UserError, match="66×33 pixels would need about"):
+        envmap.load_environment(tmp_path / "over.exr")
 
 
 def test_a_texture_declaring_14000_squared_is_refused_without_decoding():
