@@ -42,7 +42,8 @@ from .defaults import MAPPINGS
 
 MAX_RADIANCE = 1e20   # the sun is about 1e9; beyond this E = pi L and exposure overflow float32
 MAX_PIXELS = 8192 * 4096   # an environment's declared pixels (an 8K equirect map), read at all
-BYTES_PER_PIXEL = 50       # filter-env's peak per pixel (16,384 x 8,192: 6.7 GB), said on refusal
+BYTES_PER_PIXEL = 115      # filter-env's peak per pixel, said on refusal (measured: 2048 x 1024
+                           # peaks at 564 MB, 4096 x 2048 at 1.28 GB: 113 B a pixel over ~330 MB)
 FLOAT_FORMATS = ("half", "float", "double")
 
 

@@ -241,7 +241,7 @@ def test_a_png_declaring_20000_by_10000_is_refused_from_its_header(env_bombs, tm
     start = time.perf_counter()
     code, err, peak_kb = run_child(["filter-env", env_bombs / "declared.png", "-o", tmp_path / "f.exr"])
     assert time.perf_counter() - start < 30
-    assert_one_line(code, err, "20,000×10,000 pixels would need about 10.0 GB of memory, more "
+    assert_one_line(code, err, "20,000×10,000 pixels would need about 23.0 GB of memory, more "
                                "than the bound of 33,554,432 pixels")
     assert peak_kb < 400_000, peak_kb
     assert not (tmp_path / "f.exr").exists()
@@ -258,7 +258,7 @@ def test_an_honest_16k_exr_is_refused_in_every_verb(env_bombs, plane_bake, tmp_p
                  ["filter-env", env_bombs / "honest.hdr", "-o", tmp_path / "f.exr"]):
         code, err = run_cli(argv, capsys)
         assert_one_line(code, err, "would need about")
-        assert "16,384×8,192 pixels would need about 6.7 GB" in err[0] or "20,000×10,000" in err[0]
+        assert "16,384×8,192 pixels would need about 15.4 GB" in err[0] or "20,000×10,000" in err[0]
     assert not any(tmp_path.iterdir())
 
 
