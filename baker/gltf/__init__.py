@@ -8,4 +8,5 @@
     texture_image  a texture decoded for the viewer, bounded by its declared size
     look      materials, base colours, textures and vertex colours as the viewer shows them
     sides     which faces are double-sided (traced on both sides by the bake)
+    materials what the materials say to the bake per face corner: cut-outs (MASK, BLEND)
 """

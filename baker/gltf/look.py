@@ -5,7 +5,8 @@ Filled from the bundle's mesh.glb by baker.gltf.readback.read_look; a mesh witho
 vertex colours gets `plain_look`: one grey material of DEFAULT_ALBEDO, as the seed's viewer
 showed every mesh.  All arrays are indexed like the flattened bundle mesh (`Bundle.mesh()`: its
 faces and vertices).  `texture_transform`: a textureInfo's UV set and KHR_texture_transform;
-`unshown_extensions`: the required glTF extensions the viewer does not show.
+`unshown_extensions`: the required glTF extensions the viewer does not show; `alpha_mode`: a
+material's cut-out rule for the bake's rays (baker.gltf.materials).
 """
 
 from __future__ import annotations
@@ -48,13 +49,26 @@ class Sampler:
 
 
 @dataclass
+class NormalLook:
+    """The asset's normal maps as the viewer applies them (baker.gltf.materials.read_normal_look):
+    per vertex the normalTexture's UVs and the TANGENT frame, per material of the Look its map
+    (None: none) as (RGB (H, W, 3) float32 as stored, row 0 = top, scale, Sampler)."""
+
+    uv: np.ndarray                  # (n, 2) float32: the normalTexture's UVs (v up), transform applied
+    tangent: np.ndarray | None      # (n, 4) float32: TANGENT, xyz unit, w = ±1 (None: mesh.glb has none)
+    maps: list = field(default_factory=list)
+
+
+@dataclass
 class Look:
-    """Per-face material index, the base-colour UVs and vertex colours of the bundle mesh."""
+    """Per-face material index, the base-colour UVs and vertex colours of the bundle mesh, and
+    its normal maps (None: none)."""
 
     material: np.ndarray            # (m,) int32: index into `materials`, per face
     colour_uv: np.ndarray           # (n, 2) float32: UVs of each vertex's base-colour texture (v up)
     vertex_colour: np.ndarray       # (n, 4) float32 linear RGBA (COLOR_0), ones when none
     materials: list[MaterialLook] = field(default_factory=list)
+    normal: NormalLook | None = None
 
     @property
     def textured(self) -> bool:
@@ -91,6 +105,21 @@ def texture_transform(info: dict) -> tuple[int, np.ndarray | None]:
     matrix = np.array([[c * scale[0], s * scale[1], offset[0]],
                        [-s * scale[0], c * scale[1], offset[1]]])
     return _set_index(ext.get("texCoord", texcoord)), matrix
+
+
+def alpha_mode(material: dict) -> tuple[str, float]:
+    """(alphaMode, the cutoff the bake's rays use) of a glTF material: OPAQUE (0: never cut
+    out), MASK (its alphaCutoff, default 0.5) or BLEND, baked as MASK at 0.5 (a ray either
+    passes or not).  ValueError for a malformed one."""
+    mode = material.get("alphaMode", "OPAQUE")
+    if mode not in ("OPAQUE", "MASK", "BLEND"):
+        raise ValueError(f"alphaMode {mode!r} is not OPAQUE, MASK or BLEND")
+    if mode == "OPAQUE":
+        return mode, 0.0
+    cutoff = material.get("alphaCutoff", 0.5) if mode == "MASK" else 0.5
+    if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float)) or not 0 <= cutoff < math.inf:
+        raise ValueError(f"alphaCutoff {cutoff!r} is not a number ≥ 0")
+    return mode, float(cutoff)
 
 
 def _set_index(value) -> int:

@@ -3,9 +3,10 @@
 The image's header (PNG IHDR, JPEG SOF: PIL's Image.open reads only that) gives its width ×
 height before any pixel is decoded.  A texture over MAX_DECODE_PIXELS (8,192²: 256 MB of RGBA
 bytes) is refused in one line, except a JPEG, which libjpeg decodes at 1/2, 1/4 or 1/8 scale
-(PIL's draft) to fit; a decoded texture wider or taller than MAX_SIDE (4,096, the viewer's bound)
-is box-averaged down by a power of 2 in linear light, in bands of rows, so that no float copy
-of the full image exists (RGBA float32 at 4,096² is 256 MB).  PIL's own bomb check (a warning
+(PIL's draft) to fit; a base colour decoded for the viewer wider or taller than MAX_SIDE
+(4,096, what it draws) is box-averaged down by a power of 2 in linear light, in bands of rows, so that no float copy
+of the full image exists (RGBA float32 at 4,096² is 256 MB); what the bake looks up (cut-outs'
+alpha, normal maps) keeps its full size.  PIL's own bomb check (a warning
 from 89 M pixels, an error from 179 M) is replaced by these bounds.  docs/command-line.md, "view".
 """
 
@@ -22,10 +23,12 @@ MAX_DECODE_PIXELS = 8192 * 8192        # declared pixels decoded at all (a JPEG:
 MAX_SIDE = 4096                        # what the viewer keeps of a texture's width and height
 
 
-def decode_texture(data: bytes, where: str) -> np.ndarray | None:
-    """(H, W, 4) float32 linear RGBA (row 0 at the top) of an encoded image, at most MAX_SIDE a
-    side; None when PIL cannot read it; UserError when it declares more than MAX_DECODE_PIXELS
-    and cannot be decoded smaller."""
+def decode_texture(data: bytes, where: str, srgb: bool = True,
+                   reduce: bool = True) -> np.ndarray | None:
+    """(H, W, 4) float32 RGBA (row 0 at the top) of an encoded image, RGB decoded from sRGB to
+    linear (srgb=False: as stored, a normal map's data), at most MAX_SIDE a side (reduce=False:
+    its full size, for the bake's lookups); None when PIL cannot read it; UserError when it
+    declares more than MAX_DECODE_PIXELS and cannot be decoded smaller."""
     from PIL import Image, UnidentifiedImageError
 
     saved = Image.MAX_IMAGE_PIXELS
@@ -47,26 +50,28 @@ def decode_texture(data: bytes, where: str) -> np.ndarray | None:
         return None
     finally:
         Image.MAX_IMAGE_PIXELS = saved
-    return _linear_reduced(rgba)
+    return _linear_reduced(rgba, srgb, MAX_SIDE if reduce else None)
 
 
-def _linear_reduced(rgba: np.ndarray) -> np.ndarray:
-    """uint8 sRGB RGBA → float32 linear, box-averaged by the power of 2 that brings the longer
-    side to at most MAX_SIDE (edge rows and columns that do not fill a box dropped, as the
-    renderer's halving does), a band of rows at a time."""
+def _linear_reduced(rgba: np.ndarray, srgb: bool, side: int | None) -> np.ndarray:
+    """uint8 RGBA → float32 (RGB from sRGB to linear when `srgb`), box-averaged by the power of
+    2 that brings the longer side to at most `side` (edge rows and columns that do not fill a
+    box dropped, as the renderer's halving does), a band of rows at a time."""
     h, w = rgba.shape[:2]
     f = 1
-    while max(h, w) // f > MAX_SIDE:
+    while side is not None and max(h, w) // f > side:
         f *= 2
     if f == 1:
         out = rgba.astype(np.float32) / 255.0
-        out[..., :3] = srgb_to_linear(out[..., :3])
+        if srgb:
+            out[..., :3] = srgb_to_linear(out[..., :3])
         return out
     oh, ow = h // f, w // f
     out = np.empty((oh, ow, 4), np.float32)
     band = max(1, (1 << 22) // max(ow * f * f, 1))      # output rows per band (~16 M values)
     for r in range(0, oh, band):
         rows = rgba[r * f:min(r + band, oh) * f, :ow * f].astype(np.float32) / 255.0
-        rows[..., :3] = srgb_to_linear(rows[..., :3])
+        if srgb:
+            rows[..., :3] = srgb_to_linear(rows[..., :3])
         out[r:r + len(rows) // f] = rows.reshape(len(rows) // f, f, ow, f, 4).mean(axis=(1, 3))
     return out
