@@ -139,6 +139,12 @@ def test_vm_lights_takes_small_environments(plane_bake, tmp_path, capsys, width)
                          "-o", out], capsys)
     assert code == 0, err
     assert np.isfinite(read_image(out)[0]).all()
+    shot = tmp_path / "v.exr"
+    code, err = run_cli(["view", plane_bake["bundle"], "--env", env, "--mode", "vm-lights",
+                         "--size", "64x48", "--screenshot", shot], capsys)
+    assert code == 0, err
+    frame = read_image(shot)[0]
+    assert np.isfinite(frame).all() and frame[..., :3].max() > 0
 
 
 # --- declared image sizes -------------------------------------------------------------------------
