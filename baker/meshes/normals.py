@@ -85,7 +85,9 @@ _PAIRS = 2_000_000                                 # (query, cell or member) pai
 
 def _cap_sums(n, v, face, threshold):
     """acc[i] = Σ v_j over members j with n_i·n_j ≥ threshold or face_j = face_i: the cap sums of
-    one position's corners, in O(s log s) rather than O(s²).  The unit normals are put in nested
+    one position's corners, near-linear in s rather than O(s²) (a cone of 24 k sections: 0.4 s;
+    quadratic only where most pairs lie within a finest cell of the cap's edge, and then in
+    bounded pieces).  The unit normals are put in nested
     grids (cells of size 1/2, 1/8, ... 1/2048, exactly nested as powers of 2); each cell keeps its
     sum, centre and angular radius r.  A cell at angle a from a query lies wholly inside the cap
     of angle Θ = acos(threshold) when a + r < Θ − 1e-7 and wholly outside when a − r > Θ + 1e-7
@@ -118,6 +120,7 @@ def _cap_sums(n, v, face, threshold):
         cell_of = np.repeat(np.arange(len(st)), en - st)
         ang = np.arccos(np.clip(np.einsum("ij,ij->i", mn, centre[cell_of]), -1.0, 1.0))
         cells.append((st, en, total, centre, np.maximum.reduceat(ang, st) + 1e-9))
+
     def descend(q, c, level):
         """Pairs (query q, cell c of `level`): whole cells inside added, edge cells opened into
         their children (or, past the finest, their members, tested exactly), a piece of at most
