@@ -27,9 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..common.display import srgb_to_linear
 from ..common.errors import UserError
 from ..common.progress import warn
+from .texture_image import decode_texture
 from .look import (CLAMP, LINEAR, MIRROR, NEAREST, REPEAT, Look, MaterialLook, Sampler, plain_look,
                    texture_transform, unshown_extensions)
 from ..common.shading_models import DEFAULT_ALBEDO
@@ -127,12 +127,11 @@ def load_bundle_tangents(path: Path) -> np.ndarray | None:
     return np.concatenate(out)
 
 
-def _texture(source, index, cache: dict, srgb: bool = True) -> np.ndarray | None:
-    """(H, W, 4) float32 linear RGBA of texture `index` (row 0 = top), None when undecodable.
-    srgb=False: RGB as stored (a normal map's data), in a cache of its own."""
-    from PIL import Image, UnidentifiedImageError
-    import io
-
+def _texture(source, index, cache: dict, srgb: bool = True,
+             reduce: bool = False) -> np.ndarray | None:
+    """(H, W, 4) float32 linear RGBA of texture `index` (row 0 = top), None when undecodable;
+    bounded by its declared size (baker.gltf.texture_image).  srgb=False: RGB as stored (a
+    normal map's data), in a cache of its own.  reduce: at most what the viewer draws."""
     textures, images = source.doc.get("textures", []), source.doc.get("images", [])
     try:
         image_index = textures[index]["source"]
@@ -151,13 +150,8 @@ def _texture(source, index, cache: dict, srgb: bool = True) -> np.ndarray | None
         from .source import image_data
 
         data = image_data(source.path, image["uri"])[0]
-    try:
-        with Image.open(io.BytesIO(data)) as im:
-            rgba = np.asarray(im.convert("RGBA"), dtype=np.float32) / 255.0
-    except (UnidentifiedImageError, OSError, TypeError, ValueError):
-        rgba = None
-    if rgba is not None and srgb:
-        rgba[..., :3] = srgb_to_linear(rgba[..., :3])
+    rgba = None if data is None else decode_texture(data, f"{source.path}: image {image_index}",
+                                                    srgb=srgb, reduce=reduce)
     cache[image_index] = rgba
     return rgba
 
@@ -179,8 +173,9 @@ def _sampler(doc: dict, texture_index) -> Sampler:
                    pick("wrapT", wraps, REPEAT))
 
 
-def _material_look(path: Path, source, k: int, cache: dict) -> MaterialLook:
-    """MaterialLook of glTF material `k`; UserError for a malformed one."""
+def _material_look(path: Path, source, k: int, cache: dict, reduce: bool = False) -> MaterialLook:
+    """MaterialLook of glTF material `k`; UserError for a malformed one.  reduce: the base
+    colour at most what the viewer draws (else its full size: the bake's cut-outs)."""
     try:
         mat = source.doc["materials"][k]
         pbr = mat.get("pbrMetallicRoughness", {})
@@ -188,7 +183,7 @@ def _material_look(path: Path, source, k: int, cache: dict) -> MaterialLook:
         tex = pbr.get("baseColorTexture")
         if len(factor) != 4 or not np.isfinite(factor).all() or (tex is not None and not isinstance(tex, dict)):
             raise ValueError("baseColorFactor or baseColorTexture malformed")
-        texture = None if tex is None else _texture(source, tex.get("index"), cache)
+        texture = None if tex is None else _texture(source, tex.get("index"), cache, reduce=reduce)
         return MaterialLook(str(mat.get("name", f"material {k}")), factor, texture,
                             bool(mat.get("doubleSided", False)),
                             None if texture is None else _sampler(source.doc, tex.get("index")))
@@ -256,7 +251,7 @@ def read_look(path: Path, mesh, report=None) -> Look:
         key = k if k is not None else ("vertex colours" if colour is not None else None)
         if key not in index:
             if k is not None:
-                looks.append(_material_look(path, source, k, cache))
+                looks.append(_material_look(path, source, k, cache, reduce=True))
             elif colour is not None:         # COLOR_0 × glTF's default material (base colour 1)
                 looks.append(MaterialLook("default, vertex colours", (1.0, 1.0, 1.0, 1.0)))
             else:                            # neither material nor COLOR_0: the seed's grey
