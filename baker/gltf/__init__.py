@@ -2,6 +2,7 @@
 
     source    a glTF/GLB document, its buffers and every triangle primitive instance
     draco     KHR_draco_mesh_compression decoded into plain accessors (DracoPy)
+    uris      the files a uri names, confined to the asset's folder (unless trusted), bounded
     glb       the binary side of writing: buffer views, accessors, the GLB container
     writer    mesh.glb: the source asset kept whole plus the occlusion texture and TANGENT
     readback  mesh.glb read back: the flattened mesh the maps belong to, its tangents, its look

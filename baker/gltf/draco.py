@@ -14,12 +14,12 @@ from __future__ import annotations
 import base64
 import json
 import struct
-import urllib.parse
 from pathlib import Path
 
 import numpy as np
 
 from ..common.errors import UserError
+from .uris import read_uri
 
 DRACO = "KHR_draco_mesh_compression"
 CONVERT_HINT = ("convert it to plain glTF first: `gltf-transform cp in.glb out.glb`, or "
@@ -78,7 +78,7 @@ def uses_draco(gltf: dict) -> bool:
     return False
 
 
-def decompressed_glb(path: str | Path) -> bytes | None:
+def decompressed_glb(path: str | Path, trusted: bool = False) -> bytes | None:
     """None when `path` does not use Draco; else the asset as a GLB without Draco."""
     path = Path(path)
     try:
@@ -100,7 +100,7 @@ def decompressed_glb(path: str | Path) -> bytes | None:
         raise UserError(f"{path}: compressed with {DRACO} and DracoPy (the Draco decoder) is not "
                         f"installed; `pip install DracoPy`, or {CONVERT_HINT}") from None
     try:
-        return _decompress(path, gltf, binary, DracoPy)
+        return _decompress(path, gltf, binary, DracoPy, trusted)
     except UserError:
         raise
     except Exception as exc:              # corrupt Draco data, indices past the buffers, ...
@@ -108,8 +108,9 @@ def decompressed_glb(path: str | Path) -> bytes | None:
         raise UserError(f"{path}: cannot decode its {DRACO} data ({reason}); {CONVERT_HINT}") from None
 
 
-def buffer_data(path: Path, gltf: dict, binary: bytes | None) -> list[bytes]:
-    """The bytes of every buffer: the GLB binary chunk, a data: URI or a file beside `path`."""
+def buffer_data(path: Path, gltf: dict, binary: bytes | None, trusted: bool = False) -> list[bytes]:
+    """The bytes of every buffer: the GLB binary chunk, a data: URI or a file beside `path`
+    (in its folder unless `trusted`: baker.gltf.uris)."""
     out = []
     buffers = gltf.get("buffers") or []
     if not isinstance(buffers, list):
@@ -127,17 +128,16 @@ def buffer_data(path: Path, gltf: dict, binary: bytes | None) -> list[bytes]:
                 out.append(base64.b64decode(uri.split(",", 1)[1]))
             except (ValueError, IndexError):
                 raise UserError(f"{path}: buffer {i} has a data: URI that is not base64") from None
-        else:
-            file = path.parent / urllib.parse.unquote(uri)
-            try:
-                out.append(file.read_bytes())
-            except OSError as exc:
-                raise UserError(f"{path}: cannot read its buffer {uri} ({exc.strerror or exc})") from None
+        else:                              # a file in the asset's folder (baker.gltf.uris)
+            length = buf.get("byteLength")
+            if not isinstance(length, int) or isinstance(length, bool) or length < 0:
+                raise UserError(f"{path}: buffer {i} declares no byteLength")
+            out.append(read_uri(path, uri, f"buffer {i}", length, trusted, exact=True))
     return out
 
 
-def _decompress(path: Path, gltf: dict, binary: bytes | None, DracoPy) -> bytes:
-    buffers = buffer_data(path, gltf, binary)
+def _decompress(path: Path, gltf: dict, binary: bytes | None, DracoPy, trusted: bool) -> bytes:
+    buffers = buffer_data(path, gltf, binary, trusted)
     views = gltf.get("bufferViews") or []
     accessors = gltf.get("accessors") or []
 

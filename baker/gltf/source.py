@@ -9,36 +9,43 @@ What is read:
   * the document as its JSON dict (every key kept for the writer; pygltflib's object model is
     not used because it rejects valid files, e.g. `extras` holding a list, and rewrites
     `asset.generator`);
-  * buffers: the GLB binary chunk, data: URIs and files beside the source; Draco-compressed
-    primitives (KHR_draco_mesh_compression) decoded by baker.gltf.draco first;
+  * buffers: the GLB binary chunk, data: URIs and files in the source's folder (baker.gltf.uris:
+    none outside it unless trusted); Draco-compressed primitives (KHR_draco_mesh_compression)
+    decoded by baker.gltf.draco first; glTF 2.x only, and only the required extensions listed;
   * accessors: componentType, normalized, byteStride, sparse, no bufferView (zeros);
   * the default scene (`scene`, else scene 0, else every root node), depth first, children in
     order; node world matrices from `matrix` or TRS;
   * primitives of mode 4 (triangles), 5 (strip) and 6 (fan, both converted to triangles);
     points and lines (modes 0-3) carry no surface: they are counted and kept as they are.
 
-Length: about 390 lines, because decoding accessors, walking the scene graph and handing the
+Length: about 410 lines, because decoding accessors, walking the scene graph and handing the
 primitives to load_mesh with their provenance are one reader of one format; apart, each part
 would only pass the same document and buffers on.
 """
 
 from __future__ import annotations
 
-import base64
-import mimetypes
 import re
-import urllib.parse
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..common.errors import UserError
-from .draco import buffer_data, COMPONENT_COUNTS, decompressed_glb, parse_gltf, read_gltf
+from .draco import buffer_data, COMPONENT_COUNTS, DRACO, decompressed_glb, parse_gltf, read_gltf
+from .uris import image_data
 
 DTYPES = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
 TRIANGLES, STRIP, FAN = 4, 5, 6
 UNREADABLE_EXTENSIONS = {"EXT_meshopt_compression": "meshopt-compressed buffers"}
+# What a required extension (extensionsRequired) may be: one this reader decodes (Draco, quantized
+# accessors), or one of appearance only, kept as it is in mesh.glb, that the maps do not depend on
+# (the viewer names those it does not show: baker.gltf.readback).  Any other is refused, as glTF
+# 2.0 §3.12 asks of a loader: it may change the geometry in ways vismap would bake wrong.
+READ_EXTENSIONS = (DRACO, "KHR_mesh_quantization")
+APPEARANCE_EXTENSIONS = ("KHR_texture_transform", "KHR_texture_basisu", "EXT_texture_webp",
+                         "EXT_texture_avif", "KHR_lights_punctual")
+APPEARANCE_PREFIX = "KHR_materials_"
 _ZERO_ACCESSOR_LIMIT = 1 << 24     # elements of an accessor without a bufferView (sparse only)
 _ATTRIBUTE_TYPES = {"POSITION": ("VEC3",), "NORMAL": ("VEC3",), "TANGENT": ("VEC4",),
                     "TEXCOORD_n": ("VEC2",), "COLOR_n": ("VEC4", "VEC3")}
@@ -132,6 +139,7 @@ class GltfSource:
     primitives: list[SourcePrimitive]
     skipped_primitives: int = 0          # points and lines, kept as they are
     draco: bool = False
+    trust_uris: bool = False             # its uris may leave its folder (baker.gltf.uris)
 
 
 # ----------------------------------------------------------------------------------------
@@ -267,35 +275,60 @@ def triangles_of(mode: int, indices: np.ndarray) -> np.ndarray:
     return np.stack([indices[k + 1], indices[k + 2], np.full_like(k, indices[0] if len(indices) else 0)], axis=1)
 
 
-def read_document(path: Path) -> tuple[dict, list[bytes], bool]:
-    """(JSON document, buffers, whether it was Draco-compressed) of a .gltf/.glb file."""
-    plain = decompressed_glb(path)
+def read_document(path: Path, trust_uris: bool = False) -> tuple[dict, list[bytes], bool]:
+    """(JSON document, buffers, whether it was Draco-compressed) of a .gltf/.glb file, its
+    version and required extensions checked before any buffer is read."""
+    plain = decompressed_glb(path, trust_uris)
     if plain is not None:
         doc, binary = parse_gltf(plain, path)
     else:
         doc, binary = read_gltf(path)
-    return doc, buffer_data(path, doc, binary), plain is not None
+    check_requirements(path, doc)
+    return doc, buffer_data(path, doc, binary, trust_uris), plain is not None
 
 
-def load_source(path: str | Path) -> GltfSource:
-    """The glTF file at `path` read whole (see the module doc); UserError when it cannot be."""
+def check_requirements(path: Path, doc: dict) -> None:
+    """UserError unless the document is glTF 2.x (asset.version, asset.minVersion: glTF 2.0
+    §3.2 asks a loader to refuse a major version it does not know) and requires (extensionsRequired)
+    only extensions vismap reads or that change nothing it bakes."""
+    asset = doc.get("asset")
+    if isinstance(asset, dict):
+        for key in ("version", "minVersion"):
+            version = asset.get(key)
+            if version is not None and (not isinstance(version, str)
+                                        or not re.fullmatch(r"2\.\d+", version.strip())
+                                        or key == "minVersion" and version.strip() != "2.0"):
+                raise UserError(f"{path}: asset.{key} {str(version)[:20]!r}: vismap reads glTF 2.0")
+    required = doc.get("extensionsRequired", [])
+    if not isinstance(required, list):
+        raise UserError(f"{path}: cannot read it as glTF ('extensionsRequired' is not a list)")
+    for name in required:
+        if name in UNREADABLE_EXTENSIONS:
+            raise UserError(f"{path}: requires {name} ({UNREADABLE_EXTENSIONS[name]}), which "
+                            "vismap does not read; convert it first: `gltf-transform cp in.glb out.glb`")
+        if not (name in READ_EXTENSIONS or name in APPEARANCE_EXTENSIONS
+                or isinstance(name, str) and name.startswith(APPEARANCE_PREFIX)):
+            raise UserError(f"{path}: requires the extension {str(name)[:60]!r}, which vismap does "
+                            f"not read (it reads {', '.join(READ_EXTENSIONS)}, and keeps "
+                            f"{', '.join(APPEARANCE_EXTENSIONS)} and {APPEARANCE_PREFIX}*)")
+
+
+def load_source(path: str | Path, trust_uris: bool = False) -> GltfSource:
+    """The glTF file at `path` read whole (see the module doc); UserError when it cannot be.
+    Its uris stay in its folder unless `trust_uris` (baker.gltf.uris)."""
     path = Path(path)
-    doc, buffers, draco = read_document(path)
+    doc, buffers, draco = read_document(path, trust_uris)
     try:
-        for name in _list(doc, "extensionsRequired"):
-            if name in UNREADABLE_EXTENSIONS:
-                raise UserError(f"{path}: requires {name} ({UNREADABLE_EXTENSIONS[name]}), which "
-                                "vismap does not read; convert it first: `gltf-transform cp in.glb out.glb`")
         primitives, skipped = _primitives(doc, buffers)
-        for image in _list(doc, "images"):       # mesh.glb embeds them: unreadable is said now
+        for i, image in enumerate(_list(doc, "images")):   # mesh.glb embeds them: unreadable is said now
             if isinstance(image.get("uri"), str) and not image["uri"].startswith("data:"):
-                image_data(path, image["uri"])
+                image_data(path, image["uri"], trust_uris, f"image {i}")
     except UserError:
         raise
     except (ValueError, TypeError, KeyError, IndexError, AttributeError, OverflowError) as exc:
         reason = str(exc).strip().splitlines()[0][:120] if str(exc).strip() else type(exc).__name__
         raise UserError(f"{path}: cannot read it as glTF ({reason})") from None
-    return GltfSource(path, doc, buffers, primitives, skipped, draco)
+    return GltfSource(path, doc, buffers, primitives, skipped, draco, trust_uris)
 
 
 def _primitives(doc: dict, buffers: list[bytes]) -> tuple[list[SourcePrimitive], int]:
@@ -377,22 +410,3 @@ def mesh_parts(source: GltfSource, uv_set: int) -> Parts:
     empty = np.zeros((0, 3), np.int64)
     return Parts(parts, np.concatenate(face_prim) if face_prim else np.zeros(0, np.int32),
                  np.concatenate(corners).astype(np.int64) if corners else empty, note)
-
-
-def image_data(source: Path, uri: str) -> tuple[bytes, str]:
-    """(bytes, MIME type) of an image given by a data: URI or a file beside the source."""
-    if uri.startswith("data:"):
-        head, _, payload = uri.partition(",")
-        try:
-            return base64.b64decode(payload), head[5:].split(";")[0] or "image/png"
-        except ValueError:
-            raise UserError(f"{source}: an image's data: URI is not base64") from None
-    file = source.parent / urllib.parse.unquote(uri)
-    try:
-        data = file.read_bytes()
-    except OSError as exc:
-        raise UserError(f"{source}: cannot read its image {uri} ({exc.strerror or exc})") from None
-    mime = mimetypes.guess_type(file.name)[0]
-    if mime is None:
-        mime = "image/png" if data[:4] == b"\x89PNG" else "image/jpeg"
-    return data, mime

@@ -278,7 +278,7 @@ def _source_asset(asset, ao: bytes, corner_tangents, report, normal: bytes | Non
         if "bufferView" in image:
             image["bufferView"] = keep_view(image["bufferView"])
         elif "uri" in image:
-            data, mime = image_data(src.path, image["uri"])
+            data, mime = image_data(src.path, image["uri"], src.trust_uris)
             del image["uri"]
             image["bufferView"] = binary.view(data)
             image.setdefault("mimeType", mime)

@@ -187,10 +187,10 @@ def _check_glb_chunks(path: Path) -> None:
             offset += 8 + length
 
 
-def load_mesh(path, crease_angle: float = 60.0, uv_set: int = 0) -> Mesh:
+def load_mesh(path, crease_angle: float = 60.0, uv_set: int = 0, trust_uris: bool = False) -> Mesh:
     """Load, validate, weld and give normals to the mesh in `path` (see the module doc).
 
-    uv_set: which UV set (glTF TEXCOORD_n) becomes `Mesh.uvs`."""
+    uv_set: which UV set (glTF TEXCOORD_n) becomes `Mesh.uvs`; trust_uris: baker.gltf.uris'."""
     path = Path(path)
     where = str(path)
     if not (np.isfinite(crease_angle) and 0.0 <= float(crease_angle) <= 180.0):
@@ -216,7 +216,7 @@ def load_mesh(path, crease_angle: float = 60.0, uv_set: int = 0) -> Mesh:
         from ..gltf.source import load_source, mesh_parts
 
         try:
-            source = load_source(path)
+            source = load_source(path, trust_uris)
         except UserError:
             _check_gltf_version(path)   # a glTF 1.0 .gltf fails as 2.0: say what it is instead
             raise

@@ -67,6 +67,7 @@ class BakeSettings:
     ray_distance_unit: str = BAKE["ray_distance_unit"].default
     match_by_name: bool = BAKE["match_by_name"].default
     low_occludes: bool = BAKE["low_occludes"].default
+    trust_uris: bool = BAKE["trust_uris"].default  # a glTF's uris may leave its folder
 
     def validate(self) -> None:
         """UserError (naming the `vismap bake` flag) for any value out of range or not finite."""
@@ -112,7 +113,7 @@ def prepare_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = Tr
     """The mesh as it will be baked, and where its UVs came from ("mesh" or "xatlas")."""
     guess = guess_triangles(mesh_path)
     with Stage("loading", guess * LOAD_SECONDS_PER_TRIANGLE, enabled(quiet)):
-        mesh = load_mesh(mesh_path, crease_angle=settings.crease_angle, uv_set=settings.uv_set)
+        mesh = load_mesh(mesh_path, settings.crease_angle, settings.uv_set, settings.trust_uris)
     estimate_bake(len(mesh.faces), settings).check(str(mesh_path))
     with Stage("atlas", len(mesh.faces) * ATLAS_SECONDS_PER_TRIANGLE
                if settings.uv == "atlas" or (settings.uv == "auto" and mesh.uvs is None) else None,
@@ -318,7 +319,8 @@ def _f32(a: np.ndarray) -> np.ndarray:
 
 
 def _settings_record(settings: BakeSettings, projected: bool = False) -> dict:
-    record = asdict(settings)
+    # trust_uris recorded only when given (earlier bundles' bytes kept)
+    record = {k: v for k, v in asdict(settings).items() if k != "trust_uris" or v}
     record["rays"].pop("threads", None)  # does not change the result
     if not projected:                    # the projection's own settings: --from bakes only
         for key in ("ray_distance", "ray_distance_unit", "match_by_name", "low_occludes"):

@@ -52,5 +52,8 @@ BAKE_OPTIONS = (
     Option("low_occludes", "--low-occludes", bool, False,
            "--from: LOW's other parts (glTF names, else its connected pieces) occlude too, "
            "beside HIGH"),
+    Option("trust_uris", "--trust-uris", bool, False,
+           "read a glTF's buffer and image uris outside its folder (absolute paths, '..', links "
+           "out of it): only for an asset you trust; without it they are refused"),
 )
 BAKE = {option.field: option for option in BAKE_OPTIONS}

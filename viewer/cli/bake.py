@@ -24,7 +24,7 @@ FLAG_ORDER = ("resolution", "rays", "weighting", "seed", "adaptive", "batch", "p
               "tolerance", "angle_tolerance", "v_error", "b_error", "min_rays", "ao_only", "blur",
               "max_distance", "threads", "uv", "normal_convention", "tangent_space", "uv_set",
               "crease_angle", "ignore_backfaces", "ignore_normal_map", "ray_distance",
-              "ray_distance_unit", "match_by_name", "low_occludes")
+              "ray_distance_unit", "match_by_name", "low_occludes", "trust_uris")
 OPTIONS = {**BAKE, **RAY}
 
 

@@ -1,0 +1,241 @@
+"""Hostile paths: glTF uris that leave the asset's folder, outputs named over inputs, globs
+through link loops and over vismap's own bundles.
+
+A glTF uri is a data: URI or a file in the asset's folder: an absolute path, '..', its
+%-encoded spelling, a link out of the folder, a URL are one line and exit 2 (unless
+`--trust-uris`), and a pipe or a device is never read.  An output that is an input, or lies in
+a bundle, is refused before anything is written.  Each run that a regression could block is a
+child process with a time limit; a canary file outside the named folders must appear in no
+output, and a victim folder survives byte for byte.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from baker.bundle.read import read_bundle
+from baker.common.errors import UserError
+
+ROOT = Path(__file__).resolve().parents[2]
+SKY = ROOT / "tests" / "golden" / "inputs" / "sky.exr"
+SMALL = ("--resolution", "16", "--rays", "4", "--quiet")
+LIMIT_S = 60
+CANARY = "CANARY-7f3a-do-not-read"
+CLI = "import sys; from viewer.cli import main; sys.exit(main(sys.argv[1:]))"
+
+
+def vismap(*args, timeout: float = LIMIT_S, cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    """`vismap ARGS` as a child, failing the test (not hanging it) past `timeout` seconds."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    try:
+        return subprocess.run([sys.executable, "-c", CLI, *map(str, args)], cwd=cwd, env=env,
+                              capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"vismap {' '.join(map(str, args))} still ran after {timeout} s (blocked)")
+
+
+def one_line(run: subprocess.CompletedProcess, code: int, *needles: str) -> str:
+    err = run.stderr.strip()
+    assert run.returncode == code and len(err.splitlines()) == 1 and "Traceback" not in err, \
+        (run.returncode, run.stderr)
+    for needle in needles:
+        assert needle in err, err
+    assert CANARY not in run.stdout + run.stderr
+    return err
+
+
+def contents(folder: Path) -> dict[str, bytes]:
+    """Every file under `folder` and its bytes (links not followed)."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file() and not p.is_symlink()}
+
+
+@pytest.fixture(autouse=True)
+def _no_hostile_files_left(tmp_path):
+    """Links and pipes go after each test (the session's scan of bundles reads files as they are)."""
+    yield
+    for path in sorted(tmp_path.rglob("*")):
+        if path.is_symlink() or path.is_fifo():
+            path.unlink()
+
+
+# --- 1. glTF uris --------------------------------------------------------------------------
+
+def quad_gltf(folder: Path, buffer_uri: str = "quad.bin", image_uri: str | None = None,
+              **extra) -> tuple[Path, bytes]:
+    """A unit quad (2 triangles, TEXCOORD_0) as quad.gltf with its buffer quad.bin beside it;
+    `buffer_uri`, `image_uri` (a base-colour image) and `extra` document keys as given."""
+    folder.mkdir(parents=True, exist_ok=True)
+    p = np.float32([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]])
+    uv = np.float32([[0, 1], [1, 1], [1, 0], [0, 0]])
+    blob = p.tobytes() + uv.tobytes() + np.uint16([0, 1, 2, 0, 2, 3]).tobytes()
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+           "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2}]}],
+           "buffers": [{"uri": buffer_uri, "byteLength": len(blob)}],
+           "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
+                           {"buffer": 0, "byteOffset": 48, "byteLength": 32},
+                           {"buffer": 0, "byteOffset": 80, "byteLength": 12}],
+           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3",
+                          "min": [0, 0, 0], "max": [1, 1, 0]},
+                         {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC2"},
+                         {"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"}]}
+    if image_uri is not None:
+        doc.update(images=[{"uri": image_uri}], textures=[{"source": 0}],
+                   materials=[{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}])
+        doc["meshes"][0]["primitives"][0]["material"] = 0
+    doc.update(extra)
+    (folder / "quad.bin").write_bytes(blob)
+    (folder / "quad.gltf").write_text(json.dumps(doc))
+    return folder / "quad.gltf", blob
+
+
+@pytest.fixture
+def outside(tmp_path) -> Path:
+    """A folder beside the asset's holding a canary (as an image) and a buffer-shaped canary."""
+    folder = tmp_path / "outside"
+    folder.mkdir()
+    (folder / "canary.png").write_text(CANARY)
+    (folder / "canary.bin").write_bytes(CANARY.encode().ljust(92, b"!"))
+    return folder
+
+
+def escapes(tmp_path: Path, outside: Path, name: str) -> dict[str, str]:
+    """uris that leave the asset's folder tmp_path/asset for the canary `name` in `outside`."""
+    asset = tmp_path / "asset"
+    asset.mkdir(exist_ok=True)
+    os.symlink(outside / name, asset / f"link-{name}")
+    os.symlink(outside, asset / "linked-folder")
+    return {"absolute": str(outside / name), "dotdot": f"../outside/{name}",
+            "deep dotdot": f"sub/../../outside/{name}",
+            "percent": f"%2E%2E/outside/{name}", "percent slash": f"..%2Foutside%2F{name}",
+            "file url": f"file://{outside / name}", "link": f"link-{name}",
+            "linked folder": f"linked-folder/{name}", "environ": "/proc/self/environ"}
+
+
+@pytest.mark.parametrize("field", ["image", "buffer"])
+def test_a_uri_that_leaves_the_folder_is_one_line_and_reads_nothing(tmp_path, outside, field):
+    name = "canary.png" if field == "image" else "canary.bin"
+    for how, uri in escapes(tmp_path, outside, name).items():
+        path, _ = quad_gltf(tmp_path / "asset", **({"image_uri": uri} if field == "image"
+                                                   else {"buffer_uri": uri}))
+        out = tmp_path / "out.vm"
+        run = vismap("bake", path, "-o", out, *SMALL)
+        err = one_line(run, 2, f"{field} 0 uri")
+        assert ("is a URL" if how == "file url" else "leaves the asset's folder") in err, (how, err)
+        assert not out.exists(), how
+
+
+def test_a_uri_inside_the_folder_through_a_link_that_stays_in_it_is_read(tmp_path):
+    path, blob = quad_gltf(tmp_path / "asset", buffer_uri="data/quad.bin")
+    (tmp_path / "asset" / "store").mkdir()
+    (tmp_path / "asset" / "quad.bin").rename(tmp_path / "asset" / "store" / "quad.bin")
+    os.symlink("store", tmp_path / "asset" / "data")
+    run = vismap("bake", path, "-o", tmp_path / "in.vm", *SMALL)
+    assert run.returncode == 0 and run.stderr == "", run.stderr
+    assert read_bundle(tmp_path / "in.vm").meta["triangles"] == 2
+
+
+def test_trust_uris_reads_a_buffer_outside_the_folder(tmp_path):
+    path, blob = quad_gltf(tmp_path / "asset")
+    (tmp_path / "elsewhere").mkdir()
+    (tmp_path / "asset" / "quad.bin").rename(tmp_path / "elsewhere" / "quad.bin")
+    quad_gltf(tmp_path / "asset", buffer_uri=str(tmp_path / "elsewhere" / "quad.bin"))
+    (tmp_path / "asset" / "quad.bin").unlink()
+    one_line(vismap("bake", path, "-o", tmp_path / "t.vm", *SMALL), 2, "--trust-uris")
+    run = vismap("bake", path, "-o", tmp_path / "t.vm", "--trust-uris", *SMALL)
+    assert run.returncode == 0 and run.stderr == "", run.stderr
+    meta = json.loads((tmp_path / "t.vm" / "bake.json").read_text())
+    assert meta["settings"]["trust_uris"] is True and meta["triangles"] == 2
+
+
+def test_a_special_file_as_a_uri_never_blocks_nor_reads_forever(tmp_path):
+    """A named pipe in the folder and, trusted, /dev/zero: one line each, at once."""
+    for field in ("image", "buffer"):
+        asset = tmp_path / field
+        path, _ = quad_gltf(asset)
+        os.mkfifo(asset / "pipe")
+        quad_gltf(asset, **({"image_uri": "pipe"} if field == "image" else {"buffer_uri": "pipe"}))
+        one_line(vismap("bake", path, "-o", tmp_path / "p.vm", *SMALL, timeout=30), 2, "a named pipe")
+        quad_gltf(asset, **({"image_uri": "/dev/zero"} if field == "image" else {"buffer_uri": "/dev/zero"}))
+        one_line(vismap("bake", path, "-o", tmp_path / "p.vm", "--trust-uris", *SMALL, timeout=30),
+                 2, "a device")
+        assert not (tmp_path / "p.vm").exists()
+
+
+def test_a_trusted_proc_file_is_read_only_as_far_as_the_buffer_declares(tmp_path):
+    """/proc/self/environ as a buffer of 92 bytes, trusted: at most 92 bytes are read (the
+    quad's geometry from them is what it is: a valid bake or one line, never more bytes)."""
+    from baker.gltf.draco import buffer_data
+
+    path, blob = quad_gltf(tmp_path / "asset", buffer_uri="/proc/self/environ")
+    doc = json.loads(path.read_text())
+    with pytest.raises(UserError, match="leaves the asset's folder"):
+        buffer_data(path, doc, None)
+    data = buffer_data(path, doc, None, trusted=True)[0]
+    assert len(data) <= len(blob)
+
+
+def test_a_crafted_bundle_mesh_glb_makes_view_read_nothing_outside(tmp_path, outside):
+    """A bundle whose mesh.glb (and bake.json's sha256 of it) was rewritten to name a file
+    outside as its image: reading its look is one line, the canary unread."""
+    path, _ = quad_gltf(tmp_path / "asset")
+    bundle = tmp_path / "crafted.vm"
+    assert vismap("bake", path, "-o", bundle, *SMALL).returncode == 0
+    glb = bundle / "mesh.glb"
+    data = glb.read_bytes()
+    (n,) = struct.unpack("<I", data[12:16])
+    doc, rest = json.loads(data[20:20 + n]), data[20 + n:]
+    doc["images"] = [{"uri": "../outside/canary.png"}]
+    doc["textures"] = [{"source": 0}]
+    doc["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    body = struct.pack("<I4s", len(text), b"JSON") + text + rest
+    glb.write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body)
+    meta = json.loads((bundle / "bake.json").read_text())
+    meta["bundle_mesh_sha256"] = hashlib.sha256(glb.read_bytes()).hexdigest()
+    (bundle / "bake.json").write_text(json.dumps(meta))
+    try:
+        with pytest.raises(UserError, match="image 0 uri '../outside/canary.png' leaves") as info:
+            read_bundle(bundle).look()
+        assert CANARY not in str(info.value) and "\n" not in str(info.value)
+    finally:
+        shutil.rmtree(bundle)       # not a bundle the session's glTF-Validator scan should read
+
+
+@pytest.mark.parametrize("edit, needle", [
+    ({"extensionsRequired": ["EXT_vendor_thing"], "extensionsUsed": ["EXT_vendor_thing"]},
+     "requires the extension 'EXT_vendor_thing', which vismap does not read"),
+    ({"extensionsRequired": ["EXT_mesh_gpu_instancing"], "extensionsUsed": ["EXT_mesh_gpu_instancing"]},
+     "requires the extension 'EXT_mesh_gpu_instancing'"),
+    ({"extensionsRequired": [7]}, "requires the extension '7'"),
+    ({"extensionsRequired": "KHR_texture_transform"}, "'extensionsRequired' is not a list"),
+    ({"asset": {"version": "3.0"}}, "asset.version '3.0': vismap reads glTF 2.0"),
+    ({"asset": {"version": 2}}, "asset.version '2'"),
+    ({"asset": {"version": "2.0", "minVersion": "2.1"}}, "asset.minVersion '2.1'"),
+])
+def test_a_required_extension_or_a_version_vismap_does_not_read_is_one_line(tmp_path, edit, needle):
+    path, _ = quad_gltf(tmp_path / "asset", **edit)
+    one_line(vismap("bake", path, "-o", tmp_path / "e.vm", *SMALL), 2, needle)
+    assert not (tmp_path / "e.vm").exists()
+
+
+def test_required_extensions_of_appearance_only_are_baked(tmp_path):
+    """KHR_materials_* and the texture formats change nothing vismap bakes: kept, baked."""
+    names = ["KHR_materials_clearcoat", "KHR_texture_basisu", "KHR_mesh_quantization"]
+    path, _ = quad_gltf(tmp_path / "asset", extensionsRequired=names, extensionsUsed=names,
+                        asset={"version": "2.1", "minVersion": "2.0"})
+    run = vismap("bake", path, "-o", tmp_path / "k.vm", *SMALL)
+    assert run.returncode == 0 and run.stderr == "", run.stderr
+    shutil.rmtree(tmp_path / "k.vm")   # requires what it does not use: not for the glTF-Validator
