@@ -12,7 +12,10 @@ gigabytes, a link would lead a read, a lock or a delete to a file the user never
 - `read_bytes(path, max_bytes)`: its bytes;
 - `load_npz(path, max_bytes)`: the arrays of an .npz, the sizes its zip directory declares
   checked before anything is decompressed (no deflate bomb), no pickles;
-- `real_folder(path)`: UserError unless `path` is a folder itself (not a link to one).
+- `real_folder(path)`: UserError unless `path` is a folder itself (not a link to one);
+- `check_outputs(outputs, inputs)`: UserError when an output is an input (resolved paths,
+  links followed; the same file under two names) or lies in a vismap bundle (`bundle_around`:
+  a folder holding bake.json and visibility.exr), before anything is written.
 
 `follow=True` follows a link the user named themselves (an input file given on the command
 line).  Every refusal is a one-line UserError naming the path and what it is.
@@ -115,3 +118,50 @@ def load_npz(path: str | os.PathLike, max_bytes: int) -> dict[str, np.ndarray]:
         raise
     except Exception as exc:    # not a zip (AttributeError: an .npy), cut short, bad headers
         raise UserError(f"{path}: not a readable .npz ({type(exc).__name__})") from None
+
+
+BUNDLE_MARKERS = ("bake.json", "visibility.exr")   # what makes a folder a vismap bundle
+
+
+def is_bundle(folder: str | os.PathLike) -> bool:
+    """Whether `folder` is a vismap bundle (holds bake.json and visibility.exr; links not followed)."""
+    return all(os.path.isfile(os.path.join(folder, name)) for name in BUNDLE_MARKERS) \
+        and not os.path.islink(folder)
+
+
+def bundle_around(path: str | os.PathLike) -> str | None:
+    """The vismap bundle that resolved `path` is, or lies in (its nearest one), else None."""
+    here = os.path.realpath(path)
+    while True:
+        if os.path.isdir(here) and is_bundle(here):
+            return here
+        parent = os.path.dirname(here)
+        if parent == here:
+            return None
+        here = parent
+
+
+def _same(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)              # a hard link: one file under two names
+    except OSError:
+        return False
+
+
+def check_outputs(outputs, inputs=(), what: str = "output", folder: bool = False) -> None:
+    """UserError (one line) when a file a verb will write is one it reads, or lies in a vismap
+    bundle (a bundle's own files are the bake's; shade keeps its results in `shaded/` itself).
+    `outputs`, `inputs`: paths (missing ones are compared by their resolved names); `folder`:
+    the outputs are bundles, replaced whole, so each may be one but not lie in one."""
+    inputs = [i for i in inputs if i is not None]
+    for out in outputs:
+        for given in inputs:
+            if _same(out, given):
+                raise UserError(f"{out}: the {what} would overwrite the input {given}; "
+                                "name another file")
+        bundle = bundle_around(os.path.dirname(os.path.realpath(out)) if folder else out)
+        if bundle is not None:
+            raise UserError(f"{out}: the {what} would be written in the vismap bundle {bundle}, "
+                            "whose files are the bake's; write it outside the bundle")

@@ -2,7 +2,9 @@
 
 * Inputs: paths and (quoted) globs, expanded here (`**` recurses), in the order given, each
   file once.  A glob that matches nothing is a bad argument; a path that is not a readable
-  mesh is a failed asset like any other.
+  mesh is a failed asset like any other.  `**` follows no link to a folder (a link loop would
+  never end), never enters /proc, /sys or /dev, nor a vismap bundle (a re-run on the same glob
+  must not bake its own outputs), and stops past MAX_GLOB_ENTRIES entries with one line.
 * Outputs: `DIR/<stem>.vm/`.  Stems that collide (`chair/model.glb`, `table/model.glb`) are
   told apart by their folder, `DIR/chair_model.vm/`, `DIR/table_model.vm/`, and where that
   still collides by a number, `-2`, `-3`, in the order given: the name depends only on the
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import glob
 import json
+import os
 import sys
 import time
 from collections import Counter
@@ -34,9 +37,12 @@ from .bake import KEEP_GBUFFER, BakeSettings, bake_file, bake_mesh, write_result
 from ..bundle.write import check_output_folder
 from .costs import COVERAGE_GUESS
 from ..common.errors import UserError
+from ..common.safe_files import bundle_around, is_bundle
 
 TILED_RAYS = 1 << 30        # ≈ 1.1e9 rays: half a minute or more of a 2-core machine
 _GLOB_CHARS = set("*?[")
+MAX_GLOB_ENTRIES = 1_000_000      # folder entries one `**` may look at (a whole disk: name less)
+SPECIAL_TREES = ("/proc", "/sys", "/dev")   # files that are not files: never searched
 
 
 @dataclass
@@ -58,10 +64,13 @@ def expand_inputs(items: list[str]) -> list[Path]:
     found, seen = [], set()
     for item in items:
         if not Path(item).exists() and _GLOB_CHARS & set(item):
-            matches = sorted(glob.glob(item, recursive=True))
-            matches = [m for m in matches if Path(m).is_file()]
+            budget = [MAX_GLOB_ENTRIES]
+            matches = sorted(set(_glob(item, budget)))
+            matches = [m for m in matches if os.path.isfile(m) and bundle_around(m) is None]
             if not matches:
-                raise UserError(f"{item!r} matches no file")
+                special = any(_special(p) for p in glob.glob(_head(item)[0] or "."))
+                raise UserError(f"{item!r} matches no file" + (
+                    f" (vismap searches no {', '.join(SPECIAL_TREES)})" if special else ""))
         else:
             matches = [item]
         for m in matches:
@@ -72,6 +81,66 @@ def expand_inputs(items: list[str]) -> list[Path]:
     if not found:
         raise UserError("no mesh given (vismap bake-many MESH... -o DIR)")
     return found
+
+
+def _head(pattern: str) -> tuple[str, str | None]:
+    """(the pattern up to its first `**` part, the rest after it; None: no `**`)."""
+    parts = pattern.split(os.sep)
+    if "**" not in parts:
+        return pattern, None
+    i = parts.index("**")
+    return os.sep.join(parts[:i]), os.sep.join(parts[i + 1:])
+
+
+def _special(path: str) -> bool:
+    real = os.path.realpath(path)
+    return any(real == t or real.startswith(t + os.sep) for t in SPECIAL_TREES)
+
+
+def _glob(pattern: str, budget: list[int]):
+    """The paths `pattern` matches, as glob.glob(recursive=True) would, but with `**` walked
+    here: no link to a folder followed, no special tree nor vismap bundle entered, at most
+    budget[0] entries looked at (UserError past it)."""
+    head, rest = _head(pattern)
+    if rest is None:
+        yield from glob.glob(pattern)
+        return
+    for root in glob.glob(head) if head else [""]:
+        if not os.path.isdir(root or ".") or _special(root or "."):
+            continue
+        for folder in _walk(root, budget, pattern):
+            if rest:
+                yield from _glob(os.path.join(glob.escape(folder), rest) if folder else rest, budget)
+            else:
+                yield folder
+                yield from (os.path.join(folder, f) for f in _files(folder))
+
+
+def _walk(root: str, budget: list[int], pattern: str):
+    """`root` and every folder below it, depth first, as `**` sees them (glob's rules: hidden
+    folders left out), without links, special trees or bundles; each entry costs the budget."""
+    stack = [root]
+    while stack:
+        folder = stack.pop()
+        yield folder
+        try:
+            entries = list(os.scandir(folder or "."))
+        except OSError:
+            continue
+        budget[0] -= len(entries)
+        if budget[0] < 0:
+            raise UserError(f"{pattern!r}: more than {MAX_GLOB_ENTRIES:,} entries searched; "
+                            "name a narrower folder")
+        subs = [os.path.join(folder, e.name) if folder else e.name for e in entries
+                if not e.name.startswith(".") and e.is_dir(follow_symlinks=False)]
+        stack += sorted((s for s in subs if not _special(s) and not is_bundle(s)), reverse=True)
+
+
+def _files(folder: str) -> list[str]:
+    try:
+        return [e.name for e in os.scandir(folder or ".") if not e.name.startswith(".")]
+    except OSError:
+        return []
 
 
 def output_names(paths: list[Path], out_dir: Path) -> list[Path]:
@@ -210,14 +279,21 @@ def _on_cluster(client, todo, settings, force, finish, debug, highs=None) -> Non
             client.cancel([f for f, _ in pending.values()])
 
 
+def shown(text) -> str:
+    """`text` on one line: control characters (a newline in a file name) as escapes."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+
+
 def summary_table(results: list[AssetResult]) -> str:
-    """The end-of-run table: asset, triangles, texels, seconds, status."""
+    """The end-of-run table: asset, triangles, texels, seconds, status (names escaped: one row
+    per asset whatever its name holds, a `|` included)."""
     lines = ["| asset | bundle | triangles | texels | seconds | status |", "|---|---|---:|---:|---:|---|"]
+    cell = lambda text: shown(text).replace("|", "\\|")
     for r in results:
         num = lambda v, fmt: "—" if v is None else format(v, fmt)
         status = "ok" if r.ok else f"failed: {r.message}"
-        lines.append(f"| {r.source} | {r.out.name} | {num(r.triangles, ',')} | {num(r.texels, ',')} | "
-                     f"{num(r.seconds, '.2f')} | {status} |")
+        lines.append(f"| {cell(r.source)} | {cell(r.out.name)} | {num(r.triangles, ',')} | "
+                     f"{num(r.texels, ',')} | {num(r.seconds, '.2f')} | {cell(status)} |")
     ok = sum(r.ok for r in results)
     lines.append(f"\n{ok} of {len(results)} baked" + (f", {len(results) - ok} failed" if ok < len(results) else ""))
     return "\n".join(lines)
@@ -226,4 +302,4 @@ def summary_table(results: list[AssetResult]) -> str:
 def print_failure(r: AssetResult) -> None:
     """One line on stderr for a failed asset."""
     message = r.message.removeprefix(f"{r.source}: ")
-    print(f"vismap bake-many: {r.source}: failed: {message}", file=sys.stderr, flush=True)
+    print(f"vismap bake-many: {shown(r.source)}: failed: {shown(message)}", file=sys.stderr, flush=True)

@@ -239,3 +239,158 @@ def test_required_extensions_of_appearance_only_are_baked(tmp_path):
     run = vismap("bake", path, "-o", tmp_path / "k.vm", *SMALL)
     assert run.returncode == 0 and run.stderr == "", run.stderr
     shutil.rmtree(tmp_path / "k.vm")   # requires what it does not use: not for the glTF-Validator
+
+
+# --- 2. outputs over inputs ----------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def baked(tmp_path_factory) -> Path:
+    """One small bundle of the quad, copied by each test that needs one."""
+    folder = tmp_path_factory.mktemp("quad")
+    path, _ = quad_gltf(folder / "asset")
+    assert vismap("bake", path, "-o", folder / "B.vm", *SMALL).returncode == 0
+    return folder / "B.vm"
+
+
+@pytest.fixture
+def work(baked, tmp_path) -> Path:
+    """tmp_path holding B.vm (a copy of the quad's bundle), sky.exr, and links to sky.exr."""
+    shutil.copytree(baked, tmp_path / "B.vm")
+    shutil.copy(SKY, tmp_path / "sky.exr")
+    shutil.copy(SKY, tmp_path / "in.residual.exr")
+    os.link(tmp_path / "sky.exr", tmp_path / "hard.exr")
+    os.symlink("sky.exr", tmp_path / "soft.exr")
+    (tmp_path / "sky.png").write_bytes(b"a picture of mine")
+    return tmp_path
+
+
+def cli(capsys, folder: Path, *args) -> tuple[int, str]:
+    """`vismap ARGS` in this process, from `folder`: (exit status, stderr)."""
+    from viewer.cli import main
+
+    here = os.getcwd()
+    os.chdir(folder)
+    try:
+        code = main([str(a) for a in args])
+    finally:
+        os.chdir(here)
+    return code, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args, needle", [
+    (("shade", "B.vm", "sky.exr", "--no-store", "-o", "B.vm/visibility.exr"), "in the vismap bundle"),
+    (("shade", "B.vm", "sky.exr", "--no-store", "-o", "B.vm/shaded/mine.exr"), "in the vismap bundle"),
+    (("shade", "B.vm", "sky.exr", "--no-store", "-o", "sky.exr"), "overwrite the input sky.exr"),
+    (("shade", "B.vm", "sky.exr", "--no-store", "-o", "hard.exr"), "overwrite the input sky.exr"),
+    (("filter-env", "sky.exr", "-o", "sky.exr"), "overwrite the input sky.exr"),
+    (("filter-env", "soft.exr", "-o", "./nowhere/../sky.exr"), "overwrite the input soft.exr"),
+    (("filter-env", "sky.exr", "-o", "hard.exr"), "overwrite the input sky.exr"),
+    (("filter-env", "in.residual.exr", "-o", "in.exr"), "in.residual.exr: the output would overwrite"),
+    (("filter-env", "sky.exr", "-o", "sky.exr", "--lights", "0"), "overwrite the input"),
+    (("filter-env", "sky.exr", "-o", "B.vm/irradiance.exr"), "in the vismap bundle"),
+    (("bake", "B.vm/mesh.glb", "-o", "B.vm/inner.vm", *SMALL), "in the vismap bundle"),
+])
+def test_an_output_over_an_input_or_in_a_bundle_is_refused_and_nothing_is_written(work, capsys, args, needle):
+    before = contents(work)
+    code, err = cli(capsys, work, *args)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err, err
+    assert contents(work) == before
+
+
+def test_the_preview_beside_an_output_is_an_output_too(work, capsys):
+    """filter-env writes OUT.png beside OUT.exr: over the input sky.png, it is refused."""
+    before = contents(work)
+    code, err = cli(capsys, work, "filter-env", "soft.exr", "-o", "sky.exr")
+    assert code == 2 and "overwrite the input soft.exr" in err
+    os.unlink(work / "soft.exr")
+    code, err = cli(capsys, work, "filter-env", "sky.png", "-o", "sky.exr")
+    assert code == 2 and "sky.png: the output would overwrite the input sky.png" in err
+    assert contents(work) == before
+
+
+def test_an_output_beside_a_bundle_is_written(work, capsys):
+    code, err = cli(capsys, work, "shade", "B.vm", "sky.exr", "--no-store", "-o", "lit.exr", "--quiet")
+    assert code == 0 and err == "" and (work / "lit.exr").is_file() and (work / "lit.png").is_file()
+    # a bundle baked again from its own mesh.glb: read whole before the new folder is swapped in
+    code, err = cli(capsys, work, "bake", "B.vm/mesh.glb", "-o", "B.vm", *SMALL)
+    assert code == 0 and err == "" and read_bundle(work / "B.vm").meta["triangles"] == 2
+
+
+# --- 3. bake-many globs --------------------------------------------------------------------
+
+QUAD_OBJ = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n"
+
+
+def test_a_glob_through_a_link_loop_finishes_and_finds_each_mesh_once(tmp_path):
+    from baker.pipeline.batch import expand_inputs
+
+    d = tmp_path / "D"
+    (d / "a" / "b").mkdir(parents=True)
+    (d / "a" / "one.obj").write_text(QUAD_OBJ)
+    (d / "a" / "b" / "two.obj").write_text(QUAD_OBJ)
+    for i in range(4):                       # followed, 4 links per folder: 4^depth paths
+        os.symlink(d, d / "a" / "b" / f"loop{i}")
+    os.symlink(d / "a", d / "alias")
+    os.symlink(tmp_path / "outside-canary", d / "dangling")
+    got = expand_inputs([str(d / "**" / "*.obj")])
+    assert [p.relative_to(d).as_posix() for p in got] == ["a/b/two.obj", "a/one.obj"]
+    run = vismap("bake-many", d / "**" / "*.obj", "-o", tmp_path / "out", *SMALL, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["one.vm", "two.vm"]
+
+
+def test_a_glob_over_proc_or_sys_is_one_line_at_once(tmp_path):
+    for pattern in ("/proc/**/*.obj", "/sys/**/*.obj", "/dev/**/*.obj"):
+        err = one_line(vismap("bake-many", pattern, "-o", tmp_path / "out", *SMALL, timeout=30),
+                       2, "matches no file", "searches no /proc")
+        assert repr(pattern) in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_glob_past_its_bound_is_one_line(tmp_path, monkeypatch):
+    from baker.pipeline import batch
+
+    for i in range(30):
+        (tmp_path / "many" / f"f{i}").mkdir(parents=True)
+    monkeypatch.setattr(batch, "MAX_GLOB_ENTRIES", 20)
+    with pytest.raises(UserError, match="more than 20 entries searched; name a narrower folder"):
+        batch.expand_inputs([str(tmp_path / "many" / "**" / "*.obj")])
+
+
+def test_a_rerun_on_the_same_glob_bakes_no_bundle_of_its_own(tmp_path):
+    d = tmp_path / "D"
+    (d / "sub").mkdir(parents=True)
+    (d / "a.obj").write_text(QUAD_OBJ)
+    (d / "sub" / "b.obj").write_text(QUAD_OBJ)
+    for _ in range(2):                       # into D itself: its bundles land beside the meshes
+        run = vismap("bake-many", d / "**" / "*.obj", "-o", d, "--force", *SMALL, timeout=120)
+        assert run.returncode == 0, run.stderr
+    assert sorted(p.name for p in d.iterdir()) == ["a.obj", "a.vm", "b.vm", "sub"]
+    found = vismap("bake-many", d / "**" / "*", "-o", tmp_path / "o", "--quiet", timeout=120)
+    # mesh.glb inside a.vm/ and b.vm/ is never an input: only the two meshes are baked
+    assert found.returncode == 0, found.stderr
+    assert sorted(p.name for p in (tmp_path / "o").iterdir()) == ["a.vm", "b.vm"]
+
+
+def test_bake_many_into_an_existing_bundle_is_refused(baked, tmp_path):
+    shutil.copytree(baked, tmp_path / "B.vm")
+    (tmp_path / "m.obj").write_text(QUAD_OBJ)
+    before = contents(tmp_path / "B.vm")
+    for out in (tmp_path / "B.vm", tmp_path / "B.vm" / "inner"):
+        one_line(vismap("bake-many", tmp_path / "m.obj", "-o", out, *SMALL), 2, "in the vismap bundle")
+    assert contents(tmp_path / "B.vm") == before
+
+
+def test_a_newline_in_a_mesh_name_keeps_the_table_one_row_per_asset(tmp_path):
+    (tmp_path / "bad\nname.obj").write_text(QUAD_OBJ)
+    (tmp_path / "pipe|d.obj").write_text("not a mesh")
+    (tmp_path / "ok.obj").write_text(QUAD_OBJ)
+    run = vismap("bake-many", tmp_path / "*.obj", "-o", tmp_path / "out", "--resolution", "16",
+                 "--rays", "4", timeout=120)
+    assert run.returncode == 1
+    rows = [line for line in run.stdout.splitlines() if line.startswith("| ")]
+    assert len(rows) == 4 and all(line.count(" | ") == 5 for line in rows), run.stdout
+    assert any("bad\\nname.obj" in row and "| ok |" in row for row in rows), rows
+    assert any("pipe\\|d.obj" in row and "failed" in row for row in rows), rows
+    err = run.stderr.strip().splitlines()
+    assert len(err) == 1 and "pipe|d.obj: failed" in err[0], run.stderr

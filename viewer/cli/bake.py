@@ -148,6 +148,7 @@ def cluster_runner(address: str | None, quiet: bool):
 def run(args) -> int:
     from baker.pipeline.bake import bake_file, default_output
     from baker.common.progress import info
+    from baker.common.safe_files import check_outputs
 
     resolve_mesh_and_rule(args)
     settings = settings_from_args(args)
@@ -157,6 +158,7 @@ def run(args) -> int:
 
         raise UserError("--cage needs --from HIGH (a cage is where the rays toward MESH start)")
     out = Path(args.output) if args.output else default_output(args.mesh)
+    check_outputs([out], [args.mesh], "bundle", folder=True)
     with cluster_runner(args.scheduler, args.quiet) as runner:
         bundle = bake_file(args.mesh, out, settings, force=args.force, quiet=args.quiet,
                            runner=runner, resume=not args.no_resume,

@@ -48,6 +48,7 @@ def resolve_meshes_and_rule(args) -> None:
 def run(args) -> int:
     from baker.pipeline import batch
     from baker.common.errors import UserError
+    from baker.common.safe_files import check_outputs
     from viewer.cli.bake import settings_from_args
 
     resolve_meshes_and_rule(args)
@@ -59,15 +60,17 @@ def run(args) -> int:
     out_dir = Path(args.output)
     if out_dir.exists() and not out_dir.is_dir():
         raise UserError(f"{out_dir}: exists and is not a folder")
+    check_outputs([out_dir], what="folder of the bundles")   # not a bundle, nor in one
+
     def report(r, done, total):
         if not r.ok:
             batch.print_failure(r)
         elif not args.quiet:
-            print(f"[{done}/{total}] {r.source} → {r.out}: {r.triangles:,} triangles, "
-                  f"{r.texels:,} texels, {r.seconds:.2f} s", flush=True)
+            print(f"[{done}/{total}] {batch.shown(r.source)} → {batch.shown(r.out)}: "
+                  f"{r.triangles:,} triangles, {r.texels:,} texels, {r.seconds:.2f} s", flush=True)
 
     if not args.quiet:
-        print(f"{len(paths)} meshes → {out_dir}/", flush=True)
+        print(f"{len(paths)} meshes → {batch.shown(out_dir)}/", flush=True)
     with cluster_client(args.scheduler, args.quiet) as client:
         if client is not None and not args.quiet:
             print("on the cluster: " + ("each asset in tiles over the workers" if batch.tiled(settings)

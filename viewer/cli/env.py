@@ -109,6 +109,7 @@ def run_filter_env(args) -> int:
     from baker.common.checks import check_number, check_rotation
     from baker.environments.envmap import load_environment
     from baker.common.images import check_writable
+    from baker.common.safe_files import check_outputs
     from baker.common.progress import info, Progress
     from baker.environments.irradiance import (filter_environment, filtering_errors, REPORT_MAX_REFERENCE_HEIGHT, write_irradiance)
     from baker.common.images import srgb_preview, write_png
@@ -121,6 +122,8 @@ def run_filter_env(args) -> int:
     if out.suffix.lower() != ".exr":
         raise UserError(f"{out}: output must be an .exr file")
     check_writable(out)
+    check_outputs([out, out.with_suffix(".png"), *(lights_paths(out) if args.lights else ())],
+                  [args.env])
     env = load_environment(args.env, args.mapping)
     h, w = env.radiance.shape[:2]
     if env.clamped:
@@ -211,6 +214,7 @@ def run_shade(args) -> int:
     from baker.bundle.read import read_bundle
     from baker.common.checks import check_number, check_rotation, SEED_MAX, THREADS_MAX
     from baker.common.images import check_writable
+    from baker.common.safe_files import check_outputs
     from baker.common.progress import info, Progress
     from baker.environments.envmap import load_environment
     from baker.environments.irradiance import irradiance_map
@@ -233,6 +237,8 @@ def run_shade(args) -> int:
         raise UserError(f"{args.output}: output must be an .exr file")
     if args.output:
         check_writable(args.output)
+        check_outputs([args.output, Path(args.output).with_suffix(".png")],
+                      [args.bundle, args.env, *args.compare_bundle])
     bundle = read_bundle(args.bundle)
     if not args.no_store:
         shaded_store.check_store(bundle.path)

@@ -236,6 +236,9 @@ def check_outputs(request: ViewRequest) -> None:
         check_number(request.fps, "--fps", 0, FPS_LIMIT, lo_open=True)
     if request.headless and not (request.screenshot or request.turntable):
         raise UserError("--headless needs --screenshot OUT.png|OUT.exr or --turntable OUT.gif|OUT.mp4")
+    from baker.common.safe_files import check_outputs   # not over an input, nor in a bundle
+    check_outputs([o for o in (request.screenshot, request.turntable) if o],
+                  [request.bundle, request.env, request.irradiance])
 
 
 def run(args) -> int:
