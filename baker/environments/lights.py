@@ -211,17 +211,30 @@ def write_lights(path, document: dict) -> None:
         tmp.write_text(json.dumps(document, indent=2, allow_nan=False) + "\n")
 
 
-def read_lights(path) -> list[Light]:
-    """The lights of a document written by `write_lights`; UserError if it is not one."""
+LIGHTS_FILE_MAX_BYTES = 1 << 20   # 16 lights take ~5 KB
+
+
+def read_lights(path, environment_sha256: str | None = None) -> list[Light]:
+    """The lights of a document written by `write_lights` (the reference reader of the side
+    output `filter-env` writes for engines); UserError if it is not one, or, given
+    `environment_sha256`, when it describes another environment.  A regular file only, read
+    at most LIGHTS_FILE_MAX_BYTES (a named pipe is one line, never a read that blocks)."""
     import json
 
     from ..common.errors import UserError
+    from ..common.safe_files import read_bytes
 
+    raw = read_bytes(path, LIGHTS_FILE_MAX_BYTES, follow=True)
     try:
-        data = json.loads(open(path, encoding="utf-8").read())
+        data = json.loads(raw.decode("utf-8"))
         if data.get("version") != LIGHTS_VERSION or data.get("kind") != "vismap lights":
             raise ValueError("not a vismap lights file of this version")
+        if environment_sha256 is not None and data.get("environment_sha256") != environment_sha256:
+            raise UserError(f"{path}: the lights of another environment (its environment_sha256 "
+                            f"is {str(data.get('environment_sha256'))[:12]}…, not {environment_sha256[:12]}…)")
         lights = [Light.from_dict(d) for d in data["lights"]]
+    except UserError:
+        raise
     except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError) as exc:
         raise UserError(f"{path}: unreadable lights file ({exc})") from None
     for light in lights:

@@ -394,3 +394,29 @@ def test_a_newline_in_a_mesh_name_keeps_the_table_one_row_per_asset(tmp_path):
     assert any("pipe\\|d.obj" in row and "failed" in row for row in rows), rows
     err = run.stderr.strip().splitlines()
     assert len(err) == 1 and "pipe|d.obj: failed" in err[0], run.stderr
+
+
+# --- 5. the lights file: a side output for engines, read back by its reference reader --------
+
+def test_the_lights_file_holds_the_lights_shade_uses_and_reads_back_validated(work, capsys):
+    """filter-env's OUT.lights.json is what `shade --model vm-lights` splits off the same
+    environment itself (vismap's verbs read the environment, not the file); read_lights gives
+    them back, refuses the file for another environment, and never blocks on a pipe."""
+    from baker.common.folders import sha256_file
+    from baker.environments.lights import Light, read_lights
+
+    code, err = cli(capsys, work, "filter-env", "sky.exr", "-o", "irr.exr", "--no-report", "--quiet")
+    assert code == 0 and err == ""
+    from viewer.cli import main
+
+    assert main(["shade", str(work / "B.vm"), str(work / "sky.exr"), "--model", "vm-lights",
+                 "--no-store", "--json"]) == 0
+    shaded = json.loads(capsys.readouterr().out)["models"]["vm-lights"]["lights"]
+    sha = sha256_file(work / "sky.exr")
+    lights = read_lights(work / "irr.lights.json", environment_sha256=sha)
+    assert lights and lights == [Light.from_dict(d) for d in shaded]
+    with pytest.raises(UserError, match="the lights of another environment"):
+        read_lights(work / "irr.lights.json", environment_sha256="0" * 64)
+    os.mkfifo(work / "pipe.lights.json")
+    with pytest.raises(UserError, match="pipe.lights.json: not a regular file, it is a named pipe"):
+        read_lights(work / "pipe.lights.json")

@@ -53,9 +53,11 @@ def add_bake_options(p) -> None:
                         "holding anything vismap did not write is never replaced")
     p.add_argument("--quiet", action="store_true", help="no progress or summary")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="trace the tiles on the Dask cluster of this scheduler (tcp://host:8786; "
-                        "start one with `dask scheduler` and `dask worker ADDRESS`): the same bytes "
-                        "as a local bake; --threads is then the workers' own")
+                   help="trace the tiles on the Dask cluster of this scheduler (tcp://HOST:PORT or "
+                        "HOST:PORT, tcp:// only; start one with `dask scheduler` and `dask worker "
+                        "ADDRESS`): the same bytes as a local bake; --threads is then the workers' "
+                        "own. A scheduler that does not answer (connection and handshake) within "
+                        "20 s is one line")
     p.add_argument("--no-resume", action="store_true",
                    help="discard the finished tiles an interrupted bake of the same output kept "
                         "(.NAME.partial/ beside it) instead of going on from them")
@@ -117,8 +119,9 @@ def resolve_mesh_and_rule(args) -> None:
 
 @contextlib.contextmanager
 def cluster_client(address: str | None, quiet: bool):
-    """The distributed.Client of `--scheduler ADDRESS` (None without one), closed on the way out."""
-    if not address:
+    """The distributed.Client of `--scheduler ADDRESS` (None without one), closed on the way out
+    (`--scheduler ''` is a bad address, not a local bake)."""
+    if address is None:
         yield None
         return
     from baker.rays.cluster import connect, workers_threads
