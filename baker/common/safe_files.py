@@ -82,10 +82,24 @@ def open_regular(path: str | os.PathLike, max_bytes: int | None = None, follow: 
     return os.fdopen(fd, "r+b" if create else "rb")
 
 
+def read_at_most(fh: BinaryIO, limit: int) -> bytes:
+    """Up to `limit` bytes of `fh` (limit + 1 when there are more), in 1 MiB chunks: a read of
+    `limit` bytes at once would allocate all of them first, however short the file (and a /proc
+    file says 0 bytes whatever it holds)."""
+    chunks, size = [], 0
+    while size <= limit:
+        chunk = fh.read(min(1 << 20, limit + 1 - size))
+        if not chunk:
+            break
+        chunks.append(chunk)
+        size += len(chunk)
+    return b"".join(chunks)
+
+
 def read_bytes(path: str | os.PathLike, max_bytes: int, follow: bool = False) -> bytes:
     """The bytes of regular file `path`, at most `max_bytes` of them (UserError otherwise)."""
     with open_regular(path, max_bytes, follow) as fh:
-        data = fh.read(max_bytes + 1)
+        data = read_at_most(fh, max_bytes)
     if len(data) > max_bytes:                   # grew since it was checked
         raise UserError(f"{path}: more than the {max_bytes} bytes this file can hold")
     return data

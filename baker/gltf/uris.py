@@ -25,7 +25,7 @@ import urllib.parse
 from pathlib import Path
 
 from ..common.errors import UserError
-from ..common.safe_files import open_regular
+from ..common.safe_files import open_regular, read_at_most
 
 MAX_IMAGE_BYTES = 1 << 29        # 512 MiB: an image file beside the asset, read whole
 TRUST_FLAG = "--trust-uris"
@@ -63,7 +63,7 @@ def read_uri(source: Path, uri: str, what: str, max_bytes: int, trusted: bool = 
     where = f"{source}: cannot read its {what} {shown(uri)}"
     try:
         with open_regular(file, None if exact else max_bytes) as fh:
-            data = fh.read(max_bytes + 1)
+            data = read_at_most(fh, max_bytes)
     except UserError as exc:
         raise UserError(f"{where} ({str(exc).removeprefix(f'{file}: ')})") from None
     except OSError as exc:

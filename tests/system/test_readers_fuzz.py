@@ -1,6 +1,6 @@
 """Property-based tests of every reader of outside bytes: meshes
-(OBJ/PLY/STL/OFF/glTF/GLB), environments (EXR/HDR/PNG), a bundle's bake.json and its
-shaded/index.json.  Each generated input either gives a valid result or a UserError (one line,
+(OBJ/PLY/STL/OFF/glTF/GLB), a glTF's buffer and image uris, environments (EXR/HDR/PNG), a
+bundle's bake.json and its shaded/index.json.  Each generated input either gives a valid result or a UserError (one line,
 exit 2 in the CLI) — never another exception — within a time bound (hypothesis deadline) and
 a memory bound (tracemalloc's peak, which numpy's allocations report to)."""
 
@@ -469,3 +469,74 @@ def _gltf_of_tetra() -> bytes:
     import trimesh
     tm = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], [[0, 2, 1], [0, 1, 3]], process=False)
     return tm.export(file_type="gltf", embed_buffers=True)["model.gltf"]
+
+
+# --- glTF uris: the asset's folder is the only one read ----------------------------------------
+
+URI_PARTS = st.sampled_from(["..", ".", "", "quad.bin", "sub", "link", "inlink", "outside",
+                             "%2e%2e", "%2E%2e", "%2f", "%2F..%2F", "%00", "q%75ad.bin", "{ROOT}",
+                             "\n", "C:", "~"])
+URIS = st.one_of(
+    st.tuples(st.sampled_from(["", "", "/", "./", "{ROOT}/", "file://", "http://h/", "tls:", "data:"]),
+              st.lists(URI_PARTS, min_size=1, max_size=6)).map(lambda t: t[0] + "/".join(t[1])),
+    st.text(alphabet="./%2eEfF:quad.bin\\\0", max_size=24))
+
+
+INSIDE = st.sampled_from(["quad.bin", "./quad.bin", "sub/../quad.bin", "inlink/quad.bin",
+                          "q%75ad.bin", "sub/quad.bin", "inlink/../quad.bin"])
+
+
+def _uri_asset(root: Path, buffer_uri: str, image_uri: str | None) -> Path:
+    """root/asset/quad.gltf (a unit quad) whose buffer is `buffer_uri`; root/asset/quad.bin is
+    its buffer, root/outside/quad.bin the canary: the same layout, coordinates × 7.  Links:
+    asset/link → ../outside (out of the folder), asset/inlink → sub (in it)."""
+    asset, outside = root / "asset", root / "outside"
+    (asset / "sub").mkdir(parents=True)
+    outside.mkdir()
+    p = np.float32([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]])
+    tail = np.uint16([0, 1, 2, 0, 2, 3]).tobytes()
+    (asset / "quad.bin").write_bytes(p.tobytes() + tail)
+    (outside / "quad.bin").write_bytes((7 * p).tobytes() + tail)
+    (asset / "sub" / "quad.bin").write_bytes(p.tobytes() + tail)
+    (root / "asset" / "link").symlink_to("../outside")
+    (root / "asset" / "inlink").symlink_to("sub")
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+           "buffers": [{"uri": buffer_uri.replace("{ROOT}", str(root)), "byteLength": 60}],
+           "bufferViews": [{"buffer": 0, "byteLength": 48}, {"buffer": 0, "byteOffset": 48, "byteLength": 12}],
+           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3"},
+                         {"bufferView": 1, "componentType": 5123, "count": 6, "type": "SCALAR"}]}
+    if image_uri is not None:
+        doc["images"] = [{"uri": image_uri.replace("{ROOT}", str(root))}]
+    (asset / "quad.gltf").write_text(json.dumps(doc))
+    return asset / "quad.gltf"
+
+
+def test_gltf_uri_reader():
+    """Any buffer or image uri: the quad itself (read from the asset's folder) or one line;
+    never the canary's coordinates (a read outside), never another exception."""
+    import os
+    import urllib.parse
+
+    @FUZZ
+    @given(buffer_uri=URIS | INSIDE, image_uri=st.none() | URIS | INSIDE)
+    def run(buffer_uri, image_uri):
+        root = Path(tempfile.mkdtemp(prefix="vismap-fuzz-"))
+        try:
+            path = _uri_asset(root, buffer_uri, image_uri)
+            kind, result = bounded(load_mesh, path)
+            if kind == "user":
+                assert "CANARY" not in result
+                return
+            check_mesh_result(kind, result)
+            assert np.asarray(result.vertices).max() <= 1.0 + 1e-6     # the quad, not the canary
+            for uri in filter(None, (buffer_uri, image_uri)):           # every uri read was inside
+                uri = uri.replace("{ROOT}", str(root))
+                if not uri.startswith("data:"):
+                    real = os.path.realpath(root / "asset" / urllib.parse.unquote(uri))
+                    assert real.startswith(str(root / "asset") + os.sep), uri
+        finally:
+            for link in ("link", "inlink"):
+                (root / "asset" / link).unlink(missing_ok=True)
+            shutil.rmtree(root, ignore_errors=True)
+    run()
