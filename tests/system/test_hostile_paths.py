@@ -241,6 +241,27 @@ def test_required_extensions_of_appearance_only_are_baked(tmp_path):
     shutil.rmtree(tmp_path / "k.vm")   # requires what it does not use: not for the glTF-Validator
 
 
+def test_a_bounded_read_allocates_what_it_reads_not_its_bound(tmp_path):
+    """read_at_most reads in chunks: a 10-byte file under a 1 GiB bound costs kilobytes, and a
+    /proc file (whose size says 0) is read whole, up to the bound."""
+    import tracemalloc
+
+    from baker.common.safe_files import read_at_most
+
+    (tmp_path / "small").write_bytes(b"0123456789")
+    tracemalloc.start()
+    try:
+        with open(tmp_path / "small", "rb") as fh:
+            assert read_at_most(fh, 1 << 30) == b"0123456789"
+        assert tracemalloc.get_traced_memory()[1] < 1 << 22
+    finally:
+        tracemalloc.stop()
+    with open("/proc/self/status", "rb") as fh:
+        assert b"Name:" in read_at_most(fh, 1 << 16)
+    with open(tmp_path / "small", "rb") as fh:
+        assert read_at_most(fh, 4) == b"01234"          # one more than the bound: "longer"
+
+
 # --- 2. outputs over inputs ----------------------------------------------------------------
 
 @pytest.fixture(scope="module")
