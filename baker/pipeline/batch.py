@@ -179,7 +179,10 @@ def _describe(exc: BaseException) -> str:
     if isinstance(exc, OSError):
         where = f"{exc.filename}: " if exc.filename else ""
         return f"{where}{exc.strerror or exc}"
-    return f"unexpected {type(exc).__name__}: {exc}"
+    from ..rays.cluster import LOST, failure_reason   # a task's error: its first line
+
+    reason = failure_reason(exc)
+    return reason if reason == LOST else f"unexpected {reason}"
 
 
 def _record(result: AssetResult, meta: dict) -> None:

@@ -183,11 +183,14 @@ def connect(address: str, timeout: float | None = None):
     return client
 
 
-def _reason(exc: BaseException) -> str:
+LOST = "the connection to the scheduler was lost (it stopped, or the network did)"
+
+
+def failure_reason(exc: BaseException) -> str:
     """One line of why a task failed (a lost scheduler's message runs over two)."""
     text = str(exc).strip()
     if "scheduler-connection-lost" in text:
-        return "the connection to the scheduler was lost (it stopped, or the network did)"
+        return LOST
     return f"{type(exc).__name__}: {text.splitlines()[0][:200]}" if text else type(exc).__name__
 
 
@@ -268,7 +271,7 @@ class DaskRunner:
                 try:
                     v, b, r = fut.result()
                 except Exception as exc:      # a task that failed (KilledWorker after retries, ...)
-                    raise UserError(f"the cluster could not trace tile {i}: {_reason(exc)}") from None
+                    raise UserError(f"the cluster could not trace tile {i}: {failure_reason(exc)}") from None
                 fut.release()
                 nxt = next(pending, None)
                 if nxt is not None:

@@ -204,10 +204,11 @@ def _dask(*args) -> subprocess.Popen:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("stage", ["kill the scheduler", "sigterm the bake"])
+@pytest.mark.parametrize("stage", ["kill the scheduler", "sigterm the bake", "kill it under bake-many"])
 def test_a_scheduler_killed_or_a_sigterm_mid_bake_is_one_line(tmp_path, stage):
     """A scheduler and one worker as processes; the bake (several seconds of tiles) loses the
-    scheduler to kill -9, or gets SIGTERM: one line (no asyncio traceback text), no bundle."""
+    scheduler to kill -9, or gets SIGTERM: one line (no asyncio traceback text; SIGTERM: and
+    the line of the tiles kept for a resume), no bundle."""
     from scenes.library import scene_path
 
     with socket.socket() as s:
@@ -223,19 +224,37 @@ def test_a_scheduler_killed_or_a_sigterm_mid_bake_is_one_line(tmp_path, stage):
                 break
             time.sleep(0.3)
         worker = _dask("worker", address, "--nthreads", "1", "--no-dashboard")
-        child = start("bake", scene_path("sphere-over-plane"), "-o", tmp_path / "b.vm",
-                      "--resolution", "256", "--rays", "512", "--quiet", "--scheduler", address,
-                      bound=20.0)
+        mesh = scene_path("sphere-over-plane")
+        flags = ("--resolution", "512", "--rays", "1024", "--quiet", "--scheduler", address)
+        if stage == "kill it under bake-many":      # two assets, each one task
+            (tmp_path / "src").mkdir()
+            copies = [tmp_path / "src" / f"{n}{mesh.suffix}" for n in "ab"]
+            for copy in copies:
+                copy.write_bytes(mesh.read_bytes())
+            child = start("bake-many", *copies, "-o", tmp_path / "many", *flags, bound=20.0)
+        else:
+            child = start("bake", mesh, "-o", tmp_path / "b.vm", *flags, bound=20.0)
         time.sleep(12.0)                                 # connected, tiles running
         assert child.poll() is None, child.communicate()
         if stage == "kill the scheduler":
             os.killpg(scheduler.pid, signal.SIGKILL)
             code, err, _ = finish(child, timeout=60)
             one_line(code, err, 2, "the connection to the scheduler was lost")
-        else:
+        elif stage == "kill it under bake-many":      # each asset one line, exit 1
+            os.killpg(scheduler.pid, signal.SIGKILL)
+            code, err, _ = finish(child, timeout=60)
+            lines = err.strip().splitlines()
+            assert code == 1 and len(lines) == 3, err
+            assert all("failed: the connection to the scheduler was lost" in line for line in lines[:2])
+            assert lines[2] == "vismap bake-many: 2 of 2 assets failed"
+            assert not any(word in err for word in NOT_SAID), err
+            assert not (tmp_path / "many").exists() or list((tmp_path / "many").iterdir()) == []
+        else:                 # the finished tiles kept for a resume are said, in a line of their own
             child.send_signal(signal.SIGTERM)
             code, err, _ = finish(child, timeout=30)
-            one_line(code, err, 143, "terminated")
+            kept = [line for line in err.splitlines() if line.startswith("kept ") and "finished tiles" in line]
+            one_line(code, "\n".join(line for line in err.splitlines() if line not in kept), 143,
+                     "terminated")
         assert not (tmp_path / "b.vm").exists()
     finally:
         for proc in (worker, scheduler):
