@@ -161,7 +161,8 @@ def run(args) -> int:
 
         raise UserError("--cage needs --from HIGH (a cage is where the rays toward MESH start)")
     out = Path(args.output) if args.output else default_output(args.mesh)
-    check_outputs([out], [args.mesh], "bundle", folder=True)
+    check_outputs([out], [args.mesh, getattr(args, "high", None), getattr(args, "cage", None)],
+                  "bundle", folder=True)
     with cluster_runner(args.scheduler, args.quiet) as runner:
         bundle = bake_file(args.mesh, out, settings, force=args.force, quiet=args.quiet,
                            runner=runner, resume=not args.no_resume,
