@@ -24,7 +24,7 @@ FLAG_ORDER = ("resolution", "rays", "weighting", "seed", "adaptive", "batch", "p
               "tolerance", "angle_tolerance", "v_error", "b_error", "min_rays", "ao_only", "blur",
               "max_distance", "threads", "uv", "normal_convention", "tangent_space", "uv_set",
               "crease_angle", "ignore_backfaces", "ignore_normal_map", "ray_distance",
-              "ray_distance_unit", "match_by_name", "low_occludes")
+              "ray_distance_unit", "match_by_name", "low_occludes", "trust_uris")
 OPTIONS = {**BAKE, **RAY}
 
 
@@ -53,9 +53,11 @@ def add_bake_options(p) -> None:
                         "holding anything vismap did not write is never replaced")
     p.add_argument("--quiet", action="store_true", help="no progress or summary")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="trace the tiles on the Dask cluster of this scheduler (tcp://host:8786; "
-                        "start one with `dask scheduler` and `dask worker ADDRESS`): the same bytes "
-                        "as a local bake; --threads is then the workers' own")
+                   help="trace the tiles on the Dask cluster of this scheduler (tcp://HOST:PORT or "
+                        "HOST:PORT, tcp:// only; start one with `dask scheduler` and `dask worker "
+                        "ADDRESS`): the same bytes as a local bake; --threads is then the workers' "
+                        "own. A scheduler that does not answer (connection and handshake) within "
+                        "20 s is one line")
     p.add_argument("--no-resume", action="store_true",
                    help="discard the finished tiles an interrupted bake of the same output kept "
                         "(.NAME.partial/ beside it) instead of going on from them")
@@ -117,8 +119,9 @@ def resolve_mesh_and_rule(args) -> None:
 
 @contextlib.contextmanager
 def cluster_client(address: str | None, quiet: bool):
-    """The distributed.Client of `--scheduler ADDRESS` (None without one), closed on the way out."""
-    if not address:
+    """The distributed.Client of `--scheduler ADDRESS` (None without one), closed on the way out
+    (`--scheduler ''` is a bad address, not a local bake)."""
+    if address is None:
         yield None
         return
     from baker.rays.cluster import connect, workers_threads
@@ -148,6 +151,7 @@ def cluster_runner(address: str | None, quiet: bool):
 def run(args) -> int:
     from baker.pipeline.bake import bake_file, default_output
     from baker.common.progress import info
+    from baker.common.safe_files import check_outputs
 
     resolve_mesh_and_rule(args)
     settings = settings_from_args(args)
@@ -157,6 +161,8 @@ def run(args) -> int:
 
         raise UserError("--cage needs --from HIGH (a cage is where the rays toward MESH start)")
     out = Path(args.output) if args.output else default_output(args.mesh)
+    check_outputs([out], [args.mesh, getattr(args, "high", None), getattr(args, "cage", None)],
+                  "bundle", folder=True)
     with cluster_runner(args.scheduler, args.quiet) as runner:
         bundle = bake_file(args.mesh, out, settings, force=args.force, quiet=args.quiet,
                            runner=runner, resume=not args.no_resume,
