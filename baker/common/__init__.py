@@ -12,6 +12,7 @@
     graph           connected components of edge arrays
     rows            equal rows of arrays found fast and exactly (unique_rows)
     bilinear        the one bilinear lookup (GL_LINEAR on texel centres)
+    sh              real SH about +Y to any band, their exact rotation, the clamped cosine's
     display         luminance, exposure, tone maps, sRGB
     shading_models  the shading models' names and the defaults every stage shares (albedo)
 """

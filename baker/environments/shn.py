@@ -1,6 +1,6 @@
 """Spherical harmonics of an equirect environment to any band, and of its residual.
 
-The basis, its order and its exact rotation about +Y are baker.rays.sh's (the bake's transfer
+The basis, its order and its exact rotation about +Y are baker.common.sh's (the bake's transfer
 is projected on the same functions).  The projection weighs each pixel centre by its row's
 exact solid angle Ω_j (baker.environments.equirect.row_solid_angles):
 
@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import equirect
-from ..rays.sh import TRANSFER_BANDS, sh_basis, sh_rotate_y  # noqa: F401  (sh_rotate_y: re-exported)
+from ..common.sh import TRANSFER_BANDS, sh_basis, sh_rotate_y  # noqa: F401  (sh_rotate_y: re-exported)
 
 _ROWS = 64     # rows per band of the projection: bounded memory whatever the map's size
 

@@ -3,7 +3,6 @@
     sampling          Halton points (the seed's class), Cranley–Patterson rotation, warps
     raytrace          a thin wrapper of our own around Embree (occlusion queries)
     settings          the rays' options as one table (flag, default, range, help): no numpy
-    sh                real SH about +Y to any band, their rotation, the clamped cosine's
     visibility        V and B per surface point: fixed, adaptive (seed §4), AO only (seed §5)
     tiles             the ray stage in fixed-size tiles, traced here or on a cluster
     checkpoint        finished tiles kept on disk, so an interrupted bake goes on from them

@@ -1,4 +1,4 @@
-"""Real SH to any band (baker.rays.sh) and the projection of equirect maps (baker.environments.shn):
+"""Real SH to any band (baker.common.sh) and the projection of equirect maps (baker.environments.shn):
 orthonormality, scipy's complex harmonics, band-limited maps reproduced, exact rotation, the
 clamped cosine's closed form, and SH9's irradiance on the same map."""
 
@@ -11,7 +11,7 @@ from scipy.special import sph_harm_y
 from baker.environments import equirect
 from baker.environments.sh9 import sh9_irradiance, sh9_project
 from baker.environments.shn import sh_project, sh_shade
-from baker.rays.sh import (band_of, clamped_cosine_coefficients, clamped_cosine_zonal, order_of,
+from baker.common.sh import (band_of, clamped_cosine_coefficients, clamped_cosine_zonal, order_of,
                            sh_basis, sh_rotate_y)
 
 

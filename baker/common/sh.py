@@ -1,6 +1,7 @@
 """Real spherical harmonics about +Y to any band, their exact rotation about +Y, and the
-clamped cosine's zonal coefficients: the basis of the bake's shadowed transfer and of the
-environments' SH projection (baker.environments.shn).
+clamped cosine's zonal coefficients: the basis of the bake's shadowed transfer
+(baker.rays.visibility) and of the environments' SH projection (baker.environments.shn), so it
+lives below both stages.
 
 The pole is world +Y (docs/conventions.md: +Y up) and the azimuth is the equirect φ, so with
 d(θ, φ) = (sin θ sin φ, cos θ, −sin θ cos φ) the polar frame is (X, Y, Z) = (−d_z, d_x, d_y):
