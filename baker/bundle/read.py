@@ -18,7 +18,8 @@ from ..common.folders import sha256_file
 from ..common.images import read_image
 from ..common.safe_files import read_bytes, regular_file
 from .mismatch import mesh_mismatch
-from .spec import _LAYOUTS, BUNDLE_FILES, READ_VERSIONS, REQUIRED_KEYS, Bundle
+from .spec import (_LAYOUTS, BUNDLE_FILES, READ_VERSIONS, REQUIRED_KEYS, TRANSFER_CHANNELS,
+                   TRANSFER_FILE, Bundle)
 
 MAX_RECORD_BYTES = 16 << 20     # bake.json: a few kilobytes as written
 MAX_MAP_CHANNELS = 8            # visibility.exr: 7 channels (version 2), 5 (version 1)
@@ -81,7 +82,24 @@ def read_bundle(path: str | os.PathLike, check_mesh: bool = True) -> Bundle:
     bundle = Bundle(path=path, meta=meta, visibility=v, bent=pixels[:, :, b_index],
                     coverage=pixels[:, :, c_index] > 0.5)
     _check_maps(exr, pixels[:, :, v_index[:1] + b_index + [c_index]], bundle)
+    if version >= 3 and os.path.lexists(path / TRANSFER_FILE):
+        bundle.transfer = _read_transfer(path / TRANSFER_FILE, res, version)
     return bundle
+
+
+def _read_transfer(where: Path, res: int, version: int) -> np.ndarray:
+    """transfer.exr's (R, R, 25) float32, checked: its version, channels, size, finite values."""
+    pixels, attrs = read_image(where, follow=False, max_values=res * res * len(TRANSFER_CHANNELS))
+    if attrs.get("vismap:version") != version:
+        raise UserError(f"{where}: wrong or missing vismap:version (bake.json says {version})")
+    names = list(attrs["channelnames"])
+    if sorted(names) != sorted(TRANSFER_CHANNELS) or pixels.shape[:2] != (res, res):
+        raise UserError(f"{where}: not a {res}x{res} map of channels T00..T24")
+    transfer = np.ascontiguousarray(pixels[:, :, [names.index(c) for c in TRANSFER_CHANNELS]],
+                                    dtype=np.float32)
+    if not np.isfinite(transfer).all():
+        raise UserError(f"{where}: holds NaN or infinite values (a corrupt map; bake it again)")
+    return transfer
 
 
 def _no_constant(name: str):

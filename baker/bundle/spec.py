@@ -15,8 +15,17 @@ from pathlib import Path
 import numpy as np
 
 
-BUNDLE_VERSION = 2
-READ_VERSIONS = (1, 2)          # version 1: the same files, visibility.exr with the old names
+BUNDLE_VERSION = 3
+READ_VERSIONS = (1, 2, 3)       # version 1: the same files, visibility.exr with the old names
+# A bundle is written as the oldest version that holds what it carries: 3 with transfer.exr
+# (the shadowed SH transfer, `vismap bake --transfer`), else 2, so an older vismap still reads
+# every bundle without the transfer (and refuses, as not its own, a folder with transfer.exr).
+PLAIN_VERSION = 2
+TRANSFER_FILE = "transfer.exr"
+TRANSFER_CHANNELS = tuple(f"T{k:02d}" for k in range(25))
+TRANSFER_MEANINGS = ("T00..T24: shadowed SH transfer T_k = integral of V(w) max(0, N.w) Y_k(w) "
+                     "dw, real SH bands 0-4 about +Y in object space, k = l*l + l + m "
+                     "(docs/bundle-format.md); half floats, gutters filled")
 VISIBILITY_CHANNELS = ("R", "G", "B", "coverage", "bent_x", "bent_y", "bent_z")
 CHANNEL_MEANINGS = ("R, G, B: visibility V in [0, 1] (ambient occlusion), the same in all three; "
                     "coverage: 1 where a texel holds surface values, 0 in gutters (filled in); "
@@ -24,8 +33,10 @@ CHANNEL_MEANINGS = ("R, G, B: visibility V in [0, 1] (ambient occlusion), the sa
 # per version: the channels holding V (all equal), B (x, y, z) and coverage
 _LAYOUTS = {1: (("visibility",), ("bent.x", "bent.y", "bent.z"), "coverage"),
             2: (("R", "G", "B"), ("bent_x", "bent_y", "bent_z"), "coverage")}
+_LAYOUTS[3] = _LAYOUTS[2]       # version 3: visibility.exr as in 2, and transfer.exr
 BUNDLE_FILES = ("mesh.glb", "visibility.exr", "ao.png", "bent_normals.png", "bake.json")
-OPTIONAL_FILES = ("bent_normals_tangent.png", "bent_normals_tangent.exr")   # baker.texels.tangent_space
+OPTIONAL_FILES = ("bent_normals_tangent.png", "bent_normals_tangent.exr",   # baker.texels.tangent_space
+                  TRANSFER_FILE)
 REQUIRED_KEYS = ("version", "resolution", "rays", "weighting", "adaptive", "seed", "texels",
                  "rays_cast", "seconds", "rays_per_second", "total_seconds", "mesh_sha256",
                  "uv_source", "bundle_mesh_sha256")
@@ -37,7 +48,8 @@ class Bundle:
 
     visibility: (R, R) float32 in [0, 1];  bent: (R, R, 3) float32 unit vectors, object space;
     coverage: (R, R) bool, texels that hold surface values (baked or conservatively covered);
-    meta: the bake.json dictionary.  `mesh()` loads mesh.glb (trimesh, with UVs);
+    meta: the bake.json dictionary; transfer: (R, R, 25) float32 (transfer.exr) or None.
+    `mesh()` loads mesh.glb (trimesh, with UVs);
     texel_geometry: baker.shading.surface' re-rasterised surface, kept here once computed.
     """
 
@@ -48,6 +60,7 @@ class Bundle:
     coverage: np.ndarray
     _mesh: object = field(default=None, repr=False)
     texel_geometry: object = field(default=None, repr=False)
+    transfer: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def resolution(self) -> int:

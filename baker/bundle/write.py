@@ -14,7 +14,8 @@ from ..common import folders
 from ..common.errors import UserError
 from ..common.folders import sha256_file
 from ..common.images import current_umask, write_exr, write_png
-from .spec import (BUNDLE_VERSION, CHANNEL_MEANINGS, VISIBILITY_CHANNELS, foreign_entries,
+from .spec import (BUNDLE_VERSION, CHANNEL_MEANINGS, PLAIN_VERSION, TRANSFER_CHANNELS,
+                   TRANSFER_FILE, TRANSFER_MEANINGS, VISIBILITY_CHANNELS, foreign_entries,
                    load_bundle_arrays, mesh_record)
 
 
@@ -44,8 +45,12 @@ def check_output_folder(path: Path, force: bool) -> None:
 
 def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.ndarray,
                  coverage: np.ndarray, meta: dict, force: bool = False, asset=None,
-                 normal_convention: str = "opengl", report=None, gbuffer=None) -> Path:
+                 normal_convention: str = "opengl", report=None, gbuffer=None,
+                 transfer: np.ndarray | None = None) -> Path:
     """Write a complete bundle atomically and return its path.
+
+    transfer: the (R, R, 25) shadowed SH transfer, written as transfer.exr (half floats) in a
+    version-3 bundle; without it the bundle is version 2 (baker.bundle.spec.PLAIN_VERSION).
 
     mesh: trimesh.Trimesh with `visual.uv` (OpenGL v-up; unused, may be None, when `asset` is
     given); visibility (R, R), bent (R, R, 3),
@@ -62,10 +67,12 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
     res = visibility.shape[0]
     if visibility.shape != (res, res) or bent.shape != (res, res, 3) or coverage.shape != (res, res):
         raise ValueError("visibility, bent and coverage must be (R, R), (R, R, 3), (R, R)")
+    if transfer is not None and transfer.shape != (res, res, len(TRANSFER_CHANNELS)):
+        raise ValueError("transfer must be (R, R, 25)")
     try:
         with folders.temp_folder(out) as tmp:
             _write_files(tmp, mesh, visibility, bent, coverage, meta, asset, normal_convention, report,
-                         gbuffer)
+                         gbuffer, transfer)
             folders.swap_in(tmp, out)
     except OSError as exc:
         raise UserError(f"{out}: cannot write the bundle ({exc.strerror or exc})") from None
@@ -73,7 +80,8 @@ def write_bundle(out: str | os.PathLike, mesh, visibility: np.ndarray, bent: np.
 
 
 def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=None,
-                 normal_convention: str = "opengl", report=None, gbuffer=None) -> None:
+                 normal_convention: str = "opengl", report=None, gbuffer=None,
+                 transfer=None) -> None:
     """Write the bundle's files into the (temporary) folder `tmp`.
 
     The PNGs are written on a second thread while this one computes the tangent frames and
@@ -94,9 +102,13 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=
             written.append(write_tangent_maps(tmp, tangent_bent, normal_convention, pngs))
             del tangent_bent                  # the PNG's future holds it until written
             meta = dict(meta, normal_convention=normal_convention)
+        version = PLAIN_VERSION if transfer is None else BUNDLE_VERSION
+        if transfer is not None:
+            write_exr(tmp / TRANSFER_FILE, transfer, TRANSFER_CHANNELS, {
+                "vismap:version": version, "vismap:channels": TRANSFER_MEANINGS}, half=True)
         write_exr(tmp / "visibility.exr", [visibility, visibility, visibility, coverage, bent],
                   VISIBILITY_CHANNELS, {   # interleaved a block of rows at a time (baker.common.images)
-            "vismap:version": BUNDLE_VERSION,
+            "vismap:version": version,
             "vismap:parameters": json.dumps({k: meta.get(k) for k in (
                 "resolution", "rays", "weighting", "adaptive", "seed", "uv_source")}),
             "vismap:conventions": "row 0 = top (v=1); B in object space, +Y up; V in [0,1]",
@@ -106,7 +118,7 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=
         _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png", asset, tangents, report)
         for done in written:
             done.result()                     # a failed write raises here
-    meta = dict(meta, version=BUNDLE_VERSION, bundle_mesh_sha256=sha256_file(tmp / "mesh.glb"),
+    meta = dict(meta, version=version, bundle_mesh_sha256=sha256_file(tmp / "mesh.glb"),
                 bundle_mesh=mesh_record(load_bundle_arrays(tmp / "mesh.glb")))
     text = json.dumps(meta, indent=2, sort_keys=True, allow_nan=False)  # NaN is not JSON
     (tmp / "bake.json").write_text(text + "\n")

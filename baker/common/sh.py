@@ -112,3 +112,75 @@ def clamped_cosine_zonal(bands: int = TRANSFER_BANDS) -> np.ndarray:
 def clamped_cosine_coefficients(normal: np.ndarray, bands: int = TRANSFER_BANDS) -> np.ndarray:
     """SH coefficients (..., bands²) of ω ↦ max(0, N·ω) for unit normals (..., 3): Â_l Y_lm(N)."""
     return sh_basis(normal, bands) * clamped_cosine_zonal(bands)[band_of(bands * bands)]
+
+
+def _monomial_matrix(bands: int) -> np.ndarray:
+    """(2·bands − 1, bands, bands²) M with Y_k = Σ_{j,c} M[j, c, k] P_j Z^c, where P_j runs over
+    Re (X + iY)^m (j = m) and Im (X + iY)^m (j = bands − 1 + m) for m ≥ 1: the module doc's
+    formulas with each Q_l^m written as a polynomial in Z."""
+    from numpy.polynomial import legendre, polynomial
+
+    out = np.zeros((2 * bands - 1, bands, bands * bands))
+    for l in range(bands):
+        for m in range(l + 1):
+            q = legendre.leg2poly(legendre.legder([0] * l + [1], m))      # Q_l^m, powers of Z
+            q = polynomial.polytrim(q) if len(q) else q
+            k = l * l + l
+            scale = _k(l, m) * (1.0 if m == 0 else sqrt(2.0))
+            out[m, :len(q), k + m] += scale * q
+            if m:
+                out[bands - 1 + m, :len(q), k - m] += scale * q
+    return out
+
+
+_MONOMIALS = {}
+_CHUNK_RAYS = 1 << 14       # rays per pass of `weighted_basis_sums`: its arrays stay in cache
+
+
+def weighted_basis_sums(weight: np.ndarray, dirs: np.ndarray, bands: int = TRANSFER_BANDS) -> np.ndarray:
+    """Σ_s weight[..., s] Y_k(dirs[..., s, :]), (..., bands²) float64: the bake's transfer sums.
+
+    Equal to `weight @ sh_basis(dirs)` but about eight times cheaper per ray, which is what the
+    bake pays: per ray only w·(X + iY)^m (by the recurrence w(X + iY)^m = w(X + iY)^{m−1}·(X + iY))
+    and the powers of Z are formed, in float32, a cache-sized chunk of texels at a time; the sums
+    Σ_s w Re/Im (X + iY)^m Z^c are one batched product, and Y_k's polynomial coefficients
+    (`_monomial_matrix`) are applied to those sums, per texel, in float64.
+    """
+    if bands not in _MONOMIALS:
+        _MONOMIALS[bands] = _monomial_matrix(bands).reshape(-1, bands * bands)
+    w = np.asarray(weight, dtype=np.float32)
+    lead, s = w.shape[:-1], w.shape[-1]
+    d = np.asarray(dirs, dtype=np.float32).reshape(-1, s, 3)
+    w = w.reshape(-1, s)
+    n = len(w)
+    sums = np.empty((n, 2 * bands - 1, bands), dtype=np.float32)
+    step = max(1, _CHUNK_RAYS // max(s, 1))
+    p = np.empty((min(step, n), 2 * bands - 1, s), dtype=np.float32)
+    zc = np.empty((min(step, n), bands, s), dtype=np.float32)
+    zc[:, 0] = 1.0                                                   # Z⁰, never overwritten
+    tmp = np.empty((min(step, n), s), dtype=np.float32)
+    im0 = bands - 1
+    for a in range(0, n, step):
+        b = min(a + step, n)
+        c = b - a
+        pc, zcc, t = p[:c], zc[:c], tmp[:c]
+        polar = np.ascontiguousarray(d[a:b].transpose(2, 0, 1))     # (3, c, s): d_x, d_y, d_z
+        np.negative(polar[2], out=polar[2])
+        x, y, z = polar[2], polar[0], polar[1]                       # the polar frame about +Y
+        pc[:, 0] = w[a:b]
+        np.multiply(pc[:, 0], x, out=pc[:, 1])                       # w X
+        np.multiply(pc[:, 0], y, out=pc[:, im0 + 1])                 # w Y
+        for m in range(2, bands):
+            re, im = pc[:, m - 1], pc[:, im0 + m - 1]
+            # (re + i im)(X + iY) = (re X − im Y) + i (re Y + im X)
+            np.multiply(re, x, out=pc[:, m])
+            np.multiply(im, y, out=t)
+            np.subtract(pc[:, m], t, out=pc[:, m])
+            np.multiply(re, y, out=pc[:, im0 + m])
+            np.multiply(im, x, out=t)
+            np.add(pc[:, im0 + m], t, out=pc[:, im0 + m])
+        zcc[:, 1] = z
+        for k in range(2, bands):
+            np.multiply(zcc[:, k - 1], z, out=zcc[:, k])
+        np.matmul(pc, zcc.transpose(0, 2, 1), out=sums[a:b])
+    return (sums.astype(np.float64).reshape(n, -1) @ _MONOMIALS[bands]).reshape(lead + (bands * bands,))

@@ -6,7 +6,11 @@ baker.rays.cluster) → chart-aware blur and gutter fill (baker.texels.filtering
 
 Memory: after rasterising, the bake holds per covered texel its inputs (the G-buffer's texel
 views) and float32 results (V, B; int32 rays); the only full-map arrays are the masks, the
-float32 (R, R, 4) map the fill needs, and the (R, R) V, (R, R, 3) B and rays maps returned.
+float32 (R, R, 4) map the fill needs, and the (R, R) V, (R, R, 3) B and rays maps returned;
+with --transfer also the (R, R, 25) float32 transfer map (100 bytes a texel).
+
+Length: about 380 lines, because the bake is one sequence over the same per-texel arrays, from
+the mesh through the tiles to the filled maps and their record.
 """
 
 from __future__ import annotations
@@ -83,6 +87,7 @@ class BakeResult:
     meta: dict
     baked: tuple[Mesh, str]     # (baker.meshes.mesh.Mesh as baked, uv_source): `prepared` for re-bakes
     gbuffer: object = None      # the bake's G-buffer, kept for the writer when small (KEEP_GBUFFER)
+    transfer: np.ndarray | None = None   # (R, R, 25) float32 with --transfer (baker.rays.visibility)
     _trimesh: object = field(default=None, repr=False)
 
     @property
@@ -182,6 +187,7 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
         job.geometry = None
         if for_frames is not None:
             kept, for_frames = for_frames.for_frames(), None
+    transfer = _filled_transfer(point, job, valid, chart, settings.blur)
     visibility, bent = _filled_maps(point, job, valid, chart, settings.blur, quiet)
     if for_frames is not None:
         kept, for_frames = for_frames.for_frames(), None
@@ -220,9 +226,36 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     }
     if sides:
         meta["double_sided"] = sides
+    if transfer is not None:
+        meta["transfer"] = transfer_record()
     meta["total_seconds"] = round(time.perf_counter() - t_start, 4)
     return BakeResult(visibility, bent, valid, rays.reshape(res, res), meta, (mesh, uv_source),
-                      kept)
+                      kept, transfer)
+
+
+def transfer_record() -> dict:
+    """bake.json's "transfer": what transfer.exr holds (docs/bundle-format.md)."""
+    from ..common.sh import TRANSFER_BANDS, TRANSFER_COEFFICIENTS
+
+    return {"bands": TRANSFER_BANDS, "coefficients": TRANSFER_COEFFICIENTS,
+            "basis": "real SH about +Y, k = l*l + l + m (baker.common.sh)",
+            "definition": "T_k = integral of V(w) max(0, N.w) Y_k(w) dw, world frame"}
+
+
+def _filled_transfer(point, job: TileJob, valid: np.ndarray, chart: np.ndarray | None,
+                     blur: float) -> np.ndarray | None:
+    """The (R, R, 25) float32 transfer map, filtered as V is (`_filled_maps`: blurred within
+    charts, gutters filled by pull-push); None for a bake without it."""
+    if point.transfer is None:
+        return None
+    res = valid.shape[0]
+    values = np.zeros((res * res, point.transfer.shape[1]), dtype=np.float32)
+    values[job.texels] = point.transfer
+    point.transfer = None
+    values = values.reshape(res, res, -1)
+    if blur > 0:
+        values = chart_blur(values, chart, blur)
+    return pull_push_fill(values, valid, out=values)
 
 
 def _two_sided_record(job: TileJob, point) -> dict | None:
@@ -281,6 +314,8 @@ def _f32(a: np.ndarray) -> np.ndarray:
 def _settings_record(settings: BakeSettings) -> dict:
     record = asdict(settings)
     record["rays"].pop("threads", None)  # does not change the result
+    if not record["rays"]["transfer"]:   # recorded when on: a bake without it keeps its bytes
+        record["rays"].pop("transfer")
     return record
 
 
@@ -302,7 +337,8 @@ def write_result(out: Path, result: BakeResult, settings: BakeSettings, force: b
                             result.meta, force=force, asset=result.baked[0],
                             normal_convention=settings.normal_convention if settings.tangent_space
                             else None,
-                            report=lambda line: info(line, quiet), gbuffer=result.gbuffer)
+                            report=lambda line: info(line, quiet), gbuffer=result.gbuffer,
+                            **({} if result.transfer is None else {"transfer": result.transfer}))
 
 
 def default_output(mesh_path: str | Path) -> Path:

@@ -122,8 +122,10 @@ class Checkpoint:
         self.close()
 
     # -- contents --------------------------------------------------------------------------
-    def load(self, job, vis: np.ndarray, bent: np.ndarray, rays: np.ndarray) -> set[int]:
-        """Fill the tiles kept under job's key into vis, bent, rays; returns their indices.
+    def load(self, job, vis: np.ndarray, bent: np.ndarray, rays: np.ndarray,
+             transfer: np.ndarray | None = None) -> set[int]:
+        """Fill the tiles kept under job's key into vis, bent, rays (and transfer, for a bake
+        with it); returns their indices.
         This module's other files in the folder (another key, corrupt tiles) are removed, with
         one line."""
         if not self.active:
@@ -156,7 +158,9 @@ class Checkpoint:
                 self._unlink(n)
                 continue
             s = job.span(i)
-            vis[s], bent[s], rays[s] = got
+            vis[s], bent[s], rays[s] = got[:3]
+            if transfer is not None:
+                transfer[s] = got[3]
             done.add(i)
         if bad:
             self.report(f"checkpoint {self.folder}: {bad} corrupt tile file(s) ignored, traced again")
@@ -173,8 +177,10 @@ class Checkpoint:
         try:
             with atomic_path(self.folder / f"tile-{i:06d}.npz") as tmp:
                 with open(tmp, "wb") as fh:
+                    extra = {} if result.transfer is None else {"transfer": result.transfer}
                     np.savez(fh, key=np.str_(self._key), tile=np.int64(i),
-                             visibility=result.visibility, bent=result.bent, rays=result.rays)
+                             visibility=result.visibility, bent=result.bent, rays=result.rays,
+                             **extra)
             self.kept += 1
         except UserError as exc:
             self.report(f"checkpoint {self.folder}: {exc}; no more tiles are kept")
@@ -185,11 +191,15 @@ class Checkpoint:
         if i >= job.tiles:
             return None
         n = job.tile_len(i)
-        try:      # at most a tile's arrays (20 bytes a texel) and its key, plus the .npz's own
-            d = load_npz(self.folder / name, 32 * n + 8 * len(self._key) + (1 << 16))
+        with_transfer = bool(getattr(job.settings, "transfer", False))
+        try:      # at most a tile's arrays (20 bytes a texel, 100 more with the transfer) and its
+            # key, plus the .npz's own
+            d = load_npz(self.folder / name, (132 if with_transfer else 32) * n
+                         + 8 * len(self._key) + (1 << 16))
             if str(d["key"]) != self._key or int(d["tile"]) != i:
                 return None
             v, b, r = d["visibility"], d["bent"], d["rays"]
+            t = d["transfer"] if with_transfer else None
         except Exception:      # truncated, not a zip, too large, not a file, missing fields:
             return None        # traced again
         cap = job.settings.rays
@@ -197,6 +207,9 @@ class Checkpoint:
               and r.shape == (n,) and r.dtype == np.int32 and bool(np.isfinite(v).all())
               and bool(np.isfinite(b).all()) and float(v.min()) >= 0 and float(v.max()) <= 1
               and int(r.min()) >= 1 and int(r.max()) <= cap)
+        if with_transfer:
+            ok = ok and t.shape == (n, 25) and t.dtype == np.float32 and bool(np.isfinite(t).all())
+            return (v, b, r, t) if ok else None
         return (v, b, r) if ok else None
 
     def _write_key(self, job) -> set[int]:

@@ -76,10 +76,10 @@ def _occluder(key: str, vertices, faces) -> Occluder:
 
 
 def _tile_task(mesh_key: str, vertices, faces, inputs: tuple, settings, offset_count: int):
-    """One tile on a worker: (visibility, bent, rays) arrays."""
+    """One tile on a worker: (visibility, bent, rays) arrays, and the transfer when baked."""
     occ = _occluder(mesh_key, vertices, faces)
     r = trace_tile(occ, inputs, replace(settings, threads=1), offset_count)
-    return r.visibility, r.bent, r.rays
+    return (r.visibility, r.bent, r.rays) + (() if r.transfer is None else (r.transfer,))
 
 
 class DaskRunner:
@@ -120,14 +120,14 @@ class DaskRunner:
             for fut in queue:
                 i = index.pop(fut.key)
                 try:
-                    v, b, r = fut.result()
+                    v, b, r, *t = fut.result()
                 except Exception as exc:      # a task that failed (KilledWorker after retries, ...)
                     raise UserError(f"the cluster could not trace tile {i}: {type(exc).__name__}: {exc}") from None
                 fut.release()
                 nxt = next(pending, None)
                 if nxt is not None:
                     queue.add(submit(nxt))
-                yield i, PointVisibility(v, b, r)
+                yield i, PointVisibility(v, b, r, t[0] if t else None)
         finally:
             left = list(queue.futures)
             queue.clear()

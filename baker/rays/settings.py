@@ -107,5 +107,8 @@ RAY_OPTIONS = (
            lo=0, lo_open=True),
     Option("threads", "--threads", int, None, "worker threads (default: all cores)",
            lo=1, hi=THREADS_MAX),
+    Option("transfer", "--transfer", bool, False,
+           "also bake the shadowed SH transfer (bands 0-4, 25 coefficients per texel, "
+           "transfer.exr) from the same rays, for the vm-transfer shading model"),
 )
 RAY = {option.field: option for option in RAY_OPTIONS}

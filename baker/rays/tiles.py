@@ -11,7 +11,8 @@ kept on disk as they finish so that an interrupted bake goes on from them.
 * `run_tiles` keeps each finished tile in a baker.rays.checkpoint.Checkpoint, under `TileJob.key`
   (everything a tile's result depends on), and starts from the tiles already kept there —
   for a bake of more than one tile and at least CHECKPOINT_RAYS rays (a bake of seconds
-  leaves nothing beside its bundle).
+  leaves nothing beside its bundle).  A bake with the transfer (RaySettings.transfer) carries
+  each tile's (count, 25) transfer through the runner and the checkpoint the same way.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import numpy as np
 
 from .. import __version__
 from ..common.progress import Progress
+from ..common.sh import TRANSFER_COEFFICIENTS
 from .raytrace import Occluder, default_threads
 from .visibility import PointVisibility, RaySettings, two_sided_visibility, visibility_at_points
 
@@ -41,7 +43,7 @@ FORMAT_VERSION = 1
 _BAKER = Path(__file__).resolve().parents[1]
 _CODE = ("uvs/grid.py", "texels/gbuffer.py", "texels/rasterizer.py", "texels/coverage.py",
          "texels/charts.py", "rays/visibility.py", "rays/sampling.py", "rays/raytrace.py",
-         "rays/tiles.py")
+         "rays/tiles.py", "common/sh.py")
 
 
 def tile_texels(rays: int) -> int:
@@ -191,9 +193,12 @@ def run_tiles(job: TileJob, runner, checkpoint=None,
     vis = np.zeros(k, dtype=np.float32)
     bent = np.zeros((k, 3), dtype=np.float32)
     rays = np.zeros(k, dtype=np.int32)
+    transfer = (np.zeros((k, TRANSFER_COEFFICIENTS), dtype=np.float32)
+                if job.settings.transfer else None)
     worth_keeping = job.tiles > 1 and job.count * job.settings.rays >= CHECKPOINT_RAYS
     if checkpoint is not None and worth_keeping and checkpoint.open():
-        done = checkpoint.load(job, vis, bent, rays)
+        done = (checkpoint.load(job, vis, bent, rays, transfer=transfer) if transfer is not None
+                else checkpoint.load(job, vis, bent, rays))
     else:
         checkpoint, done = None, set()
     todo = [i for i in range(job.tiles) if i not in done]
@@ -206,6 +211,8 @@ def run_tiles(job: TileJob, runner, checkpoint=None,
         for i, result in runner.run(job, todo, None if per_tile else progress):
             s = job.span(i)
             vis[s], bent[s], rays[s] = result.visibility, result.bent, result.rays
+            if transfer is not None:
+                transfer[s] = result.transfer
             traced_rays += int(result.rays.sum(dtype=np.int64))
             if checkpoint is not None:
                 checkpoint.save(i, result)
@@ -216,4 +223,5 @@ def run_tiles(job: TileJob, runner, checkpoint=None,
     finally:
         progress.close()
     seconds = time.perf_counter() - start
-    return TileOutcome(PointVisibility(vis, bent, rays), seconds, len(todo), len(done), traced_rays)
+    return TileOutcome(PointVisibility(vis, bent, rays, transfer), seconds, len(todo), len(done),
+                       traced_rays)

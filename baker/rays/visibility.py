@@ -9,6 +9,13 @@ map's whole table), traced and reduced inside one worker, so memory is O(block) 
 
 A direction below the geometric surface (d · N_g ≤ 0, possible when the shading normal differs
 from the face normal) counts as occluded without being traced.
+
+With `transfer` the same rays also give the shadowed SH transfer (Sloan, Kautz & Snyder 2002)
+T_k = ∫ V(ω) max(0, N·ω) Y_k(ω) dω on baker.common.sh's basis (bands 0–4, world frame): an
+unoccluded ray ω of a texel's n contributes Y_k(ω) · (N·ω) / (n · pdf(ω)), that is
+π Y_k(ω) / n for cosine weighting (pdf = N·ω / π) and 2π (N·ω) Y_k(ω) / n for uniform
+(pdf = 1 / 2π).  Under a constant environment L the shade Σ_k T_k L_k is then π V L for a
+cosine-weighted bake: T_0 L_0 = (π Y_0 V)(4π Y_0 L) with Y_0² = 1/4π.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import sampling
+from ..common.sh import TRANSFER_BANDS, TRANSFER_COEFFICIENTS, weighted_basis_sums
 from ..common.checks import check_finite_array
 from .raytrace import Occluder
 from .settings import RAY, RAY_OPTIONS, check_option
@@ -62,6 +70,7 @@ class RaySettings:
     ao_only: bool = RAY["ao_only"].default
     max_distance: float | None = RAY["max_distance"].default
     threads: int | None = RAY["threads"].default
+    transfer: bool = RAY["transfer"].default
 
     def validate(self) -> None:
         """UserError (naming the `vismap bake` flag) for a value out of range or not finite:
@@ -73,11 +82,12 @@ class RaySettings:
 @dataclass
 class PointVisibility:
     """Per point: visibility (k,) float32, bent (k, 3) float32 unit (N where ao_only or no ray
-    escapes), rays (k,) int32 rays cast."""
+    escapes), rays (k,) int32 rays cast; transfer (k, 25) float32 (module doc) or None."""
 
     visibility: np.ndarray
     bent: np.ndarray
     rays: np.ndarray
+    transfer: np.ndarray | None = None
 
 
 def block_rays(occluder: Occluder, settings: RaySettings, points: np.ndarray, offsets: np.ndarray,
@@ -93,11 +103,12 @@ def block_rays(occluder: Occluder, settings: RaySettings, points: np.ndarray, of
 
 def _trace_block(occluder: Occluder, settings: RaySettings, points: np.ndarray, texels: np.ndarray,
                  position: np.ndarray, normal: np.ndarray,
-                 geo_normal: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+                 geo_normal: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Cast the given Halton points' rays for a block of points (their texel indices `texels`,
     whose offsets are drawn here: baker.rays.sampling.texel_offsets_at).
 
-    Returns (visible count (k,), sum of visible world directions (k, 3) or None when ao_only).
+    Returns (visible count (k,), sum of visible world directions (k, 3) or None when ao_only,
+    the transfer's sum Σ Y_k(ω) (N·ω) / pdf(ω) over visible rays (k, 25) float64 or None).
     Rays below the geometric surface are traced with the rest (cheaper than compacting them
     out) and then counted as occluded.
     """
@@ -112,9 +123,22 @@ def _trace_block(occluder: Occluder, settings: RaySettings, points: np.ndarray, 
                                   settings.max_distance, threads=1)
     visible = above & ~hit.reshape(k, s)
     counts = np.count_nonzero(visible, axis=1)
+    tsum = _transfer_sum(visible, world, normal, settings.weighting) if settings.transfer else None
     if settings.ao_only:
-        return counts, None
-    return counts, np.matmul(visible.astype(np.float32)[:, None, :], world)[:, 0, :].astype(np.float64)
+        return counts, None, tsum
+    return (counts, np.matmul(visible.astype(np.float32)[:, None, :], world)[:, 0, :].astype(np.float64),
+            tsum)
+
+
+def _transfer_sum(visible: np.ndarray, world: np.ndarray, normal: np.ndarray,
+                  weighting: str) -> np.ndarray:
+    """Σ over the visible rays of Y_k(ω) (N·ω) / pdf(ω), (k, 25) float64 (module doc), by
+    baker.common.sh.weighted_basis_sums (float32 per ray, about 70 ns a ray on one core)."""
+    if weighting == "cosine":                       # (N·ω) / pdf = π
+        return np.pi * weighted_basis_sums(visible.astype(np.float32), world, TRANSFER_BANDS)
+    cos = np.einsum("ksj,kj->ks", world, normal.astype(np.float32))
+    weight = np.where(visible, np.maximum(cos, 0), np.float32(0))   # (N·ω) / pdf = 2π N·ω
+    return 2.0 * np.pi * weighted_basis_sums(weight, world, TRANSFER_BANDS)
 
 
 def _normalised(world: np.ndarray, normal: np.ndarray) -> np.ndarray:
@@ -145,14 +169,17 @@ def visibility_at_points(occluder: Occluder, position: np.ndarray, normal: np.nd
     threads = settings.threads or occluder.threads
     vis = np.zeros(k, dtype=np.float32)
     bent = np.zeros((k, 3), dtype=np.float32)
+    transfer = np.zeros((k, TRANSFER_COEFFICIENTS), dtype=np.float32) if settings.transfer else None
     if not settings.adaptive:
         per_block = max(1, BLOCK_RAYS // total)
         blocks = [slice(i, min(i + per_block, k)) for i in range(0, k, per_block)]
 
         def work(ids):
-            counts, dsum = _trace_block(occluder, settings, points, point_ids[ids], position[ids],
-                                        normal[ids], geo_normal[ids])
+            counts, dsum, tsum = _trace_block(occluder, settings, points, point_ids[ids],
+                                              position[ids], normal[ids], geo_normal[ids])
             vis[ids] = (counts / total).astype(np.float32)
+            if tsum is not None:
+                transfer[ids] = (tsum / total).astype(np.float32)
             n = np.asarray(normal[ids], dtype=np.float64)
             bent[ids] = n if dsum is None else _normalised(dsum, n)
             return ids.stop - ids.start
@@ -163,11 +190,13 @@ def visibility_at_points(occluder: Occluder, position: np.ndarray, normal: np.nd
                     progress.advance(done * total)
         rays = np.full(k, total, dtype=np.int32)
     else:
-        vis, bent, rays = _adaptive(occluder, position, normal, geo_normal, point_ids, settings,
-                                    points, threads, progress)
+        vis, bent, rays, transfer = _adaptive(occluder, position, normal, geo_normal, point_ids,
+                                              settings, points, threads, progress)
     check_finite_array(vis, "the baked visibility V")
     check_finite_array(bent, "the baked bent normals B")
-    return PointVisibility(vis, bent, rays)
+    if transfer is not None:
+        check_finite_array(transfer, "the baked transfer T")
+    return PointVisibility(vis, bent, rays, transfer)
 
 
 def _adaptive(occluder, position, normal, geo_normal, point_ids, settings, points, threads,
@@ -177,6 +206,7 @@ def _adaptive(occluder, position, normal, geo_normal, point_ids, settings, point
     total = settings.rays
     vis_count = np.zeros(k, dtype=np.int64)
     direction_sum = np.zeros((k, 3), dtype=np.float64)
+    transfer_sum = np.zeros((k, TRANSFER_COEFFICIENTS)) if settings.transfer else None
     rays = np.zeros(k, dtype=np.int32)
     step = settings.batch
     active = np.arange(k)
@@ -194,10 +224,12 @@ def _adaptive(occluder, position, normal, geo_normal, point_ids, settings, point
                 return _trace_block(occluder, settings, points[start:start + count], point_ids[ids],
                                     position[ids], normal[ids], geo_normal[ids])
 
-            for ids, (counts, dsum) in zip(blocks, pool.map(work, blocks)):
+            for ids, (counts, dsum, tsum) in zip(blocks, pool.map(work, blocks)):
                 vis_count[ids] += counts
                 if dsum is not None:
                     direction_sum[ids] += dsum
+                if tsum is not None:
+                    transfer_sum[ids] += tsum
                 if progress is not None:
                     progress.advance(ids.size * count)
             rays[active] += count
@@ -210,7 +242,9 @@ def _adaptive(occluder, position, normal, geo_normal, point_ids, settings, point
     vis = (vis_count / np.maximum(rays, 1)).astype(np.float32)
     normal = np.asarray(normal, dtype=np.float64)
     bent = normal if settings.ao_only else _normalised(direction_sum, normal)
-    return vis, bent.astype(np.float32), rays
+    transfer = (None if transfer_sum is None else
+                (transfer_sum / np.maximum(rays, 1)[:, None]).astype(np.float32))
+    return vis, bent.astype(np.float32), rays, transfer
 
 
 def _still_active(active, vis_count, direction_sum, rays, stable, prev_v, prev_b, settings, first):
@@ -272,6 +306,8 @@ def two_sided_visibility(occluder: Occluder, position: np.ndarray, normal: np.nd
     keep = sel[better]
     front.visibility[keep] = back.visibility[better]
     front.bent[keep] = back.bent[better]
+    if front.transfer is not None:
+        front.transfer[keep] = back.transfer[better]
     front.rays[sel] += back.rays
     back_kept[keep] = True
     return front, back_kept

@@ -23,7 +23,7 @@ DEFAULT_WEIGHTING = RAY["weighting"].default
 FLAG_ORDER = ("resolution", "rays", "weighting", "seed", "adaptive", "batch", "patience",
               "tolerance", "angle_tolerance", "v_error", "b_error", "min_rays", "ao_only", "blur",
               "max_distance", "threads", "uv", "normal_convention", "tangent_space", "uv_set",
-              "crease_angle")
+              "crease_angle", "transfer")
 OPTIONS = {**BAKE, **RAY}
 
 

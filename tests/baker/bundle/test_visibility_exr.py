@@ -14,7 +14,7 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from baker.bundle.spec import BUNDLE_VERSION, CHANNEL_MEANINGS, VISIBILITY_CHANNELS
+from baker.bundle.spec import CHANNEL_MEANINGS, PLAIN_VERSION, VISIBILITY_CHANNELS
 from baker.bundle.read import read_bundle
 from baker.bundle.write import write_bundle
 from baker.common.errors import UserError
@@ -65,7 +65,7 @@ def test_layout_is_one_part_plain_rgb_with_named_channels(bundle):
     np.testing.assert_array_equal(channel["coverage"], bundle.coverage.astype(np.float32))
     np.testing.assert_array_equal(np.dstack([channel[f"bent_{a}"] for a in "xyz"]), bundle.bent)
     assert 0 < bundle.coverage.mean() < 1 and np.ptp(bundle.visibility[bundle.coverage]) > 0.1
-    assert attrs["vismap:version"] == BUNDLE_VERSION == bundle.meta["version"]
+    assert attrs["vismap:version"] == PLAIN_VERSION == bundle.meta["version"]   # no transfer: 2
     for name in ("R, G, B", "coverage", "bent_x, bent_y, bent_z"):
         assert name in attrs["vismap:channels"]
     assert attrs["vismap:channels"] == CHANNEL_MEANINGS
@@ -157,7 +157,7 @@ def test_rgb_that_differ_are_refused(bundle, tmp_path):
         read_bundle(copy)
 
 
-@pytest.mark.parametrize("version", [0, 3, True, "2", None])
+@pytest.mark.parametrize("version", [0, 4, True, "2", None])
 def test_unknown_versions_say_bake_it_again(bundle, tmp_path, version):
     copy = tmp_path / "v.vm"
     shutil.copytree(bundle.path, copy)
