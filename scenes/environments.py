@@ -15,6 +15,11 @@ Everything is deterministic (no random numbers).
 * `interior`: high frequency. A box room seen from inside (floor tiles, walls, ceiling, all
   dim) with several small bright rectangular lights: four ceiling panels, a two-pane window
   and a small wall lamp — seven separate bright components.
+* `carport`: one-sided wide, low light. Under a carport roof: a dark roof, walls and floor all
+  round, and on one side only an opening CARPORT_WIDTH_DEG wide from CARPORT_LOW_DEG below the
+  horizon (sunlit ground outside) to CARPORT_HIGH_DEG above it (a bright hazy sky), with a low
+  sun in it.  The opening holds ≈ 70 % of the power and a third of it comes from below the
+  horizon; the sun ≈ 15 %, the only compact light (the opening is far wider than a light).
 """
 
 from __future__ import annotations
@@ -175,7 +180,53 @@ def interior(height: int = 256) -> np.ndarray:
     return img.astype(np.float32)
 
 
-PROFILES = {"overcast": overcast, "clear-sky": clear_sky, "interior": interior}
+# ----------------------------------------------------------------------------- carport
+CARPORT_AZIMUTH_DEG = 200.0   #: φ of the opening's centre (180° = +Z)
+CARPORT_WIDTH_DEG = 110.0     #: the opening's width in azimuth
+CARPORT_LOW_DEG = -12.0       #: its lower edge: sunlit ground seen below the horizon
+CARPORT_HIGH_DEG = 18.0       #: its upper edge: the roof's eave
+CARPORT_SUN = (10.0, 230.0, 1.4, 400.0)   #: sun elevation, azimuth, radius (degrees), radiance
+
+
+def _carport_radiance(d: np.ndarray) -> np.ndarray:
+    """Radiance (..., 3) under the carport along unit directions d (..., 3)."""
+    y = d[..., 1]
+    elevation = np.degrees(np.arcsin(np.clip(y, -1.0, 1.0)))
+    azimuth = np.degrees(np.arctan2(d[..., 0], -d[..., 2])) % 360.0
+    off = np.abs((azimuth - CARPORT_AZIMUTH_DEG + 180.0) % 360.0 - 180.0)
+
+    def edge(x, width=2.0):          # smooth 0 → 1 across x = 0 over ±width degrees
+        t = np.clip(0.5 + x / (2 * width), 0.0, 1.0)
+        return t * t * (3 - 2 * t)
+
+    inside = (edge(CARPORT_WIDTH_DEG / 2 - off) * edge(elevation - CARPORT_LOW_DEG)
+              * edge(CARPORT_HIGH_DEG - elevation))
+    sky = (4.0 - 1.5 * np.clip(elevation, 0, None) / CARPORT_HIGH_DEG)[..., None] * np.array([0.9, 0.95, 1.0])
+    ground = np.full(y.shape, 2.4)[..., None] * np.array([1.0, 0.9, 0.75])
+    outside = _mix(ground, sky, edge(elevation, 1.0))
+    dark = np.where((y > 0.3)[..., None], np.array([0.05, 0.05, 0.05]),       # the roof
+                    np.where((y < -0.2)[..., None], np.array([0.06, 0.055, 0.05]),   # the floor
+                             np.array([0.035, 0.032, 0.03])))                  # the walls
+    return _mix(dark, outside, inside)
+
+
+def carport(height: int = 256) -> np.ndarray:
+    """Carport: a wide, low, one-sided opening under a dark roof, a low sun in it. float32 (H, 2H, 3)."""
+    rows, cols = _all_pixel_indices(height)
+    d = _supersampled_directions(height, rows, cols, 2)
+    img = _carport_radiance(d).mean(axis=1).reshape(height, 2 * height, 3)
+    elevation, azimuth, radius, radiance = CARPORT_SUN
+    s = direction_from_uv(np.radians(azimuth) / (2 * np.pi), np.radians(90.0 - elevation) / np.pi)
+    from baker.environments.equirect import pixel_directions
+    near = np.argwhere(pixel_directions(height) @ s > np.cos(np.radians(radius) + 3.0 * np.pi / height))
+    sub = _supersampled_directions(height, near[:, 0], near[:, 1], _SUPERSAMPLE * 2)
+    cover = ((sub @ s) >= np.cos(np.radians(radius))).mean(axis=1)
+    bg = img[near[:, 0], near[:, 1]]
+    img[near[:, 0], near[:, 1]] = bg * (1 - cover[:, None]) + radiance * np.array([1.0, 0.93, 0.82]) * cover[:, None]
+    return img.astype(np.float32)
+
+
+PROFILES = {"overcast": overcast, "clear-sky": clear_sky, "interior": interior, "carport": carport}
 
 
 def write_environment(name: str, path: str | os.PathLike, height: int = 256) -> Path:

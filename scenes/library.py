@@ -29,7 +29,7 @@ if TYPE_CHECKING:
 # that `vismap --help` and the parsers that read this module's names start fast
 
 MESH_NAMES = ("face-mask", "open-plane", "floor-wall", "sphere-over-plane")
-ENVIRONMENT_NAMES = ("overcast", "clear-sky", "interior")
+ENVIRONMENT_NAMES = ("overcast", "clear-sky", "interior", "carport")
 SCENE_NAMES = MESH_NAMES + ENVIRONMENT_NAMES
 
 DEFAULT_MESH = "face-mask"
@@ -46,6 +46,7 @@ VERSIONS = {
     "overcast": 1,
     "clear-sky": 1,
     "interior": 1,
+    "carport": 1,
 }
 
 #: mesh name → (generator module in `scenes`, function)

@@ -11,11 +11,16 @@ A direction below the geometric surface (d · N_g ≤ 0, possible when the shadi
 from the face normal) counts as occluded without being traced.
 
 With `transfer` the same rays also give the shadowed SH transfer (Sloan, Kautz & Snyder 2002)
-T_k = ∫ V(ω) max(0, N·ω) Y_k(ω) dω on baker.common.sh's basis (bands 0–4, world frame): an
-unoccluded ray ω of a texel's n contributes Y_k(ω) · (N·ω) / (n · pdf(ω)), that is
-π Y_k(ω) / n for cosine weighting (pdf = N·ω / π) and 2π (N·ω) Y_k(ω) / n for uniform
-(pdf = 1 / 2π).  Under a constant environment L the shade Σ_k T_k L_k is then π V L for a
-cosine-weighted bake: T_0 L_0 = (π Y_0 V)(4π Y_0 L) with Y_0² = 1/4π.
+T_k = ∫ V(ω) max(0, N·ω) Y_k(ω) dω on baker.common.sh's basis (bands 0–4, world frame).  The
+open hemisphere's part is known exactly, Â_l Y_k(N) (Funk–Hecke), so only what is blocked is
+estimated, a control variate: T_k = Â_l Y_k(N) − (1/n) Σ_blocked Y_k(ω) (N·ω) / pdf(ω), the
+weight being π for cosine weighting (pdf = N·ω / π) and 2π (N·ω) for uniform (pdf = 1 / 2π).
+Its expectation is that of the plain estimate (1/n) Σ_visible (the rays' own sum of every
+Y_k (N·ω)/pdf has expectation Â_l Y_k(N)), but its error grows with the blocked share, not
+with the whole hemisphere's: an open texel's T is exact, and under a one-sided sky a mostly
+open texel's shade is not a 100-ray Monte Carlo of that sky (measured in docs/quality.md).
+Under a constant environment L the shade Σ_k T_k L_k is π V L for a cosine-weighted bake:
+T_0 L_0 = (π Y_0 − π Y_0 (1 − V))(4π Y_0 L) with Y_0² = 1/4π.
 """
 
 from __future__ import annotations
@@ -26,7 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import sampling
-from ..common.sh import TRANSFER_BANDS, TRANSFER_COEFFICIENTS, weighted_basis_sums
+from ..common.sh import (TRANSFER_BANDS, TRANSFER_COEFFICIENTS, clamped_cosine_coefficients,
+                         weighted_basis_sums)
 from ..common.checks import check_finite_array
 from .raytrace import Occluder
 from .settings import RAY, RAY_OPTIONS, check_option
@@ -132,13 +138,18 @@ def _trace_block(occluder: Occluder, settings: RaySettings, points: np.ndarray, 
 
 def _transfer_sum(visible: np.ndarray, world: np.ndarray, normal: np.ndarray,
                   weighting: str) -> np.ndarray:
-    """Σ over the visible rays of Y_k(ω) (N·ω) / pdf(ω), (k, 25) float64 (module doc), by
-    baker.common.sh.weighted_basis_sums (float32 per ray, about 70 ns a ray on one core)."""
+    """The block's transfer sum (k, 25) float64: s·Â_l Y_k(N) − Σ over the s rays that do not
+    escape of Y_k(ω) (N·ω) / pdf(ω) (module doc), by baker.common.sh.weighted_basis_sums
+    (float32 per ray, about 70 ns a ray on one core)."""
+    s = visible.shape[1]
+    hidden = ~visible
     if weighting == "cosine":                       # (N·ω) / pdf = π
-        return np.pi * weighted_basis_sums(visible.astype(np.float32), world, TRANSFER_BANDS)
-    cos = np.einsum("ksj,kj->ks", world, normal.astype(np.float32))
-    weight = np.where(visible, np.maximum(cos, 0), np.float32(0))   # (N·ω) / pdf = 2π N·ω
-    return 2.0 * np.pi * weighted_basis_sums(weight, world, TRANSFER_BANDS)
+        blocked = np.pi * weighted_basis_sums(hidden.astype(np.float32), world, TRANSFER_BANDS)
+    else:
+        cos = np.einsum("ksj,kj->ks", world, normal.astype(np.float32))
+        weight = np.where(hidden, np.maximum(cos, 0), np.float32(0))   # (N·ω) / pdf = 2π N·ω
+        blocked = 2.0 * np.pi * weighted_basis_sums(weight, world, TRANSFER_BANDS)
+    return s * clamped_cosine_coefficients(normal, TRANSFER_BANDS) - blocked
 
 
 def _normalised(world: np.ndarray, normal: np.ndarray) -> np.ndarray:

@@ -18,6 +18,12 @@ exactly the shading models of docs/conventions.md (baker.common.shading_models n
   (baker.environments.cone_irradiance).  The lights' term is computed on surface texels and gutter-filled;
   the VM term everywhere.  On smooth faces the shadow rays start from the curved surface of the
   vertex normals (the shadow terminator offset, `shadow_ray_starts`); the bake's V and B do not.
+* "vm-transfer":  vm-lights' shadowed lights, and for the residual the bundle's shadowed SH
+  transfer (`vismap bake --transfer`, bands 0–4) against the residual's coefficients rotated
+  exactly about +Y (baker.environments.shn, baker.common.sh):
+      (ρ/π) · [ Σ_k T_k L_res,k(α)  +  Σ_l P_l · max(0, N · l_α) · vis_l ].
+  One fraction and one direction cannot say which part of a wide one-sided light is blocked;
+  the transfer can (Sloan, Kautz & Snyder 2002).  Needs a bundle with transfer.exr.
 `shade` makes any of them; baker.bundle.shaded keeps them in the bundle.
 """
 
@@ -38,6 +44,7 @@ from ..common.images import srgb_preview, write_exr, write_png
 from ..environments.irradiance import DEFAULT_SIZE, irradiance_map
 from ..rays.light_visibility import DEFAULT_LIGHT_RAYS, light_visibility, terminator_origins
 from ..environments.lights import DEFAULT_MAX_LIGHTS, Light, split_environment
+from ..environments.shn import residual_coefficients, sh_rotate_y
 from .reference import shade_reference
 from ..bundle.shaded import normalise_rotation
 from ..common.shading_models import check_albedo, DEFAULT_ALBEDO, DEFAULT_SAMPLES, MODELS
@@ -109,6 +116,12 @@ def shade(bundle: Bundle, radiance: np.ndarray, model: str, rotation_deg: float 
         info.update(irradiance=("bent-cone stack of the residual" if cone is not None else
                                 "exact {}x{} of the residual".format(*DEFAULT_SIZE)),
                     lights=[light.as_dict() for light in lights], light_rays=DEFAULT_LIGHT_RAYS)
+    elif model == "vm-transfer":
+        check_transfer(bundle)
+        lights, coeffs = residual_coefficients(radiance, max_lights)
+        rgb = shade_vm_transfer(bundle, coeffs, lights, alpha, albedo, seed=seed, threads=threads)
+        info.update(irradiance="SH bands 0-4 of the residual, shadowed transfer",
+                    lights=[light.as_dict() for light in lights], light_rays=DEFAULT_LIGHT_RAYS)
     else:
         if E is None:
             E = irradiance_map(radiance)
@@ -151,6 +164,37 @@ def shade_vm_lights(bundle: Bundle, E_residual: np.ndarray, lights: list[Light],
         rgb = shade_vm_texels(bundle.visibility, bundle.bent, E_residual, rotation, albedo)
     if not lights:
         return rgb
+    return rgb + lights_radiance(bundle, lights, rotation, albedo, rays, seed, threads)
+
+
+def check_transfer(bundle: Bundle) -> None:
+    """UserError unless the bundle carries the shadowed transfer (vm-transfer needs it)."""
+    if bundle.transfer is None:
+        raise UserError(f"{bundle.path}: no transfer.exr, which the vm-transfer model needs "
+                        "(bake it again with --transfer)")
+
+
+def shade_vm_transfer(bundle: Bundle, coeffs: np.ndarray, lights: list[Light],
+                      rotation: float = 0.0, albedo: float = DEFAULT_ALBEDO,
+                      rays: int = DEFAULT_LIGHT_RAYS, seed: int = 0,
+                      threads: int | None = None) -> np.ndarray:
+    """The vm-transfer map (R, R, 3) float32 (module doc): coeffs (25, 3) the residual's SH
+    coefficients in the unrotated map's frame; rotation α in radians."""
+    check_transfer(bundle)
+    rotated = sh_rotate_y(coeffs, rotation)
+    t = bundle.transfer.reshape(-1, bundle.transfer.shape[-1]).astype(np.float64)
+    rgb = ((albedo / np.pi) * (t @ rotated)).reshape(bundle.transfer.shape[:2] + (3,))
+    rgb = rgb.astype(np.float32)
+    if not lights:
+        return rgb
+    return rgb + lights_radiance(bundle, lights, rotation, albedo, rays, seed, threads)
+
+
+def lights_radiance(bundle: Bundle, lights: list[Light], rotation: float = 0.0,
+                    albedo: float = DEFAULT_ALBEDO, rays: int = DEFAULT_LIGHT_RAYS, seed: int = 0,
+                    threads: int | None = None) -> np.ndarray:
+    """(ρ/π) Σ_l P_l · max(0, N · l_α) · vis_l per texel (R, R, 3) float32, gutters filled:
+    the lights' term of vm-lights and vm-transfer, their soft shadows ray-traced."""
     surface = surface_texels(bundle)
     mesh = bundle_mesh(bundle)
     occluder = bundle_occluder(bundle, threads)
@@ -167,7 +211,7 @@ def shade_vm_lights(bundle: Bundle, E_residual: np.ndarray, lights: list[Light],
                                           light.angular_radius, rays, seed=(int(seed), k, s),
                                           horizon=horizon)
         direct += (facing * vis)[:, None] * np.asarray(light.power)[None, :]
-    return rgb + surface.to_map((albedo / np.pi) * direct)
+    return surface.to_map((albedo / np.pi) * direct)
 
 
 def shadow_ray_starts(surface, mesh, block: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

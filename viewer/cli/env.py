@@ -78,9 +78,11 @@ def register(subparsers) -> None:
     s.add_argument("env", help="environment (.hdr/.exr)")
     s.add_argument("--model", choices=MODELS, default="vm",
                    help="vm: (ρ/π)·V·E(B); no-occlusion: (ρ/π)·E(N); reference: ray-traced (ρ/π)∫L·Vis·cos; "
-                        "vm-lights: the VM on the residual plus the compact lights with ray-traced soft shadows")
+                        "vm-lights: the VM on the residual plus the compact lights with ray-traced soft shadows; "
+                        "vm-transfer: those lights plus the residual through the bundle's shadowed SH "
+                        "transfer (bake --transfer)")
     s.add_argument("--lights", type=int, default=DEFAULT_MAX_LIGHTS, metavar="K",
-                   help=f"vm-lights: at most K lights split off the environment (0 to {LIGHTS_LIMIT})")
+                   help=f"vm-lights, vm-transfer: at most K lights split off the environment (0 to {LIGHTS_LIMIT})")
     s.add_argument("--rotation", type=float, default=0.0, metavar="DEG",
                    help="environment rotation about +Y, degrees")
     s.add_argument("--albedo", type=float, default=DEFAULT_ALBEDO, help="diffuse albedo ρ (radiance = ρ/π · ...)")
@@ -243,7 +245,8 @@ def run_shade(args) -> int:
     if env.clamped:
         info(f"{args.env}: {env.clamped} pixels were NaN, inf or negative; clamped to 0", quiet)
     E = irradiance_map(env.radiance)
-    models = list(shading_models.MODELS) if args.compare else [args.model]
+    models = ([m for m in shading_models.MODELS if m != "vm-transfer" or bundle.transfer is not None]
+              if args.compare else [args.model])    # vm-transfer: where the bundle has its transfer
     results: dict[str, shading.Shaded] = {}
     for model in models:
         progress = None
@@ -257,11 +260,12 @@ def run_shade(args) -> int:
         r = results[model]
         extra = (f", {r.info['samples']} samples, noise {100 * r.info['noise']:.2f} %"
                  if model == "reference" else
-                 f", {len(r.info['lights'])} lights" if model == "vm-lights" else "")
+                 f", {len(r.info['lights'])} lights" if model in ("vm-lights", "vm-transfer") else "")
         info(f"{model}: {r.info['seconds']:.3f} s{extra}", quiet)
         if not args.no_store:
             shaded_store.store_shaded(bundle.path, env.sha256, rotation, model, r.rgb, r.info)
-    mask = texel_geometry(bundle).mask if set(results) & {"reference", "no-occlusion", "vm-lights"} \
+    mask = texel_geometry(bundle).mask if set(results) & {"reference", "no-occlusion", "vm-lights",
+                                                          "vm-transfer"} \
         else bundle.coverage
     chosen = results[args.model]
     output = {"bundle": str(bundle.path), "environment": str(args.env), "env_sha256": env.sha256,
@@ -276,7 +280,7 @@ def run_shade(args) -> int:
     if args.compare:
         ref = results["reference"].rgb
         rows = []
-        for model in ("vm", "no-occlusion", "vm-lights"):
+        for model in ("vm", "no-occlusion", "vm-lights") + (("vm-transfer",) if "vm-transfer" in results else ()):
             weighting = bundle.meta.get("weighting", "?")
             label = {"vm": f"vm ({weighting})", "vm-lights": f"vm-lights ({weighting})"}.get(model, model)
             rows.append({"model": label, "bundle": str(bundle.path),

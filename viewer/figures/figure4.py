@@ -15,19 +15,21 @@ from baker.common.images import atomic_path
 from . import layout as lay
 from . import quality
 from .layout import Cell
-from .seed import env_thumb, quality_envs
+from .seed import env_thumb
+from .work import ENVIRONMENTS
 from ..view_data import ViewSettings
 
 ENV_LABELS = {"overcast": "overcast\n(low frequency,\nlow range)",
               "clear-sky": "clear sky\n(sun 10⁴ × sky)",
-              "interior": "interior\n(small bright\nlights)"}
+              "interior": "interior\n(small bright\nlights)",
+              "carport": "carport\n(wide, low,\none-sided)"}
 
 
 def figure4(work, out: Path) -> dict:
     s = work.sizes
     uniform, cosine = work.quality_bundles
     results = []
-    for name in quality_envs():
+    for name in ENVIRONMENTS:
         radiance, E = work.environments[name]
         work.log(f"  {name}: reference at {len(s.rotations)} rotations, {s.reference_samples} samples/texel")
         q = quality.evaluate(name, uniform, cosine, radiance, E, s.rotations, s.reference_samples,
@@ -36,7 +38,7 @@ def figure4(work, out: Path) -> dict:
                                                     for m in quality.MODELS)
                  + f" (reference noise {100 * q.noise:.1f} %, {q.seconds:.0f} s)")
         results.append(q)
-    setup = _quality_setup(s, uniform, "the three procedural environments (scenes/environments.py)")
+    setup = _quality_setup(s, uniform, "the four procedural environments (scenes/environments.py)")
     md = quality.markdown(results, "Figure 4 — quality against the physically accurate reference", setup)
     record = {"setup": setup, "environments": [q.record() for q in results]}
     _write_text(out / "figure4-quality.md", md)
@@ -51,7 +53,8 @@ def figure4(work, out: Path) -> dict:
         frames = _model_frames(work, uniform, cosine, q)
         rows.append([Cell(env, f"rotated {s.image_rotation:g}°")]
                     + [Cell(frames[m], quality.caption(q, m, s.image_rotation))
-                       for m in ("no-occlusion", "vm-uniform", "vm-cosine", "vm-lights-cosine", "reference")])
+                       for m in ("no-occlusion", "vm-uniform", "vm-cosine", "vm-lights-cosine", "vm-transfer",
+                                 "reference")])
         labels.append(ENV_LABELS[q.name])
     table = [f"{q.name}: " + ", ".join(f"{quality.MODEL_LABELS[m]} {100 * q.pooled[m]['rel_rmse']:.1f} % "
                                        f"(bias {100 * q.pooled[m]['bias']:+.1f} %)" for m in quality.MODELS)
@@ -59,14 +62,15 @@ def figure4(work, out: Path) -> dict:
     img = lay.grid(rows, title="Figure 4 — no occlusion, the VM (uniform, as the seed; cosine-weighted), "
                                "the VM with shadowed lights, physically accurate",
                    col_labels=["environment", "2) no occlusion", "3) uniform VM\n(seed)", "cosine-\nweighted VM",
-                               "cosine VM\n+ shadowed\nlights", "4) physically\naccurate"],
+                               "cosine VM\n+ shadowed\nlights", "lights +\nSH transfer", "4) physically\naccurate"],
                    row_labels=labels,
                    notes=[f"Pictures at environment rotation {s.image_rotation:g}°, each row at the reference's "
                           "exposure; under each, its relative RMSE and bias against the reference at that "
                           f"rotation. Averaged over rotations {', '.join(f'{r:g}°' for r in s.rotations)} "
                           "(relative RMSE and bias in texture space, texels with surface):"] + table
                          + ["VM + lights: the environment's compact lights (baker.environments.lights) split off with ray-"
-                            "traced soft shadows, the VM on the residual. Reference: ray-traced direct "
+                            "traced soft shadows, the VM on the residual; lights + SH transfer: the same lights, "
+                            "the residual through the shadowed SH transfer (bands 0-4). Reference: ray-traced direct "
                             "lighting ∫L·Vis·max(0, N·ω)dω, environment and cosine sampling combined by MIS; "
                             "its noise from two independent halves. See figure4-quality.md for the "
                             "per-rotation numbers."])
@@ -108,6 +112,8 @@ def _model_frames(work, uniform, cosine, q) -> dict:
         # the texture-space vm-lights map (ray-traced shadows) shown through the map mode
         viewer.renderer.set_shaded("shaded", q.maps["vm-lights-cosine"])
         frames["vm-lights-cosine"] = viewer.image(camera, base.but(mode="shaded", exposure=ev))
+        viewer.renderer.set_shaded("shaded", q.maps["vm-transfer"])
+        frames["vm-transfer"] = viewer.image(camera, base.but(mode="shaded", exposure=ev))
     finally:
         viewer.release()
     return frames

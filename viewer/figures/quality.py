@@ -1,7 +1,7 @@
 """Figure 4's numbers (seed §2): diffuse shading models against the physically accurate one.
 
 For one mesh baked twice at the same resolution (the seed's uniform VM and a cosine-weighted
-VM) and one environment, every model is evaluated in texture space over the texels with
+VM, the latter with its shadowed SH transfer for vm-transfer) and one environment, every model is evaluated in texture space over the texels with
 surface (baker.shading.surface.texel_geometry's mask), at several environment rotations, against the
 ray-traced reference (baker.shading.reference.shade_reference, which reports its own noise):
 
@@ -24,15 +24,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from baker.environments import shn
+from baker.environments.lights import split_environment
 from baker.shading import reference, shade as shading
 from baker.shading.metrics import ErrorSums
 from baker.common.shading_models import DEFAULT_ALBEDO
 from baker.shading.surface import texel_geometry
 
-MODELS = ("no-occlusion", "vm-uniform", "vm-cosine", "vm-lights-uniform", "vm-lights-cosine")
+MODELS = ("no-occlusion", "vm-uniform", "vm-cosine", "vm-lights-uniform", "vm-lights-cosine",
+          "vm-transfer")
 MODEL_LABELS = {"no-occlusion": "no occlusion", "vm-uniform": "uniform VM (seed)",
                 "vm-cosine": "cosine-weighted VM", "vm-lights-uniform": "uniform VM + lights",
-                "vm-lights-cosine": "cosine VM + lights", "reference": "reference"}
+                "vm-lights-cosine": "cosine VM + lights", "vm-transfer": "lights + SH transfer",
+                "reference": "reference"}
 
 
 @dataclass
@@ -79,6 +83,7 @@ def evaluate(name: str, uniform, cosine, radiance: np.ndarray, E: np.ndarray, ro
     noises = []
     per_rotation, maps, used = [], {}, samples
     lights, E_res, cone = shading.residual_lighting(radiance, cone=True)   # the cosine bundle's
+    sh_res = shn.sh_project(split_environment(radiance).residual)            # vm-transfer's
     for rot in rotations:
         alpha = math.radians(rot)
         ref = reference.shade_reference(uniform, radiance, alpha, albedo, samples, seed=0, threads=threads)
@@ -88,7 +93,9 @@ def evaluate(name: str, uniform, cosine, radiance: np.ndarray, E: np.ndarray, ro
                       "vm-lights-uniform": shading.shade_vm_lights(uniform, E_res, lights, alpha,
                                                                    albedo, threads=threads),
                       "vm-lights-cosine": shading.shade_vm_lights(cosine, E_res, lights, alpha,
-                                                                  albedo, threads=threads, cone=cone)}
+                                                                  albedo, threads=threads, cone=cone),
+                      "vm-transfer": shading.shade_vm_transfer(cosine, sh_res, lights, alpha, albedo,
+                                                               threads=threads)}
         used = ref.samples
         r = ref.rgb[mask].astype(np.float64)
         entry = {"rotation_deg": float(rot), "reference_noise": ref.noise, "models": {}}

@@ -181,9 +181,10 @@ def figure3(work, out: Path) -> dict:
 
 
 def quality_envs():
+    """The seed's three lighting profiles (Figure 3); Figure 4's tables add the carport."""
     from .work import ENVIRONMENTS
 
-    return ENVIRONMENTS
+    return tuple(name for name in ENVIRONMENTS if name in SHORT_LABELS)
 
 
 def figure5(work, out: Path) -> dict:

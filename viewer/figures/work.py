@@ -62,13 +62,16 @@ class Work:
 
         return scene_path("face-mask")
 
-    def bake(self, name: str, resolution: int, rays: int, weighting: str = "uniform"):
+    def bake(self, name: str, resolution: int, rays: int, weighting: str = "uniform",
+             transfer: bool = False):
         from baker.pipeline.bake import bake_file
         from baker.bundle.read import read_bundle
 
-        self.log(f"baking the face mask: {resolution}×{resolution}, {rays} rays, {weighting}")
+        self.log(f"baking the face mask: {resolution}×{resolution}, {rays} rays, {weighting}"
+                 + (", with the SH transfer" if transfer else ""))
         path = bake_file(self.mesh_path, self.tmp / f"{name}.vm", resolution=resolution, rays=rays,
-                         weighting=weighting, threads=self.threads, force=True, quiet=True)
+                         weighting=weighting, threads=self.threads, force=True, quiet=True,
+                         **({"transfer": True} if transfer else {}))
         bundle = read_bundle(path)
         m = bundle.meta
         self.log(f"  {m['texels']:,} texels, {m['rays_cast']:,} rays in {m['seconds']:.2f} s "
@@ -83,7 +86,7 @@ class Work:
     def quality_bundles(self):
         res = self.sizes.quality_resolution
         return (self.bake("quality-uniform", res, self.sizes.vm_rays),
-                self.bake("quality-cosine", res, self.sizes.vm_rays, "cosine"))
+                self.bake("quality-cosine", res, self.sizes.vm_rays, "cosine", transfer=True))
 
     @cached_property
     def environments(self) -> dict:

@@ -62,7 +62,8 @@ def _estimator_sd(normal, weighting, rays):
 @pytest.mark.parametrize("weighting", ["cosine", "uniform"])
 @pytest.mark.parametrize("normal", [UP, np.array([1.0, 0.0, 0.0])])
 def test_open_plane_is_the_clamped_cosine(weighting, normal, rng):
-    """A floor (+Y) and a wall (+X): every band and order, m ≠ 0 included."""
+    """A floor (+Y) and a wall (+X): every band and order, m ≠ 0 included.  Nothing is blocked,
+    so the control variate leaves the exact Â_l Y_k(N) (float32 rounding)."""
     k, n = 200, 256
     p = rng.uniform(-5, 5, size=(k, 3))
     if normal[1]:
@@ -74,8 +75,7 @@ def test_open_plane_is_the_clamped_cosine(weighting, normal, rng):
     exact = clamped_cosine_coefficients(normal)
     sd = _estimator_sd(normal, weighting, n)
     err = res.transfer - exact
-    assert np.all(np.abs(err).max(axis=0) <= 5 * sd + 1e-5)
-    assert np.all(np.abs(err.mean(axis=0)) <= 5 * sd / np.sqrt(k) + 1e-5)
+    assert np.abs(err).max() < 1e-6 < 1e-3 * sd.max()     # a plain estimate errs by ~sd
 
 
 def test_under_a_sphere_straight_above_the_cap_is_missing():
@@ -99,6 +99,40 @@ def test_under_a_sphere_straight_above_the_cap_is_missing():
     # the icosphere lies inside the true sphere by < 2.5e-4 of its radius: the cap by ~5e-4
     assert np.all(np.abs(res.transfer - exact) <= 5 * sd + 2e-3)
     assert exact[0] < 0.9 * clamped_cosine_coefficients(UP)[0]      # the cap matters
+
+
+@pytest.mark.parametrize("weighting", ["cosine", "uniform"])
+def test_the_control_variate_is_the_plain_estimate_in_the_mean(weighting, rng, monkeypatch):
+    """Around a sphere, the blocked-rays form T = Â Y(N) − Σ_blocked and the plain visible-rays
+    form Σ_visible (the same rays) agree in the mean over 300 points on a ring (equal in
+    distribution up to their azimuth: bands 0 and the zonal terms are compared), and the
+    blocked form spreads less."""
+    from baker.rays import visibility as vis_module
+
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.5).apply_translation([0, 1.0, 0])
+    floor = quad([[-20, 0, -20], [-20, 0, 20], [20, 0, 20], [20, 0, -20]])
+    mesh = trimesh.util.concatenate([floor, sphere])
+    ring = rng.uniform(0, 2 * np.pi, 300)
+    p = np.column_stack([0.6 * np.cos(ring), np.zeros(300), 0.6 * np.sin(ring)])
+    _, ours = run(mesh, p, UP, rays=64, weighting=weighting)
+    monkeypatch.setattr(vis_module, "_transfer_sum", lambda visible, world, normal, w:
+                        _sum_over(visible, world, normal, w))
+    _, plain = run(mesh, p, UP, rays=64, weighting=weighting)
+    zonal = [0, 2, 6, 12, 20]                                   # m = 0: the same at every azimuth
+    a, b = ours.transfer[:, zonal], plain.transfer[:, zonal]
+    assert np.all(np.abs(a.mean(0) - b.mean(0)) <= 5 * b.std(0) / np.sqrt(300) + 1e-4)
+    assert np.all(a.std(0) <= b.std(0))
+    assert ours.visibility.min() < 0.95                         # the sphere blocks some rays
+
+
+def _sum_over(mask, world, normal, weighting):
+    """Σ over the rays in `mask` of Y_k(ω)(N·ω)/pdf(ω), by the basis itself (float64)."""
+    y = sh_basis(world)
+    if weighting == "cosine":
+        w = np.pi * mask
+    else:
+        w = 2 * np.pi * mask * np.maximum(np.einsum("ksj,kj->ks", world, normal), 0)
+    return np.einsum("ks,ksj->kj", w, y)
 
 
 def test_constant_environment_gives_pi_v_for_a_cosine_bake(rng):
