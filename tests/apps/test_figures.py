@@ -62,7 +62,8 @@ def test_real_table_skipped_cleanly_without_data(figures):
 def test_figure4_ordering_holds(figures):
     record = json.loads((figures / "figure4-quality.json").read_text())
     table = {e["environment"]: e["models"] for e in record["environments"]}
-    assert set(table) == {"overcast", "clear-sky", "interior"}
+    assert set(table) == {"overcast", "clear-sky", "interior", "carport"}
+    assert all("vm-transfer" in models for models in table.values())
     rmse = {env: {m: v["rel_rmse"] for m, v in models.items()} for env, models in table.items()}
     for env in ("overcast", "clear-sky"):
         for vm in ("vm-uniform", "vm-cosine"):
