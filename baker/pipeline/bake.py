@@ -9,13 +9,12 @@ views) and float32 results (V, B; int32 rays); the only full-map arrays are the 
 float32 (R, R, 4) map the fill needs, and the (R, R) V, (R, R, 3) B and rays maps returned;
 with --transfer also the (R, R, 25) float32 transfer map (100 bytes a texel).
 
-Length: about 380 lines, because the bake is one sequence over the same per-texel arrays, from
+Length: about 400 lines, because the bake is one sequence over the same per-texel arrays, from
 the mesh through the tiles to the filled maps and their record.
 """
 
 from __future__ import annotations
 
-import functools
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -33,11 +32,14 @@ from .costs import (ATLAS_SECONDS_PER_TRIANGLE, FILTER_SECONDS_PER_TEXEL, LOAD_S
 from ..common.errors import UserError
 from ..texels.filtering import chart_blur, pull_push_fill
 from ..texels.rasterizer import rasterize
+from ..texels.normal_map import load_normal_map, mapped_geometry
 from ..gltf.sides import double_sided_faces
+from ..gltf.materials import cutouts
 from ..meshes.mesh import Mesh, to_trimesh
 from ..meshes.load import load_mesh
 from ..common.progress import enabled, info, Stage
 from ..rays.tiles import LocalRunner, run_tiles, TileJob
+from ..rays.passes import ray_passes
 from ..rays.settings import check_option
 from ..rays.visibility import RaySettings
 from .settings import BAKE, BAKE_OPTIONS
@@ -60,6 +62,7 @@ class BakeSettings:
     uv_set: int = BAKE["uv_set"].default          # the source's UV set (TEXCOORD_n) a kept-UV bake uses
     normal_convention: str = BAKE["normal_convention"].default   # green of bent_normals_tangent.*
     tangent_space: bool = BAKE["tangent_space"].default   # bent_normals_tangent.*, mesh.glb's TANGENT
+    ignore_normal_map: bool = BAKE["ignore_normal_map"].default   # the asset's normalTexture unused
 
     def validate(self) -> None:
         """UserError (naming the `vismap bake` flag) for any value out of range or not finite."""
@@ -159,12 +162,17 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     from ..rays.raytrace import origin_offset    # Embree: imported once the work starts
 
     # ray origins kept an origin offset inside their triangles (GBuffer.geometry's inset)
-    geometry = functools.partial(gbuf.geometry, inset=origin_offset(mesh.vertices))
+    normal_map = None if settings.ignore_normal_map else load_normal_map(mesh)
+    geometry = mapped_geometry(gbuf, normal_map, origin_offset(mesh.vertices))   # + normal map
     two_sided_faces = double_sided_faces(mesh)      # traced on both sides, the more open kept
+    passes = ray_passes(cutouts(mesh), two_sided_faces, settings.rays.ignore_backfaces,
+                        len(mesh.faces), report=lambda line: info(line, quiet))  # cut-outs, backs
     job = TileJob(mesh.vertices, mesh.faces, texels, geometry, settings.rays, res * res,
                   tile_texels or tiles.tile_texels(settings.rays.rays),
-                  key_arrays=(("normals", mesh.normals), ("uvs", mesh.uvs)),
-                  two_sided=None if two_sided_faces is None else two_sided_faces[gbuf.texel_face])
+                  key_arrays=(("normals", mesh.normals), ("uvs", mesh.uvs),
+                              *(normal_map.key_arrays() if normal_map else ())),
+                  two_sided=None if two_sided_faces is None else two_sided_faces[gbuf.texel_face],
+                  passes=passes)
     valid = gbuf.valid
     chart = gbuf.chart if settings.blur > 0 else None
     # the writer's tangent frames need the same triangles and points: a small G-buffer is kept
@@ -226,6 +234,9 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     }
     if sides:
         meta["double_sided"] = sides
+    meta["normal_map"] = normal_map is not None          # the asset's normalTexture baked with
+    if passes is not None and passes.cutoff is not None:
+        meta["cutout_faces"] = int(np.count_nonzero(passes.cutoff > 0))
     if transfer is not None:
         meta["transfer"] = transfer_record()
     meta["total_seconds"] = round(time.perf_counter() - t_start, 4)

@@ -76,6 +76,7 @@ class RaySettings:
     ao_only: bool = RAY["ao_only"].default
     max_distance: float | None = RAY["max_distance"].default
     threads: int | None = RAY["threads"].default
+    ignore_backfaces: bool = RAY["ignore_backfaces"].default   # read by baker.rays.passes
     transfer: bool = RAY["transfer"].default
 
     def validate(self) -> None:
@@ -114,7 +115,7 @@ def _trace_block(occluder: Occluder, settings: RaySettings, points: np.ndarray, 
     whose offsets are drawn here: baker.rays.sampling.texel_offsets_at).
 
     Returns (visible count (k,), sum of visible world directions (k, 3) or None when ao_only,
-    the transfer's sum Σ Y_k(ω) (N·ω) / pdf(ω) over visible rays (k, 25) float64 or None).
+    the transfer's sum (`_transfer_sum`, (k, 25) float64) or None without the transfer).
     Rays below the geometric surface are traced with the rest (cheaper than compacting them
     out) and then counted as occluded.
     """
