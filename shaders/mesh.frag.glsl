@@ -55,9 +55,14 @@ vec3 mapped_normal(vec3 n) {
 }
 #endif
 
-#if MODE == MODE_VM_LIGHTS
+#if MODE == MODE_VM_LIGHTS || MODE == MODE_VM_TRANSFER
 #include "shadows.glsl"
 in vec3 v_position;
+#endif
+#if MODE == MODE_VM_TRANSFER
+#include "sh_transfer.glsl"
+#endif
+#if MODE == MODE_VM_LIGHTS
 #ifdef CONE_LAYERS
 // The residual's bent-cone stack (baker/cone_irradiance.py): layer k holds the aperture
 // sin^2 theta = (k + 1) / CONE_LAYERS at r = (k + 0.5) / CONE_LAYERS, so V reads at r = V - 0.5 / K;
@@ -118,6 +123,18 @@ void main() {
     c = (RHO / PI) * e;
 #else
     c = (RHO / PI) * (e + shadowed_lights(n, v_position));
+#endif
+#elif MODE == MODE_VM_TRANSFER
+    // the residual through the shadowed SH transfer, plus vm-lights' shadowed lights
+#if !defined(SHADOW_LIGHTS_UNIFORM)
+#if SHADOW_LIGHTS == 0
+#define NO_SHADOWED_LIGHTS
+#endif
+#endif
+#ifdef NO_SHADOWED_LIGHTS
+    c = (RHO / PI) * sh_transfer(v_uv);
+#else
+    c = (RHO / PI) * (sh_transfer(v_uv) + shadowed_lights(n, v_position));
 #endif
 #elif MODE == MODE_AO
     c = vec3(RHO * texture(vm_map, v_uv).x);

@@ -22,7 +22,7 @@ out vec4 v_tangent;
 out vec2 v_normal_uv;
 #endif
 #ifdef MODE
-#if MODE == MODE_VM_LIGHTS
+#if MODE == MODE_VM_LIGHTS || MODE == MODE_VM_TRANSFER
 #define WITH_POSITION
 out vec3 v_position;              // world (= object) space, for the shadow maps
 #endif

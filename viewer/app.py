@@ -146,6 +146,9 @@ class App:
                 return
             self.renderer.set_shaded(mode, image)
             self.auto_rotate = False  # the map holds one rotation
+        if mode == "vm-transfer" and self.scene.data.transfer is None:
+            self.status = "no shadowed SH transfer in this bundle (vismap bake --transfer)"
+            return
         status = ""
         if mode in LIGHT_MODES:  # split the environment now (once), not in the middle of a frame
             data = scenes.add_lights(self.scene).data   # the renderer's scene: it uploads them on the next frame

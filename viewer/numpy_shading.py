@@ -29,7 +29,7 @@ from .modes import MODES
 # figures only.
 MODE_INDEX = {name: i for i, name in enumerate(MODES)} | {"flat": len(MODES)}
 COLOUR_MODES = ("visibility", "bent")       # shown as values, not as radiance
-LIGHT_MODES = ("vm-lights",)                # modes that use the split environment's lights
+LIGHT_MODES = ("vm-lights", "vm-transfer")  # modes that use the split environment's lights
 MAX_SHADOWED_LIGHTS = 4                     # lights the viewer draws (the brightest first)
 TONEMAP_INDEX = {name: i for i, name in enumerate(TONEMAPS)}
 
@@ -47,7 +47,8 @@ GLSL_CONSTANTS = ({glsl_name("MODE", m): i for m, i in MODE_INDEX.items()}
 def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarray,
           irradiance: np.ndarray | None, alpha: float, albedo: float,
           shaded: np.ndarray | None = None, lights=(), light_visibility=None,
-          cone: np.ndarray | None = None, base_colour: np.ndarray | None = None) -> np.ndarray:
+          cone: np.ndarray | None = None, base_colour: np.ndarray | None = None,
+          transfer: np.ndarray | None = None, sh: np.ndarray | None = None) -> np.ndarray:
     """Radiance (..., 3) of one mode at points with V (...,), B (..., 3) as filtered (not yet
     re-normalised), interpolated normals N (..., 3); irradiance: (h, w, 3) equirect E; alpha:
     environment rotation in radians; shaded: (..., 3) texture-space radiance for the map modes.
@@ -57,6 +58,9 @@ def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarra
     shadow maps, the caller gives what it knows):
     (ρ/π)·[V·E_res(B) + Σ_l P_l·max(0, N·R_y(α) d_l)·vis_l]; with `cone` (the residual's
     bent-cone stack, for a cosine-weighted VM) V·Ē_θ(B), sin²θ = V, replaces V·E_res(B).
+
+    vm-transfer: transfer (..., 25) the bundle's T as filtered, sh (25, 3) the residual's SH
+    coefficients (unrotated): (ρ/π)·[Σ_k T_k L_k(α) + the lights' term as vm-lights'].
 
     base_colour: the asset's linear base colour (..., 3) (`base_colour`), which replaces the
     scalar albedo, and tints the stored maps of 'reference' and 'shaded' (stored at albedo 1
@@ -79,6 +83,11 @@ def shade(mode: str, visibility: np.ndarray, bent: np.ndarray, normal: np.ndarra
         else:
             e = equirect.sample_bilinear(irradiance, equirect.environment_lookup_direction(b, alpha))
         return albedo / np.pi * (v * e + light_irradiance(n, lights, alpha, light_visibility))
+    if mode == "vm-transfer":
+        from baker.common.sh import sh_rotate_y
+
+        e = np.asarray(transfer, dtype=np.float64) @ sh_rotate_y(sh, alpha)
+        return albedo / np.pi * (e + light_irradiance(n, lights, alpha, light_visibility))
     if mode == "ao":
         if base_colour is not None:
             return albedo * v

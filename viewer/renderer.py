@@ -63,6 +63,7 @@ class Renderer:
         self.shaded_textures = {m: self._map_texture(a, 3) for m, a in scene.shaded.items()}
         self.residual_texture = None     # vm-lights: made on first use (viewer.shadows too)
         self.cone_texture = None
+        self.transfer_maps = None        # vm-transfer: viewer.transfer_maps, made on first use
         self.shadows = None
         self._mesh_programs: dict = {}   # mode or (mode, lights) -> (program, vertex array); programs are shared
         self._background = shaders.program(ctx, "fullscreen.vert.glsl", "background.frag.glsl")
@@ -270,7 +271,8 @@ class Renderer:
             return
         ctx = self.ctx
         aniso = float(min(max(anisotropy, 1.0), ctx.max_anisotropy or 1.0)) if mipmaps else 1.0
-        for tex in [self.vm_texture, *self.shaded_textures.values()]:
+        for tex in [self.vm_texture, *self.shaded_textures.values(),
+                    *([self.transfer_maps.texture] if self.transfer_maps is not None else [])]:
             tex.filter = (ctx.LINEAR_MIPMAP_LINEAR if mipmaps else ctx.LINEAR, ctx.LINEAR)
             tex.anisotropy = aniso
         for tex in self._asset_textures:   # the asset's magnification filter (glTF sampler)
@@ -320,9 +322,17 @@ class Renderer:
         (self.irradiance_texture if lights is None else lights[0]).use(1)
         if mode in self.shaded_textures:
             self.shaded_textures[mode].use(2)
-        if lights is not None and self.cone_texture is not None:
+        if lights is not None and self.cone_texture is not None and "cone_map" in prog:
             self.cone_texture.use(5)
             prog["cone_map"] = 5
+        if mode == "vm-transfer":
+            if self.transfer_maps is None:
+                from .transfer_maps import TransferMaps
+
+                self.transfer_maps = TransferMaps(self.ctx, self.scene)
+                self._mipmaps = None                  # its filtering set with the VM's
+                self._set_filtering(settings.mipmaps, settings.anisotropy)
+            self.transfer_maps.bind(prog, 10, alpha)
         if lights is not None:
             if lights[1] is not None:
                 lights[1].bind(prog, 3, 4)
@@ -393,6 +403,8 @@ class Renderer:
         """Release this scene's buffers, textures and vertex arrays (the programs are shared:
         viewer.shaders keeps them for the context)."""
         self._release_lights()
+        if self.transfer_maps is not None:
+            self.transfer_maps.release()
         for _, vao in self._mesh_programs.values():
             vao.release()
         unique_textures = {id(t): t for t in self._asset_textures}.values()   # the white texel is shared

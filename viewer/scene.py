@@ -102,7 +102,8 @@ def load_scene(bundle_path, env_path=None, irradiance_path=None, mapping: str = 
         else:
             irradiance = irradiance_map(environment)
     data = SceneData(vertices=vertices, normals=normals, uv=uv, faces=faces, vm=vm,
-                     environment=environment, irradiance=irradiance, look=look)
+                     environment=environment, irradiance=irradiance, look=look,
+                     transfer=bundle.transfer)
     scene = LoadedScene(data=data, bundle_path=Path(bundle_path), env_sha256=sha, env_label=label)
     from baker.shading.shade import uses_cone
 

@@ -50,7 +50,9 @@ class SceneData:
     split: set by viewer.scene.load_scene so that the split is made only when a light mode is
     first drawn (the window's keys switch modes); other modes never pay for it.
     look: the asset's base colours (baker.gltf.look.Look, indexed like vertices and faces); None:
-    grey (baker.gltf.look.plain_look).
+    grey (baker.gltf.look.plain_look).  transfer: the bundle's transfer.exr (R, R, 25), row 0 at
+    the top, and residual_sh the residual's coefficients (computed on first need when None), for
+    the vm-transfer mode (viewer.transfer_maps).
     """
 
     vertices: np.ndarray
@@ -66,6 +68,8 @@ class SceneData:
     residual_cone: np.ndarray | None = None
     split: object = None   # None, or a function () -> (lights, residual_irradiance, cone) run on first need
     look: Look | None = None
+    transfer: np.ndarray | None = None      # (R, R, 25) the bundle's shadowed SH transfer, or None
+    residual_sh: np.ndarray | None = None   # (25, 3) the residual's SH coefficients (vm-transfer)
 
 
 def uniform_grey(look: Look | None) -> float | None:

@@ -43,10 +43,17 @@ def scene_data(env: np.ndarray | None = None, vm=None, mesh=None) -> SceneData:
     uv = texel_centres_uv(res)
     shaded = {"reference": np.dstack([0.2 + 0.5 * uv[..., 0], 0.3 + 0.2 * uv[..., 1], 0.4 * np.ones_like(vis)]),
               "shaded": np.dstack([0.6 * vis, 0.5 * vis, 0.3 + 0.1 * uv[..., 0]])}
+    # vm-transfer: the clamped cosine's coefficients of B, scaled by V (smooth, not symmetric)
+    from baker.common.sh import clamped_cosine_coefficients
+    from baker.environments.shn import sh_project
+
+    unit = bent / np.linalg.norm(bent, axis=-1, keepdims=True)
+    transfer = (clamped_cosine_coefficients(unit) * (0.3 + 0.6 * vis[..., None])).astype(np.float32)
     return SceneData(vertices=np.asarray(mesh.vertices, np.float32), normals=np.asarray(mesh.vertex_normals, np.float32),
                      uv=np.asarray(mesh.visual.uv, np.float32), faces=np.asarray(mesh.faces, np.uint32),
                      vm=np.dstack([vis, bent]).astype(np.float32), environment=env, irradiance=irr,
-                     shaded={k: v.astype(np.float32) for k, v in shaded.items()})
+                     shaded={k: v.astype(np.float32) for k, v in shaded.items()},
+                     transfer=transfer, residual_sh=sh_project(env))
 
 
 @pytest.fixture(scope="module")
@@ -85,9 +92,12 @@ def model_frame(viewer: HeadlessViewer, settings: ViewSettings, rows, cols):
     irradiance = viewer.scene.irradiance  # vm-lights without lights: residual = environment
     if settings.mode in numpy_shading.LIGHT_MODES and viewer.scene.residual_irradiance is not None:
         irradiance = viewer.scene.residual_irradiance
+    transfer = None
+    if settings.mode == "vm-transfer":      # the GPU filters the half floats it holds
+        transfer = numpy_shading.bilinear_texture(viewer.scene.transfer.astype(np.float16), uv)
     return numpy_shading.shade(settings.mode, v, b, normal, irradiance.astype(np.float64),
                        math.radians(settings.env_rotation), settings.albedo, shaded,
-                       lights=viewer.scene.lights)
+                       lights=viewer.scene.lights, transfer=transfer, sh=viewer.scene.residual_sh)
 
 
 def mesh_pixels(alpha: np.ndarray, n: int = 300, seed: int = 7):
