@@ -271,8 +271,10 @@ class Renderer:
             return
         ctx = self.ctx
         aniso = float(min(max(anisotropy, 1.0), ctx.max_anisotropy or 1.0)) if mipmaps else 1.0
-        for tex in [self.vm_texture, *self.shaded_textures.values(),
-                    *([self.transfer_maps.texture] if self.transfer_maps is not None else [])]:
+        if self.transfer_maps is not None:   # trilinear; no anisotropy: seven fetches a fragment
+            self.transfer_maps.texture.filter = (ctx.LINEAR_MIPMAP_LINEAR if mipmaps else ctx.LINEAR,
+                                                 ctx.LINEAR)
+        for tex in [self.vm_texture, *self.shaded_textures.values()]:
             tex.filter = (ctx.LINEAR_MIPMAP_LINEAR if mipmaps else ctx.LINEAR, ctx.LINEAR)
             tex.anisotropy = aniso
         for tex in self._asset_textures:   # the asset's magnification filter (glTF sampler)

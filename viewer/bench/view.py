@@ -2,7 +2,9 @@
 flat-shaded draw of the same mesh in the same run (docs/testing.md, "How we know it works"), and of
 `vm-lights` with 1, 2 and 4 shadowed lights against `vm` (goal: ≤ 2× with 4 lights):
 with the camera moving (the shadow maps are kept) and with the environment turning every frame
-(all maps rebuilt each frame).
+(all maps rebuilt each frame); and `vm-transfer` against `vm-lights` with the same lights (goal:
+≤ 1.3×; `vs_lights`), its transfer a synthetic one where the scene has none (frame time does not
+depend on its values, only its size).
 
 `run(quick)` returns one dict per row and prints a table; `vismap bench` calls it.  A frame is
 what the window draws: the environment background, the mesh, and the tone-map pass, timed
@@ -24,7 +26,8 @@ CASES = (("flat", {"mode": "flat"}), ("vm", {"mode": "vm"}), ("vm, aniso off", {
          ("no-occlusion", {"mode": "no-occlusion"}),
          ("vm-lights, 1 light", {"mode": "vm-lights"}, 1), ("vm-lights, 2 lights", {"mode": "vm-lights"}, 2),
          ("vm-lights, 4 lights", {"mode": "vm-lights"}, 4),
-         ("vm-lights, 4, turning", {"mode": "vm-lights"}, 4, 1.0))
+         ("vm-lights, 4, turning", {"mode": "vm-lights"}, 4, 1.0),
+         ("vm-transfer, 1 light", {"mode": "vm-transfer"}, 1), ("vm-transfer, 4 lights", {"mode": "vm-transfer"}, 4))
 #: the benchmark's lights (world direction, RGB power, angular radius in degrees): a sun, lamps
 BENCH_LIGHTS = (((0.8, 0.5, 0.6), (8.0, 7.5, 7.0), 0.5), ((-0.6, 0.6, 0.5), (2.0, 2.0, 2.5), 3.0),
                 ((0.2, 0.9, 0.3), (1.5, 1.5, 1.5), 6.0), ((-0.3, 0.2, 0.9), (1.0, 1.2, 1.0), 10.0))
@@ -98,6 +101,13 @@ def run(quick: bool = False) -> list[dict]:
     from ..view_data import ViewSettings
 
     data, source = face_mask_scene()
+    if data.transfer is None:            # vm-transfer's rows: a synthetic transfer of the VM's size
+        from baker.common.sh import clamped_cosine_coefficients
+        from baker.environments.shn import sh_project
+
+        bent = data.vm[..., 1:4] / np.maximum(np.linalg.norm(data.vm[..., 1:4], axis=-1, keepdims=True), 1e-6)
+        data.transfer = (clamped_cosine_coefficients(bent) * data.vm[..., :1]).astype(np.float32)
+        data.residual_sh = sh_project(data.environment)
     rounds, frames = (2, 3) if quick else (5, 6)
     rows = []
     for samples in ((0,) if quick else (0, 4)):
@@ -116,10 +126,12 @@ def run(quick: bool = False) -> list[dict]:
             flat, vm = min(times["flat"]), min(times["vm"])
             for label, changes, *lights in CASES:
                 best = min(times[label])
+                peer = label.replace("vm-transfer", "vm-lights") if label.startswith("vm-transfer") else None
                 rows.append({"benchmark": "viewer frame", "mode": label, "size": f"{SIZE[0]}x{SIZE[1]}",
                              "msaa": viewer.target.samples, "ms": 1000.0 * best,
                              "ms_median": 1000.0 * float(np.median(times[label])), "fps": 1.0 / best,
                              "vs_flat": best / flat, "vs_vm": best / vm, "lights": lights[0] if lights else 0,
+                             **({"vs_lights": best / min(times[peer])} if peer else {}),
                              "frames": rounds * frames,
                              "triangles": int(len(data.faces)), "renderer": renderer, "scene": source})
         finally:
@@ -136,7 +148,8 @@ def print_table(rows: list[dict]) -> None:
     print(f"{'mode':<24}{'msaa':>5}{'ms/frame':>10}{'median':>8}{'fps':>8}{'vs flat':>9}{'vs vm':>7}")
     for r in rows:
         print(f"{r['mode']:<24}{r['msaa']:>5}{r['ms']:>10.2f}{r['ms_median']:>8.1f}{r['fps']:>8.1f}"
-              f"{r['vs_flat']:>9.2f}{r['vs_vm']:>7.2f}")
+              f"{r['vs_flat']:>9.2f}{r['vs_vm']:>7.2f}"
+              + (f"  {r['vs_lights']:.2f}× vm-lights" if "vs_lights" in r else ""))
 
 
 if __name__ == "__main__":
