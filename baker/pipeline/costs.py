@@ -18,6 +18,10 @@ from ..common.progress import duration
 # --- what a bake costs: measured constants (estimate_bake's docstring says how) ---------------
 BYTES_PER_TRIANGLE = 1000
 BYTES_PER_TEXEL = 56
+# --transfer: the tiles' (k, 25) float32 results (100 B a covered texel), the (R, R, 25)
+# float32 map the fill works on (100 B a texel of R²) and its half-float copy written (50 B):
+# from the arrays' sizes, not measured
+TRANSFER_BYTES_PER_TEXEL = 250
 FIXED_BYTES = 320 << 20
 LOAD_SECONDS_PER_TRIANGLE = 3e-6
 RASTER_SECONDS_PER_TEXEL = 0.3e-6
@@ -226,6 +230,8 @@ def estimate_bake(triangles: int, settings, texels: int | None = None,
     exact = texels is not None
     texels = int(texels) if exact else int(res * res * COVERAGE_GUESS)
     peak = FIXED_BYTES + BYTES_PER_TRIANGLE * int(triangles) + BYTES_PER_TEXEL * res * res
+    if getattr(settings.rays, "transfer", False):
+        peak += TRANSFER_BYTES_PER_TEXEL * res * res
     threads = settings.rays.threads or os.cpu_count() or 1
     return BakeEstimate(int(triangles), triangles_exact, texels, exact, texels * settings.rays.rays,
                         res, int(peak), available_memory(), int(threads), settings.rays.adaptive)

@@ -285,3 +285,12 @@ def test_a_corrupt_transfer_file_is_one_line(tmp_path):
               {"vismap:version": 3})
     with pytest.raises(UserError, match="transfer.exr: holds NaN"):
         read_bundle(tmp_path / "t.vm")
+
+
+def test_the_estimate_counts_the_transfer_maps():
+    from baker.pipeline.bake import BakeSettings
+    from baker.pipeline.costs import TRANSFER_BYTES_PER_TEXEL, estimate_bake
+
+    plain = estimate_bake(1000, BakeSettings(resolution=1024))
+    with_t = estimate_bake(1000, BakeSettings(resolution=1024, rays=RaySettings(transfer=True)))
+    assert with_t.peak_bytes - plain.peak_bytes == TRANSFER_BYTES_PER_TEXEL * 1024 ** 2
