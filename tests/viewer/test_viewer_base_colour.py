@@ -76,11 +76,18 @@ def scene_data(mesh, look, env=None, vm=None) -> SceneData:
     uv = texel_centres_uv(vis.shape[0])
     shaded = {"reference": np.dstack([0.2 + 0.5 * uv[..., 0], 0.3 + 0.2 * uv[..., 1], 0.4 * np.ones_like(vis)]),
               "shaded": np.dstack([0.6 * vis, 0.5 * vis, 0.3 + 0.1 * uv[..., 0]])}
+    # vm-transfer: the clamped cosine's coefficients of B, scaled by V (smooth, not symmetric)
+    from baker.common.sh import clamped_cosine_coefficients
+    from baker.environments.shn import sh_project
+
+    unit = bent / np.linalg.norm(bent, axis=-1, keepdims=True)
+    transfer = (clamped_cosine_coefficients(unit) * (0.3 + 0.6 * vis[..., None])).astype(np.float32)
     return SceneData(vertices=np.asarray(mesh.vertices, np.float32),
                      normals=np.asarray(mesh.vertex_normals, np.float32),
                      uv=np.asarray(mesh.visual.uv, np.float32), faces=np.asarray(mesh.faces, np.uint32),
                      vm=np.dstack([vis, bent]).astype(np.float32), environment=env, irradiance=irr,
-                     shaded={k: v.astype(np.float32) for k, v in shaded.items()}, look=look)
+                     shaded={k: v.astype(np.float32) for k, v in shaded.items()}, look=look,
+                     transfer=transfer, residual_sh=sh_project(env))
 
 
 def facing_quad():
@@ -174,10 +181,13 @@ def test_coloured_frame_matches_numpy(gviewer, mode, rotation, frame_artifacts):
     vm = gviewer.scene.vm
     shaded = (numpy_shading.bilinear_texture(gviewer.scene.shaded[mode], uv)
               if mode in ("reference", "shaded") else None)
+    transfer = (numpy_shading.bilinear_texture(gviewer.scene.transfer.astype(np.float16), uv)
+                if mode == "vm-transfer" else None)       # the GPU filters the half floats it holds
     expected = numpy_shading.shade(mode, numpy_shading.bilinear_texture(vm[..., 0], uv),
                                    numpy_shading.bilinear_texture(vm[..., 1:4], uv), normal,
                                    gviewer.scene.irradiance.astype(np.float64), math.radians(rotation),
-                                   0.0, shaded, base_colour=rho)
+                                   0.0, shaded, base_colour=rho, transfer=transfer,
+                                   sh=gviewer.scene.residual_sh)
     assert_frame_matches(gviewer, settings, linear, rows, cols, expected, frame_artifacts)
 
 
