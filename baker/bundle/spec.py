@@ -30,13 +30,18 @@ VISIBILITY_CHANNELS = ("R", "G", "B", "coverage", "bent_x", "bent_y", "bent_z")
 CHANNEL_MEANINGS = ("R, G, B: visibility V in [0, 1] (ambient occlusion), the same in all three; "
                     "coverage: 1 where a texel holds surface values, 0 in gutters (filled in); "
                     "bent_x, bent_y, bent_z: unit bent normal, object space")
+# a --from bake's extra channel (optional: bundles without it read as before)
+PROJECTION_CHANNEL = "projection"
+PROJECTION_MEANING = ("projection: 1 where the texel was projected onto the HIGH mesh, 0 where "
+                      "its ray found none and LOW's own bake was kept")
 # per version: the channels holding V (all equal), B (x, y, z) and coverage
 _LAYOUTS = {1: (("visibility",), ("bent.x", "bent.y", "bent.z"), "coverage"),
             2: (("R", "G", "B"), ("bent_x", "bent_y", "bent_z"), "coverage")}
 _LAYOUTS[3] = _LAYOUTS[2]       # version 3: visibility.exr as in 2, and transfer.exr
 BUNDLE_FILES = ("mesh.glb", "visibility.exr", "ao.png", "bent_normals.png", "bake.json")
+NORMAL_PNG = "normal.png"       # a --from bake's normal map (baker.pipeline.projection)
 OPTIONAL_FILES = ("bent_normals_tangent.png", "bent_normals_tangent.exr",   # baker.texels.tangent_space
-                  TRANSFER_FILE)
+                  NORMAL_PNG, TRANSFER_FILE)
 REQUIRED_KEYS = ("version", "resolution", "rays", "weighting", "adaptive", "seed", "texels",
                  "rays_cast", "seconds", "rays_per_second", "total_seconds", "mesh_sha256",
                  "uv_source", "bundle_mesh_sha256")
@@ -48,7 +53,8 @@ class Bundle:
 
     visibility: (R, R) float32 in [0, 1];  bent: (R, R, 3) float32 unit vectors, object space;
     coverage: (R, R) bool, texels that hold surface values (baked or conservatively covered);
-    meta: the bake.json dictionary; transfer: (R, R, 25) float32 (transfer.exr) or None.
+    meta: the bake.json dictionary; projection: a --from bake's (R, R) bool, True where the
+    texel was projected onto HIGH (None for other bakes); transfer: (R, R, 25) float32 (transfer.exr) or None.
     `mesh()` loads mesh.glb (trimesh, with UVs);
     texel_geometry: baker.shading.surface' re-rasterised surface, kept here once computed.
     """
@@ -60,6 +66,7 @@ class Bundle:
     coverage: np.ndarray
     _mesh: object = field(default=None, repr=False)
     texel_geometry: object = field(default=None, repr=False)
+    projection: np.ndarray | None = None   # (R, R) bool: a --from bake's projected texels
     transfer: np.ndarray | None = field(default=None, repr=False)
 
     @property
