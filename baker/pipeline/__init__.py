@@ -7,4 +7,5 @@
     pairs     bake-many's LOW:HIGH pairs, and X_low / X_high found by stem
     parts     a --from bake's mesh parts: by glTF name (X_low, X_high) or connected piece
     settings  the bake's options beyond the rays as one table (flag, default, range, help)
+    transfer  the bake's shadowed SH transfer map (--transfer), filled like V, and its record
 """

@@ -6,10 +6,12 @@ baker.rays.cluster) → chart-aware blur and gutter fill (baker.texels.filtering
 
 Memory: after rasterising, the bake holds per covered texel its inputs (the G-buffer's texel
 views) and float32 results (V, B; int32 rays); the only full-map arrays are the masks, the
-float32 (R, R, 4) map the fill needs, and the (R, R) V, (R, R, 3) B and rays maps returned.
+float32 (R, R, 4) map the fill needs, and the (R, R) V, (R, R, 3) B and rays maps returned;
+with --transfer also the (R, R, 25) float32 transfer map (100 bytes a texel).
 
 Length: about 400 lines, because the bake is one sequence of stages over the same arrays;
-a --from bake's own steps are baker.pipeline.projection's.
+a --from bake's own steps are baker.pipeline.projection's, the transfer's
+baker.pipeline.transfer's.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ from ..rays.passes import ray_passes
 from ..rays.settings import check_option
 from ..rays.visibility import RaySettings
 from .settings import BAKE, BAKE_OPTIONS
+from .transfer import filled_transfer, transfer_record
 
 KEEP_GBUFFER = 64 << 20             # bytes of G-buffer a finished bake keeps for the writer
 RAYS_RANGE = (1, 65536)             # rays per texel a bake casts (RaySettings.rays)
@@ -98,6 +101,7 @@ class BakeResult:
     gbuffer: object = None      # the bake's G-buffer, kept for the writer when small (KEEP_GBUFFER)
     projection: np.ndarray | None = None   # --from: (R, R) float32, 1 projected, 0 LOW's own
     normal: np.ndarray | None = None       # --from: (R, R, 3) float32 HIGH's normal, object space
+    transfer: np.ndarray | None = None   # (R, R, 25) float32 with --transfer (baker.rays.visibility)
     _trimesh: object = field(default=None, repr=False)
 
     @property
@@ -216,6 +220,7 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
         job.geometry = None
         if for_frames is not None:
             kept, for_frames = for_frames.for_frames(), None
+    transfer = filled_transfer(point, job.texels, valid, chart, settings.blur)
     visibility, bent = _filled_maps(point, job, valid, chart, settings.blur, quiet)
     if for_frames is not None:
         kept, for_frames = for_frames.for_frames(), None
@@ -260,9 +265,11 @@ def bake_mesh(mesh_path: str | Path, settings: BakeSettings, quiet: bool = True,
     maps = {} if projected is None else projected.maps()     # and bake.json's "projection"
     if projected is not None:
         meta["projection"] = projected.record
+    if transfer is not None:
+        meta["transfer"] = transfer_record()
     meta["total_seconds"] = round(time.perf_counter() - t_start, 4)
     return BakeResult(visibility, bent, valid, rays.reshape(res, res), meta, (mesh, uv_source),
-                      kept, **maps)
+                      kept, transfer=transfer, **maps)
 
 
 def _two_sided_record(job: TileJob, point) -> dict | None:
@@ -325,6 +332,8 @@ def _settings_record(settings: BakeSettings, projected: bool = False) -> dict:
     if not projected:                    # the projection's own settings: --from bakes only
         for key in ("ray_distance", "ray_distance_unit", "match_by_name", "low_occludes"):
             record.pop(key)
+    if not record["rays"]["transfer"]:   # recorded when on: a bake without it keeps its bytes
+        record["rays"].pop("transfer")
     return record
 
 
@@ -347,7 +356,8 @@ def write_result(out: Path, result: BakeResult, settings: BakeSettings, force: b
                             normal_convention=settings.normal_convention if settings.tangent_space
                             else None,
                             report=lambda line: info(line, quiet), gbuffer=result.gbuffer,
-                            projection=result.projection, normal=result.normal)
+                            projection=result.projection, normal=result.normal,
+                            **({} if result.transfer is None else {"transfer": result.transfer}))
 
 
 def default_output(mesh_path: str | Path) -> Path:

@@ -110,5 +110,8 @@ RAY_OPTIONS = (
     Option("ignore_backfaces", "--ignore-backfaces", bool, False,
            "hits on the back of a face (not a double-sided one) do not occlude, as the bakers' "
            "option: rays pass through one-sided shells from inside"),
+    Option("transfer", "--transfer", bool, False,
+           "also bake the shadowed SH transfer (bands 0-4, 25 coefficients per texel, "
+           "transfer.exr) from the same rays, for the vm-transfer shading model"),
 )
 RAY = {option.field: option for option in RAY_OPTIONS}
