@@ -17,6 +17,15 @@ GLSL 3.30's `#line N S` takes an integer source-string number S (0 for the top f
 be read back from the log; on failure the stage is compiled once more with the `#line`
 directives blanked out, and the driver's line in that text is mapped back through the table
 of origins kept while resolving.  That works the same on every driver.
+
+The ES target (`resolve(..., target="es")`, for the web page: viewer.web, docs/web.md) gives the
+same text for WebGL2's GLSL ES 3.00 with only the header swapped and one built-in stood in for:
+line 1 is `#version 300 es`; after the same defines come `ES_PREAMBLE` (precision qualifiers,
+which ES requires for floats and these samplers in a fragment shader) and, where the source
+uses `gl_PrimitiveID` (not in ES 3.00), a flat varying `ES_PRIMITIVE_ID` in its place, which
+every ES vertex shader writes as gl_VertexID / 3 (the page draws unindexed triangles, so that
+is the face number in draw order) around its own `main`, renamed `ES_VERTEX_MAIN`.  Every
+other line is the desktop's own, character for character: a formula keeps one home.
 """
 
 from __future__ import annotations
@@ -31,6 +40,15 @@ from baker.common.errors import UserError
 
 from .numpy_shading import GLSL_CONSTANTS
 
+TARGETS = ("desktop", "es")
+ES_VERSION = "#version 300 es"
+ES_PREAMBLE = ("precision highp float;", "precision highp int;", "precision highp sampler2D;",
+               "precision highp sampler3D;", "precision highp usampler2D;",
+               "precision highp sampler2DShadow;")
+ES_PRIMITIVE_ID = "es_primitive_id"
+ES_VERTEX_MAIN = "es_vertex_main"
+_PRIMITIVE_ID = re.compile(r"\bgl_PrimitiveID\b")
+_MAIN = re.compile(r"\bvoid\s+main\s*\(")
 _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*$')
 _VERSION = re.compile(r"^\s*#\s*version\b")
 # Mesa: "0:12(3): error: ..."; NVIDIA: "0(12) : error ...": (source string, line).
@@ -90,14 +108,51 @@ class ResolvedSource:
         return None
 
 
-def resolve(name: str, defines: dict | None = None, reader=None) -> ResolvedSource:
+def resolve(name: str, defines: dict | None = None, reader=None, target: str = "desktop") -> ResolvedSource:
     """Resolve shaders/`name` into one GLSL string; see the module docstring.
 
     defines: {NAME: value}, injected as `#define NAME value` after `#version` and after
     GLSL_CONSTANTS (value None or True gives a bare `#define NAME`).  reader: function
-    name -> text (default: the package).
+    name -> text (default: the package).  target: "desktop" (GLSL 3.30, as written) or "es"
+    (GLSL ES 3.00 for WebGL2: the module docstring's header swap).
     """
-    reader = reader or read_shader_file
+    if target not in TARGETS:
+        raise ValueError(f"unknown shader target {target!r}")
+    source = _resolve(name, defines, reader or read_shader_file)
+    return source if target == "desktop" else _to_es(source)
+
+
+def _to_es(src: ResolvedSource) -> ResolvedSource:
+    """The ES text of a resolved desktop source: line 1 and the preamble swapped in (lines with
+    no origin, so error locations still map), gl_PrimitiveID and a vertex `main` stood in for."""
+    vertex = src.name.endswith(".vert.glsl")
+    lines, plain = src.text.splitlines(), src.plain.splitlines()
+    # the injected defines end where the first `#line` (or, with none, the top file's text) begins
+    at = next((k for k, ln in enumerate(lines) if k > 0 and not ln.startswith("#define ")), len(lines))
+    used = any(_PRIMITIVE_ID.search(ln) for ln in plain)
+    head = list(ES_PREAMBLE)
+    if vertex:
+        head.append(f"flat out highp int {ES_PRIMITIVE_ID};")
+    elif used:
+        head.append(f"flat in highp int {ES_PRIMITIVE_ID};")
+
+    def swap(text_lines):
+        out = [ES_VERSION, *text_lines[1:at], *head]
+        for ln in text_lines[at:]:
+            ln = _PRIMITIVE_ID.sub(ES_PRIMITIVE_ID, ln)
+            out.append(_MAIN.sub(f"void {ES_VERTEX_MAIN}(", ln) if vertex else ln)
+        if vertex:   # the face number of an unindexed triangle, then the shader's own main
+            out += [f"void main() {{ {ES_VERTEX_MAIN}(); {ES_PRIMITIVE_ID} = gl_VertexID / 3; }}"]
+        return out
+
+    tail = 1 if vertex else 0
+    origins = [src.origins[0], *src.origins[1:at], *[None] * len(head), *src.origins[at:], *[None] * tail]
+    text, plain_text = swap(lines), swap(plain)
+    return ResolvedSource(src.name, "\n".join(text) + "\n", "\n".join(plain_text) + "\n", origins, src.files)
+
+
+def _resolve(name: str, defines: dict | None, reader) -> ResolvedSource:
+    """The desktop text of `resolve`."""
     files: list[str] = []
     out: list[str] = []
     origins: list = []

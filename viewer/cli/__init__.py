@@ -22,6 +22,7 @@ VERB_MODULES = (
     "viewer.cli.bake_many",  # vismap bake-many
     "viewer.cli.env",      # vismap filter-env, vismap shade
     "viewer.cli.view",     # vismap view
+    "viewer.cli.export_web",  # vismap export-web
     "viewer.cli.demo",     # vismap demo
     "viewer.figures.cli",  # vismap figures
     "viewer.bench.cli",    # vismap bench

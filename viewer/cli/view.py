@@ -54,6 +54,8 @@ def register(subparsers) -> None:
         formatter_class=fmt)
     p.add_argument("bundle", help="bake bundle folder (from `vismap bake`)")
     add_view_arguments(p)
+    p.add_argument("--web", action="store_true", help="serve the page of `vismap export-web` on "
+                                                     "127.0.0.1 (a free port) and print its URL")
     p.set_defaults(func=run)
 
 
@@ -240,6 +242,10 @@ def check_outputs(request: ViewRequest) -> None:
 
 def run(args) -> int:
     request = request_from_args(args)
+    if getattr(args, "web", False):
+        from .export_web import serve_site
+
+        return serve_site(request)
     check_outputs(request)
     from .. import scene as scenes
 
