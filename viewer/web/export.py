@@ -65,8 +65,8 @@ def check_exportable(data) -> None:
         raise UserError(f"the bundle's maps are {w}x{h}: beyond the {MAX_TEXTURE} texels per side "
                         "the web page allows (bake at a lower --resolution)")
     env = np.asarray(data.environment)
-    if not np.isfinite(env).all() or env.min() < 0:
-        raise UserError("the environment has negative or non-finite radiance: the web page cannot show it")
+    if not np.isfinite(env).all():
+        raise UserError("the environment has non-finite radiance: the web page cannot show it")
     if np.abs(np.asarray(data.irradiance)).max() > np.finfo(np.float32).max / 4:
         raise UserError("the environment's irradiance does not fit float32")
     if len(data.vertices) >= 2 ** 31 // 3 or len(data.faces) == 0:

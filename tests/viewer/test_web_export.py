@@ -1,0 +1,285 @@
+"""The browser viewer (viewer.web, docs/web.md): the ES shaders are the desktop's text, the site
+holds what the renderer uploads, and headless Chromium draws the picture the desktop draws.
+
+The page's frames come from its test hook (`?test=1&cases=MODE@DEG,...`: each frame read back with
+gl.readPixels into the DOM, which `chromium --dump-dom` prints).  They are compared with the
+desktop viewer's headless frames of the same camera, size, rotation and mode: the displayed
+picture within 2 % relative RMSE on the pixels both draw as mesh.  Not bit for bit: SwiftShader
+and llvmpipe rasterise edges, pick mip levels and shape the anisotropic footprint each their own
+way (all within what GL allows), which moves single pixels at silhouettes and chart seams.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from baker.common.images import write_exr
+from viewer import shaders
+from viewer.cli import main
+from viewer.web import browser
+from viewer.web.export import all_programs, folder_bytes
+
+ROOT = Path(__file__).resolve().parents[2]
+SKY = ROOT / "tests" / "golden" / "inputs" / "sky.exr"       # a sky with a sun: lights for vm-lights
+GOLDEN_BUNDLE = ROOT / "tests" / "golden" / "scene.vm"
+SIZE = (192, 144)
+WEB_MODES = ("vm", "ao", "no-occlusion", "visibility", "bent", "vm-lights")
+# the variants the page compiles (viewer.web.export.program_sources), and none
+ES_CHECK_DEFINES = [None, {"MODE": "MODE_VM"}, {"MODE": "MODE_BENT", "BASE_COLOUR": None},
+                    {"MODE": "MODE_VM_LIGHTS", "SHADOW_LIGHTS": 0},
+                    {"MODE": "MODE_VM_LIGHTS", "SHADOW_LIGHTS": 3, "CONE_LAYERS": 8, "BASE_COLOUR": None}]
+
+
+def needs_chromium():
+    if browser.chromium() is None:
+        pytest.skip("no chromium on this machine")
+
+
+def export(bundle, out, env=SKY, *extra) -> Path:
+    args = ["export-web", str(bundle), "-o", str(out), *extra]
+    if env is not None:
+        args += ["--env", str(env)]
+    assert main(args) == 0
+    return Path(out)
+
+
+def page(site, query: str) -> str:
+    from viewer.web.serve import SiteServer
+
+    with SiteServer(site) as server:
+        return browser.dump_dom(server.url + "index.html?" + query)
+
+
+def frames(site, cases, size=SIZE, extra: str = "") -> list[dict]:
+    cases = ",".join(f"{m}@{r:g}" for m, r in cases)
+    return browser.page_frames(page(site, f"test=1&size={size[0]}x{size[1]}&cases={cases}{extra}"), size)
+
+
+# -- the shaders: one text, two headers ---------------------------------------------------------
+
+def desktop_text_of(es_text: str) -> list[str]:
+    """The ES text with the header swap undone: what the desktop compiles."""
+    lines = es_text.splitlines()
+    assert lines[0] == shaders.ES_VERSION
+    extra = set(shaders.ES_PREAMBLE) | {f"flat out highp int {shaders.ES_PRIMITIVE_ID};",
+                                        f"flat in highp int {shaders.ES_PRIMITIVE_ID};"}
+    kept = [ln for ln in lines[1:] if ln not in extra and not ln.startswith(f"void main() {{ {shaders.ES_VERTEX_MAIN}")]
+    return ["#version 330 core"] + [ln.replace(shaders.ES_PRIMITIVE_ID, "gl_PrimitiveID")
+                                    .replace(f"void {shaders.ES_VERTEX_MAIN}(", "void main(") for ln in kept]
+
+
+@pytest.mark.parametrize("defines", ES_CHECK_DEFINES)
+def test_es_text_is_the_desktop_text_with_its_header_swapped(defines):
+    for name in ("mesh.vert.glsl", "mesh.frag.glsl", "shadow.vert.glsl", "post.frag.glsl",
+                 "background.frag.glsl", "fullscreen.vert.glsl"):
+        desktop = shaders.resolve(name, defines)
+        es = shaders.resolve(name, defines, target="es")
+        assert desktop_text_of(es.text) == desktop.text.splitlines(), name
+        assert len(es.origins) == len(es.text.splitlines()) == len(es.plain.splitlines())
+        # the formulas' lines keep their files and lines: errors in ES still name shaders/FILE:LINE
+        assert [o for o in es.origins if o] == [o for o in desktop.origins if o]
+
+
+def test_es_primitive_id_only_where_the_source_reads_it():
+    lights = {"MODE": "MODE_VM_LIGHTS", "SHADOW_LIGHTS": 2}
+    frag = shaders.resolve("mesh.frag.glsl", lights, target="es").text
+    assert "gl_PrimitiveID" not in frag and f"flat in highp int {shaders.ES_PRIMITIVE_ID};" in frag
+    post = shaders.resolve("post.frag.glsl", target="es").text
+    assert shaders.ES_PRIMITIVE_ID not in post           # no triangle read, no varying declared
+    vert = shaders.resolve("mesh.vert.glsl", lights, target="es").text.splitlines()
+    assert vert[-1] == (f"void main() {{ {shaders.ES_VERTEX_MAIN}(); {shaders.ES_PRIMITIVE_ID} = gl_VertexID / 3; }}")
+    with pytest.raises(ValueError):
+        shaders.resolve("mesh.frag.glsl", target="gles2")
+
+
+def test_the_site_holds_every_program_the_page_draws(tmp_path):
+    programs = all_programs(True, 3, 8)
+    assert {f"mesh:{m}:{c}" for m in WEB_MODES for c in (0, 1)} | {"background", "post", "shadow"} == set(programs)
+    assert all(p["vertex"].startswith("#version 300 es\n") and p["fragment"].startswith("#version 300 es\n")
+               for p in programs.values())
+    assert "#define SHADOW_LIGHTS 3" in programs["mesh:vm-lights:1"]["fragment"]
+    assert "#define CONE_LAYERS 8" in programs["mesh:vm-lights:0"]["fragment"]
+
+
+# -- the site -----------------------------------------------------------------------------------
+
+def test_export_writes_a_site_whole(tmp_path, capsys):
+    site = export(GOLDEN_BUNDLE, tmp_path / "site")
+    manifest = json.loads((site / "site.json").read_text())
+    assert manifest["format"] == "vismap-web" and manifest["version"] == 1
+    for key, entry in manifest["arrays"].items():
+        data = (site / entry["file"]).read_bytes()
+        assert len(data) == np.dtype(entry["dtype"]).itemsize * int(np.prod(entry["shape"])), key
+    for name in ("index.html", "vismap.js", "shaders.json", "mesh.glb"):
+        assert (site / name).is_file()
+    # the VM as the renderer uploads it: rows flipped (GL's v-up), float16
+    from baker.bundle.read import read_bundle
+
+    bundle = read_bundle(GOLDEN_BUNDLE)
+    vm = np.frombuffer((site / "vm.bin").read_bytes(), "<f2").reshape(manifest["arrays"]["vm"]["shape"])
+    np.testing.assert_allclose(vm[::-1, :, 0], bundle.visibility, atol=1e-3)
+    # the draws cover every face once, in order
+    assert sum(c for _, _, c in manifest["draws"]) == manifest["arrays"]["faces"]["shape"][0]
+    assert manifest["lights"], "the sky's sun is a light"
+    # again over the same folder: replaced, nothing left beside it
+    export(GOLDEN_BUNDLE, site, SKY, "--mode", "ao")
+    assert json.loads((site / "site.json").read_text())["settings"]["mode"] == "ao"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["site"]
+    assert folder_bytes(site) < 2e6
+
+
+@pytest.mark.parametrize("case", ["not-a-bundle", "bad-mode", "occupied", "map-too-large", "no-env-file"])
+def test_refusals_are_one_line_exit_2(tmp_path, capsys, monkeypatch, case):
+    out = tmp_path / "site"
+    args = ["export-web", str(GOLDEN_BUNDLE), "-o", str(out), "--env", str(SKY)]
+    if case == "not-a-bundle":
+        args[1] = str(tmp_path)
+    elif case == "bad-mode":
+        args += ["--mode", "reference"]
+    elif case == "occupied":
+        out.mkdir()
+        (out / "thesis.tex").write_text("mine")
+    elif case == "map-too-large":   # the golden bundle's maps against a page limit below them
+        monkeypatch.setattr("viewer.web.export.MAX_TEXTURE", 16)
+    elif case == "no-env-file":
+        args[-1] = str(tmp_path / "missing.hdr")
+    capsys.readouterr()
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("vismap export-web: error: ") and err.count("\n") == 1 and "Traceback" not in err
+    if case == "occupied":
+        assert (out / "thesis.tex").read_text() == "mine"
+    else:
+        assert not out.exists()
+
+
+def test_view_web_serves_the_site_and_prints_its_url(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; from viewer.cli import main; sys.exit(main(sys.argv[1:]))",
+                             "view", str(GOLDEN_BUNDLE), "--env", str(SKY), "--web"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    try:
+        line = proc.stdout.readline()
+        url = re.search(r"http://127\.0\.0\.1:\d+/", line)
+        assert url, line + proc.stderr.read() if proc.poll() is not None else line
+        with urllib.request.urlopen(url.group(0) + "site.json", timeout=30) as response:
+            assert json.loads(response.read())["format"] == "vismap-web"
+        with urllib.request.urlopen(url.group(0), timeout=30) as response:
+            assert b"vismap.js" in response.read()
+    finally:
+        proc.send_signal(2)
+        proc.wait(timeout=30)
+    assert proc.returncode == 0
+
+
+# -- the page in Chromium -----------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def golden_site(tmp_path_factory):
+    needs_chromium()
+    return export(GOLDEN_BUNDLE, tmp_path_factory.mktemp("web") / "golden")
+
+
+@pytest.mark.slow
+def test_every_program_compiles_and_draws_in_chromium(golden_site):
+    got = frames(golden_site, [(m, 0.0) for m in WEB_MODES], size=(64, 48), extra="&compile=all")
+    assert [f["mode"] for f in got] == list(WEB_MODES)
+    for f in got:
+        assert (f["linear"][..., 3] > 0.5).sum() > 50, f["mode"]      # the mesh is there
+        assert np.isfinite(f["linear"]).all() and f["display"].max() > 0
+
+
+@pytest.mark.slow
+def test_the_page_reports_shader_errors(golden_site, tmp_path):
+    site = tmp_path / "broken"
+    shutil.copytree(golden_site, site)
+    programs = json.loads((site / "shaders.json").read_text())
+    programs["mesh:vm:0"]["fragment"] = programs["mesh:vm:0"]["fragment"].replace("void main() {", "void main() { undefined_thing;", 1)
+    (site / "shaders.json").write_text(json.dumps(programs))
+    dom = page(site, "test=1&size=32x24&mode=vm")
+    assert browser.field(dom, "status") == "failed"
+    assert "shader mesh:vm:0 (fragment)" in browser.field(dom, "errors")
+    with pytest.raises(RuntimeError, match="undefined_thing"):
+        browser.page_frames(dom, (32, 24))
+
+
+@pytest.fixture(scope="module")
+def mask(tmp_path_factory):
+    """The library's face mask (256², 16 rays), exported with the sky: the desktop's scene beside it."""
+    needs_chromium()
+    from baker.pipeline.bake import bake_file
+    from scenes.library import scene_path
+    from viewer import scene as scenes
+
+    folder = tmp_path_factory.mktemp("mask")
+    bundle = bake_file(scene_path("face-mask"), folder / "m.vm", resolution=256, rays=16)
+    return {"site": export(bundle, folder / "site"), "scene": scenes.load_scene(bundle, SKY, mode="vm-lights")}
+
+
+def desktop_frames(scene, cases, ctx, size=SIZE):
+    from viewer.camera import framing_camera
+    from viewer.headless import HeadlessViewer
+    from viewer.scene import shown_settings
+    from viewer.view_data import ViewSettings
+
+    viewer = HeadlessViewer(scene.data, size=size, ctx=ctx)
+    try:
+        camera = framing_camera(scene.data.vertices)
+        out = []
+        for mode, rotation in cases:
+            settings = shown_settings(ViewSettings(mode=mode, env_rotation=rotation, albedo=None))
+            out.append({"linear": viewer.linear(camera, settings), "display": viewer.image(camera, settings)})
+        return out
+    finally:
+        viewer.release()
+
+
+def relative_rmse(a, b) -> float:
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    return float(np.sqrt(((a - b) ** 2).mean() / (a ** 2).mean()))
+
+
+CASES = [(m, 0.0) for m in WEB_MODES] + [("vm", 90.0), ("vm-lights", 90.0), ("vm-lights", 200.0)]
+
+
+@pytest.mark.slow
+@pytest.mark.gl
+def test_the_page_draws_the_desktop_picture(ctx, mask, frame_artifacts):
+    web = frames(mask["site"], CASES)
+    desk = desktop_frames(mask["scene"], CASES, ctx)
+    for (mode, rotation), w, d in zip(CASES, web, desk):
+        on_w, on_d = w["linear"][..., 3] > 0.5, d["linear"][..., 3] > 0.5
+        on = on_w & on_d
+        assert on.sum() > 3000 and (on_w ^ on_d).sum() < 0.01 * on.sum(), (mode, rotation)
+        with frame_artifacts(f"web-{mode}-{rotation:g}", d["display"] / 255, w["display"] / 255, encoded=True):
+            assert relative_rmse(d["display"][on], w["display"][on]) < 0.02, (mode, rotation)
+        # and no bias in the radiance itself
+        mean_d, mean_w = d["linear"][on, :3].mean(), w["linear"][on, :3].mean()
+        assert abs(mean_w - mean_d) < 0.01 * mean_d, (mode, rotation, mean_d, mean_w)
+    # controls: a wrong rotation, and vm against vm-lights, are told apart by the same measure
+    rotated = desk[CASES.index(("vm", 90.0))]["display"]
+    on = (web[0]["linear"][..., 3] > 0.5) & (desk[0]["linear"][..., 3] > 0.5)
+    assert relative_rmse(rotated[on], web[0]["display"][on]) > 0.05
+
+
+@pytest.mark.slow
+def test_a_quarter_turn_is_the_rotated_environment(mask, tmp_path):
+    from baker.environments.envmap import load_environment
+
+    sky = load_environment(SKY).radiance
+    # as the desktop's test: column i of the map turned by 90 degrees is column i + W/4 of the original
+    write_exr(tmp_path / "rolled.exr", np.roll(sky, -sky.shape[1] // 4, axis=1).astype(np.float32))
+    rolled = export(mask["scene"].bundle_path, tmp_path / "rolled", tmp_path / "rolled.exr")
+    for mode in ("vm", "no-occlusion"):
+        a = frames(mask["site"], [(mode, 90.0)], size=(96, 72))[0]["linear"]
+        b = frames(rolled, [(mode, 0.0)], size=(96, 72))[0]["linear"]
+        np.testing.assert_allclose(a, b, rtol=2e-3, atol=2e-4)
