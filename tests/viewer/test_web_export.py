@@ -203,42 +203,45 @@ def test_the_page_reports_shader_errors(golden_site, tmp_path):
     site = tmp_path / "broken"
     shutil.copytree(golden_site, site)
     programs = json.loads((site / "shaders.json").read_text())
-    programs["mesh:vm:0"]["fragment"] = programs["mesh:vm:0"]["fragment"].replace("void main() {", "void main() { undefined_thing;", 1)
+    for key in ("mesh:vm:0", "mesh:vm:1"):   # the golden scene's look has colours: 1 is drawn
+        programs[key]["fragment"] = programs[key]["fragment"].replace("void main() {", "void main() { undefined_thing;", 1)
     (site / "shaders.json").write_text(json.dumps(programs))
     dom = page(site, "test=1&size=32x24&mode=vm")
     assert browser.field(dom, "status") == "failed"
-    assert "shader mesh:vm:0 (fragment)" in browser.field(dom, "errors")
+    assert "shader mesh:vm:1 (fragment)" in browser.field(dom, "errors")
     with pytest.raises(RuntimeError, match="undefined_thing"):
         browser.page_frames(dom, (32, 24))
 
 
 @pytest.fixture(scope="module")
 def mask(tmp_path_factory):
-    """The library's face mask (256², 16 rays), exported with the sky: the desktop's scene beside it."""
+    """The library's face mask (256², 64 rays), exported with the sky: the desktop's scene beside it."""
     needs_chromium()
     from baker.pipeline.bake import bake_file
     from scenes.library import scene_path
     from viewer import scene as scenes
 
     folder = tmp_path_factory.mktemp("mask")
-    bundle = bake_file(scene_path("face-mask"), folder / "m.vm", resolution=256, rays=16)
+    bundle = bake_file(scene_path("face-mask"), folder / "m.vm", resolution=256, rays=64)
     return {"site": export(bundle, folder / "site"), "scene": scenes.load_scene(bundle, SKY, mode="vm-lights")}
 
 
 def desktop_frames(scene, cases, ctx, size=SIZE):
+    """The desktop's frames of `cases` at the exposure its window picks (auto, from vm), and that EV."""
     from viewer.camera import framing_camera
-    from viewer.headless import HeadlessViewer
+    from viewer.headless import HeadlessViewer, auto_exposure
     from viewer.scene import shown_settings
     from viewer.view_data import ViewSettings
 
     viewer = HeadlessViewer(scene.data, size=size, ctx=ctx)
     try:
         camera = framing_camera(scene.data.vertices)
+        ev = round(auto_exposure(viewer, camera, ViewSettings(albedo=None)), 3)
         out = []
         for mode, rotation in cases:
-            settings = shown_settings(ViewSettings(mode=mode, env_rotation=rotation, albedo=None))
+            settings = shown_settings(ViewSettings(mode=mode, env_rotation=rotation, albedo=None, exposure=ev))
             out.append({"linear": viewer.linear(camera, settings), "display": viewer.image(camera, settings)})
-        return out
+        return out, ev
     finally:
         viewer.release()
 
@@ -254,14 +257,17 @@ CASES = [(m, 0.0) for m in WEB_MODES] + [("vm", 90.0), ("vm-lights", 90.0), ("vm
 @pytest.mark.slow
 @pytest.mark.gl
 def test_the_page_draws_the_desktop_picture(ctx, mask, frame_artifacts):
-    web = frames(mask["site"], CASES)
-    desk = desktop_frames(mask["scene"], CASES, ctx)
+    # at the window's exposure: in a dark frame one 8-bit step alone is several per cent
+    desk, ev = desktop_frames(mask["scene"], CASES, ctx)
+    web = frames(mask["site"], CASES, extra=f"&exposure={ev}")
     for (mode, rotation), w, d in zip(CASES, web, desk):
         on_w, on_d = w["linear"][..., 3] > 0.5, d["linear"][..., 3] > 0.5
         on = on_w & on_d
         assert on.sum() > 3000 and (on_w ^ on_d).sum() < 0.01 * on.sum(), (mode, rotation)
+        error = relative_rmse(d["display"][on], w["display"][on])
+        print(f"{mode} at {rotation:g} deg, {ev:+.2f} EV: relative RMSE {100 * error:.2f} % on {on.sum()} pixels")
         with frame_artifacts(f"web-{mode}-{rotation:g}", d["display"] / 255, w["display"] / 255, encoded=True):
-            assert relative_rmse(d["display"][on], w["display"][on]) < 0.02, (mode, rotation)
+            assert error < 0.02, (mode, rotation)
         # and no bias in the radiance itself
         mean_d, mean_w = d["linear"][on, :3].mean(), w["linear"][on, :3].mean()
         assert abs(mean_w - mean_d) < 0.01 * mean_d, (mode, rotation, mean_d, mean_w)
