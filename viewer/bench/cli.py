@@ -1,4 +1,4 @@
-"""`vismap bench`: the benchmark tables (bake, environment, viewer, start-up, cluster, big bakes), as ratios
+"""`vismap bench`: the benchmark tables (bake, environment, viewer, start-up, cluster, big bakes, web), as ratios
 within one run.
 
 Not timed tests: these machines are shared and noisy, so every figure that matters is a ratio
@@ -22,6 +22,7 @@ SECTIONS = {
     "startup": "viewer.bench.startup",
     "cluster": "viewer.bench.cluster",
     "big": "viewer.bench.big",
+    "web": "viewer.bench.web",
 }
 
 

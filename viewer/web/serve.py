@@ -7,10 +7,12 @@ from __future__ import annotations
 import functools
 import http.server
 import threading
+import time
 
 
 class _Quiet(http.server.SimpleHTTPRequestHandler):
-    """The standard handler without a log line per request, and with .js and .bin typed."""
+    """The standard handler without a log line per request, and with .js and .bin typed; each
+    request's path and arrival (time.perf_counter) go to the server's `requests` (the benchmark's clock)."""
 
     extensions_map = {**http.server.SimpleHTTPRequestHandler.extensions_map,
                       ".js": "text/javascript", ".bin": "application/octet-stream",
@@ -18,6 +20,12 @@ class _Quiet(http.server.SimpleHTTPRequestHandler):
 
     def log_message(self, format, *args):   # noqa: A002 (the base class's name)
         pass
+
+    def parse_request(self) -> bool:
+        ok = super().parse_request()
+        if ok:
+            self.server.requests.append((self.path, time.perf_counter()))
+        return ok
 
 
 class SiteServer:
@@ -27,6 +35,8 @@ class SiteServer:
         handler = functools.partial(_Quiet, directory=str(folder))
         self.httpd = http.server.ThreadingHTTPServer(("127.0.0.1", port), handler)
         self.httpd.daemon_threads = True
+        self.httpd.requests = []
+        self.requests = self.httpd.requests
         self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}/"
         self.thread = threading.Thread(target=self.httpd.serve_forever, daemon=True)
         self.thread.start()

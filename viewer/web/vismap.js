@@ -6,7 +6,7 @@
 // eye/target/up=x,y,z, fov, mipmaps=0, anisotropy (16), background=0, auto=1, help=0; test=1 draws one frame and
 // writes its pixels into the DOM (#frames: JSON, per case of cases=MODE@DEG,... float32 RGBA linear
 // and RGBA8 display, base64, rows bottom up);
-// compile=all compiles every program first.  Errors go to #errors (and the overlay).
+// compile=all compiles every program first; beacon=1 requests first-frame-drawn after the first frame.  Errors go to #errors (and the overlay).
 "use strict";
 
 const query = new URLSearchParams(location.search);
@@ -73,28 +73,26 @@ async function fetchOk(name) {
   if (!response.ok) throw new Error(`${name}: HTTP ${response.status}`);
   return response;
 }
-async function loadSite() {
+async function loadSite() {   // site.json, then every other file's fetch started (not awaited)
+  const programs = fetchOk("shaders.json").then((r) => r.json());
   const site = await (await fetchOk("site.json")).json();
   if (site.format !== "vismap-web" || site.version !== 1)
     throw new Error(`site.json: format ${site.format} version ${site.version}, this page reads vismap-web 1`);
-  const programs = await (await fetchOk("shaders.json")).json();
   const arrays = {};
-  await Promise.all(Object.entries(site.arrays).map(async ([key, entry]) => {
+  const blobs = Promise.all(Object.entries(site.arrays).map(async ([key, entry]) => {
     const buffer = await (await fetchOk(entry.file)).arrayBuffer();
     const data = new DTYPES[entry.dtype](buffer);
     if (data.length !== entry.shape.reduce((a, b) => a * b, 1)) throw new Error(`${entry.file}: wrong size`);
     arrays[key] = { data, shape: entry.shape, dtype: entry.dtype };
   }));
-  return { site, programs, arrays };
+  return { site, rest: Promise.all([programs, blobs]).then(([p]) => ({ site, programs: p, arrays })) };
 }
 
 // -- GL resources -----------------------------------------------------------------------------
 class Viewer {
-  constructor(canvas, loaded) {
+  constructor(canvas, gl, loaded) {
     this.canvas = canvas;
     Object.assign(this, loaded);
-    const gl = canvas.getContext("webgl2", { antialias: false, preserveDrawingBuffer: true, alpha: false });
-    if (!gl) throw new Error("this browser gives no WebGL2 context");
     this.gl = gl;
     for (const name of ["EXT_color_buffer_float", "OES_texture_float_linear"])
       if (!gl.getExtension(name)) throw new Error(`WebGL2 without ${name}: the page needs float frames and filtering`);
@@ -537,13 +535,23 @@ function shownSettings(s, site) {   // viewer.scene.shown_settings: the ao mode'
            exposure: s.exposureGiven ? s.exposure : site.ao.exposure, tonemap: s.tonemapGiven ? s.tonemap : site.ao.tonemap };
 }
 
+const mark = (name) => { if (query.get("beacon") === "1") fetch(name).catch(() => {}); };   // the benchmark's clock
+
 async function start() {
-  const loaded = await loadSite();
-  const site = loaded.site, start = site.settings, cam = site.camera;
+  mark("mark-start");
+  // the fetches first: they run while the browser starts its GL (seconds on a software renderer)
+  const loading = (await loadSite()).rest;
   const canvas = document.getElementById("view");
+  const gl = canvas.getContext("webgl2", { antialias: false, preserveDrawingBuffer: true, alpha: false });
+  if (!gl) throw new Error("this browser gives no WebGL2 context");
+  mark("mark-context");
+  const loaded = await loading;
+  mark("mark-loaded");
+  const site = loaded.site, start = site.settings, cam = site.camera;
   const size = (query.get("size") || "").split("x").map(Number);
   const fixed = size.length === 2 && size.every((x) => Number.isInteger(x) && x > 0);
-  const viewer = new Viewer(canvas, loaded);
+  const viewer = new Viewer(canvas, gl, loaded);
+  mark("mark-uploaded");
   const settings = {
     mode: query.get("mode") || start.mode, rotation: numberParam("rotation", start.rotation),
     exposure: numberParam("exposure", start.exposure), tonemap: query.get("tonemap") || start.tonemap,
@@ -568,6 +576,7 @@ async function start() {
   viewer.render(camera, shownSettings(settings, site));
   viewer.gl.finish();
   document.getElementById("first-frame").textContent = String(performance.now() - t0);
+  mark("first-frame-drawn");   // viewer/bench/web.py
   if (query.get("test") === "1") {   // cases=MODE@DEG,...: one frame each, read back into #frames
     const b64 = (bytes) => { let t = ""; for (let i = 0; i < bytes.length; i += 32768) t += String.fromCharCode.apply(null, bytes.subarray(i, i + 32768)); return btoa(t); };
     const cases = (query.get("cases") || `${settings.mode}@${settings.rotation}`).split(",");
