@@ -289,3 +289,10 @@ def test_a_quarter_turn_is_the_rotated_environment(mask, tmp_path):
         a = frames(mask["site"], [(mode, 90.0)], size=(96, 72))[0]["linear"]
         b = frames(rolled, [(mode, 0.0)], size=(96, 72))[0]["linear"]
         np.testing.assert_allclose(a, b, rtol=2e-3, atol=2e-4)
+
+
+def test_the_parsers_modes_are_the_exporters():
+    from viewer.cli import export_web
+    from viewer.web import export as web_export
+
+    assert export_web.WEB_MODES == web_export.WEB_MODES == WEB_MODES

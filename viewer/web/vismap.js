@@ -638,7 +638,7 @@ async function start() {
       slider.value = String(settings.rotation);
       exposure.value = String(settings.exposure);
       overlay.textContent = `mode ${settings.mode}   env ${settings.rotation.toFixed(1)} deg${settings.auto ? " (auto)" : ""}   ` +
-        `exposure ${shown.exposure.toFixed(1)} EV   ${shown.tonemap}   ${settings.albedo === null ? "base colour" : "grey " + settings.albedo}`;
+        `exposure ${shown.exposure.toFixed(1)} EV   ${shown.tonemap}   ${shown.albedo !== null ? "grey " + shown.albedo : site.grey === null ? "base colour" : "grey " + site.grey}`;
       helpNode.style.display = settings.help ? "block" : "none";
       dirty = false;
     }
