@@ -24,8 +24,11 @@ line 1 is `#version 300 es`; after the same defines come `ES_PREAMBLE` (precisio
 which ES requires for floats and these samplers in a fragment shader) and, where the source
 uses `gl_PrimitiveID` (not in ES 3.00), a flat varying `ES_PRIMITIVE_ID` in its place, which
 every ES vertex shader writes as gl_VertexID / 3 (the page draws unindexed triangles, so that
-is the face number in draw order) around its own `main`, renamed `ES_VERTEX_MAIN`.  Every
-other line is the desktop's own, character for character: a formula keeps one home.
+is the face number in draw order) around its own `main`, renamed `ES_VERTEX_MAIN`.  The `#line`
+directives are blank lines (the `plain` text): a `#line` inside a skipped `#if` group is not
+obeyed, so after one the compilers' line counts no longer name a file's line, while a log's line
+of the plain text maps back through `origins` exactly.  Every other line is the desktop's own,
+character for character: a formula keeps one home.
 """
 
 from __future__ import annotations
@@ -147,8 +150,8 @@ def _to_es(src: ResolvedSource) -> ResolvedSource:
 
     tail = 1 if vertex else 0
     origins = [src.origins[0], *src.origins[1:at], *[None] * len(head), *src.origins[at:], *[None] * tail]
-    text, plain_text = swap(lines), swap(plain)
-    return ResolvedSource(src.name, "\n".join(text) + "\n", "\n".join(plain_text) + "\n", origins, src.files)
+    plain_text = "\n".join(swap(plain)) + "\n"   # the text itself: see the module docstring
+    return ResolvedSource(src.name, plain_text, plain_text, origins, src.files)
 
 
 def _resolve(name: str, defines: dict | None, reader) -> ResolvedSource:

@@ -83,7 +83,8 @@ def test_es_text_is_the_desktop_text_with_its_header_swapped(defines):
                  "background.frag.glsl", "fullscreen.vert.glsl"):
         desktop = shaders.resolve(name, defines)
         es = shaders.resolve(name, defines, target="es")
-        assert desktop_text_of(es.text) == desktop.text.splitlines(), name
+        assert desktop_text_of(es.text) == desktop.plain.splitlines(), name   # the #line lines blank
+        assert "#line" not in es.text and "#line" in desktop.text
         assert len(es.origins) == len(es.text.splitlines()) == len(es.plain.splitlines())
         # the formulas' lines keep their files and lines: errors in ES still name shaders/FILE:LINE
         assert [o for o in es.origins if o] == [o for o in desktop.origins if o]
@@ -208,7 +209,12 @@ def test_the_page_reports_shader_errors(golden_site, tmp_path):
     (site / "shaders.json").write_text(json.dumps(programs))
     dom = page(site, "test=1&size=32x24&mode=vm")
     assert browser.field(dom, "status") == "failed"
-    assert "shader mesh:vm:1 (fragment)" in browser.field(dom, "errors")
+    errors = browser.field(dom, "errors")
+    assert "shader mesh:vm:1 (fragment)" in errors
+    # the log names the file and line that hold it (the #line source strings, mapped back)
+    line = 1 + next(i for i, text in enumerate(shaders.read_shader_file("mesh.frag.glsl").splitlines())
+                    if text.startswith("void main() {"))
+    assert f"shaders/mesh.frag.glsl:{line}:" in errors, errors
     with pytest.raises(RuntimeError, match="undefined_thing"):
         browser.page_frames(dom, (32, 24))
 

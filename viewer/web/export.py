@@ -83,8 +83,16 @@ def program_sources(mode: str, base_colour: bool, light_count: int, cone_layers:
             defines["CONE_LAYERS"] = cone_layers
     if base_colour:
         defines["BASE_COLOUR"] = None
-    return {"vertex": shaders.resolve("mesh.vert.glsl", defines, target="es").text,
-            "fragment": shaders.resolve("mesh.frag.glsl", defines, target="es").text}
+    return _stages("mesh.vert.glsl", "mesh.frag.glsl", defines)
+
+
+def _stages(vertex: str, fragment: str, defines: dict | None = None) -> dict:
+    """A program's ES text and, per stage, where each of its lines came from: "FILE:LINE" or ""
+    (Chrome's compile logs count the lines of the text as given, #line aside; the page names
+    shaders/FILE:LINE with this)."""
+    vs, fs = (shaders.resolve(name, defines, target="es") for name in (vertex, fragment))
+    where = lambda src: [f"{o[0]}:{o[1]}" if o else "" for o in src.origins]
+    return {"vertex": vs.text, "fragment": fs.text, "vertex_origins": where(vs), "fragment_origins": where(fs)}
 
 
 def all_programs(base_colour: bool, light_count: int, cone_layers: int | None) -> dict:
@@ -96,8 +104,7 @@ def all_programs(base_colour: bool, light_count: int, cone_layers: int | None) -
     for key, (vs, fs) in {"background": ("fullscreen.vert.glsl", "background.frag.glsl"),
                           "post": ("fullscreen.vert.glsl", "post.frag.glsl"),
                           "shadow": ("shadow.vert.glsl", "shadow.frag.glsl")}.items():
-        out[key] = {"vertex": shaders.resolve(vs, target="es").text,
-                    "fragment": shaders.resolve(fs, target="es").text}
+        out[key] = _stages(vs, fs)
     return out
 
 

@@ -117,7 +117,12 @@ class Viewer {
       const s = gl.createShader(type);
       gl.shaderSource(s, text);
       gl.compileShader(s);
-      if (!gl.getShaderParameter(s, gl.COMPILE_STATUS)) throw new Error(`shader ${key} (${label}): ${gl.getShaderInfoLog(s)}`);
+      if (!gl.getShaderParameter(s, gl.COMPILE_STATUS)) {   // "ERROR: 0:L:" (line L of the text) -> shaders/FILE:LINE
+        const origins = src[`${label}_origins`] || [];
+        const log = gl.getShaderInfoLog(s).replace(/\b0:(\d+):/g, (m, line) =>
+          origins[Number(line) - 1] ? `shaders/${origins[Number(line) - 1]}:` : m);
+        throw new Error(`shader ${key} (${label}): ${log}`);
+      }
       return s;
     };
     const p = gl.createProgram();
@@ -247,6 +252,8 @@ class Viewer {
       for (const p of [gl.TEXTURE_MIN_FILTER, gl.TEXTURE_MAG_FILTER]) gl.texParameteri(gl.TEXTURE_2D, p, gl.NEAREST);
       return t;
     };
+    for (const t of [this.color, this.depth, this.displayTexture]) if (t) gl.deleteTexture(t);
+    for (const f of [this.sceneFbo, this.displayFbo]) if (f) gl.deleteFramebuffer(f);
     this.color = target(gl.RGBA32F, gl.RGBA, gl.FLOAT);
     this.depth = target(gl.DEPTH_COMPONENT24, gl.DEPTH_COMPONENT, gl.UNSIGNED_INT);
     this.sceneFbo = gl.createFramebuffer();
