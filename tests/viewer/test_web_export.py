@@ -138,7 +138,8 @@ def test_export_writes_a_site_whole(tmp_path, capsys):
     assert folder_bytes(site) < 2e6
 
 
-@pytest.mark.parametrize("case", ["not-a-bundle", "bad-mode", "occupied", "map-too-large", "no-env-file"])
+@pytest.mark.parametrize("case", ["not-a-bundle", "bad-mode", "bad-exposure", "occupied", "map-too-large",
+                                  "no-env-file"])
 def test_refusals_are_one_line_exit_2(tmp_path, capsys, monkeypatch, case):
     out = tmp_path / "site"
     args = ["export-web", str(GOLDEN_BUNDLE), "-o", str(out), "--env", str(SKY)]
@@ -146,6 +147,8 @@ def test_refusals_are_one_line_exit_2(tmp_path, capsys, monkeypatch, case):
         args[1] = str(tmp_path)
     elif case == "bad-mode":
         args += ["--mode", "reference"]
+    elif case == "bad-exposure":
+        args += ["--exposure", "bright"]
     elif case == "occupied":
         out.mkdir()
         (out / "thesis.tex").write_text("mine")
@@ -277,7 +280,10 @@ def test_the_page_draws_the_desktop_picture(ctx, mask, frame_artifacts):
         # and no bias in the radiance itself
         mean_d, mean_w = d["linear"][on, :3].mean(), w["linear"][on, :3].mean()
         assert abs(mean_w - mean_d) < 0.01 * mean_d, (mode, rotation, mean_d, mean_w)
-    # controls: a wrong rotation, and vm against vm-lights, are told apart by the same measure
+    # the page's own auto exposure (its first frame, as the window's) is the desktop's rule
+    dom = page(mask["site"], f"test=1&size={SIZE[0]}x{SIZE[1]}&cases=vm@0")
+    assert abs(float(browser.field(dom, "exposure-picked")) - ev) < 0.02
+    # control: a wrong rotation is told apart by the same measure
     rotated = desk[CASES.index(("vm", 90.0))]["display"]
     on = (web[0]["linear"][..., 3] > 0.5) & (desk[0]["linear"][..., 3] > 0.5)
     assert relative_rmse(rotated[on], web[0]["display"][on]) > 0.05

@@ -27,7 +27,8 @@ def register(subparsers) -> None:
     p.add_argument("--mapping", default="equirect", help=f"environment mapping: {' or '.join(MAPPINGS)}")
     p.add_argument("-o", "--output", required=True, help="the site folder to write (replaced whole)")
     p.add_argument("--mode", default="vm", help=f"the page's first mode: {', '.join(WEB_MODES)}")
-    p.add_argument("--exposure", type=float, default=0.0, help="the page's first exposure, EV")
+    p.add_argument("--exposure", default="auto", help="the page's first exposure: EV, or 'auto' (the "
+                                                      "window's rule: the mesh's median radiance to 0.3)")
     p.add_argument("--tonemap", default="aces", help=f"the page's first tone map: {', '.join(TONEMAPS)}")
     p.add_argument("--env-rotation", type=float, default=0.0, help="the page's first environment rotation, degrees")
     p.add_argument("--albedo", type=float, default=None,
@@ -44,15 +45,22 @@ def page_settings(args) -> dict:
         raise UserError(f"unknown mode {args.mode!r} for the web page (choose {', '.join(WEB_MODES)})")
     if args.tonemap not in TONEMAPS:
         raise UserError(f"unknown tone map {args.tonemap!r} (choose {', '.join(TONEMAPS)})")
-    if not (math.isfinite(args.exposure) and abs(args.exposure) <= EXPOSURE_LIMIT):
-        raise UserError(f"--exposure {args.exposure}: must be between {-EXPOSURE_LIMIT:g} and {EXPOSURE_LIMIT:g}")
+    exposure = "auto"
+    if str(args.exposure).strip().lower() != "auto":
+        try:
+            exposure = float(args.exposure)
+        except ValueError:
+            exposure = math.nan
+        if not (math.isfinite(exposure) and abs(exposure) <= EXPOSURE_LIMIT):
+            raise UserError(f"--exposure {args.exposure!r}: must be a number of EV between {-EXPOSURE_LIMIT:g} "
+                            f"and {EXPOSURE_LIMIT:g}, or 'auto'")
     check_rotation(args.env_rotation, "--env-rotation")
     if args.albedo is not None:
         try:
             shading_models.check_albedo(args.albedo)
         except UserError:
             raise UserError(f"--albedo {args.albedo}: must be a number between 0 and 1") from None
-    return {"mode": args.mode, "exposure": args.exposure, "tonemap": args.tonemap,
+    return {"mode": args.mode, "exposure": exposure, "tonemap": args.tonemap,
             "rotation": args.env_rotation, "albedo": args.albedo}
 
 
@@ -83,7 +91,8 @@ def serve_site(request) -> int:
     from ..web.serve import SiteServer
 
     settings = {"mode": request.settings.mode if request.settings.mode in WEB_MODES else "vm",
-                "exposure": request.settings.exposure, "tonemap": request.settings.tonemap,
+                "exposure": "auto" if request.auto_exposure else request.settings.exposure,
+                "tonemap": request.settings.tonemap,
                 "rotation": request.settings.env_rotation, "albedo": request.settings.albedo}
     with tempfile.TemporaryDirectory(prefix="vismap-web-") as tmp:
         site = export(request.bundle, request.env, f"{tmp}/site", request.mapping, settings)

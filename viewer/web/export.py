@@ -161,11 +161,18 @@ def write_arrays(folder: Path, data, cone: bool) -> dict:
 def manifest(data, parts: dict, settings: dict, cone_layers: int | None) -> dict:
     """site.json: the format, the arrays, the camera, the constants the page's uniforms take
     from the desktop's modules (so no number has two homes), and the page's starting settings."""
+    import inspect
+
+    from baker.common.checks import EXPOSURE_LIMIT
+    from baker.common.display import LUMINANCE_WEIGHTS
+
     from .. import shadows
+    from ..headless import auto_exposure
     from ..app import AUTO_ROTATE_DEG_PER_S, TONEMAP_CYCLE
     from ..modes import MODES
     from ..scene import AO_ALBEDO, AO_EXPOSURE, AO_TONEMAP
 
+    auto = inspect.signature(auto_exposure)    # the window's rule: its angles and key
     cam = default_camera(data.vertices)
     center, radius = bounding_sphere(data.vertices)
     return {"format": FORMAT, "version": MANIFEST_VERSION, **parts,
@@ -176,6 +183,8 @@ def manifest(data, parts: dict, settings: dict, cone_layers: int | None) -> dict
                        "fov_y": cam.fov_y, "center": [float(c) for c in center], "radius": radius},
             "cone_layers": cone_layers,
             "ao": {"albedo": AO_ALBEDO, "exposure": AO_EXPOSURE, "tonemap": AO_TONEMAP},
+            "auto_exposure": {"angles": list(auto.parameters["angles"].default), "key": auto.parameters["key"].default,
+                              "limit": EXPOSURE_LIMIT, "luminance": list(LUMINANCE_WEIGHTS)},
             "flat_light": list(np.array([0.3, 0.8, 0.5]) / np.linalg.norm([0.3, 0.8, 0.5])),
             "shadow": {"tile": shadows.DEFAULT_TILE, "max_kernel": shadows.MAX_KERNEL_TEXELS,
                        "min_kernel": shadows.MIN_KERNEL_TEXELS, "slope_bias": shadows.SLOPE_BIAS_TEXELS,
@@ -189,7 +198,7 @@ def manifest(data, parts: dict, settings: dict, cone_layers: int | None) -> dict
 
 def export_site(scene, out, settings: dict | None = None) -> Path:
     """Write the site of a viewer.scene.LoadedScene (its lights split) to folder `out`, whole;
-    settings: the page's starting values (mode, exposure, tonemap, albedo, rotation)."""
+    settings: the page's starting values (mode, exposure: EV or "auto", tonemap, albedo, rotation)."""
     from ..scene import add_lights
 
     data = scene.data
@@ -213,7 +222,7 @@ def export_site(scene, out, settings: dict | None = None) -> Path:
         programs = all_programs(data.look is not None and uniform_grey(data.look) is None,
                                 len(data.lights), cone_layers)
         (tmp / "shaders.json").write_text(json.dumps(programs), encoding="utf-8")
-        start = {"mode": "vm", "exposure": 0.0, "tonemap": "aces", "albedo": None, "rotation": 0.0,
+        start = {"mode": "vm", "exposure": "auto", "tonemap": "aces", "albedo": None, "rotation": 0.0,
                  **(settings or {})}
         (tmp / "site.json").write_text(json.dumps(manifest(data, parts, start, cone_layers), indent=1),
                                        encoding="utf-8")

@@ -2,7 +2,7 @@
 // same shaders/*.glsl the desktop viewer compiles (shaders.json), the uniforms set as
 // viewer/renderer.py and viewer/shadows.py set them.  Two passes, as on the desktop: the scene into
 // an RGBA32F frame (linear radiance, alpha 1 on the mesh), then post.frag.glsl to the screen.
-// URL query (tests, links): mode, rotation (deg), exposure (EV), tonemap, albedo, size=WxH,
+// URL query (tests, links): mode, rotation (deg), exposure (EV or auto), tonemap, albedo, size=WxH,
 // eye/target/up=x,y,z, fov, mipmaps=0, anisotropy (16), background=0, auto=1, help=0; test=1 draws one frame and
 // writes its pixels into the DOM (#frames: JSON, per case of cases=MODE@DEG,... float32 RGBA linear
 // and RGBA8 display, base64, rows bottom up);
@@ -539,7 +539,27 @@ function numberParam(name, fallback) {
 function shownSettings(s, site) {   // viewer.scene.shown_settings: the ao mode's own look
   if (s.mode !== "ao") return s;
   return { ...s, albedo: s.albedo === null ? site.ao.albedo : s.albedo,
-           exposure: s.exposureGiven ? s.exposure : site.ao.exposure, tonemap: s.tonemapGiven ? s.tonemap : site.ao.tonemap };
+           exposure: s.exposureBase === null ? s.exposure : site.ao.exposure + s.exposure - s.exposureBase,
+           tonemap: s.tonemapGiven ? s.tonemap : site.ao.tonemap };
+}
+
+function median(values) {   // numpy's: the mean of the two middle values of an even count
+  const v = Float64Array.from(values).sort(), n = v.length;
+  return n === 0 ? 0 : n % 2 ? v[(n - 1) / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+function autoExposure(viewer, camera, s, site) {   // viewer.headless.auto_exposure: the window's rule
+  const a = site.auto_exposure, [wr, wg, wb] = a.luminance, { width, height } = viewer.canvas;
+  let top = 0;
+  for (const angle of a.angles) {
+    viewer.render(camera, { ...s, rotation: s.rotation + angle });
+    const { linear } = viewer.readback(width, height), lum = [];
+    for (let i = 0; i < linear.length; i += 4)
+      if (linear[i + 3] > 0.5) lum.push(wr * linear[i] + wg * linear[i + 1] + wb * linear[i + 2]);
+    if (lum.length) top = Math.max(top, median(lum));
+  }
+  const ev = top > 0 ? Math.log2(a.key / top) : 0;
+  return Math.min(Math.max(ev, -a.limit), a.limit);
 }
 
 const mark = (name) => { if (query.get("beacon") === "1") fetch(name).catch(() => {}); };   // the benchmark's clock
@@ -561,9 +581,10 @@ async function start() {
   mark("mark-uploaded");
   const settings = {
     mode: query.get("mode") || start.mode, rotation: numberParam("rotation", start.rotation),
-    exposure: numberParam("exposure", start.exposure), tonemap: query.get("tonemap") || start.tonemap,
+    exposure: query.get("exposure") === "auto" ? "auto" : numberParam("exposure", start.exposure === "auto" ? 0 : start.exposure),
+    tonemap: query.get("tonemap") || start.tonemap,
     albedo: query.has("albedo") ? numberParam("albedo", null) : start.albedo,
-    exposureGiven: query.has("exposure") || start.exposure_given === true, tonemapGiven: query.has("tonemap"),
+    exposureBase: null, tonemapGiven: query.has("tonemap"),
     mipmaps: query.get("mipmaps") !== "0", anisotropy: numberParam("anisotropy", 16), background: query.get("background") !== "0",
     auto: query.get("auto") === "1", help: query.get("help") !== "0",
   };
@@ -579,6 +600,13 @@ async function start() {
     canvas.style.width = `${w}px`; canvas.style.height = `${h}px`;
   };
   resize();
+  if (settings.exposure === "auto" || (!query.has("exposure") && start.exposure === "auto")) {
+    // picked here, from vm when the first mode is ao; ao then shows its own EV plus what the user adds
+    const picked = autoExposure(viewer, camera, { ...settings, exposure: 0, mode: settings.mode === "ao" ? "vm" : settings.mode }, site);
+    settings.exposure = picked;
+    settings.exposureBase = picked;
+    document.getElementById("exposure-picked").textContent = String(picked);
+  }
   const t0 = performance.now();
   viewer.render(camera, shownSettings(settings, site));
   viewer.gl.finish();
@@ -616,7 +644,7 @@ async function start() {
   });
   canvas.addEventListener("wheel", (e) => { e.preventDefault(); camera = orbit(camera, 0, 0, Math.pow(0.9, -Math.sign(e.deltaY))); redraw(); }, { passive: false });
   slider.addEventListener("input", () => { settings.rotation = Number(slider.value); redraw(); });
-  exposure.addEventListener("input", () => { settings.exposure = Number(exposure.value); settings.exposureGiven = true; redraw(); });
+  exposure.addEventListener("input", () => { settings.exposure = Number(exposure.value); redraw(); });
   window.addEventListener("resize", () => { if (!fixed) { resize(); redraw(); } });
   window.addEventListener("keydown", (e) => {
     const k = e.key.toLowerCase();
@@ -625,7 +653,7 @@ async function start() {
       if (site.modes.includes(mode)) settings.mode = mode;
       else report(`mode ${mode} shows a map stored per rotation: not in the web export`);
     } else if (k === "a") settings.auto = !settings.auto;
-    else if (k === "e") { settings.exposure += e.shiftKey ? -0.5 : 0.5; settings.exposureGiven = true; }
+    else if (k === "e") settings.exposure += e.shiftKey ? -0.5 : 0.5;
     else if (k === "t") { const cycle = site.ui.tonemap_cycle, i = cycle.indexOf(shownSettings(settings, site).tonemap); settings.tonemap = cycle[(i + 1) % cycle.length]; settings.tonemapGiven = true; }
     else if (k === "b") settings.background = !settings.background;
     else if (k === "m") settings.mipmaps = !settings.mipmaps;
