@@ -571,6 +571,7 @@ async function start() {
   const canvas = document.getElementById("view");
   const gl = canvas.getContext("webgl2", { antialias: false, preserveDrawingBuffer: true, alpha: false });
   if (!gl) throw new Error("this browser gives no WebGL2 context");
+  canvas.addEventListener("webglcontextlost", () => report("the WebGL context was lost (reload the page)"));
   mark("mark-context");
   const loaded = await loading;
   mark("mark-loaded");
