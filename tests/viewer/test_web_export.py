@@ -308,3 +308,38 @@ def test_the_parsers_modes_are_the_exporters():
     from viewer.web import export as web_export
 
     assert export_web.WEB_MODES == web_export.WEB_MODES == WEB_MODES
+
+
+def test_the_pages_shadow_frames_are_viewer_shadows(tmp_path):
+    """The page's port of LightFrame.fit (and the camera's look-at and perspective) gives the
+    desktop's matrices to rounding: run in node on the script's own text."""
+    import shutil as sh
+
+    from viewer.camera import look_at, perspective
+    from viewer.shadows import MARGIN_TEXELS, LightFrame
+
+    node = sh.which("node")
+    if node is None:
+        pytest.skip("no node on this machine")
+    script = (ROOT / "viewer" / "web" / "vismap.js").read_text()
+    maths = script[script.index("// -- small maths"):script.index("// -- loading")]
+    fit = script[script.index("function fitLight("):]
+    fit = fit[:fit.index("\n}\n") + 3]
+    rng = np.random.default_rng(4)
+    points = rng.normal(size=(50, 3))
+    cases = [((0.3, 0.8, -0.5), 0.05, 2048, (4096, 2048), (2048, 0)), ((0.0, 1.0, 0.001), 0.3, 1024, (1024, 1024), (0, 0))]
+    calls = [f"fitLight({list(d)}, P, {t}, {tile}, {list(atlas)}, {list(origin)}, {MARGIN_TEXELS})"
+             for d, t, tile, atlas, origin in cases]
+    program = (maths + fit + f"const P = {points.tolist()};\nconsole.log(JSON.stringify([{', '.join(calls)}, "
+               "lookAt([1, 2, 3], [0.1, 0, -0.2], [0, 1, 0]), perspective(35, 1.5, 0.2, 9)]));\n")
+    (tmp_path / "fit.js").write_text(program)
+    out = json.loads(subprocess.run([node, str(tmp_path / "fit.js")], capture_output=True, text=True,
+                                    check=True, timeout=60).stdout)
+    for (d, t, tile, atlas, origin), got in zip(cases, out):
+        want = LightFrame.fit(d, points, t, tile, atlas, origin)
+        np.testing.assert_allclose(np.reshape(got["ndc"], (4, 4)), want.ndc, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.reshape(got["lookup"], (4, 4)), want.lookup, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(got["rect"], want.tile_rect, rtol=1e-12)
+        np.testing.assert_allclose(got["penumbra"], want.penumbra_scale, rtol=1e-12)
+    np.testing.assert_allclose(np.reshape(out[-2], (4, 4)), look_at((1, 2, 3), (0.1, 0, -0.2), (0, 1, 0)), atol=1e-12)
+    np.testing.assert_allclose(np.reshape(out[-1], (4, 4)), perspective(35, 1.5, 0.2, 9), atol=1e-12)
