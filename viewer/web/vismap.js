@@ -282,8 +282,8 @@ class Viewer {
     else if (kind === "m4") gl.uniformMatrix4fv(u.location, false, value);
   }
 
-  render(camera, s) {
-    const gl = this.gl, [w, h] = [this.canvas.width, this.canvas.height];
+  render(camera, s, size = null) {   // size: [w, h] of the frame (default: the canvas's)
+    const gl = this.gl, [w, h] = size || [this.canvas.width, this.canvas.height];
     this.frame(w, h);
     const [near, far] = clipPlanes(camera.eye, this.site.camera.center, this.site.camera.radius);
     const view = lookAt(camera.eye, camera.target, camera.up), proj = perspective(camera.fov_y, w / h, near, far);
@@ -548,12 +548,17 @@ function median(values) {   // numpy's: the mean of the two middle values of an 
   return n === 0 ? 0 : n % 2 ? v[(n - 1) / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
+const AUTO_EXPOSURE_SIDE = 320;
+
 function autoExposure(viewer, camera, s, site) {   // viewer.headless.auto_exposure: the window's rule
-  const a = site.auto_exposure, [wr, wg, wb] = a.luminance, { width, height } = viewer.canvas;
+  // on frames of at most AUTO_EXPOSURE_SIDE pixels a side (the median barely moves; four
+  // full-size frames would double a first frame on a software GL)
+  const a = site.auto_exposure, [wr, wg, wb] = a.luminance, { width: W, height: H } = viewer.canvas;
+  const k = Math.min(1, AUTO_EXPOSURE_SIDE / Math.max(W, H)), size = [Math.max(1, Math.round(W * k)), Math.max(1, Math.round(H * k))];
   let top = 0;
   for (const angle of a.angles) {
-    viewer.render(camera, { ...s, rotation: s.rotation + angle });
-    const { linear } = viewer.readback(width, height), lum = [];
+    viewer.render(camera, { ...s, rotation: s.rotation + angle }, size);
+    const { linear } = viewer.readback(size[0], size[1]), lum = [];
     for (let i = 0; i < linear.length; i += 4)
       if (linear[i + 3] > 0.5) lum.push(wr * linear[i] + wg * linear[i + 1] + wb * linear[i + 2]);
     if (lum.length) top = Math.max(top, median(lum));
