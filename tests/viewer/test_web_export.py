@@ -343,3 +343,10 @@ def test_the_pages_shadow_frames_are_viewer_shadows(tmp_path):
         np.testing.assert_allclose(got["penumbra"], want.penumbra_scale, rtol=1e-12)
     np.testing.assert_allclose(np.reshape(out[-2], (4, 4)), look_at((1, 2, 3), (0.1, 0, -0.2), (0, 1, 0)), atol=1e-12)
     np.testing.assert_allclose(np.reshape(out[-1], (4, 4)), perspective(35, 1.5, 0.2, 9), atol=1e-12)
+
+
+@pytest.mark.slow
+def test_a_file_url_says_to_serve_the_folder(golden_site):
+    dom = browser.dump_dom((golden_site / "index.html").as_uri() + "?test=1", budget_ms=10000)
+    assert browser.field(dom, "status") == "failed"
+    assert "serve the folder" in browser.field(dom, "errors")

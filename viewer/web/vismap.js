@@ -74,6 +74,8 @@ async function fetchOk(name) {
   return response;
 }
 async function loadSite() {   // site.json, then every other file's fetch started (not awaited)
+  if (location.protocol === "file:")
+    throw new Error("this page reads its files with fetch(), which file:// forbids: serve the folder, e.g. python -m http.server -d SITE");
   const programs = fetchOk("shaders.json").then((r) => r.json());
   const site = await (await fetchOk("site.json")).json();
   if (site.format !== "vismap-web" || site.version !== 1)
@@ -601,8 +603,9 @@ async function start() {
   let camera = { ...home };
   if (query.get("compile") === "all") for (const key of Object.keys(loaded.programs)) viewer.program(key);
   const resize = () => {
+    const dpr = fixed ? 1 : (window.devicePixelRatio || 1);   // device pixels, sharp on high-DPI screens
     const [w, h] = fixed ? size : [window.innerWidth, window.innerHeight];
-    canvas.width = w; canvas.height = h;
+    canvas.width = Math.round(w * dpr); canvas.height = Math.round(h * dpr);
     canvas.style.width = `${w}px`; canvas.style.height = `${h}px`;
   };
   resize();
