@@ -2,7 +2,7 @@
 
 The parser builds a `ViewRequest` (camera pieces, ViewSettings, outputs); `run` validates it,
 loads the scene (viewer.scene), then hands it to viewer.headless and viewer.capture
-(screenshots, turntables) or viewer.app (the glfw window).
+(screenshots, turntables) or viewer.app (the glfw window); `--web` hands it to viewer.cli.export_web.
 """
 
 from __future__ import annotations

@@ -185,7 +185,6 @@ def manifest(data, parts: dict, settings: dict, cone_layers: int | None) -> dict
             "ao": {"albedo": AO_ALBEDO, "exposure": AO_EXPOSURE, "tonemap": AO_TONEMAP},
             "auto_exposure": {"angles": list(auto.parameters["angles"].default), "key": auto.parameters["key"].default,
                               "limit": EXPOSURE_LIMIT, "luminance": list(LUMINANCE_WEIGHTS)},
-            "flat_light": list(np.array([0.3, 0.8, 0.5]) / np.linalg.norm([0.3, 0.8, 0.5])),
             "shadow": {"tile": shadows.DEFAULT_TILE, "max_kernel": shadows.MAX_KERNEL_TEXELS,
                        "min_kernel": shadows.MIN_KERNEL_TEXELS, "slope_bias": shadows.SLOPE_BIAS_TEXELS,
                        "constant_bias": shadows.CONSTANT_BIAS, "normal_offset": shadows.NORMAL_OFFSET_TEXELS,

@@ -352,7 +352,6 @@ class Viewer {
     this.set(prog, "albedo", "f", albedo);
     this.set(prog, "env_angle", "f", alpha);
     this.set(prog, "shadow_face_offset", "i", 0);   // es_primitive_id counts from the first face
-    this.set(prog, "flat_light", "3f", site.flat_light);
     this.set(prog, "view_projection", "m4", columnMajor(viewProjection));
     if (lights) this.setShadowUniforms(prog);
     gl.bindVertexArray(this.vao(key));
