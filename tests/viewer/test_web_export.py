@@ -12,6 +12,7 @@ way (all within what GL allows), which moves single pixels at silhouettes and ch
 from __future__ import annotations
 
 import json
+import math
 import re
 import shutil
 import subprocess
@@ -350,3 +351,43 @@ def test_a_file_url_says_to_serve_the_folder(golden_site):
     dom = browser.dump_dom((golden_site / "index.html").as_uri() + "?test=1", budget_ms=10000)
     assert browser.field(dom, "status") == "failed"
     assert "serve the folder" in browser.field(dom, "errors")
+
+
+@pytest.mark.slow
+@pytest.mark.gl
+def test_the_assets_materials_draw_as_on_the_desktop(ctx, golden_site):
+    """The golden scene (materials, a textured floor, vertex colours, culled and double-sided
+    faces): the BASE_COLOUR programs and the per-material draws, away from edges (a 3×3
+    neighbourhood on the mesh with normals within 10° of the pixel's: the two rasterisers'
+    edges differ) and with anisotropic filtering off (the two implementations' 16× footprints
+    differ by ~4 % on its grazing floor; off, both are trilinear)."""
+    from viewer import scene as scenes
+    from viewer.camera import framing_camera
+    from viewer.headless import HeadlessViewer
+    from viewer.view_data import ViewSettings
+
+    cases = [(m, 0.0) for m in WEB_MODES] + [("vm", 90.0), ("vm-lights", 90.0)]
+    web = frames(golden_site, cases, extra="&anisotropy=1&exposure=0")
+    scene = scenes.load_scene(GOLDEN_BUNDLE, SKY, mode="vm-lights")
+    viewer = HeadlessViewer(scene.data, size=SIZE, gbuffer=True, ctx=ctx)
+    try:
+        camera = framing_camera(scene.data.vertices)
+        w, h = SIZE
+        for (mode, rotation), page_frame in zip(cases, web):
+            settings = scenes.shown_settings(ViewSettings(mode=mode, env_rotation=rotation, albedo=None, anisotropy=1.0))
+            linear = viewer.linear(camera, settings)
+            normal = viewer.target.read_gbuffer()[1].astype(np.float64)
+            shown = viewer.image(camera, settings)
+            on = (linear[..., 3] > 0.5) & (page_frame["linear"][..., 3] > 0.5)
+            inner, pad_on = on.copy(), np.pad(on, 1)
+            pad_n = np.pad(normal, ((1, 1), (1, 1), (0, 0)))
+            for dy in range(3):
+                for dx in range(3):
+                    inner &= pad_on[dy:dy + h, dx:dx + w]
+                    inner &= (pad_n[dy:dy + h, dx:dx + w] * normal).sum(-1) > math.cos(math.radians(10))
+            assert inner.sum() > 1000
+            error = relative_rmse(shown[inner], page_frame["display"][inner])
+            print(f"golden scene, {mode} at {rotation:g} deg: relative RMSE {100 * error:.2f} % on {inner.sum()} pixels")
+            assert error < 0.02, (mode, rotation)
+    finally:
+        viewer.release()
