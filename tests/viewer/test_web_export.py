@@ -167,7 +167,8 @@ def test_refusals_are_one_line_exit_2(tmp_path, capsys, monkeypatch, case):
         assert not out.exists()
 
 
-def test_view_web_serves_the_site_and_prints_its_url(tmp_path):
+@pytest.mark.parametrize("stop, status", [(2, 0), (15, 143)])   # Ctrl-C: stopped; SIGTERM: as every verb
+def test_view_web_serves_the_site_and_prints_its_url(tmp_path, stop, status):
     proc = subprocess.Popen([sys.executable, "-c", "import sys; from viewer.cli import main; sys.exit(main(sys.argv[1:]))",
                              "view", str(GOLDEN_BUNDLE), "--env", str(SKY), "--web"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -181,9 +182,15 @@ def test_view_web_serves_the_site_and_prints_its_url(tmp_path):
         with urllib.request.urlopen(url.group(0), timeout=30) as response:
             assert b"vismap.js" in response.read()
     finally:
-        proc.send_signal(2)
+        proc.send_signal(stop)
         proc.wait(timeout=30)
-    assert proc.returncode == 0
+    assert proc.returncode == status
+
+
+def test_view_web_refuses_a_bad_bundle_in_one_line(tmp_path, capsys):
+    assert main(["view", str(tmp_path), "--web"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("vismap view: error: ") and err.count("\n") == 1
 
 
 # -- the page in Chromium -----------------------------------------------------------------------

@@ -10,7 +10,7 @@ from baker.common.errors import UserError
 from baker.common.names import TONEMAPS
 from baker.environments.defaults import MAPPINGS
 
-from . import DefaultsHelp
+from . import DefaultsHelp, Terminated
 
 WEB_MODES = ("vm", "ao", "no-occlusion", "visibility", "bent", "vm-lights")   # viewer.web.export's (no numpy here)
 
@@ -100,6 +100,8 @@ def serve_site(request) -> int:
             print(f"serving {request.bundle} at {server.url}  (Ctrl-C stops)", flush=True)
             try:
                 threading.Event().wait()
+            except Terminated:
+                raise               # SIGTERM: the CLI's exit 143, after the clean-up
             except KeyboardInterrupt:
                 print("stopped", file=sys.stderr)
     return 0
