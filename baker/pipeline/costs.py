@@ -17,6 +17,9 @@ from ..common.progress import duration
 
 # --- what a bake costs: measured constants (estimate_bake's docstring says how) ---------------
 BYTES_PER_TRIANGLE = 1000
+# a --from bake's HIGH mesh: loaded and traced only (no UVs, atlas, tangents or glTF write):
+# `vismap bench --only from` peaked 250 MB above LOW alone with a 1 M-triangle HIGH
+HIGH_BYTES_PER_TRIANGLE = 250
 BYTES_PER_TEXEL = 56
 FIXED_BYTES = 320 << 20
 LOAD_SECONDS_PER_TRIANGLE = 3e-6
@@ -119,6 +122,7 @@ class BakeEstimate:
     available_bytes: int
     threads: int
     adaptive: bool = False
+    high_triangles: int = 0   # of `triangles`, a --from bake's HIGH mesh's
 
     @property
     def trace_seconds(self) -> float:
@@ -150,8 +154,11 @@ class BakeEstimate:
         if self.peak_bytes > self.available_bytes:
             problems.append(
                 f"this bake needs about {_gb(self.peak_bytes)} of memory "
-                f"({'' if self.triangles_exact else 'about '}{self.triangles:,} triangles × "
-                f"{BYTES_PER_TRIANGLE} B + {self.resolution}² texels × {BYTES_PER_TEXEL} B) but "
+                f"({'' if self.triangles_exact else 'about '}{self.triangles - self.high_triangles:,} "
+                f"triangles × {BYTES_PER_TRIANGLE} B + "
+                + (f"{self.high_triangles:,} HIGH triangles × {HIGH_BYTES_PER_TRIANGLE} B + "
+                   if self.high_triangles else "")
+                + f"{self.resolution}² texels × {BYTES_PER_TEXEL} B) but "
                 f"{_gb(self.available_bytes)} is available (${MEMORY_ENV} overrides it)")
         limit = max_rays()
         if self.rays > limit:
@@ -167,20 +174,82 @@ class BakeEstimate:
 
 
 def guess_triangles(mesh_path: str | Path) -> int:
-    """Triangles in a mesh file before loading it: its size over FILE_BYTES_PER_TRIANGLE."""
+    """Triangles in a mesh file before loading it: for glTF, the count its JSON declares for the
+    default scene (`declared_triangles`: instancing counted), else its size over
+    FILE_BYTES_PER_TRIANGLE."""
     path = Path(mesh_path)
     try:
         size = path.stat().st_size
     except OSError:
         return 0
+    if path.suffix.lower() in (".glb", ".gltf"):
+        declared = declared_triangles(path)
+        if declared is not None:
+            return max(1, declared)
     return max(1, int(size / FILE_BYTES_PER_TRIANGLE.get(path.suffix.lower(), 30)))
 
 
+def _glb_json(path: Path):
+    """The JSON document of a .gltf or a GLB (its first chunk only: no buffer is read), or None."""
+    import json
+
+    with open(path, "rb") as fh:
+        head = fh.read(20)
+        if head[:4] == b"glTF":
+            length = int.from_bytes(head[12:16], "little")
+            if head[16:20] != b"JSON" or length > path.stat().st_size:
+                return None
+            text = fh.read(length)
+        else:
+            text = head + fh.read()
+    return json.loads(text)
+
+
+def declared_triangles(path: Path) -> int | None:
+    """Triangles the glTF's default scene expands to, from its JSON alone (nothing expanded):
+    Σ over the scene's nodes (as baker.gltf.source walks them: `scene`, else scene 0, else the
+    root nodes) of their mesh's triangles, a primitive's being its indices' (else POSITION's)
+    accessor count / 3, or count − 2 for strips and fans.  So 10 k nodes instancing one mesh
+    count 10 k times its triangles.  None: a document this cannot read (the loader says why)."""
+    try:
+        doc = _glb_json(path)
+        nodes, meshes = doc.get("nodes", []), doc.get("meshes", [])
+        accessors = doc.get("accessors", [])
+        per_mesh = []
+        for mesh in meshes:
+            total = 0
+            for prim in mesh.get("primitives", []):
+                key = prim.get("indices", prim.get("attributes", {}).get("POSITION"))
+                count = max(int(accessors[key]["count"]), 0) if isinstance(key, int) else 0
+                mode = prim.get("mode", 4)
+                total += count // 3 if mode == 4 else max(count - 2, 0) if mode in (5, 6) else 0
+            per_mesh.append(total)
+        scenes = doc.get("scenes", [])
+        if scenes:
+            roots = list(scenes[int(doc.get("scene", 0))].get("nodes", []))
+        else:
+            children = {c for n in nodes for c in n.get("children", [])}
+            roots = [i for i in range(len(nodes)) if i not in children]
+        total, seen, stack = 0, set(), roots
+        while stack:
+            i = int(stack.pop())
+            if i in seen:
+                continue                     # a cycle or a shared child: the loader refuses it
+            seen.add(i)
+            if "mesh" in nodes[i]:
+                total += per_mesh[int(nodes[i]["mesh"])]
+            stack.extend(nodes[i].get("children", []))
+        return total
+    except (OSError, ValueError, TypeError, KeyError, IndexError, AttributeError, RecursionError):
+        return None
+
+
 def estimate_bake(triangles: int, settings, texels: int | None = None,
-                  triangles_exact: bool = True) -> BakeEstimate:
+                  triangles_exact: bool = True, high_triangles: int = 0) -> BakeEstimate:
     """Cost of a bake of `triangles` at `settings` (baker.pipeline.bake.BakeSettings); texels: the covered
     count once rasterised
-    (None: resolution² × COVERAGE_GUESS).
+    (None: resolution² × COVERAGE_GUESS).  high_triangles: a --from bake's HIGH mesh, counted
+    in the triangles said and at HIGH_BYTES_PER_TRIANGLE in the memory.
 
     Peak memory = FIXED_BYTES + BYTES_PER_TRIANGLE · triangles + BYTES_PER_TEXEL · resolution²;
     trace time ≥ rays / (RAYS_PER_SECOND_PER_THREAD · threads).  The constants:
@@ -225,7 +294,9 @@ def estimate_bake(triangles: int, settings, texels: int | None = None,
     res = settings.resolution
     exact = texels is not None
     texels = int(texels) if exact else int(res * res * COVERAGE_GUESS)
-    peak = FIXED_BYTES + BYTES_PER_TRIANGLE * int(triangles) + BYTES_PER_TEXEL * res * res
+    peak = (FIXED_BYTES + BYTES_PER_TRIANGLE * int(triangles) + BYTES_PER_TEXEL * res * res
+            + HIGH_BYTES_PER_TRIANGLE * int(high_triangles))
     threads = settings.rays.threads or os.cpu_count() or 1
-    return BakeEstimate(int(triangles), triangles_exact, texels, exact, texels * settings.rays.rays,
-                        res, int(peak), available_memory(), int(threads), settings.rays.adaptive)
+    return BakeEstimate(int(triangles) + int(high_triangles), triangles_exact, texels, exact,
+                        texels * settings.rays.rays, res, int(peak), available_memory(), int(threads),
+                        settings.rays.adaptive, int(high_triangles))

@@ -37,5 +37,20 @@ BAKE_OPTIONS = (
            "object space only: no bent_normals_tangent.* and no TANGENT in mesh.glb "
            "(MikkTSpace and the conversion cost ~8 s per million triangles, ~15 s "
            "at 4096²); without it both are written"),
+    Option("ignore_normal_map", "--ignore-normal-map", bool, False,
+           "bake about the interpolated normal, not the asset's normal map (by default a "
+           "material's normalTexture tilts each texel's hemisphere and cosine)"),
+    Option("ray_distance", "--ray-distance", str, "0.02",
+           "--from: how far the projection looks from LOW's surface, FRONT[,BACK] (outward, "
+           "inward; BACK = FRONT when one), in --ray-distance-unit", metavar="FRONT[,BACK]"),
+    Option("ray_distance_unit", "--ray-distance-unit", str, "diagonal",
+           "--from: --ray-distance as a fraction of LOW's bounding-box diagonal, or in mesh units",
+           choices=("diagonal", "mesh"), invalid="{flag} {value!r}: {choices}"),
+    Option("match_by_name", "--match-by-name", bool, False,
+           "--from: LOW's parts X_low project onto, and are occluded by, HIGH's parts X_high only "
+           "(glTF node or mesh names): close parts need not be exploded"),
+    Option("low_occludes", "--low-occludes", bool, False,
+           "--from: LOW's other parts (glTF names, else its connected pieces) occlude too, "
+           "beside HIGH"),
 )
 BAKE = {option.field: option for option in BAKE_OPTIONS}
