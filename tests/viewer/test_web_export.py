@@ -37,7 +37,8 @@ WEB_MODES = ("vm", "ao", "no-occlusion", "visibility", "bent", "vm-lights")
 # the variants the page compiles (viewer.web.export.program_sources), and none
 ES_CHECK_DEFINES = [None, {"MODE": "MODE_VM"}, {"MODE": "MODE_BENT", "BASE_COLOUR": None},
                     {"MODE": "MODE_VM_LIGHTS", "SHADOW_LIGHTS": 0},
-                    {"MODE": "MODE_VM_LIGHTS", "SHADOW_LIGHTS": 3, "CONE_LAYERS": 8, "BASE_COLOUR": None}]
+                    {"MODE": "MODE_VM_LIGHTS", "SHADOW_LIGHTS": 3, "CONE_LAYERS": 8, "BASE_COLOUR": None},
+                    {"MODE": "MODE_NO_OCCLUSION", "NORMAL_MAP": None, "BASE_COLOUR": None}]
 
 
 def needs_chromium():
@@ -398,3 +399,36 @@ def test_the_assets_materials_draw_as_on_the_desktop(ctx, golden_site):
             assert error < 0.02, (mode, rotation)
     finally:
         viewer.release()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rotation", [0.0, 210.0])
+def test_the_assets_normal_map_tilts_the_pages_normal(tmp_path, rotation):
+    """The desktop's exact case (tests/viewer/test_normal_texture.py): a plane whose normalTexture
+    tilts its normal by 50° shows (ρ/π)·E(n′) of the tilted normal at every pixel."""
+    needs_chromium()
+    from baker.environments import equirect
+    from baker.environments.envmap import load_environment
+    from baker.environments.irradiance import irradiance_map
+    from surfaces import normal_mapped_plane_gltf
+    from viewer import numpy_shading
+
+    n = np.array([np.sin(np.radians(50.0)), 0.0, np.cos(np.radians(50.0))])
+    image = np.tile(np.round((n + 1) / 2 * 255).astype(np.uint8), (4, 4, 1))
+    gltf = normal_mapped_plane_gltf(tmp_path / "mapped.gltf", image)
+    assert main(["bake", str(gltf), "-o", str(tmp_path / "p.vm"), "--resolution", "32", "--rays", "16",
+                 "--uv", "keep", "--quiet"]) == 0
+    site = export(tmp_path / "p.vm", tmp_path / "site")
+    assert json.loads((site / "site.json").read_text())["normal_maps"][0]["texture"] == "normal_0"
+    got = frames(site, [("no-occlusion", rotation)], size=(64, 48),
+                 extra="&eye=0,2.5,0.8&target=0,0,0&background=0&exposure=0")[0]["linear"]
+    on = got[..., 3] == 1
+    assert on.sum() > 500
+    twin = numpy_shading.mapped_normal(np.array([[0.0, 1, 0]]), np.array([[1.0, 0, 0, 1]]),
+                                       np.array([[0.3, 0.6]]), image / 255.0)[0]
+    E = irradiance_map(load_environment(SKY).radiance)
+    lookup = lambda d: equirect.sample_bilinear(E, equirect.environment_lookup_direction(
+        np.atleast_2d(d), np.radians(rotation)))[0] / np.pi
+    want = lookup(twin)
+    np.testing.assert_allclose(got[on, :3], np.broadcast_to(want, (on.sum(), 3)), rtol=3e-3, atol=1e-3)
+    assert np.abs(want - lookup([0.0, 1, 0])).max() > 0.05 * want.max()   # the map's tilt shows

@@ -6,7 +6,7 @@ the VM (V, B) with rows flipped to GL's v-up, the environment's irradiance (vm-l
 residual's, and for a cosine-weighted VM its bent-cone stack), the compact lights with the
 points their shadow maps are fitted to (viewer.shadows.hull_points) and the terminator's
 triangle textures (viewer.shadows.terminator_arrays), and the base-colour textures as the viewer
-holds them (viewer.numpy_shading.uploaded_texture).  Each array is one little-endian blob
+holds them (viewer.numpy_shading.uploaded_texture), and its normal maps with their TANGENT frames.  Each array is one little-endian blob
 (`.bin`) described by `site.json` (format "vismap-web", `MANIFEST_VERSION`); the shader programs
 are the ES text of the same shaders/*.glsl (viewer.shaders, target "es"), one per variant, in
 `shaders.json`.  The page (index.html, vismap.js: package data of this package) and the bundle's
@@ -73,7 +73,8 @@ def check_exportable(data) -> None:
         raise UserError("the bundle's mesh has no faces, or too many for the web page")
 
 
-def program_sources(mode: str, base_colour: bool, light_count: int, cone_layers: int | None) -> dict:
+def program_sources(mode: str, base_colour: bool, light_count: int, cone_layers: int | None,
+                    normal_map: bool = False) -> dict:
     """The ES vertex and fragment text of one mesh-program variant, the defines as
     viewer.renderer.Renderer.mesh_program gives them."""
     defines = {"MODE": numpy_shading.glsl_name("MODE", mode)}
@@ -81,6 +82,8 @@ def program_sources(mode: str, base_colour: bool, light_count: int, cone_layers:
         defines["SHADOW_LIGHTS"] = light_count
         if cone_layers:
             defines["CONE_LAYERS"] = cone_layers
+    if normal_map:
+        defines["NORMAL_MAP"] = None
     if base_colour:
         defines["BASE_COLOUR"] = None
     return _stages("mesh.vert.glsl", "mesh.frag.glsl", defines)
@@ -95,12 +98,13 @@ def _stages(vertex: str, fragment: str, defines: dict | None = None) -> dict:
     return {"vertex": vs.text, "fragment": fs.text, "vertex_origins": where(vs), "fragment_origins": where(fs)}
 
 
-def all_programs(base_colour: bool, light_count: int, cone_layers: int | None) -> dict:
-    """Every program the page may compile: "mesh:MODE:0|1" (1: BASE_COLOUR), background, post, shadow."""
+def all_programs(base_colour: bool, light_count: int, cone_layers: int | None, normal_map: bool = False) -> dict:
+    """Every program the page may compile: "mesh:MODE:0|1" (1: BASE_COLOUR; every one NORMAL_MAP
+    when the look has normal maps, as the renderer compiles them), background, post, shadow."""
     out = {}
     for mode in WEB_MODES:
         for colour in ((False, True) if base_colour else (False,)):
-            out[f"mesh:{mode}:{int(colour)}"] = program_sources(mode, colour, light_count, cone_layers)
+            out[f"mesh:{mode}:{int(colour)}"] = program_sources(mode, colour, light_count, cone_layers, normal_map)
     for key, (vs, fs) in {"background": ("fullscreen.vert.glsl", "background.frag.glsl"),
                           "post": ("fullscreen.vert.glsl", "post.frag.glsl"),
                           "shadow": ("shadow.vert.glsl", "shadow.frag.glsl")}.items():
@@ -143,6 +147,25 @@ def write_arrays(folder: Path, data, cone: bool) -> dict:
                     entry["sampler"] = {"mag_filter": mat.sampler.mag_filter, "wrap_s": mat.sampler.wrap_s,
                                         "wrap_t": mat.sampler.wrap_t}
             materials.append(entry)
+    normal = None if look is None else getattr(look, "normal", None)
+    normal_maps = None
+    if normal is not None:   # renderer._setup_normal_maps: TANGENT and the maps' UVs, each material's map
+        tangent = np.zeros((len(data.vertices), 4)) if normal.tangent is None else normal.tangent
+        arrays["tangent"] = _blob(folder, "tangent", tangent, "f4")
+        arrays["normal_uv"] = _blob(folder, "normal_uv", normal.uv, "f4")
+        normal_maps = []
+        for k, entry in enumerate(normal.maps):
+            if entry is None:
+                normal_maps.append(None)
+                continue
+            rgb, scale, sampler = entry
+            rgba = np.concatenate([rgb, np.ones(np.shape(rgb)[:2] + (1,), np.float32)], axis=2)
+            arrays[f"normal_{k}"] = _blob(folder, f"normal_{k}",
+                                          numpy_shading.uploaded_texture(rgba[::-1]), "f2")
+            normal_maps.append({"texture": f"normal_{k}", "scale": float(scale),
+                                "sampler": None if sampler is None else {
+                                    "mag_filter": sampler.mag_filter, "wrap_s": sampler.wrap_s,
+                                    "wrap_t": sampler.wrap_t}})
     lights = [{"direction": [float(v) for v in light.direction], "power": [float(v) for v in light.power],
                "angular_radius": float(light.angular_radius)} for light in data.lights]
     if data.residual_irradiance is not None:
@@ -155,7 +178,7 @@ def write_arrays(folder: Path, data, cone: bool) -> dict:
     arrays["shadow_faces"] = _blob(folder, "shadow_faces", tri_faces, "u4")
     arrays["shadow_vertices"] = _blob(folder, "shadow_vertices", tri_vertices, "u4")
     return {"arrays": arrays, "draws": [list(d) for d in draws], "materials": materials,
-            "grey": grey, "lights": lights}
+            "grey": grey, "lights": lights, "normal_maps": normal_maps}
 
 
 def manifest(data, parts: dict, settings: dict, cone_layers: int | None) -> dict:
@@ -219,7 +242,7 @@ def export_site(scene, out, settings: dict | None = None) -> Path:
     with folders.temp_folder(out) as tmp:
         parts = write_arrays(tmp, data, cone_layers is not None)
         programs = all_programs(data.look is not None and uniform_grey(data.look) is None,
-                                len(data.lights), cone_layers)
+                                len(data.lights), cone_layers, parts["normal_maps"] is not None)
         (tmp / "shaders.json").write_text(json.dumps(programs), encoding="utf-8")
         start = {"mode": "vm", "exposure": "auto", "tonemap": "aces", "albedo": None, "rotation": 0.0,
                  **(settings or {})}

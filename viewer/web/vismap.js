@@ -147,7 +147,8 @@ class Viewer {
     const gl = this.gl, a = this.arrays, faces = a.faces.data, corners = faces.length;
     this.cornerCount = corners;
     const attributes = { in_position: ["position", 3], in_normal: ["normal", 3], in_uv: ["uv", 2],
-                         in_colour_uv: ["colour_uv", 2], in_colour: ["vertex_colour", 4] };
+                         in_colour_uv: ["colour_uv", 2], in_colour: ["vertex_colour", 4],
+                         in_tangent: ["tangent", 4], in_normal_uv: ["normal_uv", 2] };
     this.buffers = {};
     for (const [name, [key, n]] of Object.entries(attributes)) {
       if (!a[key]) continue;
@@ -221,6 +222,12 @@ class Viewer {
         wrapT: s.wrap_t === 33071 ? gl.CLAMP_TO_EDGE : gl.REPEAT, mipmaps: true,
         mag: s.mag_filter === 9728 ? gl.NEAREST : gl.LINEAR, min: gl.LINEAR_MIPMAP_LINEAR });
     });
+    this.normalTextures = (site.normal_maps || []).map((m) => m && (() => {   // renderer._setup_normal_maps
+      const s = m.sampler || { mag_filter: 9729, wrap_s: 10497, wrap_t: 10497 };
+      return this.texture2d(a[m.texture], { internal: gl.RGBA16F, format: gl.RGBA, type: gl.HALF_FLOAT,
+        wrapS: s.wrap_s === 33071 ? gl.CLAMP_TO_EDGE : gl.REPEAT, wrapT: s.wrap_t === 33071 ? gl.CLAMP_TO_EDGE : gl.REPEAT,
+        mipmaps: true, mag: s.mag_filter === 9728 ? gl.NEAREST : gl.LINEAR, min: gl.LINEAR_MIPMAP_LINEAR });
+    })());
     const data = (entry) => this.texture2d(entry, { internal: gl.RGBA32UI, format: gl.RGBA_INTEGER,
       type: gl.UNSIGNED_INT, wrapS: gl.CLAMP_TO_EDGE, wrapT: gl.CLAMP_TO_EDGE, mag: gl.NEAREST, min: gl.NEAREST });
     this.shadowFaces = data(a.shadow_faces);
@@ -234,11 +241,13 @@ class Viewer {
     const gl = this.gl;
     const top = this.aniso ? gl.getParameter(this.aniso.MAX_TEXTURE_MAX_ANISOTROPY_EXT) : 1;
     const ratio = mipmaps ? Math.min(Math.max(anisotropy, 1), top) : 1;
-    const nearest = this.site.materials.map((m) => m.sampler && m.sampler.mag_filter === 9728);
-    [this.vm, ...this.baseTextures].forEach((t, i) => {
+    const nearest = (m) => Boolean(m && m.sampler && m.sampler.mag_filter === 9728);
+    const asset = [...this.site.materials.map((m, k) => [this.baseTextures[k], nearest(m)]),
+                   ...(this.site.normal_maps || []).map((m, k) => [this.normalTextures[k], nearest(m)]).filter(([t]) => t)];
+    [[this.vm, false], ...asset].forEach(([t, near], i) => {
       gl.bindTexture(gl.TEXTURE_2D, t);
       gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, mipmaps ? gl.LINEAR_MIPMAP_LINEAR : gl.LINEAR);
-      if (i > 0) gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, nearest[i - 1] ? gl.NEAREST : gl.LINEAR);
+      if (i > 0) gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, near ? gl.NEAREST : gl.LINEAR);
       if (this.aniso) gl.texParameterf(gl.TEXTURE_2D, this.aniso.TEXTURE_MAX_ANISOTROPY_EXT, ratio);
     });
     this.filtering = key;
@@ -355,7 +364,9 @@ class Viewer {
     this.set(prog, "view_projection", "m4", columnMajor(viewProjection));
     if (lights) this.setShadowUniforms(prog);
     gl.bindVertexArray(this.vao(key));
+    this.set(prog, "normal_map", "i", 9);
     if (grey !== null) {   // the seed's single draw, both sides
+      this.bindNormalMap(prog, 0);
       gl.drawArrays(gl.TRIANGLES, 0, this.cornerCount);
     } else {
       gl.frontFace(gl.CCW);
@@ -367,6 +378,7 @@ class Viewer {
           this.bindTexture(6, gl.TEXTURE_2D, this.baseTextures[k]);
           this.set(prog, "base_factor", "4f", m.base_colour);
         }
+        this.bindNormalMap(prog, k);
         this.set(prog, "two_sided", "i", m.double_sided ? 1 : 0);
         gl.drawArrays(gl.TRIANGLES, 3 * first, 3 * count);
       }
@@ -374,6 +386,14 @@ class Viewer {
       this.set(prog, "two_sided", "i", 0);
     }
     for (const unit of [3, 4]) gl.bindSampler(unit, null);
+  }
+
+  bindNormalMap(prog, k) {   // renderer._bind_normal_map: material k's map on unit 9
+    const entry = (this.site.normal_maps || [])[k];
+    this.set(prog, "normal_mapped", "i", entry ? 1 : 0);
+    if (!entry) return;
+    this.bindTexture(9, this.gl.TEXTURE_2D, this.normalTextures[k]);
+    this.set(prog, "normal_scale", "f", entry.scale);
   }
 
   display(s, fbo, w, h) {   // renderer.display: exposure, tone map, sRGB
