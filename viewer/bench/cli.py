@@ -1,4 +1,4 @@
-"""`vismap bench`: the benchmark tables (bake, environment, viewer, start-up, cluster, big bakes), as ratios
+"""`vismap bench`: the benchmark tables (bake, environment, viewer, start-up, cluster, big bakes, web), as ratios
 within one run.
 
 Not timed tests: these machines are shared and noisy, so every figure that matters is a ratio
@@ -23,6 +23,7 @@ SECTIONS = {
     "cluster": "viewer.bench.cluster",
     "big": "viewer.bench.big",
     "from": "viewer.bench.high_to_low",
+    "web": "viewer.bench.web",
 }
 
 
