@@ -14,6 +14,7 @@ from ..common import folders
 from ..common.errors import UserError
 from ..common.folders import sha256_file
 from ..common.images import current_umask, write_exr, write_png
+from ..gltf.materials import has_normal_texture
 from .spec import (BUNDLE_VERSION, CHANNEL_MEANINGS, NORMAL_PNG, PLAIN_VERSION, PROJECTION_CHANNEL,
                    PROJECTION_MEANING, TRANSFER_CHANNELS, TRANSFER_FILE, TRANSFER_MEANINGS,
                    VISIBILITY_CHANNELS, foreign_entries, load_bundle_arrays, mesh_record)
@@ -112,6 +113,10 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=
                 normal = pngs.submit(write_png, tmp / NORMAL_PNG, normal, bits=16,
                                      colour="linear", scale=0.5, offset=0.5)
                 written.append(normal)
+        elif asset is not None and asset.uvs is not None and has_normal_texture(asset):
+            from ..texels.tangent_space import asset_corner_tangents
+
+            tangents = asset_corner_tangents(asset)    # the asset's normal maps need TANGENT
         channels, names, meanings = [visibility, visibility, visibility, coverage, bent], \
             VISIBILITY_CHANNELS, CHANNEL_MEANINGS
         if projection is not None:

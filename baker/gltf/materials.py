@@ -20,7 +20,7 @@ from ..common.errors import UserError
 from .look import alpha_mode, texture_transform
 from .look import NormalLook
 from .readback import (_bundle_primitives, _colour_uvs, _material_look, _sampler, _texture,
-                       load_bundle_tangents)
+                       load_bundle_tangents, transformed_uvs)
 
 
 def cutouts(mesh) -> dict | None:
@@ -99,7 +99,7 @@ def normal_textures(mesh) -> dict | None:
         if found is None or not len(sel):
             continue
         uv_set, matrix, scale, index = found
-        uv = _normal_uvs(p, uv_set, matrix)
+        uv = transformed_uvs(p, uv_set, matrix)
         if k not in slots:
             rgba = _texture(source, index, cache, srgb=False)
             sampler = _sampler(source.doc, index)
@@ -134,15 +134,16 @@ def _normal_info(source, k):
                         f"({str(exc)[:80]})") from None
 
 
-def _normal_uvs(p, uv_set: int, matrix) -> np.ndarray | None:
-    """(count, 2) UVs (v up) of primitive p's set `uv_set` under a glTF texture transform."""
-    raw = p.attributes.get(f"TEXCOORD_{uv_set}")
-    if raw is None:
-        return None
-    uv = raw.floats()[:, :2]
-    if matrix is not None:
-        uv = uv @ matrix[:, :2].T + matrix[:, 2]
-    return np.column_stack([uv[:, 0], 1.0 - uv[:, 1]])
+def has_normal_texture(mesh) -> bool:
+    """Whether some face of a baked Mesh from a glTF source has a material with a
+    normalTexture (its mesh.glb then needs TANGENT: glTF leaves a map without them to the
+    client's own frames)."""
+    source, face_primitive = getattr(mesh, "source", None), getattr(mesh, "face_primitive", None)
+    if source is None or face_primitive is None:
+        return False
+    used = np.unique(np.asarray(face_primitive, np.int64))
+    return any(_normal_info(source, source.primitives[i].material) is not None
+               for i in used if 0 <= i < len(source.primitives))
 
 
 def read_normal_look(path, look) -> NormalLook | None:
@@ -161,7 +162,7 @@ def read_normal_look(path, look) -> NormalLook | None:
         slot = int(look.material[f0]) if len(p.triangles) else None
         if found is not None and slot is not None:
             uv_set, matrix, scale, index = found
-            at = _normal_uvs(p, uv_set, matrix)
+            at = transformed_uvs(p, uv_set, matrix)
             if maps[slot] is None:
                 rgba = _texture(source, index, cache, srgb=False)
                 if rgba is not None:

@@ -201,6 +201,12 @@ def _colour_uvs(path: Path, p, material: dict, k: int) -> np.ndarray | None:
         uv_set, matrix = texture_transform(info)
     except (AttributeError, TypeError, ValueError) as exc:
         raise UserError(f"{path}: material {k} is malformed ({str(exc)[:80]})") from None
+    return transformed_uvs(p, uv_set, matrix)
+
+
+def transformed_uvs(p, uv_set: int, matrix) -> np.ndarray | None:
+    """(count, 2) UVs (v up) of primitive p's set `uv_set` under a glTF texture transform
+    (a 2×3 matrix in glTF's v-down UVs, or None); None without that set."""
     raw = p.attributes.get(f"TEXCOORD_{uv_set}")
     if raw is None:
         return None

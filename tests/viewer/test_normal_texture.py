@@ -88,14 +88,24 @@ def test_a_zero_scale_flattens_the_map_and_vm_shows_the_tilted_bake(tmp_path):
     assert np.abs(flat_tilted[on, :3] - flat_plain[on, :3]).max() > 1e-3
 
 
-def test_a_bundle_without_tangents_gets_mikktspace_frames(tmp_path):
-    """--no-tangent-space: mesh.glb has no TANGENT; the viewer makes MikkTSpace's (T = +X here)
-    and draws the same frame."""
+def test_a_bundle_without_tangents_gets_mikktspace_frames(tmp_path, monkeypatch):
+    """--no-tangent-space still writes TANGENT where a material has a normalTexture (glTF: a
+    map without them leaves the frames to the client); a mesh.glb without them (an older
+    bundle: its TANGENT hidden from the reader here) gets MikkTSpace's from the viewer
+    (T = +X here), which draws the same frame."""
+    from baker.gltf import materials
+    from baker.gltf.readback import load_bundle_tangents
+
     image = np.tile(tilt_rgb(), (4, 4, 1))
     path = normal_mapped_plane_gltf(tmp_path / "mapped.gltf", image)
     with_tangents = frame(tmp_path, path, "with")
-    without = frame(tmp_path, path, "without", "no-occlusion", 0.0, "--no-tangent-space")
-    from baker.gltf.readback import load_bundle_tangents
-
-    assert load_bundle_tangents(tmp_path / "without.vm" / "mesh.glb") is None
+    no_maps = tmp_path / "without.vm"
+    assert main(["bake", str(path), "-o", str(no_maps), "--resolution", "32", "--rays", "16",
+                 "--uv", "keep", "--quiet", "--no-tangent-space"]) == 0
+    assert not (no_maps / "bent_normals_tangent.png").exists()
+    assert load_bundle_tangents(no_maps / "mesh.glb") is not None
+    hidden = []
+    monkeypatch.setattr(materials, "load_bundle_tangents", lambda path: hidden.append(path))
+    without = frame(tmp_path, path, "without", "no-occlusion", 0.0)
+    assert hidden                        # the viewer asked, and made its own frames
     np.testing.assert_allclose(without, with_tangents, rtol=1e-5, atol=1e-6)
