@@ -80,7 +80,8 @@ def scene_data(mesh, look, env=None, vm=None) -> SceneData:
     from baker.common.sh import clamped_cosine_coefficients
     from baker.environments.shn import sh_project
 
-    unit = bent / np.linalg.norm(bent, axis=-1, keepdims=True)
+    length = np.linalg.norm(bent, axis=-1, keepdims=True)
+    unit = np.where(length > 0, bent / np.maximum(length, 1e-30), (0.0, 0.0, 1.0))   # gutters: zero B
     transfer = (clamped_cosine_coefficients(unit) * (0.3 + 0.6 * vis[..., None])).astype(np.float32)
     return SceneData(vertices=np.asarray(mesh.vertices, np.float32),
                      normals=np.asarray(mesh.vertex_normals, np.float32),
