@@ -58,6 +58,11 @@ vec3 mapped_normal(vec3 n) {
 #if MODE == MODE_VM_LIGHTS || MODE == MODE_VM_TRANSFER
 #include "shadows.glsl"
 in vec3 v_position;
+#if !defined(SHADOW_LIGHTS_UNIFORM)
+#if SHADOW_LIGHTS == 0
+#define NO_SHADOWED_LIGHTS
+#endif
+#endif
 #endif
 #if MODE == MODE_VM_TRANSFER
 #include "sh_transfer.glsl"
@@ -114,11 +119,6 @@ void main() {
 #else
     vec3 e = vb.x * equirect_lookup(irradiance_map, env_dir(vb.yzw, env_angle));
 #endif
-#if !defined(SHADOW_LIGHTS_UNIFORM)
-#if SHADOW_LIGHTS == 0
-#define NO_SHADOWED_LIGHTS
-#endif
-#endif
 #ifdef NO_SHADOWED_LIGHTS
     c = (RHO / PI) * e;
 #else
@@ -126,11 +126,6 @@ void main() {
 #endif
 #elif MODE == MODE_VM_TRANSFER
     // the residual through the shadowed SH transfer, plus vm-lights' shadowed lights
-#if !defined(SHADOW_LIGHTS_UNIFORM)
-#if SHADOW_LIGHTS == 0
-#define NO_SHADOWED_LIGHTS
-#endif
-#endif
 #ifdef NO_SHADOWED_LIGHTS
     c = (RHO / PI) * sh_transfer(v_uv);
 #else

@@ -119,13 +119,7 @@ class Occluder:
             if self.passes is not None:
                 self._rounds(o, d, rest, result[s:e])
 
-        threads = self.threads if threads is None else threads
-        if threads <= 1 or len(bounds) <= 1:
-            for span in bounds:
-                work(span)
-        else:
-            with ThreadPoolExecutor(threads) as pool:
-                list(pool.map(work, bounds))
+        _each_span(work, bounds, self.threads if threads is None else threads)
         return result
 
     def _rounds(self, origins: np.ndarray, directions: np.ndarray, dist: np.ndarray | None,
@@ -185,14 +179,18 @@ class Occluder:
             face[s:e] = prim
             t[s:e] = np.where(prim >= 0, np.asarray(hit["tfar"], dtype=np.float64) / self.scale, np.inf)
 
-        threads = self.threads if threads is None else threads
-        if threads <= 1 or len(bounds) <= 1:
-            for span in bounds:
-                work(span)
-        else:
-            with ThreadPoolExecutor(threads) as pool:
-                list(pool.map(work, bounds))
+        _each_span(work, bounds, self.threads if threads is None else threads)
         return face, t
+
+def _each_span(work, bounds: list, threads: int) -> None:
+    """work(span) for every span, on `threads` threads (Embree releases the GIL)."""
+    if threads <= 1 or len(bounds) <= 1:
+        for span in bounds:
+            work(span)
+    else:
+        with ThreadPoolExecutor(threads) as pool:
+            list(pool.map(work, bounds))
+
 
 def _scene(local: np.ndarray, faces: np.ndarray):
     """An Embree scene of the float32 local vertices and these faces."""
