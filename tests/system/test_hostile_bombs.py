@@ -21,28 +21,7 @@ import numpy as np
 import pytest
 
 from baker.pipeline.costs import declared_triangles
-from viewer.cli import main
-
-
-def run_cli(argv, capsys, stdout=None) -> tuple[int, list[str]]:
-    """(exit status, stderr lines) of `vismap ARGV`, every warning an error; `stdout`, a list,
-    gets what it printed."""
-    with warnings.catch_warnings(), np.errstate(over="raise", divide="raise", invalid="raise"):
-        warnings.simplefilter("error")
-        try:
-            code = main([str(a) for a in argv])
-        except SystemExit as exc:
-            code = exc.code
-    captured = capsys.readouterr()
-    if stdout is not None:
-        stdout.append(captured.out)
-    return code, captured.err.strip().splitlines()
-
-
-def assert_one_line(code, err, needle):
-    assert code == 2, err
-    assert len(err) == 1 and "Traceback" not in err[0], err
-    assert needle in err[0], err
+from hostile import assert_one_line, atlas_bake, cache, counting_child, run_cli  # noqa: F401 (cache: a fixture)
 
 
 def run_child(argv, timeout=120):
@@ -358,33 +337,6 @@ def test_a_big_jpeg_is_decoded_at_a_fraction_of_its_size(monkeypatch):
 
 
 # --- atlas-cache entries validated against the mesh they claim to serve --------------------------
-
-ATLAS = ("--resolution", "64", "--rays", "4", "--quiet", "--uv", "atlas", "--force")
-
-
-@pytest.fixture
-def cache(tmp_path, monkeypatch):
-    from baker.uvs import atlas_cache
-
-    monkeypatch.setenv("VISMAP_CACHE", str(tmp_path / "cache" / "scenes"))
-    monkeypatch.setenv(atlas_cache.ENABLE_ENV, "1")
-    return atlas_cache.cache_root()
-
-
-def atlas_bake(out, name="sphere-over-plane") -> int:
-    from baker.bundle.read import read_bundle
-    from scenes.library import scene_path
-
-    assert main(["bake", str(scene_path(name)), "-o", str(out), *ATLAS]) == 0
-    return int(read_bundle(out).coverage.sum())
-
-
-def counting_child(monkeypatch) -> list:
-    from baker.uvs import atlas as atlas_mod
-
-    calls, original = [], atlas_mod.run_child
-    monkeypatch.setattr(atlas_mod, "run_child", lambda *a, **k: calls.append(1) or original(*a, **k))
-    return calls
 
 
 @pytest.mark.parametrize("how", ["warped", "vertex map", "another mesh"])

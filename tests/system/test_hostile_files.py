@@ -29,75 +29,11 @@ from baker.bundle.read import read_bundle
 from baker.common import locks
 from baker.common.errors import UserError
 from baker.rays.checkpoint import checkpoint_folder
-from baker.uvs import atlas as atlas_mod
 from baker.uvs import atlas_cache
 from scenes.library import scene_path
 from viewer.cli import main
-
-ROOT = Path(__file__).resolve().parents[2]
-SKY = ROOT / "tests" / "golden" / "inputs" / "sky.exr"
-SMALL = ("--resolution", "16", "--rays", "4", "--quiet")
-LIMIT_S = 60
-# `vismap ARGS`, optionally with a checkpoint kept by every bake (tiles of 64 texels, however
-# few the rays: baker.rays.tiles) and, with KEEP, left in place when the bake finishes
-CLI = """
-import os, sys
-if os.environ.get("CHECKPOINT"):
-    from baker.rays import checkpoint, tiles
-    tiles.CHECKPOINT_RAYS, tiles.tile_texels = 0, lambda rays: 64
-    if os.environ["CHECKPOINT"] == "KEEP":
-        checkpoint.Checkpoint.remove = lambda self: None
-from viewer.cli import main
-sys.exit(main(sys.argv[1:]))
-"""
-
-
-def vismap(*args, checkpoint: str = "", timeout: float = LIMIT_S) -> subprocess.CompletedProcess:
-    """Run `vismap ARGS` as a child, failing the test (not hanging it) past `timeout` seconds."""
-    env = dict(os.environ, CHECKPOINT=checkpoint)
-    try:
-        return subprocess.run([sys.executable, "-c", CLI, *map(str, args)], cwd=ROOT, env=env,
-                              capture_output=True, text=True, timeout=timeout)
-    except subprocess.TimeoutExpired:
-        pytest.fail(f"vismap {' '.join(map(str, args))} still ran after {timeout} s (blocked)")
-
-
-def one_line(run: subprocess.CompletedProcess, code: int, *needles: str) -> str:
-    err = run.stderr.strip()
-    assert run.returncode == code and len(err.splitlines()) == 1 and "Traceback" not in err, \
-        (run.returncode, run.stderr)
-    for needle in needles:
-        assert needle in err, err
-    return err
-
-
-def no_error(run: subprocess.CompletedProcess) -> None:
-    assert run.returncode == 0 and run.stderr == "", (run.returncode, run.stderr)
-
-
-def contents(folder: Path) -> dict[str, bytes]:
-    """Every file under `folder` and its bytes (links not followed)."""
-    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
-            if p.is_file() and not p.is_symlink()}
-
-
-def victim(folder: Path) -> dict[str, bytes]:
-    """A folder of someone else's files (and a subfolder) that a link will point at."""
-    (folder / "sub").mkdir(parents=True)
-    (folder / "precious.txt").write_text("keep me")
-    (folder / "index.json").write_text('{"mine": true}\n')
-    (folder / "sub" / "notes.md").write_text("mine too")
-    return contents(folder)
-
-
-@pytest.fixture(autouse=True)
-def _no_hostile_files_left(tmp_path):
-    """After each test, its pipes and links go: the session's own scan of the tests' bundles
-    (conftest.py, the glTF-Validator) reads mesh.glb and bake.json files as they are."""
-    yield
-    for path in sorted(tmp_path.rglob("*")):
-        if path.is_symlink() or path.is_fifo():
-            path.unlink()
+from hostile import (ATLAS, LIMIT_S, ROOT, SKY, SMALL, _no_hostile_files_left, atlas_bake,  # noqa: F401
+                     cache, contents, counting_child, no_error, one_line, victim, vismap)
 
 
 @pytest.fixture(scope="module")
@@ -296,27 +232,6 @@ def test_a_key_nested_100000_deep_is_a_stale_checkpoint(tmp_path):
 
 
 # --- 3. the atlas cache: an entry that is not xatlas' for this mesh is a miss -----------------
-
-ATLAS = ("--resolution", "64", "--rays", "4", "--quiet", "--uv", "atlas", "--force")
-
-
-@pytest.fixture
-def cache(tmp_path, monkeypatch) -> Path:
-    monkeypatch.setenv("VISMAP_CACHE", str(tmp_path / "cache" / "scenes"))
-    monkeypatch.setenv(atlas_cache.ENABLE_ENV, "1")
-    return atlas_cache.cache_root()
-
-
-def atlas_bake(out: Path, name: str = "sphere-over-plane") -> int:
-    """A bake into `out` with an xatlas atlas; returns its covered texels."""
-    assert main(["bake", str(scene_path(name)), "-o", str(out), *ATLAS]) == 0
-    return int(read_bundle(out).coverage.sum())
-
-
-def counting_child(monkeypatch) -> list:
-    calls, original = [], atlas_mod.run_child
-    monkeypatch.setattr(atlas_mod, "run_child", lambda *a, **k: calls.append(1) or original(*a, **k))
-    return calls
 
 
 @pytest.mark.parametrize("how", ["collapsed", "shrunk", "stretched", "scrambled", "a vertex unused"])

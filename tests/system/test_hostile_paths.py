@@ -16,8 +16,6 @@ import json
 import os
 import shutil
 import struct
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -25,48 +23,8 @@ import pytest
 
 from baker.bundle.read import read_bundle
 from baker.common.errors import UserError
-
-ROOT = Path(__file__).resolve().parents[2]
-SKY = ROOT / "tests" / "golden" / "inputs" / "sky.exr"
-SMALL = ("--resolution", "16", "--rays", "4", "--quiet")
-LIMIT_S = 60
-CANARY = "CANARY-7f3a-do-not-read"
-CLI = "import sys; from viewer.cli import main; sys.exit(main(sys.argv[1:]))"
-
-
-def vismap(*args, timeout: float = LIMIT_S, cwd: Path = ROOT) -> subprocess.CompletedProcess:
-    """`vismap ARGS` as a child, failing the test (not hanging it) past `timeout` seconds."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    try:
-        return subprocess.run([sys.executable, "-c", CLI, *map(str, args)], cwd=cwd, env=env,
-                              capture_output=True, text=True, timeout=timeout)
-    except subprocess.TimeoutExpired:
-        pytest.fail(f"vismap {' '.join(map(str, args))} still ran after {timeout} s (blocked)")
-
-
-def one_line(run: subprocess.CompletedProcess, code: int, *needles: str) -> str:
-    err = run.stderr.strip()
-    assert run.returncode == code and len(err.splitlines()) == 1 and "Traceback" not in err, \
-        (run.returncode, run.stderr)
-    for needle in needles:
-        assert needle in err, err
-    assert CANARY not in run.stdout + run.stderr
-    return err
-
-
-def contents(folder: Path) -> dict[str, bytes]:
-    """Every file under `folder` and its bytes (links not followed)."""
-    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
-            if p.is_file() and not p.is_symlink()}
-
-
-@pytest.fixture(autouse=True)
-def _no_hostile_files_left(tmp_path):
-    """Links and pipes go after each test (the session's scan of bundles reads files as they are)."""
-    yield
-    for path in sorted(tmp_path.rglob("*")):
-        if path.is_symlink() or path.is_fifo():
-            path.unlink()
+from hostile import (CANARY, SKY, SMALL, _no_hostile_files_left, contents,  # noqa: F401
+                     one_line, vismap)
 
 
 # --- 1. glTF uris --------------------------------------------------------------------------

@@ -12,6 +12,7 @@ import pytest
 from baker.common.errors import UserError
 from baker.common.images import read_image, write_exr
 from viewer.cli import main
+from hostile import assert_one_line
 
 
 def run_cli(argv, capsys) -> tuple[int, list[str]]:
@@ -21,12 +22,6 @@ def run_cli(argv, capsys) -> tuple[int, list[str]]:
     except SystemExit as exc:
         code = exc.code
     return code, capsys.readouterr().err.strip().splitlines()
-
-
-def assert_one_line(code, err, needle):
-    assert code == 2, err
-    assert len(err) == 1 and "Traceback" not in err[0], err
-    assert needle in err[0], err
 
 
 @pytest.fixture(scope="module")

@@ -11,14 +11,13 @@ import math
 import shutil
 import struct
 import tempfile
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+from hypothesis import given, strategies as st  # noqa: E402
 
 from baker.bundle import shaded as shaded_store  # noqa: E402
 from baker.bundle.read import read_bundle  # noqa: E402
@@ -27,32 +26,9 @@ from baker.common.errors import UserError  # noqa: E402
 from baker.common.images import write_exr, write_png  # noqa: E402
 from baker.meshes.load import load_mesh  # noqa: E402
 from viewer.cli import main  # noqa: E402
+from fuzzing import FUZZ, bounded  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning")   # trimesh on NaN input
-MEMORY_BOUND = 256 << 20          # bytes any one small input may make a reader allocate
-FUZZ = settings(max_examples=100, deadline=5000, derandomize=True, database=None,
-                suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture,
-                                       HealthCheck.data_too_large])
-
-
-def bounded(fn, *args):
-    """fn(*args) → ("ok", result) or ("user", message); any other exception propagates (the
-    test fails); the traced peak must stay under MEMORY_BOUND."""
-    tracemalloc.start()
-    try:
-        try:
-            return "ok", fn(*args)
-        except UserError as exc:
-            message = str(exc)
-            assert message and "\n" not in message.strip(), repr(message)
-            return "user", message
-        finally:
-            peak = tracemalloc.get_traced_memory()[1]
-            assert peak < MEMORY_BOUND, f"{peak / 1e6:.0f} MB"
-    finally:
-        tracemalloc.stop()
-
-
 def scratch(name: str, data: bytes) -> Path:
     folder = Path(tempfile.mkdtemp(prefix="vismap-fuzz-"))
     path = folder / name

@@ -2,7 +2,7 @@
 a checkpoint's tiles and key, an atlas-cache entry.  Each generated file is either read as a
 valid value of its kind (the invariants below hold) or refused (a UserError, one line) or
 treated as absent (a tile traced again, a cache miss); never another exception, within the
-time and memory bounds of tests/system/test_readers_fuzz.py."""
+time and memory bounds of tests/fuzzing.py."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ from baker.bundle.spec import VISIBILITY_CHANNELS  # noqa: E402
 from baker.common.images import write_exr  # noqa: E402
 from baker.rays.checkpoint import Checkpoint  # noqa: E402
 from baker.uvs import atlas_cache  # noqa: E402
-from test_readers_fuzz import FUZZ, bounded  # noqa: E402
+from fuzzing import FUZZ, bounded  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning")
 
