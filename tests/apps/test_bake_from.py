@@ -12,9 +12,10 @@ import pytest
 from baker.bundle.read import read_bundle
 from baker.common.folders import sha256_file
 from baker.pipeline import costs
-from baker.rays import checkpoint, tiles
+from baker.rays import checkpoint
 from surfaces import bump_plane, flat_plane
 from viewer.cli import main
+from bake_runs import interrupt_after, local_cluster, small_tiles  # noqa: F401 (small_tiles: a fixture)
 
 RES, RAYS = 64, 16
 FILES = ("visibility.exr", "ao.png", "bent_normals.png", "normal.png", "mesh.glb")
@@ -85,29 +86,6 @@ def test_missing_high_and_cage_without_from(pair, tmp_path, capsys):
     assert code == 2 and len(err) == 1 and "--cage needs --from" in err[0], err
 
 
-@pytest.fixture
-def small_tiles(monkeypatch):
-    """Tiles of 1024 texels, each kept however short the bake."""
-    monkeypatch.setattr(tiles, "tile_texels", lambda rays: 1024)
-    monkeypatch.setattr(tiles, "CHECKPOINT_RAYS", 0)
-
-
-def _interrupt_after(monkeypatch, n):
-    """Ctrl-C once, when n tiles have been kept; returns the tiles kept (all runs)."""
-    save = checkpoint.Checkpoint.save
-    traced, armed = [], [True]
-
-    def saving(self, i, result):
-        save(self, i, result)
-        traced.append(i)
-        if armed[0] and len(traced) == n:
-            armed[0] = False
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(checkpoint.Checkpoint, "save", saving)
-    return traced
-
-
 def test_interrupted_from_bake_resumes_to_the_same_bytes(pair, tmp_path, monkeypatch, capsys,
                                                          small_tiles):
     """A longer distance (everything projected: several HIGH tiles); the resumed bake traces only
@@ -117,7 +95,7 @@ def test_interrupted_from_bake_resumes_to_the_same_bytes(pair, tmp_path, monkeyp
     whole = read_bundle(tmp_path / "whole.vm")
     assert whole.meta["tiles"]["count"] >= 3
     out = tmp_path / "b.vm"
-    traced = _interrupt_after(monkeypatch, 2)
+    traced = interrupt_after(monkeypatch, 2)
     assert bake(pair, out, *args) == 130
     assert "kept 2 finished tiles" in capsys.readouterr().err
     traced.clear()
@@ -133,7 +111,7 @@ def test_interrupted_from_bake_resumes_to_the_same_bytes(pair, tmp_path, monkeyp
 def test_checkpoint_of_another_high_or_distance_is_not_used(pair, tmp_path, monkeypatch, capsys,
                                                             small_tiles, change):
     out = tmp_path / "b.vm"
-    _interrupt_after(monkeypatch, 2)
+    interrupt_after(monkeypatch, 2)
     assert bake(pair, out, "--ray-distance", "0.35") == 130
     capsys.readouterr()
     if change[0] == "--high":
@@ -215,20 +193,9 @@ def test_bake_many_pairs(pair, tmp_path, capsys):
 def test_from_bake_on_a_cluster_gives_the_local_bytes(pair, tmp_path):
     """`--scheduler`: HIGH's tiles and LOW's own (the misses) traced by two worker processes,
     the local bake's bytes."""
-    distributed = pytest.importorskip("distributed")
-    try:
-        lc = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                      dashboard_address=None)
-        client = distributed.Client(lc)
-        client.wait_for_workers(2, timeout=60)
-    except Exception as exc:   # no sockets, no processes: cannot test a cluster here
-        pytest.skip(f"distributed cannot start a local cluster here: {exc}")
-    try:
+    with local_cluster(2) as (client, address):
         assert bake(pair, tmp_path / "local.vm") == 0
-        assert bake(pair, tmp_path / "cluster.vm", "--scheduler", lc.scheduler_address) == 0
-    finally:
-        client.close()
-        lc.close()
+        assert bake(pair, tmp_path / "cluster.vm", "--scheduler", address) == 0
     local, remote = read_bundle(tmp_path / "local.vm"), read_bundle(tmp_path / "cluster.vm")
     assert 0 < local.meta["projection"]["kept_low"] < local.meta["texels"]
     assert remote.meta["runner"]["runner"] != "local"

@@ -19,6 +19,7 @@ from baker.common.images import read_image
 from baker.rays.visibility import RaySettings
 from scenes.library import scene_path
 from viewer.cli import main
+from bake_runs import local_cluster
 
 RES, RAYS = 64, 32
 PNG_AND_GLB = ("ao.png", "bent_normals.png", "mesh.glb")
@@ -27,17 +28,8 @@ PNG_AND_GLB = ("ao.png", "bent_normals.png", "mesh.glb")
 @pytest.fixture(scope="module")
 def cluster():
     """(client, scheduler address) of a LocalCluster of two single-thread worker processes."""
-    distributed = pytest.importorskip("distributed")
-    try:
-        lc = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                      dashboard_address=None)
-        client = distributed.Client(lc)
-        client.wait_for_workers(2, timeout=60)
-    except Exception as exc:   # no sockets, no processes: cannot test a cluster here
-        pytest.skip(f"distributed cannot start a local cluster here: {exc}")
-    yield client, lc.scheduler_address
-    client.close()
-    lc.close()
+    with local_cluster(2) as running:
+        yield running
 
 
 def same_bundle(a, b) -> None:

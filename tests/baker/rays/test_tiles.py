@@ -17,6 +17,7 @@ from baker.common.folders import sha256_file
 from baker.rays.visibility import RaySettings
 from scenes.library import scene_path
 from viewer.cli import main
+from bake_runs import interrupt_after, small_tiles  # noqa: F401 (small_tiles: a fixture)
 
 FILES = ("visibility.exr", "ao.png", "bent_normals.png", "mesh.glb")
 RES, RAYS = 64, 16     # sphere-over-plane covers every texel of 64²: 4096 texels
@@ -56,35 +57,12 @@ def _bake(out, *extra):
                  "--resolution", str(RES), "--rays", str(RAYS), *extra])
 
 
-@pytest.fixture
-def small_tiles(monkeypatch):
-    """Tiles of 1024 texels: four per bake, each kept however short the bake."""
-    monkeypatch.setattr(tiles, "tile_texels", lambda rays: 1024)
-    monkeypatch.setattr(tiles, "CHECKPOINT_RAYS", 0)
-
-
-def _interrupt_after(monkeypatch, n):
-    """Ctrl-C once, when n tiles have been kept; returns the list of the tiles kept (all runs)."""
-    save = checkpoint.Checkpoint.save
-    traced, armed = [], [True]
-
-    def saving(self, i, result):
-        save(self, i, result)
-        traced.append(i)
-        if armed[0] and len(traced) == n:
-            armed[0] = False
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(checkpoint.Checkpoint, "save", saving)
-    return traced
-
-
 def test_an_interrupted_bake_resumes_to_the_same_bytes(tmp_path, monkeypatch, capsys, small_tiles):
     assert _bake(tmp_path / "whole.vm") == 0
     whole = read_bundle(tmp_path / "whole.vm")
     assert whole.meta["tiles"] == {"count": 4, "texels_per_tile": 1024, "traced": 4, "resumed": 0}
     out = tmp_path / "b.vm"
-    traced = _interrupt_after(monkeypatch, 2)
+    traced = interrupt_after(monkeypatch, 2)
     assert _bake(out) == 130
     err = capsys.readouterr().err
     folder = checkpoint.checkpoint_folder(out)
@@ -108,7 +86,7 @@ def _loud_bake(out, *extra):
 
 def test_a_corrupt_tile_is_traced_again(tmp_path, monkeypatch, capsys, small_tiles):
     out = tmp_path / "b.vm"
-    traced = _interrupt_after(monkeypatch, 3)
+    traced = interrupt_after(monkeypatch, 3)
     assert _bake(out, "--seed", "9") == 130
     (checkpoint.checkpoint_folder(out) / "tile-000001.npz").write_bytes(b"PK\x03\x04 cut short")
     capsys.readouterr()
@@ -125,7 +103,7 @@ def test_a_corrupt_tile_is_traced_again(tmp_path, monkeypatch, capsys, small_til
 
 def test_a_checkpoint_of_other_settings_is_ignored(tmp_path, monkeypatch, capsys, small_tiles):
     out = tmp_path / "b.vm"
-    traced = _interrupt_after(monkeypatch, 2)
+    traced = interrupt_after(monkeypatch, 2)
     assert _bake(out, "--seed", "9") == 130
     capsys.readouterr()
     traced.clear()
@@ -138,7 +116,7 @@ def test_a_checkpoint_of_other_settings_is_ignored(tmp_path, monkeypatch, capsys
 
 def test_no_resume_discards_the_kept_tiles(tmp_path, monkeypatch, capsys, small_tiles):
     out = tmp_path / "b.vm"
-    traced = _interrupt_after(monkeypatch, 2)
+    traced = interrupt_after(monkeypatch, 2)
     assert _bake(out) == 130
     traced.clear()
     assert _bake(out, "--no-resume") == 0
