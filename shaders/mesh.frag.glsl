@@ -21,10 +21,19 @@ uniform int two_sided;            // 1: a double-sided material, whose back face
 in vec3 v_normal;
 in vec2 v_uv;
 
-#ifdef BASE_COLOUR
+#if defined(BASE_COLOUR) || defined(CUTOUTS)
 uniform vec4 base_factor;         // the material's baseColorFactor (linear)
 uniform sampler2D base_map;       // its texture (linear RGBA16F; a white texel when it has none), t = v, REPEAT
 in vec2 v_colour_uv;
+#endif
+#ifdef CUTOUTS
+// glTF's MASK (BLEND drawn as MASK at 0.5, as baked: baker.gltf.look.alpha_mode): a fragment
+// whose alpha, factor x texture x COLOR_0 as the bake's rays read it, is below the cutoff is
+// not there (0: an opaque material, never cut).
+uniform float alpha_cutoff;
+in float v_alpha;
+#endif
+#ifdef BASE_COLOUR
 in vec3 v_colour;
 #ifdef GBUFFER
 uniform int face_offset;          // the first face of this draw in the renderer's face order
@@ -94,6 +103,11 @@ vec4 visibility_and_bent(vec3 n) {
 }
 
 void main() {
+#ifdef CUTOUTS
+    if (base_factor.a * texture(base_map, v_colour_uv).a * v_alpha < alpha_cutoff) {
+        discard;
+    }
+#endif
     vec3 n = normalize(v_normal);
 #ifdef NORMAL_MAP
     n = mapped_normal(n);

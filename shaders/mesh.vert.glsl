@@ -9,11 +9,16 @@ in vec2 in_uv;
 
 out vec3 v_normal;
 out vec2 v_uv;
-#ifdef BASE_COLOUR
+#if defined(BASE_COLOUR) || defined(CUTOUTS)
 in vec2 in_colour_uv;             // the base-colour texture's UVs (v up)
 in vec4 in_colour;                // linear vertex colour (COLOR_0; ones when none)
 out vec2 v_colour_uv;
+#endif
+#ifdef BASE_COLOUR
 out vec3 v_colour;
+#endif
+#ifdef CUTOUTS
+out float v_alpha;                // COLOR_0's alpha, for the material's cutoff
 #endif
 #ifdef NORMAL_MAP
 in vec4 in_tangent;               // TANGENT: xyz, w = handedness (bitangent = w cross(N, T))
@@ -31,9 +36,14 @@ out vec3 v_position;              // world (= object) space, for the shadow maps
 void main() {
     v_normal = in_normal;
     v_uv = in_uv;
-#ifdef BASE_COLOUR
+#if defined(BASE_COLOUR) || defined(CUTOUTS)
     v_colour_uv = in_colour_uv;
-    v_colour = in_colour.rgb;     // alpha (glTF alphaMode) is not used
+#endif
+#ifdef BASE_COLOUR
+    v_colour = in_colour.rgb;     // alpha: only the cut-outs use it
+#endif
+#ifdef CUTOUTS
+    v_alpha = in_colour.a;
 #endif
 #ifdef WITH_POSITION
     v_position = in_position;

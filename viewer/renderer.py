@@ -17,7 +17,9 @@ textures are uploaded once as RGBA16F with mipmaps (numpy_shading.uploaded_textu
 The asset's normal maps (Look.normal, baker.gltf.look.NormalLook) are applied to the shading
 normal of every mode (the NORMAL_MAP variant: a third vertex buffer of TANGENT and the maps' UVs,
 each material's map as stored, like a base-colour texture); a look without any draws exactly as
-before.
+before.  Cut-outs (MaterialLook.alpha_cutoff: MASK, BLEND as MASK at 0.5, as baked) discard the
+fragments whose alpha is below it in every mode and in the shadow maps (the CUTOUTS variant: the
+colour buffer, base_factor and base_map even without BASE_COLOUR); a look without any: no define.
 
 Texture orientation: maps from the bundle, and base-colour textures, have row 0 at the top
 (v = 1) and are uploaded flipped so that GL's t = v; equirect maps have row 0 at +Y (v = 0) and
@@ -80,7 +82,8 @@ class Renderer:
         once (`base_textures`, a white texel for an untextured material)."""
         if look is not None:
             check_look(look, vertex_count, face_count)
-        self.grey = uniform_grey(look)
+        self.cutouts = look is not None and look.cutouts   # the CUTOUTS variant, every mode
+        self.grey = None if self.cutouts else uniform_grey(look)
         self.look = look
         self._colour_vbo = None
         self.base_textures: list = []
@@ -215,11 +218,9 @@ class Renderer:
         if scene.residual_cone is not None and self.cone_texture is None:
             self.cone_texture = self._cone_texture(scene.residual_cone)
         if scene.lights and self.shadows is None:
-            from .shadows import ShadowMaps
+            from .shadows import scene_shadow_maps
 
-            self.shadows = ShadowMaps(self.ctx, self._vbo, self._ibo, scene.vertices, scene.lights,
-                                      tile=self.shadow_tile, normals=scene.normals,
-                                      faces=np.asarray(scene.faces)[self.face_order])
+            self.shadows = scene_shadow_maps(self)
         if self.shadows is not None:
             self.shadows.update(alpha)
         return self.residual_texture, self.shadows
@@ -256,8 +257,8 @@ class Renderer:
             if self._normal_vbo is not None:
                 defines["NORMAL_MAP"] = None
                 buffers.append((self._normal_vbo, "4f 2f", "in_tangent", "in_normal_uv"))
-            if base_colour:
-                defines["BASE_COLOUR"] = None
+            defines.update({k: None for k, on in (("BASE_COLOUR", base_colour), ("CUTOUTS", self.cutouts)) if on})
+            if base_colour or self.cutouts:
                 buffers.append((self._colour_vbo, "2f 4f", "in_colour_uv", "in_colour"))
             prog = shaders.program(self.ctx, "mesh.vert.glsl", "mesh.frag.glsl", defines)
             vao = self.ctx.vertex_array(prog, buffers, self._ibo, skip_errors=True)
@@ -291,6 +292,7 @@ class Renderer:
         w, h = target.size
         view, proj = camera.view(), camera.projection(w / h)
         alpha = math.radians(settings.env_rotation)
+        self._set_filtering(settings.mipmaps, settings.anisotropy)   # before the shadow maps' cut-outs
         lights = self._light_resources(alpha) if settings.mode in numpy_shading.LIGHT_MODES else None
         target.scene.use()
         ctx.viewport = (0, 0, w, h)
@@ -316,7 +318,6 @@ class Renderer:
         mode = settings.mode
         if mode in ("reference", "shaded") and mode not in self.shaded_textures:
             raise KeyError(f"no {mode} map loaded")
-        self._set_filtering(settings.mipmaps, settings.anisotropy)
         base_colour = (settings.albedo is None and self.grey is None
                        and mode not in numpy_shading.COLOUR_MODES)   # those show values, not colour
         prog, vao = self.mesh_program(mode, base_colour)
@@ -370,10 +371,10 @@ class Renderer:
                 ctx.disable(ctx.CULL_FACE)
             else:
                 ctx.enable(ctx.CULL_FACE)
-            if base_colour:
+            if base_colour or self.cutouts:
                 self.base_textures[k].use(6)
                 for name, value in (("base_factor", tuple(float(x) for x in material.base_colour)),
-                                    ("face_offset", first)):
+                                    ("face_offset", first), ("alpha_cutoff", material.alpha_cutoff)):
                     if name in prog:
                         prog[name] = value
             self._bind_normal_map(prog, k)

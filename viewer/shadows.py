@@ -27,6 +27,10 @@ filters them (PCSS):
   rendered with a small glPolygonOffset as a margin; a factor of 1.5 already detaches contact
   shadows by about 1.5 texels (tests/viewer/test_viewer_lights.py's contact test sees it).
 
+* cut-outs (a look with MASK or BLEND materials, viewer.renderer): the tiles are drawn per
+  material with the mesh shader's alpha test (shaders/shadow.frag.glsl's CUTOUTS: one texture
+  fetch per shadow-map fragment, only in such scenes), so a card's shadow has its holes.
+
 * the shadow terminator: on a smooth face the lookups start from the fragment moved onto the
   curved surface of its vertex normals (baker.rays.light_visibility's terminator offset, in
   shaders/terminator.glsl), whose plane is then the shading normal's (receiver plane, normal
@@ -127,6 +131,19 @@ class LightFrame:
                           penumbra_scale=tan_radius * depth_world / texel_world)
 
 
+def scene_shadow_maps(renderer) -> "ShadowMaps":
+    """The ShadowMaps of a viewer.renderer.Renderer's scene: its buffers and lights, its faces in
+    draw order for the terminator, its draws' materials when its look has cut-outs."""
+    scene = renderer.scene
+    cutouts = None
+    if renderer.cutouts:
+        cutouts = (renderer._colour_vbo, [(first, count, renderer.base_textures[k], renderer.look.materials[k])
+                                          for k, first, count in renderer.draws])
+    return ShadowMaps(renderer.ctx, renderer._vbo, renderer._ibo, scene.vertices, scene.lights,
+                      tile=renderer.shadow_tile, normals=scene.normals,
+                      faces=np.asarray(scene.faces)[renderer.face_order], cutouts=cutouts)
+
+
 def atlas_layout(count: int, tile: int) -> tuple[tuple[int, int], list[tuple[int, int]]]:
     """(atlas (w, h), tile origins) for `count` tiles: 1 × 1, 2 × 1 or 2 × 2."""
     cols = 1 if count <= 1 else 2
@@ -139,9 +156,11 @@ class ShadowMaps:
     """The shadow-map atlas of a scene's lights; `update(alpha)` re-renders it when α changed."""
 
     def __init__(self, ctx, vbo, ibo, vertices: np.ndarray, lights, tile: int = DEFAULT_TILE,
-                 normals: np.ndarray | None = None, faces: np.ndarray | None = None):
+                 normals: np.ndarray | None = None, faces: np.ndarray | None = None, cutouts=None):
         """normals (n, 3) and faces (m, 3) in draw order: the triangles of the terminator offset
-        (`terminator_textures`); without them every face is drawn as flat."""
+        (`terminator_textures`); without them every face is drawn as flat.  cutouts: (the
+        colour buffer (base-colour UV, RGBA), [(first face, count, base-colour texture,
+        MaterialLook)] per draw) of a look with cut-outs, which the tiles then have too."""
         if len(lights) > MAX_SHADOWED_LIGHTS:
             raise ValueError(f"at most {MAX_SHADOWED_LIGHTS} shadowed lights, got {len(lights)}")
         limit = int(ctx.info.get("GL_MAX_TEXTURE_SIZE", 4096))
@@ -159,9 +178,13 @@ class ShadowMaps:
                                    compare_func="<=", repeat_x=False, repeat_y=False)
         self.raw = ctx.sampler(texture=self.depth, filter=(ctx.NEAREST, ctx.NEAREST),
                                compare_func="", repeat_x=False, repeat_y=False)
-        self.program = shaders.program(ctx, "shadow.vert.glsl", "shadow.frag.glsl")
-        self.vao = ctx.vertex_array(self.program, [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")],
-                                    ibo, skip_errors=True)
+        self.cutouts = None if cutouts is None else cutouts[1]
+        self.program = shaders.program(ctx, "shadow.vert.glsl", "shadow.frag.glsl",
+                                       None if cutouts is None else {"CUTOUTS": None})
+        buffers = [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")]
+        if cutouts is not None:
+            buffers.append((cutouts[0], "2f 4f", "in_colour_uv", "in_colour"))
+        self.vao = ctx.vertex_array(self.program, buffers, ibo, skip_errors=True)
         self.frames: list[LightFrame] = []
         self.alpha = None
         self.renders = 0   # how many times the atlas was rendered (tests: rebuilt only on change)
@@ -185,7 +208,15 @@ class ShadowMaps:
         for frame, origin in zip(self.frames, self.origins):
             ctx.viewport = (origin[0], origin[1], self.tile, self.tile)
             self.program["light_ndc"].write(gl_bytes(frame.ndc))
-            self.vao.render()
+            if self.cutouts is None:
+                self.vao.render()
+                continue
+            for first, count, texture, material in self.cutouts:   # each material's alpha test
+                texture.use(6)
+                self.program["base_map"] = 6
+                self.program["base_alpha"] = float(material.base_colour[3])
+                self.program["alpha_cutoff"] = float(material.alpha_cutoff)
+                self.vao.render(vertices=3 * count, first=3 * first)
         ctx.polygon_offset = (0.0, 0.0)
         if previous is not None:
             previous.use()

@@ -6,7 +6,8 @@ vertex colours gets `plain_look`: one grey material of DEFAULT_ALBEDO, as the se
 showed every mesh.  All arrays are indexed like the flattened bundle mesh (`Bundle.mesh()`: its
 faces and vertices).  `texture_transform`: a textureInfo's UV set and KHR_texture_transform;
 `unshown_extensions`: the required glTF extensions the viewer does not show; `alpha_mode`: a
-material's cut-out rule for the bake's rays (baker.gltf.materials).
+material's cut-out rule for the bake's rays (baker.gltf.materials), which the viewer follows
+too (MaterialLook.alpha_cutoff: fragments below it are discarded).
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ class MaterialLook:
     texture: np.ndarray | None = None                  # (H, W, 4) float32 linear RGBA, row 0 = top
     double_sided: bool = False
     sampler: "Sampler" = None                          # the texture's glTF sampler (None: default)
+    alpha_mode: str = "OPAQUE"                         # glTF alphaMode (`alpha_mode`)
+    alpha_cutoff: float = 0.0                          # fragments whose alpha is below it are cut out (0: none)
 
 
 REPEAT, CLAMP, MIRROR = 10497, 33071, 33648            # glTF wrap modes (GL enums)
@@ -73,6 +76,11 @@ class Look:
     @property
     def textured(self) -> bool:
         return any(m.texture is not None for m in self.materials)
+
+    @property
+    def cutouts(self) -> bool:
+        """Whether some material is cut out (MASK or BLEND, drawn as the bake's rays see it)."""
+        return any(m.alpha_cutoff > 0 for m in self.materials)
 
 
 def plain_look(vertex_count: int, face_count: int, albedo: float = DEFAULT_ALBEDO) -> Look:

@@ -31,7 +31,7 @@ from ..common.errors import UserError
 from ..common.progress import warn
 from .texture_image import decode_texture
 from .look import (CLAMP, LINEAR, MIRROR, NEAREST, REPEAT, Look, MaterialLook, Sampler, plain_look,
-                   texture_transform, unshown_extensions)
+                   texture_transform, unshown_extensions, alpha_mode)
 from ..common.shading_models import DEFAULT_ALBEDO
 
 VM_KEY = "vismap"
@@ -184,9 +184,10 @@ def _material_look(path: Path, source, k: int, cache: dict, reduce: bool = False
         if len(factor) != 4 or not np.isfinite(factor).all() or (tex is not None and not isinstance(tex, dict)):
             raise ValueError("baseColorFactor or baseColorTexture malformed")
         texture = None if tex is None else _texture(source, tex.get("index"), cache, reduce=reduce)
+        mode, cutoff = alpha_mode(mat)
         return MaterialLook(str(mat.get("name", f"material {k}")), factor, texture,
                             bool(mat.get("doubleSided", False)),
-                            None if texture is None else _sampler(source.doc, tex.get("index")))
+                            None if texture is None else _sampler(source.doc, tex.get("index")), mode, cutoff)
     except (AttributeError, KeyError, IndexError, TypeError, ValueError) as exc:
         raise UserError(f"{path}: material {k} is malformed ({str(exc)[:80]})") from None
 
