@@ -11,10 +11,12 @@ the bake did (baker.pipeline.bake.prepare_mesh), so they re-rasterise to the ver
 the record) plus `_VISMAP_UV_OFFSET` where present.
 
 `read_look(path, mesh)`: per-face material, base colour (factor, texture decoded from sRGB to
-linear), the base-colour UVs (KHR_texture_transform applied), COLOR_0 and doubleSided, for those
-faces and vertices.  A primitive without a material shows glTF's default material (base colour
+linear), the base-colour UVs (KHR_texture_transform applied), COLOR_0, doubleSided and the
+cut-out rule (alphaMode, the bake's cutoff: baker.gltf.look.alpha_mode), for those faces and
+vertices.  A primitive without a material shows glTF's default material (base colour
 1) times its COLOR_0; without COLOR_0 either, the seed's grey (plain_look when every primitive is
-so).  A required extension (extensionsRequired) the viewer does not show is named in one line.
+so).  A required extension (extensionsRequired) the viewer does not show is named in one line,
+and so are BLEND materials (drawn as MASK at 0.5, as baked: the viewer does not blend).
 
 `frame_uvs(mesh)`, `source_tangents(mesh)`: per face corner of a baked baker.meshes.mesh.Mesh, the UVs
 that define its tangent frame by glTF's rule and the source's own TANGENT, for baker.meshes.tangents.
@@ -274,6 +276,10 @@ def read_look(path: Path, mesh, report=None) -> Look:
             vertex_colour[v0:v0 + p.count, :c.shape[1]] = c
         v0 += p.count
         f0 += len(p.triangles)
+    blend = [m.name for m in looks if m.alpha_mode == "BLEND"]
+    if blend:   # what the viewer does not show: BLEND is drawn as the bake's rays see it
+        warn(f"{path}: note: BLEND material {', '.join(blend)[:80]} drawn as MASK at alpha 0.5, "
+             "as baked (not blended)", report)
     return Look(material=face_material, colour_uv=colour_uv, vertex_colour=vertex_colour,
                 materials=looks)
 

@@ -257,3 +257,28 @@ def test_the_shadow_of_a_cut_card_has_its_holes(ctx, frame_artifacts):
         assert factor[decided & hole].min() > 0.95 and factor[decided & ~hole].max() < 0.05
         assert abs(factor[under].mean() - 0.5) < 0.03   # lit over the holes' share of the card
         np.testing.assert_allclose(cut[far, 0], solid[far, 0], rtol=1e-6)
+
+
+def test_read_look_gives_the_bakes_cutoffs(tmp_path):
+    """baker.gltf.readback.read_look: MASK keeps its alphaCutoff, BLEND is MASK at 0.5 (said in
+    one line), OPAQUE 0; as baker.gltf.materials.cutouts gives the bake's rays."""
+    import trimesh
+
+    from baker.gltf.readback import load_bundle_mesh, read_look
+
+    def quad(x, mode, cutoff=None):
+        mesh = trimesh.Trimesh([[x, 0, 0], [x + 1, 0, 0], [x + 1, 1, 0], [x, 1, 0]], [[0, 1, 2], [0, 2, 3]],
+                               process=False)
+        mesh.visual = trimesh.visual.TextureVisuals(uv=[[0, 0], [1, 0], [1, 1], [0, 1]],
+                                                    material=trimesh.visual.material.PBRMaterial(
+                                                        name=mode.lower(), baseColorFactor=[200, 200, 200, 255],
+                                                        alphaMode=mode, alphaCutoff=cutoff))
+        return mesh
+
+    path = tmp_path / "quads.glb"
+    path.write_bytes(trimesh.Scene([quad(0, "MASK", 0.3), quad(2, "BLEND"), quad(4, "OPAQUE")]).export(file_type="glb"))
+    said = []
+    look = read_look(path, load_bundle_mesh(path), report=said.append)
+    got = {m.name: (m.alpha_mode, m.alpha_cutoff) for m in look.materials}
+    assert got == {"mask": ("MASK", pytest.approx(0.3)), "blend": ("BLEND", 0.5), "opaque": ("OPAQUE", 0.0)}
+    assert look.cutouts and len(said) == 1 and "BLEND material blend drawn as MASK at alpha 0.5" in said[0]

@@ -432,3 +432,93 @@ def test_the_assets_normal_map_tilts_the_pages_normal(tmp_path, rotation):
     want = lookup(twin)
     np.testing.assert_allclose(got[on, :3], np.broadcast_to(want, (on.sum(), 3)), rtol=3e-3, atol=1e-3)
     assert np.abs(want - lookup([0.0, 1, 0])).max() > 0.05 * want.max()   # the map's tilt shows
+
+
+def cut_card_glb(path) -> Path:
+    """A 4 × 4 ground (opaque) and standing on it a double-sided 2 × 2 card facing +Z whose
+    base-colour texture is an 8 × 8 checkerboard of alpha 1 and 0 (MASK at 0.5)."""
+    import trimesh
+    from PIL import Image
+
+    i = np.arange(32) // 4
+    rgba = np.full((32, 32, 4), 230, np.uint8)
+    rgba[..., 3] = np.where((i[:, None] + i[None, :]) % 2 == 0, 255, 0)
+    card = trimesh.Trimesh([[-1, 0.1, 0], [1, 0.1, 0], [1, 2.1, 0], [-1, 2.1, 0]], [[0, 1, 2], [0, 2, 3]],
+                           process=False)
+    card.visual = trimesh.visual.TextureVisuals(uv=[[0, 0], [1, 0], [1, 1], [0, 1]],
+                                                material=trimesh.visual.material.PBRMaterial(
+                                                    name="card", baseColorTexture=Image.fromarray(rgba, "RGBA"),
+                                                    alphaMode="MASK", alphaCutoff=0.5, doubleSided=True))
+    ground = trimesh.Trimesh([[-2, 0, -2], [-2, 0, 2], [2, 0, 2], [2, 0, -2]], [[0, 1, 2], [0, 2, 3]], process=False)
+    ground.visual = trimesh.visual.TextureVisuals(uv=[[0, 0], [0, 1], [1, 1], [1, 0]],
+                                                  material=trimesh.visual.material.PBRMaterial(
+                                                      name="ground", baseColorFactor=[150, 150, 150, 255]))
+    path.write_bytes(trimesh.Scene([ground, card]).export(file_type="glb"))
+    return path
+
+
+@pytest.mark.slow
+@pytest.mark.gl
+def test_the_page_cuts_out_as_the_desktop(ctx, tmp_path, frame_artifacts):
+    """A cut-out card over a ground: the page compiles the CUTOUTS variants (mesh and shadow)
+    and draws the desktop's picture, holes and their shadows included, in vm (BASE_COLOUR), ao
+    (grey: CUTOUTS alone) and vm-lights: the same mesh pixels (the holes' included: under 1 %
+    differ) and within 2 % relative RMSE away from the edges, the holes' among them (a 3×3
+    neighbourhood on the mesh with the desktop's normals within 10°: the two rasterisers'
+    edges and mip levels differ), at the window's exposure, anisotropic filtering off."""
+    needs_chromium()
+    from viewer import scene as scenes
+    from viewer.camera import framing_camera
+    from viewer.headless import HeadlessViewer, auto_exposure
+    from viewer.view_data import ViewSettings
+
+    bundle = tmp_path / "card.vm"
+    assert main(["bake", str(cut_card_glb(tmp_path / "card.glb")), "-o", str(bundle), "--resolution", "64",
+                 "--rays", "16", "--quiet"]) == 0
+    site = export(bundle, tmp_path / "site")
+    manifest = json.loads((site / "site.json").read_text())
+    assert manifest["cutouts"] and {m["name"]: m.get("alpha_cutoff") for m in manifest["materials"]} == \
+        {"ground": None, "card": 0.5}
+    programs = json.loads((site / "shaders.json").read_text())
+    assert all("#define CUTOUTS" in programs[k]["fragment"] for k in programs if k.startswith("mesh:") or k == "shadow")
+    cases = [("vm", 0.0), ("ao", 0.0), ("vm-lights", 0.0), ("vm-lights", 120.0)]
+    scene = scenes.load_scene(bundle, SKY, mode="vm-lights")
+    viewer = HeadlessViewer(scene.data, size=SIZE, gbuffer=True, ctx=ctx)
+    try:
+        camera = framing_camera(scene.data.vertices)
+        ev = round(auto_exposure(viewer, camera, ViewSettings(albedo=None)), 3)
+        web = frames(site, cases, extra=f"&exposure={ev}&anisotropy=1")
+        w, h = SIZE
+        for (mode, rotation), page_frame in zip(cases, web):
+            settings = scenes.shown_settings(ViewSettings(mode=mode, env_rotation=rotation, albedo=None,
+                                                          exposure=ev, anisotropy=1.0))
+            linear = viewer.linear(camera, settings)
+            normal = viewer.target.read_gbuffer()[1].astype(np.float64)
+            shown = viewer.image(camera, settings)
+            on_d, on_w = linear[..., 3] > 0.5, page_frame["linear"][..., 3] > 0.5
+            on = on_d & on_w
+            assert on.sum() > 2000 and (on_w ^ on_d).sum() < 0.01 * on.sum(), (mode, rotation)
+            inner, pad_on = on.copy(), np.pad(on, 1)
+            pad_n = np.pad(normal, ((1, 1), (1, 1), (0, 0)))
+            for dy in range(3):
+                for dx in range(3):
+                    inner &= pad_on[dy:dy + h, dx:dx + w]
+                    inner &= (pad_n[dy:dy + h, dx:dx + w] * normal).sum(-1) > math.cos(math.radians(10))
+            card = inner & (np.abs(normal[..., 2]) > 0.99)
+            assert inner.sum() > 1000 and card.sum() > 200, (mode, rotation)
+            error = relative_rmse(shown[inner], page_frame["display"][inner])
+            print(f"cut-out card, {mode} at {rotation:g} deg: relative RMSE {100 * error:.2f} % on {inner.sum()} pixels")
+            with frame_artifacts(f"web-cutout-{mode}-{rotation:g}", shown / 255, page_frame["display"] / 255,
+                                 encoded=True):
+                assert error < 0.02, (mode, rotation)
+        # control: the page without the CUTOUTS define draws the card whole, told apart at once
+        whole = tmp_path / "whole"
+        shutil.copytree(site, whole)
+        text = (whole / "shaders.json").read_text().replace("#define CUTOUTS\\n", "")
+        assert "#define CUTOUTS" not in text
+        (whole / "shaders.json").write_text(text)
+        solid = frames(whole, cases[:1], extra=f"&exposure={ev}&anisotropy=1")[0]["linear"][..., 3] > 0.5
+        cut = web[0]["linear"][..., 3] > 0.5
+        assert (solid & ~cut).sum() > 0.1 * cut.sum()
+    finally:
+        viewer.release()

@@ -46,10 +46,16 @@ def _blob(folder: Path, name: str, array: np.ndarray, dtype: str) -> dict:
     return {"file": f"{name}.bin", "dtype": np.dtype(dtype).name, "shape": list(data.shape)}
 
 
+def drawn_grey(look) -> float | None:
+    """The grey the renderer draws a look in (view_data.uniform_grey; None for a look with
+    cut-outs, drawn per material with the CUTOUTS variant, as viewer.renderer does)."""
+    return None if look is not None and look.cutouts else uniform_grey(look)
+
+
 def draw_order(look, face_count: int):
     """(face order, draws [(material, first face, count)]) as viewer.renderer.Renderer draws a look:
     the seed's single draw for a uniform grey, else the faces sorted by material."""
-    if uniform_grey(look) is not None:
+    if drawn_grey(look) is not None:
         return np.arange(face_count), [(0, 0, face_count)]
     material = np.asarray(look.material)
     order = np.argsort(material, kind="stable")
@@ -74,7 +80,7 @@ def check_exportable(data) -> None:
 
 
 def program_sources(mode: str, base_colour: bool, light_count: int, cone_layers: int | None,
-                    normal_map: bool = False) -> dict:
+                    normal_map: bool = False, cutouts: bool = False) -> dict:
     """The ES vertex and fragment text of one mesh-program variant, the defines as
     viewer.renderer.Renderer.mesh_program gives them."""
     defines = {"MODE": numpy_shading.glsl_name("MODE", mode)}
@@ -86,6 +92,8 @@ def program_sources(mode: str, base_colour: bool, light_count: int, cone_layers:
         defines["NORMAL_MAP"] = None
     if base_colour:
         defines["BASE_COLOUR"] = None
+    if cutouts:
+        defines["CUTOUTS"] = None
     return _stages("mesh.vert.glsl", "mesh.frag.glsl", defines)
 
 
@@ -98,17 +106,20 @@ def _stages(vertex: str, fragment: str, defines: dict | None = None) -> dict:
     return {"vertex": vs.text, "fragment": fs.text, "vertex_origins": where(vs), "fragment_origins": where(fs)}
 
 
-def all_programs(base_colour: bool, light_count: int, cone_layers: int | None, normal_map: bool = False) -> dict:
+def all_programs(base_colour: bool, light_count: int, cone_layers: int | None, normal_map: bool = False,
+                 cutouts: bool = False) -> dict:
     """Every program the page may compile: "mesh:MODE:0|1" (1: BASE_COLOUR; every one NORMAL_MAP
-    when the look has normal maps, as the renderer compiles them), background, post, shadow."""
+    when the look has normal maps, CUTOUTS when it has cut-outs, as the renderer compiles them),
+    background, post, shadow (CUTOUTS too)."""
     out = {}
     for mode in WEB_MODES:
         for colour in ((False, True) if base_colour else (False,)):
-            out[f"mesh:{mode}:{int(colour)}"] = program_sources(mode, colour, light_count, cone_layers, normal_map)
+            out[f"mesh:{mode}:{int(colour)}"] = program_sources(mode, colour, light_count, cone_layers,
+                                                                normal_map, cutouts)
     for key, (vs, fs) in {"background": ("fullscreen.vert.glsl", "background.frag.glsl"),
                           "post": ("fullscreen.vert.glsl", "post.frag.glsl"),
                           "shadow": ("shadow.vert.glsl", "shadow.frag.glsl")}.items():
-        out[key] = _stages(vs, fs)
+        out[key] = _stages(vs, fs, {"CUTOUTS": None} if cutouts and key == "shadow" else None)
     return out
 
 
@@ -131,7 +142,7 @@ def write_arrays(folder: Path, data, cone: bool) -> dict:
     if env.shape[1] > BACKGROUND_WIDTH:
         env = area_downsample(env, BACKGROUND_WIDTH // 2)
     arrays["environment"] = _blob(folder, "environment", env, "f4")
-    grey = uniform_grey(look)
+    grey = drawn_grey(look)
     materials = []
     if grey is None:
         arrays["colour_uv"] = _blob(folder, "colour_uv", look.colour_uv, "f4")
@@ -139,6 +150,8 @@ def write_arrays(folder: Path, data, cone: bool) -> dict:
         for k, mat in enumerate(look.materials):
             entry = {"name": mat.name, "base_colour": [float(x) for x in mat.base_colour],
                      "double_sided": bool(mat.double_sided), "texture": None}
+            if mat.alpha_cutoff > 0:   # MASK, BLEND as MASK at 0.5: fragments below are discarded
+                entry.update(alpha_mode=mat.alpha_mode, alpha_cutoff=float(mat.alpha_cutoff))
             if mat.texture is not None:
                 img = numpy_shading.uploaded_texture(np.asarray(mat.texture)[::-1])
                 entry["texture"] = f"base_{k}"
@@ -177,8 +190,11 @@ def write_arrays(folder: Path, data, cone: bool) -> dict:
     tri_faces, tri_vertices = terminator_arrays(data.vertices, data.normals, faces)
     arrays["shadow_faces"] = _blob(folder, "shadow_faces", tri_faces, "u4")
     arrays["shadow_vertices"] = _blob(folder, "shadow_vertices", tri_vertices, "u4")
-    return {"arrays": arrays, "draws": [list(d) for d in draws], "materials": materials,
-            "grey": grey, "lights": lights, "normal_maps": normal_maps}
+    parts = {"arrays": arrays, "draws": [list(d) for d in draws], "materials": materials,
+             "grey": grey, "lights": lights, "normal_maps": normal_maps}
+    if look is not None and look.cutouts:
+        parts["cutouts"] = True
+    return parts
 
 
 def manifest(data, parts: dict, settings: dict, cone_layers: int | None) -> dict:
@@ -241,8 +257,9 @@ def export_site(scene, out, settings: dict | None = None) -> Path:
     folders.remove_stale(out)
     with folders.temp_folder(out) as tmp:
         parts = write_arrays(tmp, data, cone_layers is not None)
-        programs = all_programs(data.look is not None and uniform_grey(data.look) is None,
-                                len(data.lights), cone_layers, parts["normal_maps"] is not None)
+        programs = all_programs(data.look is not None and drawn_grey(data.look) is None,
+                                len(data.lights), cone_layers, parts["normal_maps"] is not None,
+                                bool(parts.get("cutouts")))
         (tmp / "shaders.json").write_text(json.dumps(programs), encoding="utf-8")
         start = {"mode": "vm", "exposure": "auto", "tonemap": "aces", "albedo": None, "rotation": 0.0,
                  **(settings or {})}

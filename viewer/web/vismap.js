@@ -300,6 +300,7 @@ class Viewer {
     const view = lookAt(camera.eye, camera.target, camera.up), proj = perspective(camera.fov_y, w / h, near, far);
     const alpha = s.rotation * Math.PI / 180;
     const lights = s.mode === "vm-lights";
+    this.setFiltering(s.mipmaps, s.anisotropy);   // before the shadow maps' cut-outs, as the renderer
     if (lights && this.site.lights.length) this.updateShadows(alpha);
     gl.bindFramebuffer(gl.FRAMEBUFFER, this.sceneFbo);
     gl.viewport(0, 0, w, h);
@@ -374,9 +375,10 @@ class Viewer {
       for (const [k, first, count] of site.draws) {
         const m = site.materials[k];
         if (m.double_sided) gl.disable(gl.CULL_FACE); else gl.enable(gl.CULL_FACE);
-        if (baseColour) {
+        if (baseColour || site.cutouts) {   // CUTOUTS: the alpha test needs them in every mode
           this.bindTexture(6, gl.TEXTURE_2D, this.baseTextures[k]);
           this.set(prog, "base_factor", "4f", m.base_colour);
+          this.set(prog, "alpha_cutoff", "f", m.alpha_cutoff || 0);
         }
         this.bindNormalMap(prog, k);
         this.set(prog, "two_sided", "i", m.double_sided ? 1 : 0);
@@ -463,7 +465,18 @@ class Viewer {
     st.frames.forEach((frame, k) => {
       gl.viewport(st.origins[k][0], st.origins[k][1], st.tile, st.tile);
       this.set(prog, "light_ndc", "m4", columnMajor(frame.ndc));
-      gl.drawArrays(gl.TRIANGLES, 0, this.cornerCount);
+      if (!site.cutouts) {
+        gl.drawArrays(gl.TRIANGLES, 0, this.cornerCount);
+        return;
+      }
+      for (const [j, first, count] of site.draws) {   // ShadowMaps.update: each material's alpha test
+        const m = site.materials[j];
+        this.bindTexture(6, gl.TEXTURE_2D, this.baseTextures[j]);
+        this.set(prog, "base_map", "i", 6);
+        this.set(prog, "base_alpha", "f", m.base_colour[3]);
+        this.set(prog, "alpha_cutoff", "f", m.alpha_cutoff || 0);
+        gl.drawArrays(gl.TRIANGLES, 3 * first, 3 * count);
+      }
     });
     gl.disable(gl.POLYGON_OFFSET_FILL);
     st.key = key;
