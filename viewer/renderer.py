@@ -83,11 +83,11 @@ class Renderer:
         if look is not None:
             check_look(look, vertex_count, face_count)
         self.cutouts = look is not None and look.cutouts   # the CUTOUTS variant, every mode
-        self.grey = None if self.cutouts else uniform_grey(look)
+        self.grey = uniform_grey(look)                     # cut-outs: drawn per material even so
         self.look = look
         self._colour_vbo = None
         self.base_textures: list = []
-        if self.grey is not None:      # the seed's drawing: faces as given, one draw, both sides
+        if self.grey is not None and not self.cutouts:   # the seed's drawing: one draw, both sides
             self.face_order = np.arange(face_count)
             self.draws = [(0, 0, face_count)]
             return
@@ -352,7 +352,7 @@ class Renderer:
             if name in prog:
                 prog[name] = value
         prog["view_projection"].write(gl_bytes(view_projection))
-        if self.grey is not None:
+        if self.grey is not None and not self.cutouts:
             self._bind_normal_map(prog, 0)
             vao.render()                 # the seed's single draw, both sides
         else:

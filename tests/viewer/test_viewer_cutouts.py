@@ -178,6 +178,31 @@ def test_factor_and_vertex_alpha_count(ctx):
     assert (half[(x > 0.02) & (whole > 0.5)] > 0.5).all()
 
 
+@pytest.mark.parametrize("mode", ["vm", "reference"])
+def test_a_grey_cut_look_is_its_grey(ctx, mode):
+    """One untextured grey material (a uniform grey, as plain_look's) cut by COLOR_0's alpha is
+    drawn per material with the grey variant: where drawn, the very radiance of its opaque
+    twin's single draw (reference: the stored map, fetched at that grey by
+    view_data.map_albedo, as it is; not times the grey again through BASE_COLOUR)."""
+    mesh = card_mesh()
+    settings = ViewSettings(mode=mode, albedo=None, background=False, mipmaps=False)
+    frames = []
+    for look in (card_look(mesh, "OPAQUE", texture=False),
+                 card_look(mesh, vertex_alpha=(mesh.vertices[:, 0] > 0).astype(float), texture=False)):
+        data = scene_data(mesh, look)
+        data.shaded["reference"] = np.full((16, 16, 3), 0.25, np.float32)
+        viewer = HeadlessViewer(data, size=SIZE, ctx=ctx)
+        try:
+            assert viewer.renderer.grey == pytest.approx(0.8)
+            frames.append(viewer.linear(FRONT, settings))
+        finally:
+            viewer.release()
+    whole, half = frames
+    drawn = half[..., 3] > 0.5
+    assert 0.3 < drawn.sum() / (whole[..., 3] > 0.5).sum() < 0.7
+    np.testing.assert_array_equal(half[drawn], whole[drawn])
+
+
 def test_no_cutouts_no_define(ctx):
     """A look without MASK or BLEND compiles the variants it compiled before: no CUTOUTS."""
     from viewer import shaders

@@ -38,7 +38,8 @@ WEB_MODES = ("vm", "ao", "no-occlusion", "visibility", "bent", "vm-lights")
 ES_CHECK_DEFINES = [None, {"MODE": "MODE_VM"}, {"MODE": "MODE_BENT", "BASE_COLOUR": None},
                     {"MODE": "MODE_VM_LIGHTS", "SHADOW_LIGHTS": 0},
                     {"MODE": "MODE_VM_LIGHTS", "SHADOW_LIGHTS": 3, "CONE_LAYERS": 8, "BASE_COLOUR": None},
-                    {"MODE": "MODE_NO_OCCLUSION", "NORMAL_MAP": None, "BASE_COLOUR": None}]
+                    {"MODE": "MODE_NO_OCCLUSION", "NORMAL_MAP": None, "BASE_COLOUR": None},
+                    {"MODE": "MODE_AO", "CUTOUTS": None}, {"MODE": "MODE_VM", "BASE_COLOUR": None, "CUTOUTS": None}]
 
 
 def needs_chromium():

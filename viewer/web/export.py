@@ -46,16 +46,16 @@ def _blob(folder: Path, name: str, array: np.ndarray, dtype: str) -> dict:
     return {"file": f"{name}.bin", "dtype": np.dtype(dtype).name, "shape": list(data.shape)}
 
 
-def drawn_grey(look) -> float | None:
-    """The grey the renderer draws a look in (view_data.uniform_grey; None for a look with
-    cut-outs, drawn per material with the CUTOUTS variant, as viewer.renderer does)."""
-    return None if look is not None and look.cutouts else uniform_grey(look)
+def single_draw(look) -> bool:
+    """Whether the renderer draws a look in the seed's one draw: a uniform grey
+    (view_data.uniform_grey) without cut-outs (those are drawn per material, CUTOUTS)."""
+    return uniform_grey(look) is not None and not (look is not None and look.cutouts)
 
 
 def draw_order(look, face_count: int):
     """(face order, draws [(material, first face, count)]) as viewer.renderer.Renderer draws a look:
     the seed's single draw for a uniform grey, else the faces sorted by material."""
-    if drawn_grey(look) is not None:
+    if single_draw(look):
         return np.arange(face_count), [(0, 0, face_count)]
     material = np.asarray(look.material)
     order = np.argsort(material, kind="stable")
@@ -142,9 +142,9 @@ def write_arrays(folder: Path, data, cone: bool) -> dict:
     if env.shape[1] > BACKGROUND_WIDTH:
         env = area_downsample(env, BACKGROUND_WIDTH // 2)
     arrays["environment"] = _blob(folder, "environment", env, "f4")
-    grey = drawn_grey(look)
+    grey = uniform_grey(look)
     materials = []
-    if grey is None:
+    if not single_draw(look):
         arrays["colour_uv"] = _blob(folder, "colour_uv", look.colour_uv, "f4")
         arrays["vertex_colour"] = _blob(folder, "vertex_colour", look.vertex_colour, "f4")
         for k, mat in enumerate(look.materials):
@@ -257,7 +257,7 @@ def export_site(scene, out, settings: dict | None = None) -> Path:
     folders.remove_stale(out)
     with folders.temp_folder(out) as tmp:
         parts = write_arrays(tmp, data, cone_layers is not None)
-        programs = all_programs(data.look is not None and drawn_grey(data.look) is None,
+        programs = all_programs(data.look is not None and uniform_grey(data.look) is None,
                                 len(data.lights), cone_layers, parts["normal_maps"] is not None,
                                 bool(parts.get("cutouts")))
         (tmp / "shaders.json").write_text(json.dumps(programs), encoding="utf-8")

@@ -366,7 +366,7 @@ class Viewer {
     if (lights) this.setShadowUniforms(prog);
     gl.bindVertexArray(this.vao(key));
     this.set(prog, "normal_map", "i", 9);
-    if (grey !== null) {   // the seed's single draw, both sides
+    if (grey !== null && !site.cutouts) {   // the seed's single draw, both sides
       this.bindNormalMap(prog, 0);
       gl.drawArrays(gl.TRIANGLES, 0, this.cornerCount);
     } else {
