@@ -28,8 +28,9 @@ filters them (PCSS):
   shadows by about 1.5 texels (tests/viewer/test_viewer_lights.py's contact test sees it).
 
 * cut-outs (a look with MASK or BLEND materials, viewer.renderer): the tiles are drawn per
-  material with the mesh shader's alpha test (shaders/shadow.frag.glsl's CUTOUTS: one texture
-  fetch per shadow-map fragment, only in such scenes), so a card's shadow has its holes.
+  material, the cut-out ones with the mesh shader's alpha test (shaders/shadow.frag.glsl's
+  CUTOUTS: one texture fetch per fragment, and no early depth test), so a card's shadow has
+  its holes; the opaque ones with the plain program.
 
 * the shadow terminator: on a smooth face the lookups start from the fragment moved onto the
   curved surface of its vertex normals (baker.rays.light_visibility's terminator offset, in
@@ -178,13 +179,15 @@ class ShadowMaps:
                                    compare_func="<=", repeat_x=False, repeat_y=False)
         self.raw = ctx.sampler(texture=self.depth, filter=(ctx.NEAREST, ctx.NEAREST),
                                compare_func="", repeat_x=False, repeat_y=False)
-        self.cutouts = None if cutouts is None else cutouts[1]
-        self.program = shaders.program(ctx, "shadow.vert.glsl", "shadow.frag.glsl",
-                                       None if cutouts is None else {"CUTOUTS": None})
+        self.program = shaders.program(ctx, "shadow.vert.glsl", "shadow.frag.glsl")
         buffers = [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_uv")]
-        if cutouts is not None:
-            buffers.append((cutouts[0], "2f 4f", "in_colour_uv", "in_colour"))
         self.vao = ctx.vertex_array(self.program, buffers, ibo, skip_errors=True)
+        self.cutouts = self.cut_program = self.cut_vao = None
+        if cutouts is not None:   # the opaque materials keep the plain program (early depth test)
+            self.cutouts = cutouts[1]
+            self.cut_program = shaders.program(ctx, "shadow.vert.glsl", "shadow.frag.glsl", {"CUTOUTS": None})
+            self.cut_vao = ctx.vertex_array(self.cut_program, buffers + [(cutouts[0], "2f 4f", "in_colour_uv",
+                                                                           "in_colour")], ibo, skip_errors=True)
         self.frames: list[LightFrame] = []
         self.alpha = None
         self.renders = 0   # how many times the atlas was rendered (tests: rebuilt only on change)
@@ -211,12 +214,16 @@ class ShadowMaps:
             if self.cutouts is None:
                 self.vao.render()
                 continue
-            for first, count, texture, material in self.cutouts:   # each material's alpha test
+            self.cut_program["light_ndc"].write(gl_bytes(frame.ndc))
+            for first, count, texture, material in self.cutouts:   # each cut-out material's alpha test
+                if material.alpha_cutoff <= 0:
+                    self.vao.render(vertices=3 * count, first=3 * first)
+                    continue
                 texture.use(6)
-                self.program["base_map"] = 6
-                self.program["base_alpha"] = float(material.base_colour[3])
-                self.program["alpha_cutoff"] = float(material.alpha_cutoff)
-                self.vao.render(vertices=3 * count, first=3 * first)
+                prog = self.cut_program
+                prog["base_map"], prog["base_alpha"] = 6, float(material.base_colour[3])
+                prog["alpha_cutoff"] = float(material.alpha_cutoff)
+                self.cut_vao.render(vertices=3 * count, first=3 * first)
         ctx.polygon_offset = (0.0, 0.0)
         if previous is not None:
             previous.use()
@@ -259,7 +266,7 @@ class ShadowMaps:
         if ctx.fbo is self.fbo:
             ctx.detect_framebuffer(0).use()
         for obj in (self.vao, self.compare, self.raw, self.fbo, self.depth, self.face_texture,
-                    self.vertex_texture):
+                    self.vertex_texture, *([self.cut_vao] if self.cut_vao is not None else [])):
             obj.release()
 
 

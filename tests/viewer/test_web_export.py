@@ -481,7 +481,9 @@ def test_the_page_cuts_out_as_the_desktop(ctx, tmp_path, frame_artifacts):
     assert manifest["cutouts"] and {m["name"]: m.get("alpha_cutoff") for m in manifest["materials"]} == \
         {"ground": None, "card": 0.5}
     programs = json.loads((site / "shaders.json").read_text())
-    assert all("#define CUTOUTS" in programs[k]["fragment"] for k in programs if k.startswith("mesh:") or k == "shadow")
+    assert all(("#define CUTOUTS" in programs[k]["fragment"]) == (k != "shadow")
+               for k in programs if k.startswith(("mesh:", "shadow")))
+    assert "shadow:cutouts" in programs
     cases = [("vm", 0.0), ("ao", 0.0), ("vm-lights", 0.0), ("vm-lights", 120.0)]
     scene = scenes.load_scene(bundle, SKY, mode="vm-lights")
     viewer = HeadlessViewer(scene.data, size=SIZE, gbuffer=True, ctx=ctx)

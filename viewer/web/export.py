@@ -110,7 +110,7 @@ def all_programs(base_colour: bool, light_count: int, cone_layers: int | None, n
                  cutouts: bool = False) -> dict:
     """Every program the page may compile: "mesh:MODE:0|1" (1: BASE_COLOUR; every one NORMAL_MAP
     when the look has normal maps, CUTOUTS when it has cut-outs, as the renderer compiles them),
-    background, post, shadow (CUTOUTS too)."""
+    background, post, shadow, and "shadow:cutouts" for a look with cut-outs."""
     out = {}
     for mode in WEB_MODES:
         for colour in ((False, True) if base_colour else (False,)):
@@ -119,7 +119,9 @@ def all_programs(base_colour: bool, light_count: int, cone_layers: int | None, n
     for key, (vs, fs) in {"background": ("fullscreen.vert.glsl", "background.frag.glsl"),
                           "post": ("fullscreen.vert.glsl", "post.frag.glsl"),
                           "shadow": ("shadow.vert.glsl", "shadow.frag.glsl")}.items():
-        out[key] = _stages(vs, fs, {"CUTOUTS": None} if cutouts and key == "shadow" else None)
+        out[key] = _stages(vs, fs)
+    if cutouts:   # the cut-out materials' shadow pass (viewer.shadows.ShadowMaps: the opaque ones keep "shadow")
+        out["shadow:cutouts"] = _stages("shadow.vert.glsl", "shadow.frag.glsl", {"CUTOUTS": None})
     return out
 
 

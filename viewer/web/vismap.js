@@ -469,14 +469,26 @@ class Viewer {
         gl.drawArrays(gl.TRIANGLES, 0, this.cornerCount);
         return;
       }
-      for (const [j, first, count] of site.draws) {   // ShadowMaps.update: each material's alpha test
+      const cut = this.program("shadow:cutouts");   // ShadowMaps.update: the cut-out materials' alpha test
+      for (const [j, first, count] of site.draws) {
         const m = site.materials[j];
+        if (!m.alpha_cutoff) {
+          gl.useProgram(prog.program);
+          gl.bindVertexArray(this.vao("shadow"));
+          gl.drawArrays(gl.TRIANGLES, 3 * first, 3 * count);
+          continue;
+        }
+        gl.useProgram(cut.program);
+        gl.bindVertexArray(this.vao("shadow:cutouts"));
+        this.set(cut, "light_ndc", "m4", columnMajor(frame.ndc));
         this.bindTexture(6, gl.TEXTURE_2D, this.baseTextures[j]);
-        this.set(prog, "base_map", "i", 6);
-        this.set(prog, "base_alpha", "f", m.base_colour[3]);
-        this.set(prog, "alpha_cutoff", "f", m.alpha_cutoff || 0);
+        this.set(cut, "base_map", "i", 6);
+        this.set(cut, "base_alpha", "f", m.base_colour[3]);
+        this.set(cut, "alpha_cutoff", "f", m.alpha_cutoff);
         gl.drawArrays(gl.TRIANGLES, 3 * first, 3 * count);
       }
+      gl.useProgram(prog.program);
+      gl.bindVertexArray(this.vao("shadow"));
     });
     gl.disable(gl.POLYGON_OFFSET_FILL);
     st.key = key;
