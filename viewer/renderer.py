@@ -19,7 +19,8 @@ normal of every mode (the NORMAL_MAP variant: a third vertex buffer of TANGENT a
 each material's map as stored, like a base-colour texture); a look without any draws exactly as
 before.  Cut-outs (MaterialLook.alpha_cutoff: MASK, BLEND as MASK at 0.5, as baked) discard the
 fragments whose alpha is below it in every mode and in the shadow maps (the CUTOUTS variant: the
-colour buffer, base_factor and base_map even without BASE_COLOUR); a look without any: no define.
+colour buffer, base_factor and base_map even without BASE_COLOUR; drawn per material, a grey look
+too); a look without any: no define.
 
 Texture orientation: maps from the bundle, and base-colour textures, have row 0 at the top
 (v = 1) and are uploaded flipped so that GL's t = v; equirect maps have row 0 at +Y (v = 0) and

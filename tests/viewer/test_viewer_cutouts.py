@@ -6,9 +6,11 @@ in the frame) showing through exactly where the texture puts them (each pixel ce
 pixels within half a pixel of a cell edge left out) and over half the card's area; in vm (the
 BASE_COLOUR variant), ao and grey vm (no BASE_COLOUR: the CUTOUTS variant alone) and a colour
 mode.  MASK at 0.5 and BLEND cut the same holes, OPAQUE and MASK below ALPHA_LOW none; the
-factor's and COLOR_0's alphas count too.  A look without cut-outs compiles no CUTOUTS.  Under a
-sun, vm-lights' shadow of a cut card on the ground has the holes: lit where the line to the sun
-passes a hole, and lit over about half the shadow's area.
+factor's and COLOR_0's alphas count too; with LINEAR magnification the frame cuts where the
+bake's own alpha lookup (baker.rays.passes.sample_alpha) is below the cutoff.  A grey look keeps
+its grey; a look without cut-outs compiles no CUTOUTS.  Under a sun, vm-lights' shadow of a cut
+card on the ground has the holes: lit where the line to the sun passes a hole, and lit over
+about half the shadow's area.  read_look gives each material the bake's cutoff.
 """
 
 from __future__ import annotations
@@ -205,8 +207,6 @@ def test_a_grey_cut_look_is_its_grey(ctx, mode):
 
 def test_no_cutouts_no_define(ctx):
     """A look without MASK or BLEND compiles the variants it compiled before: no CUTOUTS."""
-    from viewer import shaders
-
     mesh = card_mesh()
     viewer = HeadlessViewer(scene_data(mesh, card_look(mesh, "OPAQUE")), size=(16, 16), ctx=ctx)
     try:
@@ -221,7 +221,6 @@ def test_no_cutouts_no_define(ctx):
             cut.release()
     finally:
         viewer.release()
-    assert shaders is not None
 
 
 # -- the shadow of a cut card ------------------------------------------------------------------
