@@ -16,16 +16,23 @@ from ..common.errors import UserError
 from ..common.progress import duration
 
 # --- what a bake costs: measured constants (estimate_bake's docstring says how) ---------------
-BYTES_PER_TRIANGLE = 1000
+BYTES_PER_TRIANGLE = 1100
 # a --from bake's HIGH mesh: loaded and traced only (no UVs, atlas, tangents or glTF write):
-# `vismap bench --only from` peaked 250 MB above LOW alone with a 1 M-triangle HIGH
-HIGH_BYTES_PER_TRIANGLE = 250
-BYTES_PER_TEXEL = 56
+# `vismap bench --only from` and the height grids in estimate_bake's docstring: 114 / 253 /
+# 626 MB above LOW alone for 0.3 / 1 / 3 M HIGH triangles, so a part of its own and ~200 B each
+HIGH_FIXED_BYTES = 70 << 20
+HIGH_BYTES_PER_TRIANGLE = 200
+BYTES_PER_TEXEL = 84
 # --transfer: the tiles' (k, 25) float32 results (100 B a covered texel), the (R, R, 25)
 # float32 map the fill works on (100 B a texel of R²) and its half-float copy written (50 B):
 # from the arrays' sizes, not measured
 TRANSFER_BYTES_PER_TEXEL = 250
-FIXED_BYTES = 320 << 20
+# the UV overlap test of a mesh's own UVs (baker.uvs.plan._overlap_count): each worker holds one
+# block's triangle-texel pairs, at most OVERLAP_CHUNK_PAIRS of them worked on at once (its
+# float64 (n, 3) edge-distance temporaries and int64 pair indices: ~100 B a pair measured)
+OVERLAP_BYTES_PER_PAIR = 100
+OVERLAP_CHUNK_PAIRS = 1 << 20
+FIXED_BYTES = 200 << 20
 LOAD_SECONDS_PER_TRIANGLE = 3e-6
 RASTER_SECONDS_PER_TEXEL = 0.3e-6
 FILTER_SECONDS_PER_TEXEL = 0.1e-6
@@ -161,7 +168,7 @@ class BakeEstimate:
                 f"({'' if self.triangles_exact else 'about '}{self.triangles - self.high_triangles:,} "
                 f"triangles × {BYTES_PER_TRIANGLE} B + "
                 + (f"{self.high_triangles:,} HIGH triangles × {HIGH_BYTES_PER_TRIANGLE} B + "
-                   if self.high_triangles else "")
+                   f"{_gb(HIGH_FIXED_BYTES)} + " if self.high_triangles else "")
                 + f"{self.resolution}² texels × {BYTES_PER_TEXEL} B) but "
                 f"{_gb(self.available_bytes)} is available (${MEMORY_ENV} overrides it)")
         limit = max_rays()
@@ -248,6 +255,22 @@ def declared_triangles(path: Path) -> int | None:
         return None
 
 
+def overlap_bytes(triangles: int, resolution: int) -> int:
+    """Peak bytes of the UV overlap test over its workers: each block of a worker holds the
+    pairs of its triangles and the overlap grid's texel centres, at most the grid's cells × the
+    block's share of the triangles (every cell covered: an upper bound), worked on in chunks of
+    OVERLAP_CHUNK_PAIRS."""
+    from ..common.parallel import WORKERS
+    from ..uvs.plan import _OVERLAP_BLOCK, overlap_resolution
+
+    if triangles <= 0:
+        return 0
+    cells = overlap_resolution(triangles, resolution) ** 2
+    pairs = min(cells * min(1.0, _OVERLAP_BLOCK / triangles), OVERLAP_CHUNK_PAIRS)
+    workers = min(WORKERS, -(-triangles // _OVERLAP_BLOCK))
+    return int(OVERLAP_BYTES_PER_PAIR * pairs * workers)
+
+
 def estimate_bake(triangles: int, settings, texels: int | None = None,
                   triangles_exact: bool = True, high_triangles: int = 0) -> BakeEstimate:
     """Cost of a bake of `triangles` at `settings` (baker.pipeline.bake.BakeSettings); texels: the covered
@@ -255,8 +278,18 @@ def estimate_bake(triangles: int, settings, texels: int | None = None,
     (None: resolution² × COVERAGE_GUESS).  high_triangles: a --from bake's HIGH mesh, counted
     in the triangles said and at HIGH_BYTES_PER_TRIANGLE in the memory.
 
-    Peak memory = FIXED_BYTES + BYTES_PER_TRIANGLE · triangles + BYTES_PER_TEXEL · resolution²;
+    Peak memory = FIXED_BYTES + BYTES_PER_TRIANGLE · triangles + max(BYTES_PER_TEXEL ·
+    resolution², overlap_bytes) [+ HIGH_FIXED_BYTES + HIGH_BYTES_PER_TRIANGLE · high_triangles];
     trace time ≥ rays / (RAYS_PER_SECOND_PER_THREAD · threads).  The constants:
+
+    Memory measured last (VmHWM of a fresh process per bake_file, height grids with their own
+    UVs, 2 threads; `vismap bench --only from` and docs/benchmarks.md#high-to-low): a 10 k-triangle
+    LOW at 256² / 512² / 1024² / 2048² / 4096² peaked at 152 / 167 / 267 / 491 / 1,494 MB (the
+    same at 4 and 64 rays), 71–80 B per texel of R² above 1024² over ~190 MB, hence 84 and
+    200 MB; 100 k triangles at 1024² peaked at 447 MB in the UV overlap test (overlap_bytes),
+    300 k at 512² at 509 MB and 1 M at 400² at 1,243 MB (~1.1 KB a triangle); 0.3 / 1 / 3 M HIGH
+    triangles onto the 10 k LOW at 1024² at 381 / 520 / 893 MB.  The estimate is above each of
+    these, by 1–16 % from 1024² up (the older figures below under-estimated 4096² by 14 %).
 
     Measured by `vismap bench --only big` (the VmHWM of a fresh process per
     bake): a 4096² × 64 bake of the sphere over a plane (14.6 M covered texels) peaks at 931 MB
@@ -298,8 +331,11 @@ def estimate_bake(triangles: int, settings, texels: int | None = None,
     res = settings.resolution
     exact = texels is not None
     texels = int(texels) if exact else int(res * res * COVERAGE_GUESS)
-    peak = (FIXED_BYTES + BYTES_PER_TRIANGLE * int(triangles) + BYTES_PER_TEXEL * res * res
-            + HIGH_BYTES_PER_TRIANGLE * int(high_triangles))
+    # the texel stages and the overlap test of the mesh's UVs come one after the other: the larger
+    peak = (FIXED_BYTES + BYTES_PER_TRIANGLE * int(triangles)
+            + max(BYTES_PER_TEXEL * res * res, overlap_bytes(int(triangles), res)))
+    if high_triangles:
+        peak += HIGH_FIXED_BYTES + HIGH_BYTES_PER_TRIANGLE * int(high_triangles)
     if getattr(settings.rays, "transfer", False):
         peak += TRANSFER_BYTES_PER_TEXEL * res * res
     threads = settings.rays.threads or os.cpu_count() or 1

@@ -12,6 +12,8 @@ import pytest
 from baker.bundle.read import read_bundle
 from baker.common.folders import sha256_file
 from baker.pipeline import costs
+from baker.pipeline.bake import BakeSettings
+from baker.rays.visibility import RaySettings
 from baker.rays import checkpoint, tiles
 from surfaces import bump_plane, flat_plane
 from viewer.cli import main
@@ -153,8 +155,8 @@ def test_estimate_counts_high(pair, tmp_path, capsys, monkeypatch):
     low, high = 32, 2 * 36 * 36
     assert len(line) == 1 and line[0].startswith(f"estimate: {low + high:,} triangles"), line
     # room for LOW alone but not for HIGH's triangles too: refused, one line
-    room = (costs.FIXED_BYTES + costs.BYTES_PER_TEXEL * RES * RES + costs.BYTES_PER_TRIANGLE * low
-            + costs.HIGH_BYTES_PER_TRIANGLE * high // 2)
+    settings = BakeSettings(resolution=RES, rays=RaySettings(rays=1))
+    room = costs.estimate_bake(low, settings, texels=RES * RES).peak_bytes + costs.HIGH_FIXED_BYTES // 2
     monkeypatch.setenv(costs.MEMORY_ENV, str(room))
     assert main(["bake", str(pair["low"]), "-o", str(tmp_path / "alone.vm"), "--resolution",
                  str(RES), "--rays", "1", "--quiet"]) == 0
