@@ -29,8 +29,9 @@ BYTES_PER_TEXEL = 84
 TRANSFER_BYTES_PER_TEXEL = 250
 # the UV overlap test of a mesh's own UVs (baker.uvs.plan._overlap_count): each worker holds one
 # block's triangle-texel pairs, at most OVERLAP_CHUNK_PAIRS of them worked on at once (its
-# float64 (n, 3) edge-distance temporaries and int64 pair indices: ~100 B a pair measured)
-OVERLAP_BYTES_PER_PAIR = 100
+# float64 (n, 3) edge-distance temporaries and int64 pair indices: 80-100 B a pair measured,
+# more where the threads overlap: 120)
+OVERLAP_BYTES_PER_PAIR = 120
 OVERLAP_CHUNK_PAIRS = 1 << 20
 FIXED_BYTES = 200 << 20
 LOAD_SECONDS_PER_TRIANGLE = 3e-6

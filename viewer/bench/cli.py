@@ -1,4 +1,4 @@
-"""`vismap bench`: the benchmark tables (bake, environment, viewer, start-up, cluster, big bakes, web), as ratios
+"""`vismap bench`: the benchmark tables (bake, environment, viewer, start-up, cluster, big bakes, web, Cycles), as ratios
 within one run.
 
 Not timed tests: these machines are shared and noisy, so every figure that matters is a ratio
@@ -24,6 +24,7 @@ SECTIONS = {
     "big": "viewer.bench.big",
     "from": "viewer.bench.high_to_low",
     "web": "viewer.bench.web",
+    "cycles": "viewer.bench.cycles_peer",
 }
 
 
