@@ -199,8 +199,9 @@ GOALS = {"cycles_over_vismap": 3.0}
 
 
 def run(quick: bool = False) -> list[dict]:
-    """The row: vismap's whole `bake --from` against Cycles' bake of the same LOW texels, HIGH
-    and samples, in one run (2 threads each where the machine has them)."""
+    """The row: vismap's whole `bake --from` (start-up, load, projection, rays, maps, write)
+    against Cycles' bake operator alone, of the same LOW texels, HIGH and samples, on every core
+    each, in one run (best of 2, interleaved; 1 with --quick).  Goal: Cycles / vismap ≥ 3."""
     from baker.bundle.read import read_bundle
 
     command = bpy_command()
@@ -214,18 +215,24 @@ def run(quick: bool = False) -> list[dict]:
         tmp = Path(tmp)
         low_path = write_obj(tmp / "low.obj", low["v"], low["f"], low["uv"], low["n"])
         high_path = write_obj(tmp / "high.obj", high["v"], high["f"])
-        ours = vismap_bake(low_path, high_path, tmp / "out.vm", res, rays, front, back)
-        theirs, record = cycles_bake(command, tmp, low, high, res, rays, front, back,
-                                     threads=min(os.cpu_count() or 1, 2))
+        # interleaved, the best of each (a shared machine's load moves both alike)
+        ours, cycles_s = [], []
+        for _ in range(1 if quick else 2):
+            whole = vismap_bake(low_path, high_path, tmp / "out.vm", res, rays, front, back)
+            ours.append((whole, float(read_bundle(tmp / "out.vm").meta["seconds"])))
+            theirs, record = cycles_bake(command, tmp, low, high, res, rays, front, back,
+                                         threads=os.cpu_count() or 1)
+            cycles_s.append(record["seconds"])
+        (ours, ray_s), record["seconds"] = min(ours), min(cycles_s)
         b = read_bundle(tmp / "out.vm")
         mask = interior(b.coverage)
         diff = float(np.abs(b.visibility[mask] - theirs[mask]).mean())
     row = {"case": f"HIGH {len(high['f']):,} triangles onto LOW {len(low['f']):,}, {res}² × {rays}",
-           "texels": int(mask.sum()), "vismap_s": ours, "cycles_s": record["seconds"],
+           "texels": int(mask.sum()), "vismap_s": ours, "vismap_ray_s": ray_s, "cycles_s": record["seconds"],
            "ratio": record["seconds"] / ours, "mean_abs_ao": diff, "blender": record["version"]}
-    print("| case | compared texels | vismap bake --from s (whole command) | Cycles bake s | "
-          "Cycles / vismap | mean abs AO difference |")
-    print("|---|---|---|---|---|---|")
-    print(f"| {row['case']} (Blender {row['blender']}) | {row['texels']:,} | {ours:.2f} | "
+    print("| case | compared texels | vismap bake --from s (whole command) | its ray stage s | "
+          "Cycles bake s | Cycles / vismap | mean abs AO difference |")
+    print("|---|---|---|---|---|---|---|")
+    print(f"| {row['case']} (Blender {row['blender']}) | {row['texels']:,} | {ours:.2f} | {ray_s:.2f} | "
           f"{row['cycles_s']:.2f} | {row['ratio']:.2f} | {diff:.4f} |", flush=True)
     return [row]
