@@ -164,13 +164,17 @@ class BakeEstimate:
         exceeds the ray budget (both said when both)."""
         problems = []
         if self.peak_bytes > self.available_bytes:
+            overlap = overlap_bytes(self.triangles - self.high_triangles, self.resolution)
+            texel_bytes = BYTES_PER_TEXEL * self.resolution ** 2
             problems.append(
                 f"this bake needs about {_gb(self.peak_bytes)} of memory "
                 f"({'' if self.triangles_exact else 'about '}{self.triangles - self.high_triangles:,} "
                 f"triangles × {BYTES_PER_TRIANGLE} B + "
                 + (f"{self.high_triangles:,} HIGH triangles × {HIGH_BYTES_PER_TRIANGLE} B + "
                    f"{_gb(HIGH_FIXED_BYTES)} + " if self.high_triangles else "")
-                + f"{self.resolution}² texels × {BYTES_PER_TEXEL} B) but "
+                + f"{self.resolution}² texels × {BYTES_PER_TEXEL} B"
+                + (f" (the UV overlap test's {_gb(overlap)} instead)" if overlap > texel_bytes else "")
+                + ") but "
                 f"{_gb(self.available_bytes)} is available (${MEMORY_ENV} overrides it)")
         limit = max_rays()
         if self.rays > limit:
