@@ -291,12 +291,12 @@ def estimate_bake(triangles: int, settings, texels: int | None = None,
     UVs, 2 threads; `vismap bench --only from` and docs/benchmarks.md#high-to-low): a 10 k-triangle
     LOW at 256² / 512² / 1024² / 2048² / 4096² peaked at 152 / 167 / 267 / 491 / 1,494 MB (the
     same at 4 and 64 rays), 71–80 B per texel of R² above 1024² over ~190 MB, hence 84 and
-    200 MB; 100 k triangles at 1024² peaked at 447 MB in the UV overlap test (overlap_bytes),
-    300 k at 512² at 509 MB and 1 M at 400² at 1,243 MB (~1.1 KB a triangle); 0.3 / 1 / 3 M HIGH
-    triangles onto the 10 k LOW at 1024² at 381 / 520 / 893 MB.  The estimate is above each of
-    these, by 1–16 % from 1024² up (the older figures below under-estimated 4096² by 14 %).
+    200 MB; 100 k triangles at 1024² peaked at 447–491 MB in the UV overlap test (overlap_bytes),
+    300 k at 512² at 509–544 MB and 1 M at 400² at 1,243 MB (~1.1 KB a triangle); 0.3 / 1 / 3 M
+    HIGH triangles onto the 10 k LOW at 1024² at 381 / 520 / 893 MB.  The estimate is 6–28 % above
+    each (58 % at 256²); the older terms below were 14 % under at 4096² and 50 % over at 1024².
 
-    Measured by `vismap bench --only big` (the VmHWM of a fresh process per
+    Earlier, by `vismap bench --only big` (the VmHWM of a fresh process per
     bake): a 4096² × 64 bake of the sphere over a plane (14.6 M covered texels) peaks at 931 MB
     object space only and 1,133 MB with the tangent-space maps (the default): ~50–60 B per
     texel of R² over FIXED_BYTES, hence 56 (8192² × 4: 3.2 GB and 4.3 GB); a 1 M-triangle grid
