@@ -4,6 +4,7 @@ tiles, a Ctrl-C after the n-th kept tile, and a local Dask cluster of worker pro
 from __future__ import annotations
 
 import contextlib
+import os
 
 import pytest
 
@@ -36,17 +37,25 @@ def interrupt_after(monkeypatch, n):
 @contextlib.contextmanager
 def local_cluster(workers: int = 2):
     """(client, scheduler address) of a LocalCluster of single-thread worker processes; the
-    test skips where distributed is missing or cannot start one (no sockets, no processes)."""
+    test skips where distributed is missing or cannot start one (no sockets, no processes).
+    The process's environment is put back afterwards: the cluster's nanny sets variables such as
+    MALLOC_TRIM_THRESHOLD_ in it, which every later child would inherit (lowering the peak
+    memory that tests/baker/pipeline/test_estimate_peaks.py measures by a quarter)."""
     distributed = pytest.importorskip("distributed")
+    saved = dict(os.environ)
     try:
-        lc = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                      dashboard_address=None)
-        client = distributed.Client(lc)
-        client.wait_for_workers(workers, timeout=60)
-    except Exception as exc:
-        pytest.skip(f"distributed cannot start a local cluster here: {exc}")
-    try:
-        yield client, lc.scheduler_address
+        try:
+            lc = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                          dashboard_address=None)
+            client = distributed.Client(lc)
+            client.wait_for_workers(workers, timeout=60)
+        except Exception as exc:
+            pytest.skip(f"distributed cannot start a local cluster here: {exc}")
+        try:
+            yield client, lc.scheduler_address
+        finally:
+            client.close()
+            lc.close()
     finally:
-        client.close()
-        lc.close()
+        os.environ.clear()
+        os.environ.update(saved)

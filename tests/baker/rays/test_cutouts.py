@@ -260,19 +260,14 @@ def test_vismap_bake_ignore_backfaces(tmp_path):
 @pytest.mark.slow
 def test_a_cluster_bake_of_cutouts_gives_the_local_bytes(tmp_path):
     """The passes travel to the workers (DaskRunner scatters them): the same V and B."""
-    distributed = pytest.importorskip("distributed")
+    from bake_runs import local_cluster
     from baker.pipeline.bake import BakeSettings, bake_mesh
     from baker.rays.cluster import DaskRunner
 
     path = glb(tmp_path / "card.glb", ground(), card())
     settings = BakeSettings(resolution=32, rays=RaySettings(rays=32, ignore_backfaces=True))
     local = bake_mesh(path, settings)
-    try:
-        lc = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                                      dashboard_address=None)
-    except Exception as exc:   # no sockets, no processes: cannot test a cluster here
-        pytest.skip(f"distributed cannot start a local cluster here: {exc}")
-    with lc, distributed.Client(lc) as client:
+    with local_cluster(1) as (client, _):
         remote = bake_mesh(path, settings, runner=DaskRunner(client), tile_texels=256)
     assert local.meta["cutout_faces"] == remote.meta["cutout_faces"] == 2
     np.testing.assert_array_equal(local.visibility, remote.visibility)
