@@ -265,6 +265,20 @@ def desktop_frames(scene, cases, ctx, size=SIZE):
         viewer.release()
 
 
+def away_from_edges(on: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """The pixels of `on` whose 3×3 neighbours are all on and whose normals (the desktop's
+    G-buffer, (h, w, 3)) turn less than 10° from theirs: where SwiftShader and llvmpipe
+    rasterise alike (docs/web.md)."""
+    h, w = on.shape
+    inner, pad_on = on.copy(), np.pad(on, 1)
+    pad_n = np.pad(normal, ((1, 1), (1, 1), (0, 0)))
+    for dy in range(3):
+        for dx in range(3):
+            inner &= pad_on[dy:dy + h, dx:dx + w]
+            inner &= (pad_n[dy:dy + h, dx:dx + w] * normal).sum(-1) > math.cos(math.radians(10))
+    return inner
+
+
 def relative_rmse(a, b) -> float:
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
     return float(np.sqrt(((a - b) ** 2).mean() / (a ** 2).mean()))
@@ -388,12 +402,7 @@ def test_the_assets_materials_draw_as_on_the_desktop(ctx, golden_site):
             normal = viewer.target.read_gbuffer()[1].astype(np.float64)
             shown = viewer.image(camera, settings)
             on = (linear[..., 3] > 0.5) & (page_frame["linear"][..., 3] > 0.5)
-            inner, pad_on = on.copy(), np.pad(on, 1)
-            pad_n = np.pad(normal, ((1, 1), (1, 1), (0, 0)))
-            for dy in range(3):
-                for dx in range(3):
-                    inner &= pad_on[dy:dy + h, dx:dx + w]
-                    inner &= (pad_n[dy:dy + h, dx:dx + w] * normal).sum(-1) > math.cos(math.radians(10))
+            inner = away_from_edges(on, normal)
             assert inner.sum() > 1000
             error = relative_rmse(shown[inner], page_frame["display"][inner])
             print(f"golden scene, {mode} at {rotation:g} deg: relative RMSE {100 * error:.2f} % on {inner.sum()} pixels")
@@ -501,12 +510,7 @@ def test_the_page_cuts_out_as_the_desktop(ctx, tmp_path, frame_artifacts):
             on_d, on_w = linear[..., 3] > 0.5, page_frame["linear"][..., 3] > 0.5
             on = on_d & on_w
             assert on.sum() > 2000 and (on_w ^ on_d).sum() < 0.01 * on.sum(), (mode, rotation)
-            inner, pad_on = on.copy(), np.pad(on, 1)
-            pad_n = np.pad(normal, ((1, 1), (1, 1), (0, 0)))
-            for dy in range(3):
-                for dx in range(3):
-                    inner &= pad_on[dy:dy + h, dx:dx + w]
-                    inner &= (pad_n[dy:dy + h, dx:dx + w] * normal).sum(-1) > math.cos(math.radians(10))
+            inner = away_from_edges(on, normal)
             card = inner & (np.abs(normal[..., 2]) > 0.99)
             assert inner.sum() > 1000 and card.sum() > 200, (mode, rotation)
             error = relative_rmse(shown[inner], page_frame["display"][inner])
