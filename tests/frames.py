@@ -26,3 +26,17 @@ def assert_frame_matches(viewer, settings, linear, rows, cols, expected, frame_a
         want = np.round(display.display(expected, settings.exposure, settings.tonemap) * 255)
     with frame_artifacts(f"{mode}-{rotation:g}-display", want / 255, shown / 255, at=at, encoded=True):
         assert np.abs(shown - want).max() <= 2
+
+
+def sheet_and_sky(folder, sections: int = 24):
+    """(bundle, environment) paths in `folder`: a synthetic bundle of a wavy sheet of
+    `sections` (32² map, scenes.synthetic) and its small sky (16 rows), what the viewer's
+    command-line and window tests view."""
+    from baker.common.images import write_exr
+    from scenes import synthetic
+
+    bundle = synthetic.write_synthetic_bundle(folder / "sheet.vm", mesh=synthetic.wavy_sheet(sections),
+                                              resolution=32)
+    env = folder / "sky.exr"
+    write_exr(env, synthetic.sky(16))
+    return bundle, env

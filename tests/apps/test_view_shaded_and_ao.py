@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 from baker.common.display import display, to_uint8
-from baker.common.images import read_image, write_exr
+from baker.common.images import read_image
 from scenes import synthetic
 from viewer.cli import main
+from frames import sheet_and_sky
 
 pytestmark = [pytest.mark.gl, pytest.mark.usefixtures("needs_egl")]
 
@@ -23,9 +24,7 @@ SIZE = ("--size", "64x48", "--msaa", "0")
 @pytest.fixture(scope="module")
 def sheet(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("ao")
-    bundle = synthetic.write_synthetic_bundle(tmp / "sheet.vm", mesh=synthetic.wavy_sheet(24), resolution=32)
-    env = tmp / "sky.exr"
-    write_exr(env, synthetic.sky(16))
+    bundle, env = sheet_and_sky(tmp)
     return {"bundle": str(bundle), "env": str(env)}
 
 

@@ -10,6 +10,7 @@ import pytest
 from baker.common.images import read_image, write_exr
 from scenes import synthetic
 from viewer.cli import main
+from frames import sheet_and_sky
 
 pytestmark = [pytest.mark.gl, pytest.mark.usefixtures("needs_egl")]
 
@@ -17,9 +18,7 @@ pytestmark = [pytest.mark.gl, pytest.mark.usefixtures("needs_egl")]
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("view")
-    bundle = synthetic.write_synthetic_bundle(tmp / "sheet.vm", mesh=synthetic.wavy_sheet(24), resolution=32)
-    env = tmp / "sky.exr"
-    write_exr(env, synthetic.sky(16))
+    bundle, env = sheet_and_sky(tmp)
     return {"bundle": str(bundle), "env": str(env), "tmp": tmp}
 
 

@@ -16,8 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from baker.common.images import write_exr
-from scenes import synthetic
+from frames import sheet_and_sky
 
 pytestmark = pytest.mark.window
 
@@ -69,9 +68,7 @@ SCRIPT = textwrap.dedent("""
 
 
 def test_window_opens_renders_screenshots_and_closes(xvfb, tmp_path):
-    bundle = synthetic.write_synthetic_bundle(tmp_path / "sheet.vm", mesh=synthetic.wavy_sheet(16), resolution=32)
-    env = tmp_path / "sky.exr"
-    write_exr(env, synthetic.sky(16))
+    bundle, env = sheet_and_sky(tmp_path, 16)
     shots = tmp_path / "shots"
     shots.mkdir()
     repo = Path(__file__).resolve().parents[2]

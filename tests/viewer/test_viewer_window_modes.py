@@ -18,8 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from baker.common.images import write_exr
-from scenes import synthetic
+from frames import sheet_and_sky
 
 pytestmark = pytest.mark.window
 
@@ -80,9 +79,7 @@ def test_window_ao_and_shaded_modes(xvfb, tmp_path):
     from baker.bundle import shaded as shaded_store
     from baker.common.folders import sha256_file
 
-    bundle = synthetic.write_synthetic_bundle(tmp_path / "sheet.vm", mesh=synthetic.wavy_sheet(16), resolution=32)
-    env = tmp_path / "sky.exr"
-    write_exr(env, synthetic.sky(16))
+    bundle, env = sheet_and_sky(tmp_path, 16)
     shaded_store.store_shaded(bundle, sha256_file(env), 0.0, "vm-lights",
                               np.full((32, 32, 3), 0.25, np.float32), png=False)
     run_env = dict(os.environ, DISPLAY=xvfb, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
