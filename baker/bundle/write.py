@@ -98,7 +98,7 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=
         ao = pngs.submit(write_png, tmp / "ao.png", visibility, bits=16, colour="linear")
         written = [ao, pngs.submit(write_png, tmp / "bent_normals.png", bent, bits=8,
                                    colour="linear", scale=0.5, offset=0.5)]
-        tangents = None
+        tangents = normal_job = None          # normal.png: written with the tangent-space maps only
         if asset is not None and asset.uvs is not None and normal_convention is not None:
             from ..texels.tangent_space import bundle_tangents, write_tangent_maps
 
@@ -109,10 +109,10 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=
             if normal is not None:            # HIGH's normal in LOW's tangent space, 16-bit RGB
                 from ..texels.tangent_space import tangent_space_bent
 
-                normal = tangent_space_bent(asset, tangents, normal, normal_convention, gbuffer)
-                normal = pngs.submit(write_png, tmp / NORMAL_PNG, normal, bits=16,
-                                     colour="linear", scale=0.5, offset=0.5)
-                written.append(normal)
+                normal_job = pngs.submit(write_png, tmp / NORMAL_PNG, tangent_space_bent(
+                    asset, tangents, normal, normal_convention, gbuffer), bits=16,
+                    colour="linear", scale=0.5, offset=0.5)
+                written.append(normal_job)
         elif asset is not None and asset.uvs is not None and has_normal_texture(asset):
             from ..texels.tangent_space import asset_corner_tangents
 
@@ -136,8 +136,8 @@ def _write_files(tmp: Path, mesh, visibility, bent, coverage, meta: dict, asset=
         })
         ao.result()
         normal_png = None
-        if normal is not None and tangents is not None:
-            normal.result()                   # normal.png, before mesh.glb embeds it
+        if normal_job is not None:
+            normal_job.result()               # normal.png, before mesh.glb embeds it
             normal_png = tmp / NORMAL_PNG
         _write_glb(tmp / "mesh.glb", mesh, tmp / "ao.png", asset, tangents, report, normal_png)
         for done in written:
@@ -156,4 +156,4 @@ def _write_glb(path: Path, mesh, ao_png: Path, asset=None, corner_tangents=None,
     from ..gltf.writer import write_glb
 
     write_glb(path, mesh, ao_png, asset=asset, corner_tangents=corner_tangents, report=report,
-              **({"normal_png": normal_png} if normal_png is not None else {}))
+              normal_png=normal_png)

@@ -181,15 +181,12 @@ class Projected:
         `checkpoint`: a checkpoint holds one job), then LOW's own at the missed texels; the
         outcome in LOW's texel order, and the tiles of all jobs.  high_rays: `jobs`' keywords."""
         k = len(self.hit)
-        point = PointVisibility(np.zeros(k, np.float32), np.zeros((k, 3), np.float32),
-                                np.zeros(k, np.int32))
+        point = PointVisibility.empty(k, low_job.settings.transfer)
         seconds = traced = resumed = rays = tiles = 0
         for n, (job, rows) in enumerate(self.jobs(low_job, **high_rays)):
             out = run_tiles(job, runner, checkpoint if n == 0 and self.parts else None,
                             progress_enabled, on_tile)
-            point.visibility[rows] = out.point.visibility
-            point.bent[rows] = out.point.bent
-            point.rays[rows] = out.point.rays
+            point.put(rows, out.point)
             seconds += out.seconds
             traced += out.traced
             resumed += out.resumed

@@ -40,6 +40,7 @@ import numpy as np
 from ..common.errors import UserError
 from ..common.images import atomic_path
 from ..common.locks import try_lock, unlock
+from ..common.sh import TRANSFER_COEFFICIENTS
 from ..common.safe_files import load_npz, read_bytes, real_folder
 from .visibility import PointVisibility
 
@@ -192,10 +193,10 @@ class Checkpoint:
             return None
         n = job.tile_len(i)
         with_transfer = bool(getattr(job.settings, "transfer", False))
-        try:      # at most a tile's arrays (20 bytes a texel, 100 more with the transfer) and its
+        per_texel = 32 + (4 * TRANSFER_COEFFICIENTS if with_transfer else 0)
+        try:      # at most a tile's arrays (20 bytes a texel, and the transfer's float32s) and its
             # key, plus the .npz's own
-            d = load_npz(self.folder / name, (132 if with_transfer else 32) * n
-                         + 8 * len(self._key) + (1 << 16))
+            d = load_npz(self.folder / name, per_texel * n + 8 * len(self._key) + (1 << 16))
             if str(d["key"]) != self._key or int(d["tile"]) != i:
                 return None
             v, b, r = d["visibility"], d["bent"], d["rays"]
@@ -208,7 +209,7 @@ class Checkpoint:
               and bool(np.isfinite(b).all()) and float(v.min()) >= 0 and float(v.max()) <= 1
               and int(r.min()) >= 1 and int(r.max()) <= cap)
         if with_transfer:
-            ok = ok and t.shape == (n, 25) and t.dtype == np.float32 and bool(np.isfinite(t).all())
+            ok = ok and t.shape == (n, TRANSFER_COEFFICIENTS) and t.dtype == np.float32 and bool(np.isfinite(t).all())
             return (v, b, r, t) if ok else None
         return (v, b, r) if ok else None
 

@@ -29,7 +29,6 @@ import numpy as np
 
 from .. import __version__
 from ..common.progress import Progress
-from ..common.sh import TRANSFER_COEFFICIENTS
 from .raytrace import Occluder, default_threads
 from .visibility import PointVisibility, RaySettings, two_sided_visibility, visibility_at_points
 
@@ -193,16 +192,10 @@ def run_tiles(job: TileJob, runner, checkpoint=None,
     A "tracing" Progress counts the tiles left (texels × rays): a local runner advances it per
     block of rays, a cluster per finished tile.  on_tile(i): called once tile i is kept.
     """
-    k = job.count
-    vis = np.zeros(k, dtype=np.float32)
-    bent = np.zeros((k, 3), dtype=np.float32)
-    rays = np.zeros(k, dtype=np.int32)
-    transfer = (np.zeros((k, TRANSFER_COEFFICIENTS), dtype=np.float32)
-                if job.settings.transfer else None)
+    point = PointVisibility.empty(job.count, job.settings.transfer)
     worth_keeping = job.tiles > 1 and job.count * job.settings.rays >= CHECKPOINT_RAYS
     if checkpoint is not None and worth_keeping and checkpoint.open():
-        done = (checkpoint.load(job, vis, bent, rays, transfer=transfer) if transfer is not None
-                else checkpoint.load(job, vis, bent, rays))
+        done = checkpoint.load(job, point.visibility, point.bent, point.rays, transfer=point.transfer)
     else:
         checkpoint, done = None, set()
     todo = [i for i in range(job.tiles) if i not in done]
@@ -213,10 +206,7 @@ def run_tiles(job: TileJob, runner, checkpoint=None,
     traced_rays = 0
     try:
         for i, result in runner.run(job, todo, None if per_tile else progress):
-            s = job.span(i)
-            vis[s], bent[s], rays[s] = result.visibility, result.bent, result.rays
-            if transfer is not None:
-                transfer[s] = result.transfer
+            point.put(job.span(i), result)
             traced_rays += int(result.rays.sum(dtype=np.int64))
             if checkpoint is not None:
                 checkpoint.save(i, result)
@@ -227,5 +217,5 @@ def run_tiles(job: TileJob, runner, checkpoint=None,
     finally:
         progress.close()
     seconds = time.perf_counter() - start
-    return TileOutcome(PointVisibility(vis, bent, rays, transfer), seconds, len(todo), len(done),
+    return TileOutcome(point, seconds, len(todo), len(done),
                        traced_rays)

@@ -97,6 +97,18 @@ class PointVisibility:
     rays: np.ndarray
     transfer: np.ndarray | None = None
 
+    @classmethod
+    def empty(cls, k: int, transfer: bool = False) -> "PointVisibility":
+        """k points' zeros, to be filled with `put` (a tile's or a job's results)."""
+        return cls(np.zeros(k, np.float32), np.zeros((k, 3), np.float32), np.zeros(k, np.int32),
+                   np.zeros((k, TRANSFER_COEFFICIENTS), np.float32) if transfer else None)
+
+    def put(self, rows, other: "PointVisibility") -> None:
+        """Every field of `other` into these points' `rows` (a slice or indices)."""
+        self.visibility[rows], self.bent[rows], self.rays[rows] = other.visibility, other.bent, other.rays
+        if self.transfer is not None:
+            self.transfer[rows] = other.transfer
+
 
 def block_rays(occluder: Occluder, settings: RaySettings, points: np.ndarray, offsets: np.ndarray,
                position: np.ndarray, normal: np.ndarray, geo_normal: np.ndarray):

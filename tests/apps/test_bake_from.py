@@ -224,6 +224,14 @@ def test_misses_keep_low_own_bake_with_its_normal_map(tmp_path):
     assert got.meta["projection"]["projected"] == 0 and not got.projection.any()
     assert np.array_equal(got.visibility, own.visibility) and np.array_equal(got.bent, own.bent)
     assert not np.array_equal(own.visibility, plain.visibility)      # the map matters here
+    # without the tangent-space maps: no normal.png, the asset's map kept with its TANGENT
+    assert main(["bake", str(low), "--from", str(far), "-o", str(tmp_path / "flat.vm"),
+                 "--no-tangent-space", *flags]) == 0
+    flat = read_bundle(tmp_path / "flat.vm")
+    assert not (flat.path / "normal.png").exists() and np.array_equal(flat.visibility, got.visibility)
+    from baker.gltf.readback import load_bundle_tangents
+
+    assert load_bundle_tangents(flat.path / "mesh.glb") is not None
 
 
 def _card_scene(path, mode):
@@ -274,3 +282,17 @@ def test_high_cutouts_let_rays_through(tmp_path):
     assert abs(v["cut"].mean() - v["holed"].mean()) < 0.01
     assert np.abs(v["cut"] - v["holed"]).mean() < 0.03
     assert v["opaque"].mean() < v["holed"].mean() - 0.2
+
+
+def test_from_bake_carries_the_transfer(pair, tmp_path):
+    """--transfer with --from: transfer.exr holds HIGH's transfer at the projected texels (and
+    LOW's own at the misses).  With cosine weighting each texel's T_0 is Y_0 · π · V exactly
+    (the open hemisphere's part less the blocked rays' π Y_0 each), so it must follow V."""
+    assert bake(pair, tmp_path / "t.vm", "--transfer") == 0
+    got = read_bundle(tmp_path / "t.vm")
+    assert got.transfer is not None and got.transfer.shape == (RES, RES, 25)
+    assert got.meta["version"] == 3 and got.projection[got.coverage].any()
+    y00 = 0.5 / np.sqrt(np.pi)
+    t0 = got.transfer[..., 0][got.coverage & (got.projection > 0.5)]
+    v = got.visibility[got.coverage & (got.projection > 0.5)]
+    np.testing.assert_allclose(t0, y00 * np.pi * v, atol=2e-3)    # half floats: 2⁻¹¹ of T
