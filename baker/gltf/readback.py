@@ -149,9 +149,9 @@ def _texture(source, index, cache: dict, srgb: bool = True,
         start = view.get("byteOffset", 0)
         data = bytes(buf[start:start + view["byteLength"]])
     elif "uri" in image:
-        from .source import image_data
+        from .uris import image_data
 
-        data = image_data(source.path, image["uri"])[0]
+        data = image_data(source.path, image["uri"], getattr(source, "trust_uris", False))[0]
     rgba = None if data is None else decode_texture(data, f"{source.path}: image {image_index}",
                                                     srgb=srgb, reduce=reduce)
     cache[image_index] = rgba

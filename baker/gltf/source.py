@@ -33,7 +33,7 @@ import numpy as np
 
 from ..common.errors import UserError
 from .draco import buffer_data, COMPONENT_COUNTS, DRACO, decompressed_glb, parse_gltf, read_gltf
-from .uris import image_data
+from .uris import check_image_uri
 
 DTYPES = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
 TRIANGLES, STRIP, FAN = 4, 5, 6
@@ -322,7 +322,7 @@ def load_source(path: str | Path, trust_uris: bool = False) -> GltfSource:
         primitives, skipped = _primitives(doc, buffers)
         for i, image in enumerate(_list(doc, "images")):   # mesh.glb embeds them: unreadable is said now
             if isinstance(image.get("uri"), str) and not image["uri"].startswith("data:"):
-                image_data(path, image["uri"], trust_uris, f"image {i}")
+                check_image_uri(path, image["uri"], trust_uris, f"image {i}")
     except UserError:
         raise
     except (ValueError, TypeError, KeyError, IndexError, AttributeError, OverflowError) as exc:

@@ -18,6 +18,7 @@ for an image.
 from __future__ import annotations
 
 import base64
+import contextlib
 import mimetypes
 import os
 import re
@@ -54,25 +55,43 @@ def uri_file(source: Path, uri: str, what: str, trusted: bool = False) -> Path:
     return Path(target)
 
 
+@contextlib.contextmanager
+def _opened(source: Path, uri: str, what: str, limit: int | None, trusted: bool):
+    """The regular file `uri` names (uri_file), open for reading, no longer than `limit`
+    bytes (None: any length); UserError naming the uri for a pipe, a device, a folder, a
+    missing or a longer file."""
+    file = uri_file(source, uri, what, trusted)
+    where = f"{source}: cannot read its {what} {shown(uri)}"
+    try:
+        with open_regular(file, limit) as fh:
+            yield fh, where
+    except UserError as exc:
+        raise UserError(f"{where} ({str(exc).removeprefix(f'{file}: ')})") from None
+    except OSError as exc:
+        raise UserError(f"{where} ({exc.strerror or exc})") from None
+
+
 def read_uri(source: Path, uri: str, what: str, max_bytes: int, trusted: bool = False,
              exact: bool = False) -> bytes:
     """The bytes of the regular file `uri` names (uri_file), at most `max_bytes` of them: the
     first `max_bytes` when `exact` (a buffer of that declared byteLength), else all of a file no
     longer than that (an image).  UserError for a pipe, a device, a folder, a missing file."""
-    file = uri_file(source, uri, what, trusted)
-    where = f"{source}: cannot read its {what} {shown(uri)}"
-    try:
-        with open_regular(file, None if exact else max_bytes) as fh:
-            data = read_at_most(fh, max_bytes)
-    except UserError as exc:
-        raise UserError(f"{where} ({str(exc).removeprefix(f'{file}: ')})") from None
-    except OSError as exc:
-        raise UserError(f"{where} ({exc.strerror or exc})") from None
+    with _opened(source, uri, what, None if exact else max_bytes, trusted) as (fh, where):
+        data = read_at_most(fh, max_bytes)
     if exact:
         return data[:max_bytes]
     if len(data) > max_bytes:
         raise UserError(f"{where} (more than {max_bytes} bytes)")
     return data
+
+
+def check_image_uri(source: Path, uri: str, trusted: bool = False, what: str = "image") -> None:
+    """UserError where `image_data` would refuse a file uri (a URL, out of the folder, not a
+    regular file, missing, over MAX_IMAGE_BYTES), found without reading the image: it is
+    opened (a pipe or a device never is) and closed."""
+    if not uri.startswith("data:"):
+        with _opened(source, uri, what, MAX_IMAGE_BYTES, trusted):
+            pass
 
 
 def image_data(source: Path, uri: str, trusted: bool = False, what: str = "image") -> tuple[bytes, str]:

@@ -54,7 +54,7 @@ import numpy as np
 from .glb import (FLOAT, Binary, glb_bytes, in_source_order, index_accessor, local_tangents,
                   tangent_columns, unique_corners)
 from .readback import UV_OFFSET, VM_KEY
-from .source import image_data
+from .uris import image_data
 
 AO_NAME = "vismap_ao"
 NORMAL_NAME = "vismap_normal"

@@ -117,6 +117,22 @@ def test_trust_uris_reads_a_buffer_outside_the_folder(tmp_path):
     assert meta["settings"]["trust_uris"] is True and meta["triangles"] == 2
 
 
+def test_trust_uris_reads_a_cut_out_texture_outside_the_folder(tmp_path):
+    """The textures the bake itself looks up (a MASK material's alpha) are read under the same
+    rule: refused out of the folder, read with --trust-uris."""
+    from PIL import Image
+
+    Image.new("RGBA", (4, 4), (255, 255, 255, 0)).save(tmp_path / "alpha.png")
+    path, _ = quad_gltf(tmp_path / "asset", image_uri="../alpha.png")
+    doc = json.loads(path.read_text())
+    doc["materials"][0].update(alphaMode="MASK")
+    path.write_text(json.dumps(doc))
+    one_line(vismap("bake", path, "-o", tmp_path / "t.vm", *SMALL), 2, "--trust-uris")
+    run = vismap("bake", path, "-o", tmp_path / "t.vm", "--trust-uris", *SMALL)
+    assert run.returncode == 0 and run.stderr == "", run.stderr
+    assert json.loads((tmp_path / "t.vm" / "bake.json").read_text())["cutout_faces"] == 2
+
+
 def test_a_special_file_as_a_uri_never_blocks_nor_reads_forever(tmp_path):
     """A named pipe in the folder and, trusted, /dev/zero: one line each, at once."""
     for field in ("image", "buffer"):
