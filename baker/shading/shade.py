@@ -199,6 +199,7 @@ def lights_radiance(bundle: Bundle, lights: list[Light], rotation: float = 0.0,
     mesh = bundle_mesh(bundle)
     occluder = bundle_occluder(bundle, threads)
     direct = np.zeros((len(surface.index), 3))
+    starts = None                        # the shadow rays' starts: per texel, whatever the light
     for k, light in enumerate(lights):
         l_world = light.world_direction(rotation)
         facing = np.maximum(surface.normal @ l_world, 0.0)
@@ -206,12 +207,25 @@ def lights_radiance(bundle: Bundle, lights: list[Light], rotation: float = 0.0,
         lit = np.flatnonzero(facing > 0.0)
         for s in range(0, len(lit), _LIGHT_BLOCK_TEXELS):
             block = lit[s:s + _LIGHT_BLOCK_TEXELS]
-            origin, horizon = shadow_ray_starts(surface, mesh, block)
+            if starts is None:
+                starts = _all_shadow_ray_starts(surface, mesh)
+            origin, horizon = starts[0][block], starts[1][block]
             vis[block] = light_visibility(occluder, origin, surface.geometric_normal[block], l_world,
                                           light.angular_radius, rays, seed=(int(seed), k, s),
                                           horizon=horizon)
         direct += (facing * vis)[:, None] * np.asarray(light.power)[None, :]
     return surface.to_map((albedo / np.pi) * direct)
+
+
+def _all_shadow_ray_starts(surface, mesh) -> tuple[np.ndarray, np.ndarray]:
+    """`shadow_ray_starts` of every texel of `surface`, (k, 3) each, a block at a time (the
+    terminator's temporaries stay a block's): the same for every light."""
+    k = len(surface.index)
+    origin, horizon = np.empty((k, 3)), np.empty((k, 3))
+    for s in range(0, k, _LIGHT_BLOCK_TEXELS):
+        block = np.arange(s, min(s + _LIGHT_BLOCK_TEXELS, k))
+        origin[block], horizon[block] = shadow_ray_starts(surface, mesh, block)
+    return origin, horizon
 
 
 def shadow_ray_starts(surface, mesh, block: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
