@@ -13,3 +13,6 @@ viewer.transfer_maps).  New modes are appended, so the numbers
 
 MODES = ("vm", "ao", "no-occlusion", "reference", "shaded", "visibility", "bent", "vm-lights",
          "vm-transfer")
+#: the modes the web page draws (viewer.web, `vismap export-web`): the stored-map modes need
+#: the bundle's shaded store, and vm-transfer its transfer textures, which the page does not load
+WEB_MODES = ("vm", "ao", "no-occlusion", "visibility", "bent", "vm-lights")

@@ -64,6 +64,7 @@ NORMAL_OFFSET_TEXELS = 2.0     # the receiver moved off its surface, texels × s
 POLYGON_OFFSET = (0.5, 1.0)    # glPolygonOffset(factor, units) of the shadow pass: a margin
 MARGIN_TEXELS = MAX_KERNEL_TEXELS + 2.0  # empty border of each tile: the kernel never leaves it
 DATA_WIDTH = 4096              # texels per row of the terminator's triangle textures (a power of two)
+MAX_ANGULAR_RADIUS = 1.4      # radians: a light's penumbra is fitted for at most this radius (tan stays finite)
 
 
 def hull_points(vertices: np.ndarray, limit: int = 2048) -> np.ndarray:
@@ -199,7 +200,7 @@ class ShadowMaps:
             return
         ctx = self.ctx
         self.frames = [LightFrame.fit(light.world_direction(alpha), self.points,
-                                      math.tan(min(light.angular_radius, 1.4)), self.tile, self.size, origin)
+                                      math.tan(min(light.angular_radius, MAX_ANGULAR_RADIUS)), self.tile, self.size, origin)
                        for light, origin in zip(self.lights, self.origins)]
         previous = ctx.fbo
         self.fbo.use()

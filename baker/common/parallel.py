@@ -7,6 +7,7 @@ of threads, since each block computes the same values and they are applied in bl
 
 from __future__ import annotations
 
+import functools
 import os
 
 WORKERS = min(os.cpu_count() or 1, 8)      # threads for blocks of array work
@@ -37,3 +38,17 @@ def in_blocks(fn, count: int, block: int) -> None:
     that writes disjoint slices of preallocated arrays (any order is then the same)."""
     for _ in ordered_map(lambda s: fn(s, min(s + block, count)), range(0, count, block)):
         pass
+
+
+def one_blas_thread(fn):
+    """fn with BLAS kept to one thread: each of the bake's own threads runs small matrix
+    products (the bent sums, the transfer's), and OpenBLAS threading them again oversubscribes
+    the cores (two threads, face mask 256² × 100 rays: the transfer's cost 1.64× the ray stage
+    with OpenBLAS' threads, 1.19× without; docs/quality.md; baker.rays.visibility)."""
+    @functools.wraps(fn)
+    def one_thread(*args, **kwargs):
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1, user_api="blas"):
+            return fn(*args, **kwargs)
+    return one_thread

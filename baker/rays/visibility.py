@@ -25,7 +25,6 @@ T_0 L_0 = (π Y_0 − π Y_0 (1 − V))(4π Y_0 L) with Y_0² = 1/4π.
 
 from __future__ import annotations
 
-import functools
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -35,6 +34,7 @@ from . import sampling
 from ..common.sh import (TRANSFER_BANDS, TRANSFER_COEFFICIENTS, clamped_cosine_coefficients,
                          weighted_basis_sums)
 from ..common.checks import check_finite_array
+from ..common.parallel import one_blas_thread
 from .raytrace import Occluder
 from .settings import RAY, RAY_OPTIONS, check_option
 
@@ -172,21 +172,7 @@ def _normalised(world: np.ndarray, normal: np.ndarray) -> np.ndarray:
     return np.where(length > 1e-12, world / np.maximum(length, 1e-300), normal)
 
 
-def _one_blas_thread(fn):
-    """fn with BLAS kept to one thread: each of the bake's own threads runs small matrix
-    products (the bent sums, the transfer's), and OpenBLAS threading them again oversubscribes
-    the cores (two threads, face mask 256² × 100 rays: the transfer's cost 1.64× the ray stage
-    with OpenBLAS' threads, 1.19× without; docs/quality.md)."""
-    @functools.wraps(fn)
-    def one_thread(*args, **kwargs):
-        from threadpoolctl import threadpool_limits
-
-        with threadpool_limits(limits=1, user_api="blas"):
-            return fn(*args, **kwargs)
-    return one_thread
-
-
-@_one_blas_thread
+@one_blas_thread
 def visibility_at_points(occluder: Occluder, position: np.ndarray, normal: np.ndarray,
                          geo_normal: np.ndarray, point_ids: np.ndarray, settings: RaySettings,
                          offset_count: int, progress=None) -> PointVisibility:

@@ -27,13 +27,13 @@ from baker.common.images import write_exr
 from viewer import shaders
 from viewer.cli import main
 from viewer.web import browser
+from viewer.modes import WEB_MODES
 from viewer.web.export import all_programs, folder_bytes
 
 ROOT = Path(__file__).resolve().parents[2]
 SKY = ROOT / "tests" / "golden" / "inputs" / "sky.exr"       # a sky with a sun: lights for vm-lights
 GOLDEN_BUNDLE = ROOT / "tests" / "golden" / "scene.vm"
 SIZE = (192, 144)
-WEB_MODES = ("vm", "ao", "no-occlusion", "visibility", "bent", "vm-lights")
 # the variants the page compiles (viewer.web.export.program_sources), and none
 ES_CHECK_DEFINES = [None, {"MODE": "MODE_VM"}, {"MODE": "MODE_BENT", "BASE_COLOUR": None},
                     {"MODE": "MODE_VM_LIGHTS", "SHADOW_LIGHTS": 0},
@@ -331,7 +331,7 @@ def test_the_parsers_modes_are_the_exporters():
     from viewer.cli import export_web
     from viewer.web import export as web_export
 
-    assert export_web.WEB_MODES == web_export.WEB_MODES == WEB_MODES
+    assert export_web.WEB_MODES is web_export.WEB_MODES is WEB_MODES
 
 
 def test_the_pages_shadow_frames_are_viewer_shadows(tmp_path):

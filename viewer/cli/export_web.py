@@ -9,10 +9,10 @@ import sys
 from baker.common.errors import UserError
 from baker.common.names import TONEMAPS
 from baker.environments.defaults import MAPPINGS
+from ..modes import WEB_MODES
 
 from . import DefaultsHelp, Terminated
 
-WEB_MODES = ("vm", "ao", "no-occlusion", "visibility", "bent", "vm-lights")   # viewer.web.export's (no numpy here)
 
 
 def register(subparsers) -> None:

@@ -28,13 +28,13 @@ from baker.common.errors import UserError
 
 from .. import numpy_shading, shaders
 from ..camera import bounding_sphere, default_camera
+from ..modes import WEB_MODES
 from ..view_data import check_look, uniform_grey
 
 MANIFEST_VERSION = 1
 FORMAT = "vismap-web"
 PAGE_FILES = ("index.html", "vismap.js")
 #: the modes the page draws (the desktop's others show maps stored per rotation: not exported)
-WEB_MODES = ("vm", "ao", "no-occlusion", "visibility", "bent", "vm-lights")
 BACKGROUND_WIDTH = 512       # the background environment, area-averaged down to this width (the size budget)
 MAX_TEXTURE = 4096           # the page's largest texture side (WebGL2 guarantees 2048; most GPUs 4096+)
 
@@ -230,7 +230,7 @@ def manifest(data, parts: dict, settings: dict, cone_layers: int | None) -> dict
                        "min_kernel": shadows.MIN_KERNEL_TEXELS, "slope_bias": shadows.SLOPE_BIAS_TEXELS,
                        "constant_bias": shadows.CONSTANT_BIAS, "normal_offset": shadows.NORMAL_OFFSET_TEXELS,
                        "polygon_offset": list(shadows.POLYGON_OFFSET), "margin": shadows.MARGIN_TEXELS,
-                       "max_angular_radius": 1.4, "data_width": shadows.DATA_WIDTH},
+                       "max_angular_radius": shadows.MAX_ANGULAR_RADIUS, "data_width": shadows.DATA_WIDTH},
             "ui": {"key_modes": list(MODES), "tonemap_cycle": list(TONEMAP_CYCLE),
                    "auto_rotate_deg_per_s": AUTO_ROTATE_DEG_PER_S},
             "settings": settings}
