@@ -22,8 +22,6 @@ from .names import TONEMAPS  # noqa: F401  (display.TONEMAPS: the tone maps by n
 # Rec. 709 / sRGB luminance of linear RGB.
 LUMINANCE_WEIGHTS = (0.2126, 0.7152, 0.0722)
 
-# Named tone maps, in the order of their numbers in the GLSL (viewer.numpy_shading.TONEMAP_INDEX).
-
 
 def luminance(rgb: np.ndarray) -> np.ndarray:
     """Rec. 709 / sRGB luminance of linear RGB (..., 3), in the input's float type."""

@@ -196,7 +196,7 @@ def bake_many(paths: list[Path], out_dir: Path, settings: BakeSettings, force: b
               debug: bool = False, highs: dict | None = None) -> list[AssetResult]:
     """Bake every path into out_dir (see the module docstring); report(result, done, total) as
     each asset ends.  Never raises for one asset's failure (debug=True: unexpected errors do).
-    highs: {path: HIGH mesh} for the paths baked --from one (baker.pipeline.projection.pair_inputs)."""
+    highs: {path: HIGH mesh} for the paths baked --from one (baker.pipeline.pairs.pair_inputs)."""
     highs = highs or {}
     settings.validate()
     outs = output_names(paths, out_dir)
