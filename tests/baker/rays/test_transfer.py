@@ -19,6 +19,7 @@ from baker.common.sh import (clamped_cosine_coefficients, clamped_cosine_zonal, 
                              weighted_basis_sums, _k)
 from baker.rays.raytrace import Occluder
 from baker.rays.visibility import RaySettings, two_sided_visibility, visibility_at_points
+from bake_runs import interrupt_after, small_tiles  # noqa: F401 (small_tiles: a fixture)
 
 UP = np.array([0.0, 1.0, 0.0])
 
@@ -182,7 +183,7 @@ def test_two_sided_keeps_the_open_side_transfer(rng):
                                      8, np.ones(8, dtype=bool))
     assert back.all()
     assert res.transfer[:, 0] == pytest.approx(clamped_cosine_coefficients(UP)[0], rel=1e-5)
-    assert res.transfer[:, 2] == pytest.approx(clamped_cosine_coefficients(UP)[2], rel=0.02)
+    assert res.transfer[:, 2] == pytest.approx(clamped_cosine_coefficients(UP)[2], rel=1e-5)
 
 
 def test_no_transfer_unless_asked(rng):
@@ -250,22 +251,11 @@ def test_a_kept_version_2_bundle_still_reads():
     assert kept.meta["version"] == 2 and kept.transfer is None
 
 
-def test_an_interrupted_transfer_bake_resumes_to_the_same_bytes(tmp_path, monkeypatch):
+def test_an_interrupted_transfer_bake_resumes_to_the_same_bytes(tmp_path, monkeypatch, small_tiles):
     from baker.common.folders import sha256_file
-    from baker.rays import checkpoint, tiles
 
-    monkeypatch.setattr(tiles, "tile_texels", lambda rays: 1024)
-    monkeypatch.setattr(tiles, "CHECKPOINT_RAYS", 0)
     assert _bake_cli(tmp_path / "whole.vm", "--transfer") == 0
-    save, count = checkpoint.Checkpoint.save, []
-
-    def saving(self, i, result):
-        save(self, i, result)
-        count.append(i)
-        if len(count) == 2:
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(checkpoint.Checkpoint, "save", saving)
+    count = interrupt_after(monkeypatch, 2)
     out = tmp_path / "b.vm"
     assert _bake_cli(out, "--transfer") == 130
     assert _bake_cli(out, "--transfer") == 0

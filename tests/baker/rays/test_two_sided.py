@@ -31,6 +31,11 @@ def test_an_inward_double_sided_shell_bakes_as_seen_from_outside(tmp_path):
     # B of the kept side points outward: away from the centre, against the inward normals
     mesh = inward.mesh()
     assert np.mean(np.einsum("ij,ij->i", mesh.vertex_normals, mesh.vertices)) < 0     # inward faces
+    from baker.shading.surface import surface_texels
+
+    surface = surface_texels(inward)
+    bent = inward.bent.reshape(-1, 3)[surface.index]
+    assert (np.einsum("ij,ij->i", bent, surface.position) > 0).mean() > 0.98
     assert inward.meta["rays_cast"] == 2 * 32 * inward.meta["texels"]
 
 
