@@ -109,11 +109,13 @@ void main() {
     }
 #endif
     vec3 n = normalize(v_normal);
+    vec3 n_surface = n;           // the interpolated normal, unmapped: the shadow lookups' plane
 #ifdef NORMAL_MAP
     n = mapped_normal(n);
 #endif
     if (two_sided == 1 && !gl_FrontFacing) {
         n = -n;                   // glTF's doubleSided: the back face's normal is reversed
+        n_surface = -n_surface;
     }
     vec3 c;
 #ifdef BASE_COLOUR
@@ -136,14 +138,14 @@ void main() {
 #ifdef NO_SHADOWED_LIGHTS
     c = (RHO / PI) * e;
 #else
-    c = (RHO / PI) * (e + shadowed_lights(n, v_position));
+    c = (RHO / PI) * (e + shadowed_lights(n, n_surface, v_position));
 #endif
 #elif MODE == MODE_VM_TRANSFER
     // the residual through the shadowed SH transfer, plus vm-lights' shadowed lights
 #ifdef NO_SHADOWED_LIGHTS
     c = (RHO / PI) * sh_transfer(v_uv);
 #else
-    c = (RHO / PI) * (sh_transfer(v_uv) + shadowed_lights(n, v_position));
+    c = (RHO / PI) * (sh_transfer(v_uv) + shadowed_lights(n, n_surface, v_position));
 #endif
 #elif MODE == MODE_AO
     c = vec3(RHO * texture(vm_map, v_uv).x);

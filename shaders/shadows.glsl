@@ -137,12 +137,14 @@ bool shadow_start(vec3 p, out vec3 q) {
     return curved;
 }
 
-// Sum over the lights of P_l max(0, n.l) vis_l at the world point p (shading normal n).  On a
-// smooth face the lookups start from the curved surface (shadow_start) and its plane is the
-// shading normal's, as in the baker (baker/rays/light_visibility.py); elsewhere the triangle's.
-vec3 shadowed_lights(vec3 n, vec3 p) {
+// Sum over the lights of P_l max(0, n.l) vis_l at the world point p (shading normal n, the
+// normal map's where there is one).  On a smooth face the lookups start from the curved surface
+// (shadow_start) and its plane is the interpolated normal's (s, unmapped: a normal map tilts
+// the cosine, not the surface), as in the baker (baker/rays/light_visibility.py); elsewhere the
+// triangle's.
+vec3 shadowed_lights(vec3 n, vec3 s, vec3 p) {
     vec3 g_n = cross(dFdx(p), dFdy(p));  // the triangle's own plane: exact within a triangle
-    if (dot(g_n, g_n) < 1e-30) g_n = n;
+    if (dot(g_n, g_n) < 1e-30) g_n = s;
     vec3 q;
     bool curved = shadow_start(p, q);
     // per-pixel turn of the tap pattern (a direction from two hashes of the pixel, interleaved
@@ -151,9 +153,9 @@ vec3 shadowed_lights(vec3 n, vec3 p) {
                                            dot(gl_FragCoord.xy, vec2(0.00583715, 0.06711056))))) - 0.5;
     vec2 r = dot(h, h) > 1e-8 ? normalize(h) : vec2(1.0, 0.0);
     mat2 spin = mat2(r.x, r.y, -r.y, r.x);
-    vec3 g = normalize(dot(g_n, n) < 0.0 ? -g_n : g_n);   // the geometric normal, on n's side
-    vec3 receiver = curved ? n : g_n;
-    vec3 horizon = curved ? n : g;
+    vec3 g = normalize(dot(g_n, s) < 0.0 ? -g_n : g_n);   // the geometric normal, on s's side
+    vec3 receiver = curved ? s : g_n;
+    vec3 horizon = curved ? s : g;
     vec3 sum = vec3(0.0);
     for (int k = 0; k < SHADOW_LIGHTS; ++k) {
         float cosine = max(dot(n, light_dir[k]), 0.0);
