@@ -133,15 +133,16 @@ def _texture(source, index, cache: dict, srgb: bool = True,
              reduce: bool = False) -> np.ndarray | None:
     """(H, W, 4) float32 linear RGBA of texture `index` (row 0 = top), None when undecodable;
     bounded by its declared size (baker.gltf.texture_image).  srgb=False: RGB as stored (a
-    normal map's data), in a cache of its own.  reduce: at most what the viewer draws."""
+    normal map's data).  reduce: at most what the viewer draws."""
     textures, images = source.doc.get("textures", []), source.doc.get("images", [])
     try:
         image_index = textures[index]["source"]
         image = images[image_index]
     except (IndexError, KeyError, TypeError):
         return None
-    if image_index in cache:
-        return cache[image_index]
+    key = (image_index, srgb, reduce)     # one image may be read as colour and as data
+    if key in cache:
+        return cache[key]
     data = None
     if "bufferView" in image:
         view = source.doc["bufferViews"][image["bufferView"]]
@@ -154,7 +155,7 @@ def _texture(source, index, cache: dict, srgb: bool = True,
         data = image_data(source.path, image["uri"], getattr(source, "trust_uris", False))[0]
     rgba = None if data is None else decode_texture(data, f"{source.path}: image {image_index}",
                                                     srgb=srgb, reduce=reduce)
-    cache[image_index] = rgba
+    cache[key] = rgba
     return rgba
 
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from baker.environments import shn
-from baker.environments.lights import split_environment
+from baker.environments.defaults import DEFAULT_MAX_LIGHTS
 from baker.shading import reference, shade as shading
 from baker.shading.metrics import ErrorSums
 from baker.common.shading_models import DEFAULT_ALBEDO
@@ -83,7 +83,7 @@ def evaluate(name: str, uniform, cosine, radiance: np.ndarray, E: np.ndarray, ro
     noises = []
     per_rotation, maps, used = [], {}, samples
     lights, E_res, cone = shading.residual_lighting(radiance, cone=True)   # the cosine bundle's
-    sh_res = shn.sh_project(split_environment(radiance).residual)            # vm-transfer's
+    sh_res = shn.residual_coefficients(radiance, DEFAULT_MAX_LIGHTS)[1]       # vm-transfer's
     for rot in rotations:
         alpha = math.radians(rot)
         ref = reference.shade_reference(uniform, radiance, alpha, albedo, samples, seed=0, threads=threads)
